@@ -1,0 +1,1 @@
+"""AOV for Blender."""

@@ -1,0 +1,237 @@
+"""The camera accessibility pass: G-buffer, then occlusion volumes, then compensation.
+
+bpy cannot be imported here. Pipeline (each stage testable alone):
+extract (blender/) → ``view.to_camera_space`` → ``render_gbuffer`` → ``accumulate_volumes`` →
+``resolve`` → image rows top to bottom.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import camera as camera_model
+from . import shader_source
+from .gl_context import check_errors, create_context, renderer_string
+from .kernel import gauss_legendre_01
+from .settings import BakeSettings, check_resolution
+from .soup import CameraParams, TriangleSoup
+from .tolerance import TOL
+from .view import ViewGeometry, cull_for_camera, to_camera_space
+
+# the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
+BOX_INDICES = np.array([
+    0, 2, 1, 1, 2, 3,   # z = 0 (outward −z)
+    4, 5, 6, 5, 7, 6,   # z = 1
+    0, 1, 4, 1, 5, 4,   # y = 0
+    2, 6, 3, 3, 6, 7,   # y = 1
+    0, 4, 2, 2, 4, 6,   # x = 0
+    1, 3, 5, 3, 7, 5,   # x = 1
+], dtype=np.int32)
+
+
+@dataclass
+class CameraResult:
+    """accessibility : (H, W) float32 in [0, 1], rows top to bottom; coverage : (H, W) bool;
+    position, normal : (H, W, 3) float32 camera-space G-buffer (rows top to bottom);
+    stats : timings (seconds) and counts."""
+
+    accessibility: np.ndarray
+    coverage: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+
+def kernel_defines(settings: BakeSettings) -> dict:
+    return {
+        "AOV_FALLOFF_LINEAR" if settings.falloff == "linear" else "AOV_FALLOFF_STEP": True,
+        "AOV_RULE_EXACT" if settings.rule == "exact" else "AOV_RULE_PAPER": True,
+        "AOV_NODES": int(settings.nodes),
+        "AOV_COPLANAR": float(TOL.coplanar),
+        "AOV_CROSS_FLOOR": float(TOL.cross_floor),
+        "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
+    }
+
+
+class CameraPassRenderer:
+    """GL programs and targets for camera passes; reuse one for many bakes of the same size."""
+
+    def __init__(self, ctx=None):
+        self.ctx = ctx or create_context()
+        self._programs: dict = {}
+        self._box = self.ctx.buffer(BOX_INDICES.tobytes())
+        self._empty_vao = None
+        # a framebuffer that outlives every pass: bound before a pass's own ones are released, as
+        # moderngl rebinds the last used framebuffer and a deleted one is a GL error
+        self._idle_fbo = self.ctx.framebuffer(color_attachments=[self.ctx.renderbuffer((1, 1))])
+
+    @property
+    def renderer(self) -> str:
+        return renderer_string(self.ctx)
+
+    def _program(self, vertex: str, fragment: str, defines: dict | None = None):
+        key = (vertex, fragment, tuple(sorted((defines or {}).items())))
+        if key not in self._programs:
+            self._programs[key] = self.ctx.program(
+                vertex_shader=shader_source.load(vertex, defines),
+                fragment_shader=shader_source.load(fragment, defines))
+        return self._programs[key]
+
+    # -- stage 1 ---------------------------------------------------------------------------
+    def render_gbuffer(self, view: ViewGeometry, drawn: np.ndarray, projection: np.ndarray,
+                       size: tuple[int, int]):
+        """Rasterize the drawn triangles; returns (fbo, position tex, normal tex, depth tex)."""
+        ctx = self.ctx
+        w, h = size
+        pos_tex = ctx.texture((w, h), 4, dtype="f4")
+        nrm_tex = ctx.texture((w, h), 4, dtype="f4")
+        for t in (pos_tex, nrm_tex):
+            t.filter = (ctx.NEAREST, ctx.NEAREST)
+        depth = ctx.depth_texture((w, h))
+        fbo = ctx.framebuffer(color_attachments=[pos_tex, nrm_tex], depth_attachment=depth)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        idx = np.nonzero(drawn)[0]
+        if len(idx):
+            n = len(idx)
+            data = np.empty((n, 3, 10), dtype=np.float32)
+            data[:, :, 0:3] = view.positions[idx]
+            data[:, :, 3:6] = view.normals[idx]
+            data[:, :, 6:9] = view.face_normals[idx][:, None, :]
+            data[:, :, 9] = view.receives[idx][:, None]
+            prog = self._program("gbuffer.vert", "gbuffer.frag")
+            prog["projection"].write(projection.T.astype("f4").tobytes())
+            vbo = ctx.buffer(data.tobytes())
+            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal",
+                                           "in_face_normal", "in_receives")])
+            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+            ctx.enable(ctx.DEPTH_TEST)
+            ctx.depth_func = "<"
+            vao.render(ctx.TRIANGLES)
+            vao.release()
+            vbo.release()
+        return fbo, pos_tex, nrm_tex, depth
+
+    # -- stage 2 ---------------------------------------------------------------------------
+    def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, view: ViewGeometry, tris: np.ndarray,
+                           projection: np.ndarray, settings: BakeSettings) -> int:
+        """Add the occlusion of the triangles ``tris`` (indices into view) into target_fbo's
+        first attachment: back faces of each prism that lie behind the receiver (depth ≥), so a
+        camera inside a prism still shades every pixel behind its exit face."""
+        if len(tris) == 0:
+            return 0
+        ctx = self.ctx
+        defines = kernel_defines(settings)
+        prog = self._program("prism.vert", "prism.frag", defines)
+        prog["projection"].write(projection.T.astype("f4").tobytes())
+        prog["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
+        prog["inv_delta"].value = float(1.0 / settings.delta)
+        prog["gbuffer_position"].value = 0
+        prog["gbuffer_normal"].value = 1
+        if prog.get("aov_gl_x", None) is not None:
+            xs, ws = gauss_legendre_01(settings.nodes)
+            prog["aov_gl_x"].write(xs.astype("f4").tobytes())
+            prog["aov_gl_w"].write(ws.astype("f4").tobytes())
+        inst = np.empty((len(tris), 10), dtype=np.float32)
+        inst[:, 0:9] = view.positions[tris].reshape(-1, 9)
+        inst[:, 9] = view.two_sided[tris]
+        vbo = ctx.buffer(inst.tobytes())
+        vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f/i", "tri_a", "tri_b", "tri_c", "tri_two_sided")],
+                               index_buffer=self._box, index_element_size=4)
+        pos_tex.use(0)
+        nrm_tex.use(1)
+        target_fbo.use()
+        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+        ctx.enable_direct(0x864F)  # GL_DEPTH_CLAMP: exit faces beyond the far plane still count
+        ctx.front_face = "ccw"
+        ctx.cull_face = "front"
+        ctx.depth_func = ">="
+        ctx.blend_func = ctx.ONE, ctx.ONE
+        ctx.blend_equation = ctx.FUNC_ADD
+        vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=len(tris))
+        ctx.disable_direct(0x864F)
+        ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+        vao.release()
+        vbo.release()
+        return len(tris)
+
+    # -- stage 3 ---------------------------------------------------------------------------
+    def _fullscreen(self, prog, fbo):
+        if self._empty_vao is None or self._empty_vao.program is not prog:
+            self._empty_vao = self.ctx.vertex_array(prog, [])
+        fbo.use()
+        self._empty_vao.render(self.ctx.TRIANGLES, vertices=3)
+
+    def render(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
+               progress=None) -> CameraResult:
+        """The whole camera pass; ``progress(fraction, text)`` is called between stages."""
+        w, h = check_resolution(cam.width, cam.height)
+        ctx = self.ctx
+        stats: dict = {}
+        t0 = time.perf_counter()
+        view = to_camera_space(soup, cam)
+        drawn, occluders = cull_for_camera(view, cam, settings.delta)
+        projection = camera_model.projection_matrix(cam)
+        stats["triangles"] = int(len(soup))
+        stats["triangles_valid"] = int(soup.valid.sum())
+        stats["triangles_drawn"] = int(drawn.sum())
+        stats["prisms"] = int(occluders.sum())
+        t1 = time.perf_counter()
+        stats["seconds_prepare"] = t1 - t0
+        if progress:
+            progress(0.05, "G-buffer")
+
+        gfbo, pos_tex, nrm_tex, depth = self.render_gbuffer(view, drawn, projection, (w, h))
+        ctx.finish()
+        t2 = time.perf_counter()
+        stats["seconds_gbuffer"] = t2 - t1
+
+        # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
+        acc_tex = ctx.texture((w, h), 1, dtype="f4")
+        acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
+        acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
+        sum_tex = ctx.texture((w, h), 1, dtype="f4")
+        sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
+        sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
+        resolve = self._program("fullscreen.vert", "resolve.frag")
+        resolve["occlusion_sum"].value = 2
+        tris = np.nonzero(occluders)[0]
+        if settings.compensation == "objects":
+            order = np.argsort(view.object_index[tris], kind="stable")
+            tris = tris[order]
+            keys = view.object_index[tris]
+            groups = np.split(tris, np.nonzero(np.diff(keys))[0] + 1) if len(tris) else []
+        else:
+            groups = [tris] if len(tris) else []
+        for number, group in enumerate(groups):
+            sum_fbo.use()
+            sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
+            self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, view, group, projection, settings)
+            sum_tex.use(2)
+            ctx.disable(ctx.DEPTH_TEST)
+            ctx.enable(ctx.BLEND)
+            ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
+            self._fullscreen(resolve, acc_fbo)
+            ctx.disable(ctx.BLEND)
+            if progress:
+                progress(0.1 + 0.85 * (number + 1) / len(groups), f"occlusion volumes {number + 1}/{len(groups)}")
+        ctx.finish()
+        t3 = time.perf_counter()
+        stats["seconds_volumes"] = t3 - t2
+        stats["groups"] = len(groups)
+
+        acc = np.frombuffer(acc_tex.read(), dtype=np.float32).reshape(h, w)[::-1]
+        pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+        nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+        self._idle_fbo.use()
+        for obj in (gfbo, pos_tex, nrm_tex, depth, acc_fbo, acc_tex, sum_fbo, sum_tex):
+            obj.release()
+        check_errors(ctx, "after the camera pass")
+        coverage = nrm[:, :, 3] > 0.5
+        accessibility = np.where(coverage, np.nan_to_num(acc, nan=1.0), 1.0).clip(0.0, 1.0).astype(np.float32)
+        stats["seconds_readback"] = time.perf_counter() - t3
+        stats["pixels"] = w * h
+        return CameraResult(accessibility, coverage, np.ascontiguousarray(pos[:, :, :3]),
+                            np.ascontiguousarray(nrm[:, :, :3]), stats)

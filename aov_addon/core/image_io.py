@@ -1,0 +1,103 @@
+"""Image files through OpenImageIO: float32 RGBA OpenEXR for data, 8-bit PNG for previews.
+
+bpy cannot be imported here. Writers go through a temporary file in the target folder and an
+atomic rename, so a failed write never leaves half a file nor touches an existing one.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+class ImageWriteError(OSError):
+    pass
+
+
+def _oiio():
+    try:
+        import OpenImageIO as oiio
+    except ImportError as error:
+        raise ImageWriteError(f"OpenImageIO is not installed: {error}") from error
+    return oiio
+
+
+def check_writable(path, overwrite: bool = True) -> Path:
+    """Fail early, before any bake work, if ``path`` cannot be written."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.exists() and path.is_dir():
+        raise ImageWriteError(f"output path {path} is a folder; give a file name")
+    if path.exists() and not overwrite:
+        raise ImageWriteError(f"{path} exists; pass --overwrite to replace it")
+    if not folder.is_dir():
+        raise ImageWriteError(f"output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ImageWriteError(f"output folder {folder} is not writable")
+    return path
+
+
+def _write(path, pixels: np.ndarray, dtype: str, attributes: dict | None = None) -> Path:
+    oiio = _oiio()
+    path = Path(path)
+    pixels = np.ascontiguousarray(pixels)
+    h, w, c = pixels.shape
+    fd, tmp = tempfile.mkstemp(prefix=".aov-", suffix=path.suffix, dir=path.parent if str(path.parent) else ".")
+    os.close(fd)
+    try:
+        spec = oiio.ImageSpec(w, h, c, dtype)
+        if c == 4:
+            spec.channelnames = ("R", "G", "B", "A")
+            spec.alpha_channel = 3
+        if path.suffix.lower() == ".exr":
+            spec.attribute("compression", "zip")
+        for key, value in (attributes or {}).items():
+            spec.attribute(key, value)
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            raise ImageWriteError(f"cannot write {path}: {oiio.geterror()}")
+        ok = out.write_image(pixels)
+        out.close()
+        if not ok:
+            raise ImageWriteError(f"cannot write {path}: {out.geterror()}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def accessibility_rgba(accessibility: np.ndarray, coverage: np.ndarray) -> np.ndarray:
+    """(H, W, 4) float32: R = G = B = accessibility, A = coverage; NaN never gets through."""
+    acc = np.nan_to_num(np.asarray(accessibility, dtype=np.float32), nan=1.0, posinf=1.0, neginf=0.0)
+    acc = np.clip(acc, 0.0, 1.0)
+    rgba = np.empty(acc.shape + (4,), dtype=np.float32)
+    rgba[..., 0] = rgba[..., 1] = rgba[..., 2] = acc
+    rgba[..., 3] = np.asarray(coverage, dtype=np.float32)
+    return rgba
+
+
+def write_exr(path, rgba: np.ndarray, attributes: dict | None = None) -> Path:
+    """Float32 RGBA OpenEXR, rows top to bottom."""
+    return _write(path, np.asarray(rgba, dtype=np.float32), "float", attributes)
+
+
+def write_png(path, rgba: np.ndarray) -> Path:
+    """8-bit PNG preview (sRGB-agnostic: the accessibility value as grey)."""
+    rgba = np.asarray(rgba, dtype=np.float32)
+    return _write(path, (np.clip(rgba, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8), "uint8")
+
+
+def read_image(path) -> np.ndarray:
+    """(H, W, C) float32 pixels of any image OpenImageIO reads."""
+    oiio = _oiio()
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise OSError(f"cannot read {path}: {oiio.geterror()}")
+    try:
+        pixels = inp.read_image(format="float")
+    finally:
+        inp.close()
+    return np.asarray(pixels, dtype=np.float32)

@@ -1,0 +1,238 @@
+"""The per-triangle occlusion kernel in float64 numpy: the reference the GLSL kernel is tested against.
+
+bpy cannot be imported here. ``shaders/aov_kernel.glsl`` is the same algorithm line for line; keep
+the two in step (tests compare them pixel by pixel).
+
+Everything is relative to the receiver and in units of δ: a corner ``p`` is ``(corner − x) / δ``,
+so the falloff distance is 1 and every tolerance is relative to δ (``tolerance.TOL``).
+
+Occlusion of a receiver (origin, unit normal n) by a triangle P, one of:
+
+* ``exact`` with ``step``:  (1/π) ∫ [t(ω) < 1] (n·ω)⁺ dω, the cosine-weighted solid angle of P clipped
+  to the tangent half-space and to the unit ball. By Stokes, ∫_R n·ω dω = ½ n·∮ ω × dω over the
+  boundary of R's projection on the unit sphere. A straight edge from a to b gives
+  θ (a × b)/|a × b| with θ = atan2(|a × b|, a·b); an arc of the circle where P's plane (unit normal
+  m, signed offset h = m·p₀) cuts a sphere of radius s gives (h/s²) m × (b − a) + (ρ²/s²) Δφ m,
+  ρ² = s² − h², Δφ its signed angle about m. The polygon ∩ disk is decomposed into the fan of
+  triangles (c, pᵢ, pⱼ) around the disk centre c = h m, whose radial sides cancel, so every arc spans
+  less than π and its angle is a plain atan2.
+* ``exact`` with ``linear``: (1/π) ∫ (1 − t(ω))⁺ (n·ω)⁺ dω = ∫₀¹ step(s) ds, where step(s) is the
+  step answer for a ball of radius s. step(s) is 0 below the point–polygon distance d and constant
+  above the farthest corner D, so the integral is a Gauss–Legendre sum over [d, min(D, 1)] plus
+  (1 − D)⁺ · step(D).
+* ``paper``: McGuire's rule, g(d) times the form factor of P clipped to the tangent plane only, with
+  g(d) = (1 − d)⁺ (linear) or [d < 1] (step).
+
+Sidedness: a one-sided triangle occludes only receivers on its front side (m·(x − p₀) > 0, m by the
+right-hand rule); a two-sided one occludes from both sides. A receiver within ``TOL.coplanar`` of
+the triangle's plane sees it edge-on: 0.
+
+Arrays: ``p`` is (k, 3, 3) float (k receiver–triangle pairs), ``n`` is (k, 3) float, ``two_sided``
+is (k,) bool. Results are (k,) float64 in [0, 1].
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .tolerance import TOL
+
+RULES = ("exact", "paper")
+FALLOFFS = ("linear", "step")
+DEFAULT_NODES = 4
+
+
+def _dot(a, b):
+    return np.einsum("...i,...i->...", a, b)
+
+
+def gauss_legendre_01(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights of Gauss–Legendre quadrature on [0, 1]."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def clip_to_tangent_plane(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sutherland–Hodgman clip of triangles to the half-space n·y ≥ 0.
+
+    p : (k, 3, 3), n : (k, 3). Returns (poly (k, 4, 3), count (k,) int): a convex polygon of 0, 3
+    or 4 corners in the triangle's winding, padded by repeating its last corner (the zero-length
+    edges that makes contribute nothing). A crossing is only formed between a corner with d ≥ 0
+    and one with d < 0, so its denominator |dᵢ − dⱼ| = |dᵢ| + |dⱼ| is at least the larger of the
+    two: no division by a near-zero value.
+    """
+    k = len(p)
+    d = _dot(p, n[:, None, :])  # (k, 3)
+    poly = np.zeros((k, 4, 3))
+    count = np.zeros(k, dtype=np.int64)
+    rows = np.arange(k)
+    for i in range(3):
+        j = (i + 1) % 3
+        di, dj = d[:, i], d[:, j]
+        pi, pj = p[:, i], p[:, j]
+        keep = di >= 0.0
+        poly[rows[keep], count[keep]] = pi[keep]
+        count = count + keep
+        cross = keep != (dj >= 0.0)
+        denom = np.where(cross, di - dj, 1.0)
+        q = (di[:, None] * pj - dj[:, None] * pi) / denom[:, None]
+        poly[rows[cross], count[cross]] = q[cross]
+        count = count + cross
+    for s in range(1, 4):
+        pad = (count <= s) & (count > 0)
+        poly[pad, s] = poly[pad, count[pad] - 1]
+    return poly, count
+
+
+def _edge_term(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """θ (a × b)/|a × b| with θ = atan2(|a × b|, a·b): ∫ ω × dω along the great arc from â to b̂.
+
+    The direction comes from the same cross product as θ; where |a × b| underflows the term is
+    bounded by π|a × b|/floor, i.e. zero, never NaN.
+    """
+    c = np.cross(a, b)
+    s = np.linalg.norm(c, axis=-1)
+    theta = np.arctan2(s, _dot(a, b))
+    return c * (theta / np.maximum(s, TOL.cross_floor))[..., None]
+
+
+def _safe_normalize(v: np.ndarray) -> np.ndarray:
+    length = np.linalg.norm(v, axis=-1)
+    return v / np.maximum(length, TOL.cross_floor)[..., None]
+
+
+def polygon_contour(poly: np.ndarray) -> np.ndarray:
+    """∮ ω × dω around a padded polygon (k, 4, 3): its form factor vector, no ball."""
+    total = np.zeros((len(poly), 3))
+    for i in range(4):
+        total += _edge_term(poly[:, i], poly[:, (i + 1) % 4])
+    return total
+
+
+def ball_contour(poly: np.ndarray, m: np.ndarray, h: np.ndarray, radius) -> np.ndarray:
+    """∮ ω × dω around (polygon ∩ ball of ``radius`` about the origin), on the unit sphere.
+
+    poly : (k, 4, 3) convex planar polygons (padded), m : (k, 3) unit plane normal along the
+    polygon's winding, h : (k,) signed plane offset m·p, radius : (k,) or scalar (> |h|).
+    Returns (k, 3).
+    """
+    k = len(poly)
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (k,))
+    r2 = radius * radius
+    rho2 = np.maximum(r2 - h * h, 0.0)
+    rho = np.sqrt(rho2)
+    centre = m * h[:, None]
+    total = np.zeros((k, 3))
+    for i in range(4):
+        a = poly[:, i]
+        b = poly[:, (i + 1) % 4]
+        d = b - a
+        qa = _dot(d, d)
+        qb = _dot(a, d)
+        qc = _dot(a, a) - r2
+        disc = qb * qb - qa * qc
+        has_edge = qa > TOL.cross_floor
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        # the roots of qa t² + 2 qb t + qc = 0 without cancellation
+        qq = -(qb + np.copysign(sq, qb))
+        qq = np.where(np.abs(qq) > TOL.cross_floor, qq, -TOL.cross_floor)
+        t_one = qq / np.where(has_edge, qa, 1.0)
+        t_two = qc / qq
+        t0 = np.clip(np.minimum(t_one, t_two), 0.0, 1.0)
+        t1 = np.clip(np.maximum(t_one, t_two), 0.0, 1.0)
+        inside = has_edge & (disc > 0.0) & (t1 > t0)
+        enter = a + d * t0[:, None]
+        leave = a + d * t1[:, None]
+        total += np.where(inside[:, None], _edge_term(enter, leave), 0.0)
+        # arcs of the circle of the fan triangle (c, a, b): from a's direction to the entry (or
+        # to b's direction when the edge misses the ball), and from the exit to b's direction
+        on_a = centre + rho[:, None] * _safe_normalize(a - centre)
+        on_b = centre + rho[:, None] * _safe_normalize(b - centre)
+        arcs = ((on_a, np.where(inside[:, None], enter, on_b), has_edge & (~inside | (t0 > 0.0))),
+                (leave, on_b, inside & (t1 < 1.0)))
+        for start, end, on in arcs:
+            u = start - centre
+            v = end - centre
+            dphi = np.arctan2(_dot(m, np.cross(u, v)), _dot(u, v))
+            term = (h / r2)[:, None] * np.cross(m, end - start) + ((rho2 / r2) * dphi)[:, None] * m
+            total += np.where(on[:, None], term, 0.0)
+    return total
+
+
+def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit normal m (k, 3), signed offset h = m·p₀ (k,) and |e₁ × e₂| (k,) of each triangle."""
+    c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    area2 = np.linalg.norm(c, axis=1)
+    m = c / np.maximum(area2, TOL.cross_floor)[:, None]
+    return m, _dot(m, p[:, 0]), area2
+
+
+def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
+    """Nearest distance d (k,) from the origin to the padded polygon, and its farthest corner D."""
+    centre = m * h[:, None]
+    far = np.sqrt(np.max(_dot(poly, poly), axis=1))
+    near2 = np.full(len(poly), np.inf)
+    inside = np.ones(len(poly), dtype=bool)
+    for i in range(4):
+        a = poly[:, i]
+        d = poly[:, (i + 1) % 4] - a
+        dd = _dot(d, d)
+        t = np.clip(-_dot(a, d) / np.maximum(dd, TOL.cross_floor), 0.0, 1.0)
+        q = a + d * t[:, None]
+        near2 = np.minimum(near2, _dot(q, q))
+        inside &= _dot(m, np.cross(d, centre - a)) >= 0.0
+    near = np.where(inside, np.abs(h), np.sqrt(near2))
+    return near, far
+
+
+def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",
+              nodes: int = DEFAULT_NODES) -> np.ndarray:
+    """Occlusion of receivers at the origin by triangles ``p`` (already relative and in δ units).
+
+    p : (k, 3, 3) float, n : (k, 3) float unit normals, two_sided : (k,) bool or scalar.
+    Returns (k,) float64 in [0, 1].
+    """
+    if falloff not in FALLOFFS or rule not in RULES:
+        raise ValueError(f"unknown falloff {falloff!r} or rule {rule!r}")
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3, 3)
+    k = len(p)
+    n = np.broadcast_to(np.asarray(n, dtype=np.float64), (k, 3))
+    two_sided = np.broadcast_to(np.asarray(two_sided, dtype=bool), (k,))
+    m, h, area2 = _plane(p)
+    longest2 = np.max(_dot(p - p[:, [1, 2, 0]], p - p[:, [1, 2, 0]]), axis=1)
+    alive = area2 > TOL.degenerate_area_rel * longest2
+    alive &= np.abs(h) > TOL.coplanar
+    alive &= two_sided | (h < 0.0)  # one-sided: the receiver must be in front (m·(0 − p₀) > 0)
+    alive &= np.abs(h) < 1.0
+    alive &= np.all(np.isfinite(p), axis=(1, 2))
+    poly, count = clip_to_tangent_plane(np.where(alive[:, None, None], p, 0.0), n)
+    alive &= count >= 3
+    near, far = polygon_distance_range(poly, m, h)
+    alive &= near < 1.0
+    out = np.zeros(k)
+    if not alive.any():
+        return out
+    idx = np.nonzero(alive)[0]
+    P, M, H, N = poly[idx], m[idx], h[idx], n[idx]
+    near, far = near[idx], far[idx]
+
+    def step_at(radius):
+        return np.abs(0.5 * _dot(N, ball_contour(P, M, H, radius))) / np.pi
+
+    full = np.abs(0.5 * _dot(N, polygon_contour(P))) / np.pi
+
+    if rule == "paper":
+        # form factor of the tangent-clipped polygon: every corner inside a ball that holds it all
+        g = np.maximum(1.0 - near, 0.0) if falloff == "linear" else (near < 1.0).astype(float)
+        value = g * full
+    elif falloff == "step":
+        value = step_at(np.ones(len(idx)))
+    else:
+        upper = np.minimum(far, 1.0)
+        xs, ws = gauss_legendre_01(nodes)
+        span = upper - near
+        value = np.zeros(len(idx))
+        for x, w in zip(xs, ws):
+            value += w * span * step_at(near + x * span)
+        value += np.maximum(1.0 - far, 0.0) * full
+    out[idx] = np.clip(value, 0.0, 1.0)
+    return out

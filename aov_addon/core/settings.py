@@ -1,0 +1,52 @@
+"""Bake settings as one frozen dataclass: the operator and the command line build it once and pass
+it down; nothing below reads Blender properties. bpy cannot be imported here."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .kernel import DEFAULT_NODES, FALLOFFS, RULES
+
+COMPENSATIONS = ("none", "objects")
+MAX_PIXELS = 16384 * 16384
+
+
+class SettingsError(ValueError):
+    """Bad settings, with a sentence that says what to change."""
+
+
+@dataclass(frozen=True)
+class BakeSettings:
+    delta: float
+    falloff: str = "linear"
+    rule: str = "exact"
+    nodes: int = DEFAULT_NODES
+    compensation: str = "objects"
+
+    def __post_init__(self):
+        try:
+            delta = float(self.delta)
+        except (TypeError, ValueError):
+            raise SettingsError(f"delta must be a number, got {self.delta!r}") from None
+        if not math.isfinite(delta) or delta <= 0.0:
+            raise SettingsError(f"delta must be a finite distance > 0 in scene units, got {self.delta!r}")
+        if self.falloff not in FALLOFFS:
+            raise SettingsError(f"falloff must be one of {', '.join(FALLOFFS)}, got {self.falloff!r}")
+        if self.rule not in RULES:
+            raise SettingsError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if self.compensation not in COMPENSATIONS:
+            raise SettingsError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {self.compensation!r}")
+        if not 1 <= int(self.nodes) <= 16:
+            raise SettingsError(f"nodes must be between 1 and 16, got {self.nodes!r}")
+
+
+def check_resolution(width, height) -> tuple[int, int]:
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError):
+        raise SettingsError(f"resolution must be whole numbers, got {width!r}×{height!r}") from None
+    if w < 1 or h < 1:
+        raise SettingsError(f"resolution must be at least 1×1 pixels, got {w}×{h}")
+    if w > 16384 or h > 16384 or w * h > MAX_PIXELS:
+        raise SettingsError(f"resolution {w}×{h} is larger than the 16384×16384 the GL pass supports")
+    return w, h

@@ -1,0 +1,151 @@
+"""Triangle soups and the camera, as plain arrays: the contract between extraction and the engine.
+
+bpy cannot be imported here: this module is read by the engine, the tests and the command line
+alike, with no Blender present.
+
+Shapes and dtypes are in each field's comment. World positions are float64 so that a scene far from
+the origin keeps its precision until the engine makes them camera-relative.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class TriangleSoup:
+    """Every triangle of a scene, flattened.
+
+    positions : (n, 3, 3) float64   world-space corners
+    normals   : (n, 3, 3) float32   world-space shading normals per corner (unit length)
+    object_index : (n,) int32       index into ``object_names``
+    material_index : (n,) int32
+    two_sided : (n,) bool           True: occludes from both sides (open geometry); False: only
+                                     receivers in front of the face see it (closed meshes)
+    casts     : (n,) bool           the triangle occludes
+    receives  : (n,) bool           the triangle's surface receives occlusion
+    valid     : (n,) bool           finite corners and non-zero area
+    object_names : list[str]
+    """
+
+    positions: np.ndarray
+    normals: np.ndarray
+    object_index: np.ndarray
+    material_index: np.ndarray
+    two_sided: np.ndarray
+    casts: np.ndarray
+    receives: np.ndarray
+    object_names: list = field(default_factory=list)
+    valid: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3, 3)
+        n = len(self.positions)
+        self.normals = np.asarray(self.normals, dtype=np.float32).reshape(n, 3, 3)
+        self.object_index = np.asarray(self.object_index, dtype=np.int32).reshape(n)
+        self.material_index = np.asarray(self.material_index, dtype=np.int32).reshape(n)
+        self.two_sided = np.asarray(self.two_sided, dtype=bool).reshape(n)
+        self.casts = np.asarray(self.casts, dtype=bool).reshape(n)
+        self.receives = np.asarray(self.receives, dtype=bool).reshape(n)
+        if self.valid is None:
+            self.valid = valid_triangles(self.positions)
+        self.valid = np.asarray(self.valid, dtype=bool).reshape(n)
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @classmethod
+    def empty(cls) -> "TriangleSoup":
+        z = np.zeros((0, 3, 3))
+        e = np.zeros(0)
+        return cls(z, z, e, e, e, e, e)
+
+    @classmethod
+    def concatenate(cls, soups: list["TriangleSoup"]) -> "TriangleSoup":
+        soups = [s for s in soups]
+        if not soups:
+            return cls.empty()
+        names: list[str] = []
+        object_index = []
+        for s in soups:
+            object_index.append(s.object_index + len(names))
+            names.extend(s.object_names)
+        return cls(
+            np.concatenate([s.positions for s in soups]),
+            np.concatenate([s.normals for s in soups]),
+            np.concatenate(object_index),
+            np.concatenate([s.material_index for s in soups]),
+            np.concatenate([s.two_sided for s in soups]),
+            np.concatenate([s.casts for s in soups]),
+            np.concatenate([s.receives for s in soups]),
+            names,
+            np.concatenate([s.valid for s in soups]),
+        )
+
+    @classmethod
+    def from_positions(cls, positions, two_sided=True, normals=None, names=("mesh",)) -> "TriangleSoup":
+        """A soup of one object with flat normals: for tests and tools."""
+        positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3, 3)
+        n = len(positions)
+        if normals is None:
+            normals = np.repeat(face_normals(positions)[:, None, :], 3, axis=1)
+        return cls(positions, normals, np.zeros(n), np.zeros(n), np.full(n, two_sided),
+                   np.ones(n), np.ones(n), list(names))
+
+
+def face_normals(positions: np.ndarray) -> np.ndarray:
+    """Unit face normals by the right-hand rule; (0, 0, 1) where the area is zero.
+
+    positions : (n, 3, 3) float
+    returns   : (n, 3) float64
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(c, axis=1)
+    out = np.zeros_like(c)
+    out[:, 2] = 1.0
+    ok = length > 0
+    out[ok] = c[ok] / length[ok, None]
+    return out
+
+
+def valid_triangles(positions: np.ndarray) -> np.ndarray:
+    """(n,) bool: all corners finite and the area non-zero relative to the longest edge."""
+    from .tolerance import TOL
+
+    p = np.asarray(positions, dtype=np.float64)
+    finite = np.isfinite(p).all(axis=(1, 2))
+    with np.errstate(invalid="ignore", over="ignore"):
+        e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)
+        longest2 = (e * e).sum(axis=2).max(axis=1)
+        area2 = np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1)
+        ok = area2 > TOL.degenerate_area_rel * longest2
+    return finite & np.nan_to_num(ok, nan=False).astype(bool) & (longest2 > 0)
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """Blender's camera model, as plain numbers.
+
+    world_from_camera : (4, 4) float64  the camera object's world matrix (scale is removed)
+    projection : 'PERSP' or 'ORTHO'
+    Lengths in millimetres for the lens and sensor, scene units elsewhere. ``width``/``height``
+    are the final pixel size (resolution times percentage).
+    """
+
+    world_from_camera: np.ndarray
+    projection: str = "PERSP"
+    lens: float = 50.0
+    sensor_width: float = 36.0
+    sensor_height: float = 24.0
+    sensor_fit: str = "AUTO"
+    shift_x: float = 0.0
+    shift_y: float = 0.0
+    ortho_scale: float = 6.0
+    clip_start: float = 0.1
+    clip_end: float = 1000.0
+    width: int = 320
+    height: int = 180
+    pixel_aspect_x: float = 1.0
+    pixel_aspect_y: float = 1.0

@@ -1,0 +1,69 @@
+"""Camera-relative geometry and culling: what the GPU receives for one view.
+
+bpy cannot be imported here. World positions (float64) are moved into camera space in float64
+and only then rounded to float32, so a scene 10 km from the origin is as exact as one at it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import camera as camera_model
+from .soup import CameraParams, TriangleSoup, face_normals
+
+
+@dataclass
+class ViewGeometry:
+    """Triangles of one view, camera space.
+
+    positions : (n, 3, 3) float32, normals : (n, 3, 3) float32 (unit), face_normals : (n, 3) float32,
+    two_sided, casts, receives : (n,) bool, object_index : (n,) int32, source_index : (n,) int64
+    (row in the soup).
+    """
+
+    positions: np.ndarray
+    normals: np.ndarray
+    face_normals: np.ndarray
+    two_sided: np.ndarray
+    casts: np.ndarray
+    receives: np.ndarray
+    object_index: np.ndarray
+    source_index: np.ndarray
+
+
+def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | None = None) -> ViewGeometry:
+    """Valid triangles of ``soup`` (optionally only ``keep``) in camera space."""
+    mask = soup.valid.copy()
+    if keep is not None:
+        mask &= keep
+    idx = np.nonzero(mask)[0]
+    m = camera_model.camera_from_world(cam)
+    rot = m[:3, :3]
+    pos = soup.positions[idx] @ rot.T + m[:3, 3]
+    nrm = soup.normals[idx].astype(np.float64) @ rot.T
+    length = np.linalg.norm(nrm, axis=2, keepdims=True)
+    fn = face_normals(pos)
+    nrm = np.where(length > 1e-12, nrm / np.maximum(length, 1e-300), fn[:, None, :])
+    return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
+                        soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
+                        soup.object_index[idx], idx)
+
+
+def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) -> np.ndarray:
+    """(n,) bool: triangles entirely more than ``margin`` outside one frustum plane.
+
+    positions : (n, 3, 3) camera space; planes : (6, 4) unit planes, inside ≥ 0. A triangle
+    outside by δ cannot occlude any visible receiver (its prism misses the frustum).
+    """
+    p = positions.astype(np.float64)
+    d = p @ planes[:, :3].T + planes[:, 3]  # (n, 3 corners, 6 planes)
+    return (d.max(axis=1) < -margin).any(axis=1)
+
+
+def cull_for_camera(view: ViewGeometry, cam: CameraParams, delta: float):
+    """Masks of the triangles to rasterize into the G-buffer and to extrude into prisms."""
+    planes = camera_model.frustum_planes(cam)
+    drawn = ~outside_frustum(view.positions, planes, 0.0)
+    occluders = view.casts & ~outside_frustum(view.positions, planes, delta)
+    return drawn, occluders

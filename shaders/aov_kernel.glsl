@@ -1,0 +1,154 @@
+// The per-triangle occlusion kernel: the GLSL twin of aov_addon/core/kernel.py (read its docstring
+// for the derivation); keep the two in step, tests compare them pixel by pixel.
+//
+// Inputs are relative to the receiver and in units of delta. Defines:
+//   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP, AOV_RULE_EXACT or AOV_RULE_PAPER,
+//   AOV_NODES (Gauss-Legendre nodes for the exact linear falloff; uniforms aov_gl_x/aov_gl_w),
+//   AOV_COPLANAR, AOV_CROSS_FLOOR, AOV_DEGENERATE_AREA (from aov_addon/core/tolerance.py).
+
+#ifndef AOV_KERNEL_GLSL
+#define AOV_KERNEL_GLSL
+
+#define AOV_PI 3.14159265358979
+
+#if defined(AOV_FALLOFF_LINEAR) && defined(AOV_RULE_EXACT)
+uniform float aov_gl_x[AOV_NODES];
+uniform float aov_gl_w[AOV_NODES];
+#endif
+
+// theta (a x b)/|a x b| with theta = atan2(|a x b|, a.b): the great arc from a to b.
+vec3 aov_edge_term(vec3 a, vec3 b) {
+    vec3 c = cross(a, b);
+    float s = length(c);
+    float theta = atan(s, dot(a, b));
+    return c * (theta / max(s, AOV_CROSS_FLOOR));
+}
+
+vec3 aov_safe_normalize(vec3 v) {
+    return v / max(length(v), AOV_CROSS_FLOOR);
+}
+
+vec3 aov_arc_term(vec3 start, vec3 end, vec3 centre, vec3 m, float h, float rho2, float r2) {
+    vec3 u = start - centre;
+    vec3 v = end - centre;
+    float dphi = atan(dot(m, cross(u, v)), dot(u, v));
+    return (h / r2) * cross(m, end - start) + ((rho2 / r2) * dphi) * m;
+}
+
+// Contour integral of w x dw around (polygon ∩ ball of the given radius).
+vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
+    float r2 = radius * radius;
+    float rho2 = max(r2 - h * h, 0.0);
+    float rho = sqrt(rho2);
+    vec3 centre = m * h;
+    vec3 total = vec3(0.0);
+    for (int i = 0; i < 4; ++i) {
+        vec3 a = poly[i];
+        vec3 b = poly[(i + 1) & 3];
+        vec3 d = b - a;
+        float qa = dot(d, d);
+        if (qa <= AOV_CROSS_FLOOR) continue;
+        float qb = dot(a, d);
+        float qc = dot(a, a) - r2;
+        float disc = qb * qb - qa * qc;
+        float sq = sqrt(max(disc, 0.0));
+        float qq = -(qb + (qb >= 0.0 ? sq : -sq));
+        if (abs(qq) <= AOV_CROSS_FLOOR) qq = -AOV_CROSS_FLOOR;
+        float t_one = qq / qa;
+        float t_two = qc / qq;
+        float t0 = clamp(min(t_one, t_two), 0.0, 1.0);
+        float t1 = clamp(max(t_one, t_two), 0.0, 1.0);
+        bool inside = disc > 0.0 && t1 > t0;
+        vec3 enter = a + d * t0;
+        vec3 leave = a + d * t1;
+        vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
+        vec3 on_b = centre + rho * aov_safe_normalize(b - centre);
+        if (inside) {
+            total += aov_edge_term(enter, leave);
+            if (t0 > 0.0) total += aov_arc_term(on_a, enter, centre, m, h, rho2, r2);
+            if (t1 < 1.0) total += aov_arc_term(leave, on_b, centre, m, h, rho2, r2);
+        } else {
+            total += aov_arc_term(on_a, on_b, centre, m, h, rho2, r2);
+        }
+    }
+    return total;
+}
+
+vec3 aov_polygon_contour(vec3 poly[4]) {
+    vec3 total = vec3(0.0);
+    for (int i = 0; i < 4; ++i) total += aov_edge_term(poly[i], poly[(i + 1) & 3]);
+    return total;
+}
+
+// Occlusion of a receiver at the origin with unit normal n by the triangle (p0, p1, p2), in [0, 1].
+float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided) {
+    vec3 c = cross(p1 - p0, p2 - p0);
+    float area2 = length(c);
+    vec3 e0 = p1 - p0, e1 = p2 - p1, e2 = p0 - p2;
+    float longest2 = max(dot(e0, e0), max(dot(e1, e1), dot(e2, e2)));
+    if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
+    vec3 m = c / max(area2, AOV_CROSS_FLOOR);
+    float h = dot(m, p0);
+    if (abs(h) <= AOV_COPLANAR || abs(h) >= 1.0) return 0.0;
+    if (!two_sided && h >= 0.0) return 0.0;
+
+    // Sutherland-Hodgman clip to n.y >= 0; crossings only between d >= 0 and d < 0 corners
+    vec3 p[3] = vec3[3](p0, p1, p2);
+    float dist[3] = float[3](dot(p0, n), dot(p1, n), dot(p2, n));
+    vec3 poly[4];
+    int count = 0;
+    for (int i = 0; i < 3; ++i) {
+        int j = (i + 1) % 3;
+        bool keep = dist[i] >= 0.0;
+        if (keep) { poly[count] = p[i]; ++count; }
+        if (keep != (dist[j] >= 0.0)) {
+            poly[count] = (dist[i] * p[j] - dist[j] * p[i]) / (dist[i] - dist[j]);
+            ++count;
+        }
+    }
+    if (count < 3) return 0.0;
+    if (count == 3) poly[3] = poly[2];
+
+    // nearest point and farthest corner of the clipped polygon
+    vec3 centre = m * h;
+    float far2 = 0.0;
+    float near2 = 1e30;
+    bool inside = true;
+    for (int i = 0; i < 4; ++i) {
+        vec3 a = poly[i];
+        vec3 d = poly[(i + 1) & 3] - a;
+        float dd = dot(d, d);
+        float t = clamp(-dot(a, d) / max(dd, AOV_CROSS_FLOOR), 0.0, 1.0);
+        vec3 q = a + d * t;
+        near2 = min(near2, dot(q, q));
+        far2 = max(far2, dot(a, a));
+        inside = inside && dot(m, cross(d, centre - a)) >= 0.0;
+    }
+    float near = inside ? abs(h) : sqrt(near2);
+    float far = sqrt(far2);
+    if (near >= 1.0) return 0.0;
+
+    float value;
+#if defined(AOV_RULE_PAPER)
+    float full = abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI;
+  #if defined(AOV_FALLOFF_LINEAR)
+    value = max(1.0 - near, 0.0) * full;
+  #else
+    value = full;
+  #endif
+#elif defined(AOV_FALLOFF_STEP)
+    value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
+#else
+    float upper = min(far, 1.0);
+    float span = upper - near;
+    value = 0.0;
+    for (int k = 0; k < AOV_NODES; ++k) {
+        float s = near + aov_gl_x[k] * span;
+        value += aov_gl_w[k] * span * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
+    }
+    if (far < 1.0) value += (1.0 - far) * abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI;
+#endif
+    return clamp(value, 0.0, 1.0);
+}
+
+#endif

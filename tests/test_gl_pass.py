@@ -1,0 +1,112 @@
+"""The GL camera pass against the float64 numpy kernel, pixel by pixel, on tiny framebuffers."""
+import numpy as np
+import pytest
+
+from aov_addon.core import kernel
+from aov_addon.core.settings import BakeSettings
+from aov_addon.core.soup import TriangleSoup
+from aov_addon.core.tolerance import TOL
+from aov_addon.core.view import to_camera_space
+from geometry import boxes_camera, boxes_soup, look_at
+from aov_addon.core.soup import CameraParams
+
+
+def numpy_occlusion_sum(result, soup, cam, settings):
+    """Σ over every casting triangle (no culling, no prisms) of the numpy kernel at each pixel."""
+    view = to_camera_space(soup, cam)
+    tris = view.positions[view.casts].astype(np.float64)
+    two = view.two_sided[view.casts]
+    ys, xs = np.nonzero(result.coverage)
+    total = np.zeros(result.coverage.shape)
+    for y, x in zip(ys, xs):
+        rx = result.position[y, x].astype(np.float64)
+        rn = result.normal[y, x].astype(np.float64)
+        p = (tris - rx) / settings.delta
+        occ = kernel.occlusion(p, np.broadcast_to(rn, (len(p), 3)), two, settings.falloff,
+                               settings.rule, settings.nodes)
+        total[y, x] = occ.sum()
+    return total
+
+
+@pytest.mark.parametrize("falloff,rule", [("linear", "exact"), ("step", "exact"), ("linear", "paper"), ("step", "paper")])
+def test_gl_matches_numpy_kernel(renderer, falloff, rule):
+    soup = boxes_soup()
+    cam = boxes_camera(24, 14)
+    settings = BakeSettings(1.0, falloff, rule, compensation="none")
+    result = renderer.render(soup, cam, settings)
+    expected = np.clip(1.0 - numpy_occlusion_sum(result, soup, cam, settings), 0.0, 1.0)
+    assert result.coverage.sum() > 100
+    diff = np.abs(result.accessibility - expected)[result.coverage]
+    assert diff.max() <= TOL.gl_vs_numpy, diff.max()
+    assert (expected[result.coverage] < 0.9).sum() > 5  # the view has real occlusion in it
+
+
+def test_camera_inside_prisms(renderer):
+    """The camera 0.3 δ above the floor, inside its prisms: every floor pixel still gets occlusion."""
+    soup = boxes_soup()
+    cam = CameraParams(look_at((2.0, -2.0, 0.3), (0.0, 0.0, 0.3)), width=20, height=12, clip_start=0.01)
+    settings = BakeSettings(1.0, "step", compensation="none")
+    result = renderer.render(soup, cam, settings)
+    expected = np.clip(1.0 - numpy_occlusion_sum(result, soup, cam, settings), 0.0, 1.0)
+    diff = np.abs(result.accessibility - expected)[result.coverage]
+    assert result.coverage.sum() > 50
+    assert diff.max() <= TOL.gl_vs_numpy, diff.max()
+
+
+def test_object_compensation_matches_numpy(renderer):
+    """Compensation 'objects': accessibility = Π over objects of (1 − min(1, Σ of the object))."""
+    soup = boxes_soup()
+    cam = boxes_camera(20, 12)
+    settings = BakeSettings(1.0, "linear", compensation="objects")
+    result = renderer.render(soup, cam, settings)
+    expected = np.ones(result.coverage.shape)
+    for obj in range(len(soup.object_names)):
+        keep = soup.object_index == obj
+        part = TriangleSoup(soup.positions[keep], soup.normals[keep], soup.object_index[keep],
+                            soup.material_index[keep], soup.two_sided[keep], soup.casts[keep],
+                            soup.receives[keep], [soup.object_names[obj]])
+        expected *= 1.0 - np.minimum(1.0, numpy_occlusion_sum(result, part, cam, settings))
+    diff = np.abs(result.accessibility - expected)[result.coverage]
+    assert diff.max() <= TOL.gl_vs_numpy, diff.max()
+
+
+def test_same_bits_twice(renderer):
+    soup = boxes_soup()
+    cam = boxes_camera(48, 27)
+    settings = BakeSettings(1.0, "linear")
+    a = renderer.render(soup, cam, settings).accessibility
+    b = renderer.render(soup, cam, settings).accessibility
+    assert a.tobytes() == b.tobytes()
+
+
+def test_translation_and_scale_invariance(renderer):
+    settings = BakeSettings(1.0, "linear")
+    base = renderer.render(boxes_soup(), boxes_camera(64, 36), settings)
+    offset = np.array([12000.0, -21000.0, 4000.0])
+    moved = renderer.render(boxes_soup(offset=offset), boxes_camera(64, 36, offset=offset), settings)
+    scaled = renderer.render(boxes_soup(scale=1000.0), boxes_camera(64, 36, scale=1000.0),
+                             BakeSettings(1000.0, "linear"))
+    both = base.coverage & moved.coverage & scaled.coverage
+    assert both.sum() > 0.8 * base.coverage.sum()
+    assert np.abs(base.accessibility - moved.accessibility)[both].max() <= TOL.invariance
+    assert np.abs(base.accessibility - scaled.accessibility)[both].max() <= TOL.invariance
+    assert base.accessibility[both].min() < 0.8
+
+
+def test_no_nan_on_degenerate_input(renderer):
+    soup = boxes_soup()
+    bad = np.array([[[0, 0, 0.2], [1, 0, 0.2], [2, 0, 0.2]],          # zero area
+                    [[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]],           # NaN corner
+                    [[0, 0, 0], [1e-9, 0, 0], [0, 1e-9, 0]],          # tiny, on the floor
+                    [[3, 3, 1], [3, 3, 1], [3, 3, 1]]])               # a point
+    extra = TriangleSoup.from_positions(bad, names=["bad"])
+    result = renderer.render(TriangleSoup.concatenate([soup, extra]), boxes_camera(32, 18), BakeSettings(1.0))
+    ref = renderer.render(soup, boxes_camera(32, 18), BakeSettings(1.0))
+    assert np.abs(result.accessibility - ref.accessibility).max() <= TOL.gl_vs_numpy
+    # a sliver lying in the floor's plane, crossing receivers on the floor and the boxes' sides
+    sliver = TriangleSoup.from_positions(np.array([[[-1, -1, 0], [1, -1, 0], [0, 1e-6, 0]]]), names=["sliver"])
+    for falloff in ("linear", "step"):
+        result = renderer.render(TriangleSoup.concatenate([soup, sliver]), boxes_camera(32, 18),
+                                 BakeSettings(1.0, falloff))
+        assert np.isfinite(result.accessibility).all()
+        assert ((result.accessibility >= 0) & (result.accessibility <= 1)).all()
