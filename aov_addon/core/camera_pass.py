@@ -15,7 +15,8 @@ from . import camera as camera_model
 from . import shader_source
 from .gl_context import check_errors, create_context, renderer_string
 from .kernel import gauss_legendre_01
-from .settings import BakeSettings, check_resolution
+from .settings import SPLIT_EDGE, BakeSettings, check_resolution
+from .subdivide import split_long_edges
 from .soup import CameraParams, TriangleSoup
 from .tolerance import TOL
 from .view import ViewGeometry, cull_for_camera, to_camera_space
@@ -47,12 +48,24 @@ class CameraResult:
 def kernel_defines(settings: BakeSettings) -> dict:
     return {
         "AOV_FALLOFF_LINEAR" if settings.falloff == "linear" else "AOV_FALLOFF_STEP": True,
-        "AOV_RULE_EXACT" if settings.rule == "exact" else "AOV_RULE_PAPER": True,
+        "AOV_RULE_EXACT" if settings.rule == "exact" else "AOV_RULE_PAPER": True,  # split: paper
         "AOV_NODES": int(settings.nodes),
         "AOV_COPLANAR": float(TOL.coplanar),
         "AOV_CROSS_FLOOR": float(TOL.cross_floor),
         "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
     }
+
+
+def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSettings):
+    """Positions (k, 3, 3) float32, two_sided (k,) and object_index (k,) of the prisms to draw;
+    the split rule bisects them first so that no edge is longer than SPLIT_EDGE·δ."""
+    idx = np.nonzero(occluders)[0]
+    positions = view.positions[idx]
+    if settings.rule == "split":
+        positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
+        idx = idx[parent]
+        positions = positions.astype(np.float32)
+    return positions, view.two_sided[idx], view.object_index[idx]
 
 
 class CameraPassRenderer:
@@ -115,12 +128,12 @@ class CameraPassRenderer:
         return fbo, pos_tex, nrm_tex, depth
 
     # -- stage 2 ---------------------------------------------------------------------------
-    def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, view: ViewGeometry, tris: np.ndarray,
-                           projection: np.ndarray, settings: BakeSettings) -> int:
-        """Add the occlusion of the triangles ``tris`` (indices into view) into target_fbo's
-        first attachment: back faces of each prism that lie behind the receiver (depth ≥), so a
-        camera inside a prism still shades every pixel behind its exit face."""
-        if len(tris) == 0:
+    def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
+                           two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings) -> int:
+        """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space, two_sided
+        (k,) bool) into target_fbo's first attachment: back faces of each prism that lie behind the
+        receiver (depth ≥), so a camera inside a prism still shades every pixel behind its exit."""
+        if len(positions) == 0:
             return 0
         ctx = self.ctx
         defines = kernel_defines(settings)
@@ -134,9 +147,9 @@ class CameraPassRenderer:
             xs, ws = gauss_legendre_01(settings.nodes)
             prog["aov_gl_x"].write(xs.astype("f4").tobytes())
             prog["aov_gl_w"].write(ws.astype("f4").tobytes())
-        inst = np.empty((len(tris), 10), dtype=np.float32)
-        inst[:, 0:9] = view.positions[tris].reshape(-1, 9)
-        inst[:, 9] = view.two_sided[tris]
+        inst = np.empty((len(positions), 10), dtype=np.float32)
+        inst[:, 0:9] = positions.reshape(-1, 9)
+        inst[:, 9] = two_sided
         vbo = ctx.buffer(inst.tobytes())
         vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f/i", "tri_a", "tri_b", "tri_c", "tri_two_sided")],
                                index_buffer=self._box, index_element_size=4)
@@ -150,12 +163,12 @@ class CameraPassRenderer:
         ctx.depth_func = ">="
         ctx.blend_func = ctx.ONE, ctx.ONE
         ctx.blend_equation = ctx.FUNC_ADD
-        vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=len(tris))
+        vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=len(positions))
         ctx.disable_direct(0x864F)
         ctx.disable(ctx.CULL_FACE | ctx.BLEND)
         vao.release()
         vbo.release()
-        return len(tris)
+        return len(positions)
 
     # -- stage 3 ---------------------------------------------------------------------------
     def _fullscreen(self, prog, fbo):
@@ -177,7 +190,6 @@ class CameraPassRenderer:
         stats["triangles"] = int(len(soup))
         stats["triangles_valid"] = int(soup.valid.sum())
         stats["triangles_drawn"] = int(drawn.sum())
-        stats["prisms"] = int(occluders.sum())
         t1 = time.perf_counter()
         stats["seconds_prepare"] = t1 - t0
         if progress:
@@ -197,18 +209,18 @@ class CameraPassRenderer:
         sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
         resolve = self._program("fullscreen.vert", "resolve.frag")
         resolve["occlusion_sum"].value = 2
-        tris = np.nonzero(occluders)[0]
+        occ_pos, occ_two, occ_obj = occluder_arrays(view, occluders, settings)
+        stats["prisms"] = int(len(occ_pos))
         if settings.compensation == "objects":
-            order = np.argsort(view.object_index[tris], kind="stable")
-            tris = tris[order]
-            keys = view.object_index[tris]
-            groups = np.split(tris, np.nonzero(np.diff(keys))[0] + 1) if len(tris) else []
+            order = np.argsort(occ_obj, kind="stable")
+            groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
         else:
-            groups = [tris] if len(tris) else []
+            groups = [np.arange(len(occ_pos))] if len(occ_pos) else []
         for number, group in enumerate(groups):
             sum_fbo.use()
             sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
-            self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, view, group, projection, settings)
+            self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, occ_pos[group], occ_two[group],
+                                    projection, settings)
             sum_tex.use(2)
             ctx.disable(ctx.DEPTH_TEST)
             ctx.enable(ctx.BLEND)

@@ -5,7 +5,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .kernel import DEFAULT_NODES, FALLOFFS, RULES
+from .kernel import DEFAULT_NODES, FALLOFFS
+
+# exact: clipped to the δ-ball (step) and Gauss–Legendre over radii (linear); paper: McGuire's
+# g(d)·form factor; split: paper on triangles bisected until every edge is ≤ δ/2
+RULES = ("exact", "paper", "split")
+SPLIT_EDGE = 0.5  # in units of δ
 
 COMPENSATIONS = ("none", "objects")
 MAX_PIXELS = 16384 * 16384

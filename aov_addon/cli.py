@@ -1,0 +1,171 @@
+"""``python -m aov_addon bake …`` and ``blender -b … -c aov bake …``: one implementation.
+
+The contract scripts rely on (keep it stable, extend it compatibly):
+
+    bake SCENE.blend --target camera [--camera NAME] --delta D --falloff linear|step
+         [--width W --height H] --out OUT.exr [--preview OUT.png] [--rule exact|paper]
+         [--compensation objects|none] [--nodes N]
+
+writes a float32 RGBA OpenEXR (R = G = B = accessibility, A = coverage, rows top to bottom) and
+prints, as its last stdout line, one JSON object with at least ``seconds`` (the bake after the
+scene is loaded), ``triangles``, ``pixels`` and ``gl_renderer``. Errors exit non-zero with one
+line on stderr; nothing is written half-way.
+
+``main(argv) -> int`` is what tests and the Blender CLI command call.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .core.kernel import DEFAULT_NODES, FALLOFFS
+from .core.settings import COMPENSATIONS, RULES, BakeSettings, SettingsError, check_resolution
+
+TARGETS = ("camera",)
+
+
+class BakeError(RuntimeError):
+    """A bake that cannot run, with a sentence that says what to change."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise BakeError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="aov", description="Bake ambient occlusion with Ambient Occlusion Volumes.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    bake = sub.add_parser("bake", help="bake accessibility from a .blend file")
+    bake.add_argument("scene", help=".blend file to read (never modified)")
+    bake.add_argument("--target", choices=TARGETS, default="camera")
+    bake.add_argument("--camera", help="camera object name (default: the scene's active camera)")
+    bake.add_argument("--delta", type=float, help="occlusion distance δ in scene units "
+                      "(default: the scene's AOV setting or custom property aov_delta)")
+    bake.add_argument("--falloff", choices=FALLOFFS, default="linear",
+                      help="linear: weight 1 − t/δ; step: occluders within δ count fully (Cycles AO)")
+    bake.add_argument("--rule", choices=RULES, default="exact",
+                      help="exact: triangle clipped to the δ-ball; paper: McGuire's g(d)·form factor; "
+                      "split: paper on triangles bisected to edges ≤ δ/2")
+    bake.add_argument("--nodes", type=int, default=DEFAULT_NODES,
+                      help="Gauss–Legendre nodes of the exact linear falloff")
+    bake.add_argument("--compensation", choices=COMPENSATIONS, default="objects",
+                      help="objects: occluding objects combine as independent (1 − Π(1 − AOᵢ)); none: plain sum")
+    bake.add_argument("--width", type=int, help="pixels (default: the scene's render resolution)")
+    bake.add_argument("--height", type=int)
+    bake.add_argument("--out", required=True, help="OpenEXR file to write")
+    bake.add_argument("--preview", help="also write an 8-bit PNG preview here")
+    bake.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
+    return parser
+
+
+def _scene_delta(scene):
+    settings = getattr(scene, "aov", None)
+    if settings is not None and getattr(settings, "delta", 0) > 0:
+        return float(settings.delta)
+    value = scene.get("aov_delta") if hasattr(scene, "get") else None
+    return float(value) if value is not None else None
+
+
+def bake(args, log=print) -> dict:
+    """Run one bake from parsed arguments; returns the JSON-able report."""
+    from .core import image_io
+
+    scene_path = Path(args.scene)
+    if not scene_path.is_file():
+        raise BakeError(f"scene file not found: {scene_path}")
+    if args.delta is not None:
+        BakeSettings(args.delta, args.falloff, args.rule, args.nodes, args.compensation)
+    if (args.width is None) != (args.height is None):
+        raise BakeError("give both --width and --height, or neither")
+    if args.width is not None:
+        check_resolution(args.width, args.height)
+    out = image_io.check_writable(args.out)
+    preview = image_io.check_writable(args.preview) if args.preview else None
+    if preview is not None and preview.resolve() == out.resolve():
+        raise BakeError("--preview must be another file than --out")
+
+    import bpy  # only here: the rest of the command line works without Blender
+
+    from .blender.extract import camera_params, extract_soup
+
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(scene_path.resolve()), load_ui=False)
+    except RuntimeError as error:
+        raise BakeError(f"cannot open {scene_path}: {str(error).strip().splitlines()[-1]}") from None
+    start = time.perf_counter()
+    scene = bpy.context.scene
+    delta = args.delta if args.delta is not None else _scene_delta(scene)
+    if delta is None:
+        raise BakeError("no --delta given and the scene has no AOV distance set; pass --delta in scene units")
+    settings = BakeSettings(delta, args.falloff, args.rule, args.nodes, args.compensation)
+
+    camera_object = None
+    if args.camera:
+        camera_object = bpy.data.objects.get(args.camera)
+        if camera_object is None:
+            raise BakeError(f"no object named {args.camera!r} in {scene_path.name}")
+    try:
+        cam = camera_params(scene, camera_object)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
+    if args.width is not None:
+        from dataclasses import replace
+        cam = replace(cam, width=int(args.width), height=int(args.height))
+    check_resolution(cam.width, cam.height)
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    soup = extract_soup(depsgraph)
+    if len(soup) == 0 or not soup.valid.any():
+        raise BakeError(f"{scene_path.name} has no visible mesh with faces to bake")
+
+    from .core.camera_pass import CameraPassRenderer
+    renderer = CameraPassRenderer()
+    result = renderer.render(soup, cam, settings)
+    rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
+    image_io.write_exr(out, rgba, {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff})
+    if preview is not None:
+        image_io.write_png(preview, rgba)
+    seconds = time.perf_counter() - start
+    covered = result.accessibility[result.coverage]
+    report = {
+        "seconds": round(seconds, 6),
+        "triangles": int(soup.valid.sum()),
+        "pixels": int(cam.width * cam.height),
+        "gl_renderer": renderer.renderer,
+        "target": "camera",
+        "width": int(cam.width),
+        "height": int(cam.height),
+        "delta": settings.delta,
+        "falloff": settings.falloff,
+        "rule": settings.rule,
+        "compensation": settings.compensation,
+        "prisms": result.stats["prisms"],
+        "covered_pixels": int(result.coverage.sum()),
+        "mean_accessibility": float(covered.mean()) if covered.size else 1.0,
+        "out": str(out),
+        "timings": {k: round(v, 6) for k, v in result.stats.items() if k.startswith("seconds_")},
+    }
+    if preview is not None:
+        report["preview"] = str(preview)
+    return report
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+        report = bake(args)
+    except SystemExit as exit_:  # --help
+        return int(exit_.code or 0)
+    except (BakeError, SettingsError, OSError) as error:
+        print(f"aov: error: {error}", file=sys.stderr)
+        return 2
+    except Exception as error:  # GL or Blender failures: one line, non-zero
+        print(f"aov: error: {type(error).__name__}: {error}", file=sys.stderr)
+        return 1
+    print(json.dumps(report, allow_nan=False))
+    return 0

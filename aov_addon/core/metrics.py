@@ -1,0 +1,29 @@
+"""Error of a bake against a two-seed reference (Cycles). bpy cannot be imported here.
+
+With references a and b of the same truth under independent noise of variance σ² per pixel, their
+mean has noise σ²/2 and E[(a − b)²] = 2σ², so the noise-free MSE of a result x is estimated as
+MSE(x, (a + b)/2) − MSE(a, b)/4. ``rmse`` is that (clamped at 0); ``rmse_raw`` is without it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def error_stats(result: np.ndarray, ref_a: np.ndarray, ref_b: np.ndarray, mask: np.ndarray) -> dict:
+    """result, ref_a, ref_b : (H, W) float; mask : (H, W) bool pixels to compare."""
+    x = np.asarray(result, dtype=np.float64)[mask]
+    a = np.asarray(ref_a, dtype=np.float64)[mask]
+    b = np.asarray(ref_b, dtype=np.float64)[mask]
+    ref = 0.5 * (a + b)
+    err = x - ref
+    mse = float(np.mean(err * err))
+    noise = float(np.mean((a - b) ** 2)) / 4.0
+    return {
+        "rmse": float(np.sqrt(max(mse - noise, 0.0))),
+        "rmse_raw": float(np.sqrt(mse)),
+        "max": float(np.max(np.abs(err))),
+        "p99": float(np.percentile(np.abs(err), 99)),
+        "bias": float(np.mean(err)),
+        "reference_noise_rmse": float(np.sqrt(np.mean((a - b) ** 2) / 2.0)),
+        "pixels": int(mask.sum()),
+    }
