@@ -1,0 +1,153 @@
+"""The ``python -m aov_addon bake`` contract: arguments, EXR layout, last-line JSON, clear errors."""
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aov_addon.core.image_io import read_image
+
+ROOT = Path(__file__).resolve().parents[1]
+BOXES = ROOT / "sample_blends" / "boxes.blend"
+
+
+def run_cli(*args):
+    proc = subprocess.run([sys.executable, "-m", "aov_addon", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    return proc
+
+
+def make_blend(path, *, camera=True, mesh="box", nan_vertex=False):
+    """A small .blend written by bpy in a child process (keeps this process's bpy state clean)."""
+    script = f"""
+import bpy, math
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene.render.resolution_x, scene.render.resolution_y = 40, 24
+if {mesh!r} == "box":
+    bpy.ops.mesh.primitive_plane_add(size=6)
+    bpy.ops.mesh.primitive_cube_add(size=1, location=(0, 0, 0.5))
+    if {nan_vertex!r}:
+        bpy.context.object.data.vertices[0].co = (float('nan'), 0.0, 0.0)
+elif {mesh!r} == "empty":
+    me = bpy.data.meshes.new("empty")
+    scene.collection.objects.link(bpy.data.objects.new("empty", me))
+if {camera!r}:
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    scene.collection.objects.link(cam)
+    cam.location = (4, -4, 3)
+    cam.rotation_euler = (math.radians(63), 0, math.radians(45))
+    scene.camera = cam
+bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})
+"""
+    subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, timeout=120)
+    return path
+
+
+def test_bake_camera_contract(tmp_path):
+    out = tmp_path / "boxes.exr"
+    proc = run_cli("bake", BOXES, "--target", "camera", "--delta", "1.0", "--falloff", "linear",
+                   "--width", "64", "--height", "36", "--out", out, "--preview", tmp_path / "p.png")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("seconds", "triangles", "pixels", "gl_renderer"):
+        assert key in report
+    assert report["pixels"] == 64 * 36 and report["triangles"] == 74
+    img = read_image(out)
+    assert img.shape == (36, 64, 4)
+    assert np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 0], img[..., 2])
+    assert set(np.unique(img[..., 3])) <= {0.0, 1.0}
+    assert (img[..., 0][img[..., 3] == 0] == 1.0).all()          # no geometry: accessibility 1
+    assert 0.0 <= img[..., 0].min() and img[..., 0].max() <= 1.0
+    assert img[..., 0][img[..., 3] == 1].min() < 0.7               # contact shadows exist
+    # the camera pass looks down on a floor: the top rows of the image are farther away, so the
+    # floor fills the bottom rows (rows go top to bottom)
+    assert img[-1, :, 3].mean() >= img[0, :, 3].mean()
+    assert (tmp_path / "p.png").stat().st_size > 0
+
+
+def test_scene_resolution_is_the_default(tmp_path):
+    out = tmp_path / "a.exr"
+    proc = run_cli("bake", BOXES, "--delta", "0.5", "--falloff", "step", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert read_image(out).shape[:2] == (180, 320)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--delta", "0"], "delta"),
+    (["--delta", "-1"], "delta"),
+    (["--delta", "nan"], "delta"),
+    (["--delta", "inf"], "delta"),
+    (["--delta", "1", "--width", "0", "--height", "10"], "resolution"),
+    (["--delta", "1", "--width", "100000", "--height", "100000"], "resolution"),
+    (["--delta", "1", "--width", "10"], "--height"),
+    (["--delta", "1", "--falloff", "cubic"], "falloff"),
+])
+def test_bad_arguments(tmp_path, args, needle):
+    out = tmp_path / "x.exr"
+    proc = run_cli("bake", BOXES, *args, "--out", out)
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+    assert not out.exists()
+
+
+def test_unwritable_output_keeps_nothing(tmp_path):
+    proc = run_cli("bake", BOXES, "--delta", "1", "--out", tmp_path / "missing" / "x.exr")
+    assert proc.returncode != 0 and "does not exist" in proc.stderr
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    if os.access(ro, os.W_OK):  # root ignores permissions: use a path under /proc instead
+        target = Path("/proc/aov-not-writable.exr")
+    else:
+        target = ro / "x.exr"
+    proc = run_cli("bake", BOXES, "--delta", "1", "--out", target)
+    assert proc.returncode != 0 and len(proc.stderr.strip().splitlines()) == 1
+    assert not target.exists()
+
+
+def test_existing_output_is_replaced_atomically(tmp_path):
+    out = tmp_path / "x.exr"
+    out.write_bytes(b"old")
+    proc = run_cli("bake", BOXES, "--delta", "1", "--width", "16", "--height", "9", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert read_image(out).shape == (9, 16, 4)
+    assert [p.name for p in tmp_path.iterdir()] == ["x.exr"]  # no temporary left behind
+
+
+def test_missing_scene_and_camera_and_meshes(tmp_path):
+    proc = run_cli("bake", tmp_path / "nope.blend", "--delta", "1", "--out", tmp_path / "x.exr")
+    assert proc.returncode != 0 and "not found" in proc.stderr
+    nocam = make_blend(tmp_path / "nocam.blend", camera=False)
+    proc = run_cli("bake", nocam, "--delta", "1", "--out", tmp_path / "x.exr")
+    assert proc.returncode != 0 and "camera" in proc.stderr.splitlines()[-1]
+    proc = run_cli("bake", BOXES, "--delta", "1", "--camera", "NoSuchCamera", "--out", tmp_path / "x.exr")
+    assert proc.returncode != 0 and "NoSuchCamera" in proc.stderr
+    empty = make_blend(tmp_path / "empty.blend", mesh="empty")
+    proc = run_cli("bake", empty, "--delta", "1", "--out", tmp_path / "x.exr")
+    assert proc.returncode != 0 and "no visible mesh" in proc.stderr
+    nomesh = make_blend(tmp_path / "nomesh.blend", mesh="none")
+    proc = run_cli("bake", nomesh, "--delta", "1", "--out", tmp_path / "x.exr")
+    assert proc.returncode != 0 and "no visible mesh" in proc.stderr
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_nan_vertex_is_skipped_not_propagated(tmp_path):
+    """Documented behaviour: triangles with a non-finite corner are left out (valid mask)."""
+    bad = make_blend(tmp_path / "nan.blend", nan_vertex=True)
+    good = make_blend(tmp_path / "good.blend")
+    results = []
+    for scene in (bad, good):
+        out = tmp_path / (scene.stem + ".exr")
+        proc = run_cli("bake", scene, "--delta", "1", "--out", out)
+        assert proc.returncode == 0, proc.stderr
+        results.append((read_image(out), json.loads(proc.stdout.splitlines()[-1])))
+    (img_bad, rep_bad), (img_good, rep_good) = results
+    assert np.isfinite(img_bad).all()
+    assert rep_bad["triangles"] < rep_good["triangles"]
+    assert math.isfinite(rep_bad["mean_accessibility"])
