@@ -3,7 +3,8 @@
 //
 // Inputs are relative to the receiver and in units of delta. Defines:
 //   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP, AOV_RULE_EXACT or AOV_RULE_PAPER,
-//   AOV_NODES (Gauss-Legendre nodes for the exact linear falloff; uniforms aov_gl_x/aov_gl_w),
+//   AOV_NODES_LOG, AOV_NODES_LIN (Gauss-Legendre nodes on [0, 1] of the two parts of the radius
+//   integral of the exact linear falloff; uniforms aov_log_x/w and aov_lin_x/w), AOV_LOG_SPAN,
 //   AOV_COPLANAR, AOV_CROSS_FLOOR, AOV_DEGENERATE_AREA (from aov_addon/core/tolerance.py).
 
 #ifndef AOV_KERNEL_GLSL
@@ -12,8 +13,10 @@
 #define AOV_PI 3.14159265358979
 
 #if defined(AOV_FALLOFF_LINEAR) && defined(AOV_RULE_EXACT)
-uniform float aov_gl_x[AOV_NODES];
-uniform float aov_gl_w[AOV_NODES];
+uniform float aov_log_x[AOV_NODES_LOG];
+uniform float aov_log_w[AOV_NODES_LOG];
+uniform float aov_lin_x[AOV_NODES_LIN];
+uniform float aov_lin_w[AOV_NODES_LIN];
 #endif
 
 // theta (a x b)/|a x b| with theta = atan2(|a x b|, a.b): the great arc from a to b.
@@ -74,6 +77,22 @@ vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
     return total;
 }
 
+// Distance from the origin to the convex polygon (its plane: unit normal m, offset h).
+float aov_polygon_near(vec3 poly[4], vec3 m, float h) {
+    vec3 centre = m * h;
+    float near2 = 1e30;
+    bool inside = true;
+    for (int i = 0; i < 4; ++i) {
+        vec3 a = poly[i];
+        vec3 d = poly[(i + 1) & 3] - a;
+        float t = clamp(-dot(a, d) / max(dot(d, d), AOV_CROSS_FLOOR), 0.0, 1.0);
+        vec3 q = a + d * t;
+        near2 = min(near2, dot(q, q));
+        inside = inside && dot(m, cross(d, centre - a)) >= 0.0;
+    }
+    return inside ? abs(h) : sqrt(near2);
+}
+
 vec3 aov_polygon_contour(vec3 poly[4]) {
     vec3 total = vec3(0.0);
     for (int i = 0; i < 4; ++i) total += aov_edge_term(poly[i], poly[(i + 1) & 3]);
@@ -110,26 +129,15 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided) {
     if (count == 3) poly[3] = poly[2];
 
     // nearest point and farthest corner of the clipped polygon
-    vec3 centre = m * h;
-    float far2 = 0.0;
-    float near2 = 1e30;
-    bool inside = true;
-    for (int i = 0; i < 4; ++i) {
-        vec3 a = poly[i];
-        vec3 d = poly[(i + 1) & 3] - a;
-        float dd = dot(d, d);
-        float t = clamp(-dot(a, d) / max(dd, AOV_CROSS_FLOOR), 0.0, 1.0);
-        vec3 q = a + d * t;
-        near2 = min(near2, dot(q, q));
-        far2 = max(far2, dot(a, a));
-        inside = inside && dot(m, cross(d, centre - a)) >= 0.0;
-    }
-    float near = inside ? abs(h) : sqrt(near2);
-    float far = sqrt(far2);
+    float near = aov_polygon_near(poly, m, h);
     if (near >= 1.0) return 0.0;
+    float far = sqrt(max(max(dot(poly[0], poly[0]), dot(poly[1], poly[1])),
+                         max(dot(poly[2], poly[2]), dot(poly[3], poly[3]))));
 
     float value;
 #if defined(AOV_RULE_PAPER)
+    // g from the distance to the whole triangle, as the paper computes it before clipping
+    near = aov_polygon_near(vec3[4](p0, p1, p2, p2), m, h);
     float full = abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI;
   #if defined(AOV_FALLOFF_LINEAR)
     value = max(1.0 - near, 0.0) * full;
@@ -139,14 +147,19 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided) {
 #elif defined(AOV_FALLOFF_STEP)
     value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
 #else
+    // see kernel.linear_nodes: log-spaced on [near, mid], linear on [mid, upper]
     float upper = min(far, 1.0);
-    float span = upper - near;
-    value = 0.0;
-    for (int k = 0; k < AOV_NODES; ++k) {
-        float s = near + aov_gl_x[k] * span;
-        value += aov_gl_w[k] * span * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
+    float mid = min(upper, AOV_LOG_SPAN * near);
+    float log_span = log(mid / near);
+    value = far < 1.0 ? (1.0 - far) * abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI : 0.0;
+    for (int k = 0; k < AOV_NODES_LOG; ++k) {
+        float s = near * exp(aov_log_x[k] * log_span);
+        value += aov_log_w[k] * s * log_span * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
     }
-    if (far < 1.0) value += (1.0 - far) * abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI;
+    for (int k = 0; k < AOV_NODES_LIN; ++k) {
+        float s = mid + aov_lin_x[k] * (upper - mid);
+        value += aov_lin_w[k] * (upper - mid) * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
+    }
 #endif
     return clamp(value, 0.0, 1.0);
 }

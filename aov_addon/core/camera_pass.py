@@ -14,7 +14,7 @@ import numpy as np
 from . import camera as camera_model
 from . import shader_source
 from .gl_context import check_errors, create_context, renderer_string
-from .kernel import gauss_legendre_01
+from .kernel import LOG_SPAN, gauss_legendre_01, split_nodes
 from .settings import SPLIT_EDGE, BakeSettings, check_resolution
 from .subdivide import split_long_edges
 from .soup import CameraParams, TriangleSoup
@@ -49,7 +49,9 @@ def kernel_defines(settings: BakeSettings) -> dict:
     return {
         "AOV_FALLOFF_LINEAR" if settings.falloff == "linear" else "AOV_FALLOFF_STEP": True,
         "AOV_RULE_EXACT" if settings.rule == "exact" else "AOV_RULE_PAPER": True,  # split: paper
-        "AOV_NODES": int(settings.nodes),
+        "AOV_NODES_LOG": split_nodes(settings.nodes)[0],
+        "AOV_NODES_LIN": split_nodes(settings.nodes)[1],
+        "AOV_LOG_SPAN": float(LOG_SPAN),
         "AOV_COPLANAR": float(TOL.coplanar),
         "AOV_CROSS_FLOOR": float(TOL.cross_floor),
         "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
@@ -143,10 +145,11 @@ class CameraPassRenderer:
         prog["inv_delta"].value = float(1.0 / settings.delta)
         prog["gbuffer_position"].value = 0
         prog["gbuffer_normal"].value = 1
-        if prog.get("aov_gl_x", None) is not None:
-            xs, ws = gauss_legendre_01(settings.nodes)
-            prog["aov_gl_x"].write(xs.astype("f4").tobytes())
-            prog["aov_gl_w"].write(ws.astype("f4").tobytes())
+        for part, count in zip(("log", "lin"), split_nodes(settings.nodes)):
+            if prog.get(f"aov_{part}_x", None) is not None:
+                xs, ws = gauss_legendre_01(count)
+                prog[f"aov_{part}_x"].write(xs.astype("f4").tobytes())
+                prog[f"aov_{part}_w"].write(ws.astype("f4").tobytes())
         inst = np.empty((len(positions), 10), dtype=np.float32)
         inst[:, 0:9] = positions.reshape(-1, 9)
         inst[:, 9] = two_sided

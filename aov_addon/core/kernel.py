@@ -18,10 +18,10 @@ Occlusion of a receiver (origin, unit normal n) by a triangle P, one of:
   less than π and its angle is a plain atan2.
 * ``exact`` with ``linear``: (1/π) ∫ (1 − t(ω))⁺ (n·ω)⁺ dω = ∫₀¹ step(s) ds, where step(s) is the
   step answer for a ball of radius s. step(s) is 0 below the point–polygon distance d and constant
-  above the farthest corner D, so the integral is a Gauss–Legendre sum over [d, min(D, 1)] plus
-  (1 − D)⁺ · step(D).
+  above the farthest corner D, so the integral is (1 − D)⁺ · step(D) plus a Gauss–Legendre sum over
+  [d, min(D, 1)], log-spaced near d (``linear_nodes``).
 * ``paper``: McGuire's rule, g(d) times the form factor of P clipped to the tangent plane only, with
-  g(d) = (1 − d)⁺ (linear) or [d < 1] (step).
+  d the distance to the whole (unclipped) triangle and g(d) = (1 − d)⁺ (linear) or [d < 1] (step).
 
 Sidedness: a one-sided triangle occludes only receivers on its front side (m·(x − p₀) > 0, m by the
 right-hand rule); a two-sided one occludes from both sides. A receiver within ``TOL.coplanar`` of
@@ -39,6 +39,7 @@ from .tolerance import TOL
 RULES = ("exact", "paper")
 FALLOFFS = ("linear", "step")
 DEFAULT_NODES = 4
+MIN_NODES = 2
 
 
 def _dot(a, b):
@@ -49,6 +50,34 @@ def gauss_legendre_01(nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """Nodes and weights of Gauss–Legendre quadrature on [0, 1]."""
     x, w = np.polynomial.legendre.leggauss(nodes)
     return 0.5 * (x + 1.0), 0.5 * w
+
+
+LOG_SPAN = 8.0  # the first part of the radius integral, in log spacing, ends at LOG_SPAN × d
+
+
+def split_nodes(nodes: int) -> tuple[int, int]:
+    """How many of ``nodes`` go to the log-spaced part and to the linear part."""
+    return (nodes + 1) // 2, nodes // 2
+
+
+def linear_nodes(near: np.ndarray, far: np.ndarray, nodes: int):
+    """Radii s_k (k,) and weights w_k (k,) with ∫_d^{min(D,1)} f(s) ds ≈ Σ w_k f(s_k).
+
+    step(s) rises like 1 − h²/s² from s = d: steep where d is small. On [d, min(8d, D, 1)] the
+    substitution s = d·e^{xL} makes that smooth (s·step(s) is then a sum of exponentials); the rest
+    [min(8d, D, 1), min(D, 1)] is gentle and gets plain Gauss–Legendre nodes.
+    """
+    upper = np.minimum(far, 1.0)
+    mid = np.minimum(upper, LOG_SPAN * near)
+    n_log, n_lin = split_nodes(nodes)
+    log_span = np.log(mid / near)
+    xs, ws = gauss_legendre_01(n_log)
+    for x, w in zip(xs, ws):
+        s = near * np.exp(x * log_span)
+        yield s, w * s * log_span
+    xs, ws = gauss_legendre_01(n_lin)
+    for x, w in zip(xs, ws):
+        yield mid + x * (upper - mid), w * (upper - mid)
 
 
 def clip_to_tangent_plane(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -221,18 +250,17 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
     full = np.abs(0.5 * _dot(N, polygon_contour(P))) / np.pi
 
     if rule == "paper":
+        # g from the distance to the whole triangle, as the paper computes it before clipping
+        tri = np.concatenate([p[idx], p[idx][:, 2:3]], axis=1)
+        near, _ = polygon_distance_range(tri, M, H)
         # form factor of the tangent-clipped polygon: every corner inside a ball that holds it all
         g = np.maximum(1.0 - near, 0.0) if falloff == "linear" else (near < 1.0).astype(float)
         value = g * full
     elif falloff == "step":
         value = step_at(np.ones(len(idx)))
     else:
-        upper = np.minimum(far, 1.0)
-        xs, ws = gauss_legendre_01(nodes)
-        span = upper - near
-        value = np.zeros(len(idx))
-        for x, w in zip(xs, ws):
-            value += w * span * step_at(near + x * span)
-        value += np.maximum(1.0 - far, 0.0) * full
+        value = np.maximum(1.0 - far, 0.0) * full
+        for s_k, w_k in linear_nodes(near, far, nodes):
+            value += w_k * step_at(s_k)
     out[idx] = np.clip(value, 0.0, 1.0)
     return out

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .kernel import DEFAULT_NODES, FALLOFFS
+from .kernel import DEFAULT_NODES, FALLOFFS, MIN_NODES
 
 # exact: clipped to the δ-ball (step) and Gauss–Legendre over radii (linear); paper: McGuire's
 # g(d)·form factor; split: paper on triangles bisected until every edge is ≤ δ/2
@@ -41,8 +41,8 @@ class BakeSettings:
             raise SettingsError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         if self.compensation not in COMPENSATIONS:
             raise SettingsError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {self.compensation!r}")
-        if not 1 <= int(self.nodes) <= 16:
-            raise SettingsError(f"nodes must be between 1 and 16, got {self.nodes!r}")
+        if not MIN_NODES <= int(self.nodes) <= 16:
+            raise SettingsError(f"nodes must be between {MIN_NODES} and 16, got {self.nodes!r}")
 
 
 def check_resolution(width, height) -> tuple[int, int]:

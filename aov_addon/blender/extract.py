@@ -1,0 +1,301 @@
+"""Evaluated depsgraph and camera → ``TriangleSoup`` and ``CameraParams``.
+
+This is the only place that reads geometry out of Blender. Every mesh is read with ``foreach_get``
+into preallocated numpy arrays, once per mesh datablock (instances share their data), and placed in
+the world in float64: ``matrix_world`` is converted to a float64 array and applied to the float32
+local coordinates, so a scene far from the origin keeps its precision.
+
+What is extracted: every object instance of the evaluated depsgraph (modifiers applied, collection
+and geometry-nodes instances expanded) that has faces, less the objects hidden from the render
+(``hide_render`` of the original), those not visible in the view layer (non-instances; an instance
+is visible when its instancer is) and those of excluded collections (they are not in the depsgraph).
+Curves, surfaces, text and metaballs are evaluated by Blender into a mesh that the depsgraph lists as
+an instance of the object itself; ``to_mesh()`` is used only where that mesh is missing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from ..core.soup import CameraParams, TriangleSoup
+
+__all__ = ["extract_soup", "camera_params", "object_settings"]
+
+# Blender fills unused persistent-id levels of an instance with INT_MAX.
+_NO_ID = 2**31 - 1
+# Object types that Blender evaluates into a mesh without being meshes.
+_GEOMETRY_TYPES = {"CURVE", "FONT", "SURFACE", "META"}
+_SIDEDNESS = {"AUTO", "ONE", "TWO"}
+
+
+@dataclass
+class _MeshData:
+    """One mesh datablock's triangles, in its local space."""
+
+    co: np.ndarray            # (v, 3) float32 vertex positions
+    tri_verts: np.ndarray     # (t, 3) int32 vertex indices
+    tri_normals: np.ndarray   # (t, 3, 3) float32 corner normals
+    material: np.ndarray      # (t,) int32
+    closed: bool              # every edge with a face is used by exactly two faces
+
+
+@dataclass
+class _Placement:
+    matrix: np.ndarray        # (4, 4) float64 world matrix
+    object_index: int
+    two_sided: bool | None    # None: AUTO (decided by the mesh's closedness)
+    casts: bool
+    receives: bool
+
+
+def _read_mesh(mesh) -> _MeshData | None:
+    """Read a mesh's triangles with ``foreach_get``; None when it has no faces."""
+    nt = len(mesh.loop_triangles)
+    if nt == 0:
+        return None
+    nv, nl, ne = len(mesh.vertices), len(mesh.loops), len(mesh.edges)
+    co = np.empty(nv * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    tri_verts = np.empty(nt * 3, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tri_verts)
+    tri_loops = np.empty(nt * 3, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("loops", tri_loops)
+    material = np.empty(nt, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("material_index", material)
+    corner_normals = np.empty(nl * 3, dtype=np.float32)
+    mesh.corner_normals.foreach_get("vector", corner_normals)
+    edge_index = np.empty(nl, dtype=np.int32)
+    mesh.loops.foreach_get("edge_index", edge_index)
+    faces_per_edge = np.bincount(edge_index, minlength=ne)
+    # Loose edges (no face) make no surface and no hole: they do not open a mesh.
+    used = faces_per_edge[faces_per_edge > 0]
+    closed = bool(used.size) and bool((used == 2).all())
+    return _MeshData(
+        co=co.reshape(nv, 3),
+        tri_verts=tri_verts.reshape(nt, 3),
+        tri_normals=corner_normals.reshape(nl, 3)[tri_loops.reshape(nt, 3)],
+        material=material,
+        closed=closed,
+    )
+
+
+def _prop(props, name):
+    return getattr(props, name) if props is not None and hasattr(props, name) else None
+
+
+def object_settings(obj) -> tuple[bool | None, bool, bool]:
+    """(two_sided, casts, receives) of an original object; two_sided None means AUTO.
+
+    Read from the ``aov`` property group when the add-on registered it, else from the custom
+    properties ``aov_sidedness`` ('AUTO', 'ONE', 'TWO'), ``aov_casts`` and ``aov_receives``.
+    """
+    props = getattr(obj, "aov", None)
+    side = _prop(props, "sidedness")
+    if side is None:
+        side = obj.get("aov_sidedness", "AUTO")
+    side = str(side).upper()
+    if side not in _SIDEDNESS:
+        raise ValueError(f"object {obj.name!r}: aov_sidedness is {side!r}; it must be one of "
+                         f"{sorted(_SIDEDNESS)}")
+    casts = _prop(props, "casts")
+    receives = _prop(props, "receives")
+    casts = bool(obj.get("aov_casts", True)) if casts is None else bool(casts)
+    receives = bool(obj.get("aov_receives", True)) if receives is None else bool(receives)
+    two_sided = None if side == "AUTO" else side == "TWO"
+    return two_sided, casts, receives
+
+
+def _place(data: _MeshData, placements: list[_Placement]):
+    """World triangles of every placement of one mesh: positions, normals, flags (batched)."""
+    k = len(placements)
+    m = np.stack([p.matrix for p in placements])                 # (k, 4, 4)
+    a = m[:, :3, :3]
+    t = m[:, :3, 3]
+    verts = np.einsum("kij,vj->kvi", a, data.co.astype(np.float64)) + t[:, None, :]
+    positions = verts[:, data.tri_verts]                          # (k, t, 3, 3)
+    # Normals transform by the inverse transpose, i.e. the cofactor matrix over det. Using the
+    # cofactor times sign(det) needs no inverse and survives a singular matrix.
+    c0, c1, c2 = a[:, :, 0], a[:, :, 1], a[:, :, 2]
+    cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=2)
+    det = np.einsum("ki,ki->k", c0, cof[:, :, 0])
+    normal_matrix = cof * np.where(det < 0, -1.0, 1.0)[:, None, None]
+    normals = np.einsum("kij,tcj->ktci", normal_matrix, data.tri_normals.astype(np.float64))
+    length = np.linalg.norm(normals, axis=-1, keepdims=True)
+    normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    # A mirroring matrix flips the winding: swap two corners so the right-hand-rule face normal
+    # agrees with the (correctly transformed) corner normals again.
+    mirrored = det < 0
+    if mirrored.any():
+        positions[mirrored] = positions[mirrored][:, :, [0, 2, 1]]
+        normals[mirrored] = normals[mirrored][:, :, [0, 2, 1]]
+    nt = len(data.tri_verts)
+    per = lambda values, dtype: np.repeat(np.asarray(values, dtype=dtype), nt)  # noqa: E731
+    two_sided = [(not data.closed) if p.two_sided is None else p.two_sided for p in placements]
+    return (
+        positions.reshape(k * nt, 3, 3),
+        normals.astype(np.float32).reshape(k * nt, 3, 3),
+        per([p.object_index for p in placements], np.int32),
+        np.tile(data.material, k),
+        per(two_sided, bool),
+        per([p.casts for p in placements], bool),
+        per([p.receives for p in placements], bool),
+    )
+
+
+def extract_soup(depsgraph, *, object_filter=None) -> TriangleSoup:
+    """Every visible triangle of the evaluated ``depsgraph``, in world space.
+
+    object_filter : optional callable(original_object) -> bool; False leaves the object out (for
+    an instance, the object is the instanced one).
+    ``object_names`` has one entry per object instance: an object's name, or
+    ``"Name[instance K of Instancer]"`` for the K-th instance (0-based) an instancer made.
+    """
+    view_layer = depsgraph.view_layer
+    meshes: dict = {}               # cache key -> _MeshData | None
+    groups: dict = {}               # cache key -> [_Placement]
+    names: list = []                # per entry: (name, instancer pointer, instancer name) or None
+    covered: set = set()            # (object, instancer) pairs whose evaluated mesh was listed
+    pending: list = []              # non-mesh entries that may need to_mesh()
+    visible: dict = {}              # original pointer -> bool
+
+    def is_visible(orig, check_view_layer: bool) -> bool:
+        key = (orig.as_pointer(), check_view_layer)
+        if key not in visible:
+            ok = not orig.hide_render
+            if ok and check_view_layer:
+                ok = bool(orig.visible_get(view_layer=view_layer))
+            visible[key] = ok
+        return visible[key]
+
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        orig = obj.original
+        data = obj.data
+        is_mesh = isinstance(data, bpy.types.Mesh)
+        if not is_mesh and obj.type not in _GEOMETRY_TYPES:
+            continue
+        if inst.is_instance:
+            parent = inst.parent.original
+            if not is_visible(parent, True) or not is_visible(orig, False):
+                continue
+            # Curves, text... list their evaluated mesh as an instance of themselves.
+            self_geometry = (parent.as_pointer() == orig.as_pointer()
+                             and parent.type != "MESH" and inst.persistent_id[1] == _NO_ID)
+            pair = (orig.as_pointer(), None if self_geometry else parent.as_pointer())
+        else:
+            if not inst.show_self or not is_visible(orig, True):
+                continue
+            parent, self_geometry = None, False
+            pair = (orig.as_pointer(), None)
+        if object_filter is not None and not object_filter(orig):
+            continue
+
+        if is_mesh:
+            key = ("mesh", data.as_pointer())
+            if key not in meshes:
+                meshes[key] = _read_mesh(data)
+            covered.add(pair)
+        elif inst.is_instance:
+            # An instance's object only lives during this step of the iteration: read it now,
+            # and drop it below if Blender listed its evaluated mesh as well.
+            key = ("to_mesh", orig.as_pointer(), data.as_pointer() if data else 0)
+            if key not in meshes:
+                meshes[key] = _read_mesh(obj.to_mesh())
+                obj.to_mesh_clear()
+        else:
+            key = ("to_mesh", orig.as_pointer(), 0)
+        if meshes.get(key, True) is None:
+            continue
+
+        if parent is None or self_geometry:
+            name = (orig.name, None, None)
+        else:
+            name = (orig.name, parent.as_pointer(), parent.name)
+        two_sided, casts, receives = object_settings(orig)
+        placement = _Placement(np.array(inst.matrix_world, dtype=np.float64), len(names),
+                               two_sided, casts, receives)
+        names.append(name)
+        if is_mesh:
+            groups.setdefault(key, []).append(placement)
+        else:
+            pending.append((pair, key, placement, None if inst.is_instance else orig))
+
+    for pair, key, placement, original in pending:
+        if pair in covered:
+            names[placement.object_index] = None      # its mesh came through the depsgraph
+            continue
+        if key not in meshes:                         # a non-instance: evaluate it now
+            evaluated = original.evaluated_get(depsgraph)
+            meshes[key] = _read_mesh(evaluated.to_mesh())
+            evaluated.to_mesh_clear()
+        if meshes[key] is None:
+            names[placement.object_index] = None
+            continue
+        groups.setdefault(key, []).append(placement)
+
+    chunks = [_place(meshes[key], placements) for key, placements in groups.items()]
+    if not chunks:
+        return TriangleSoup.empty()
+    fields = [np.concatenate(parts) for parts in zip(*chunks)]
+    # Renumber the objects without the dropped entries and keep the depsgraph's order.
+    keep = [i for i, n in enumerate(names) if n is not None]
+    instance_count: dict = {}       # instancer pointer -> instances so far
+    final_names = []
+    for i in keep:
+        name, parent_pointer, parent_name = names[i]
+        if parent_pointer is not None:
+            k = instance_count.get(parent_pointer, 0)
+            instance_count[parent_pointer] = k + 1
+            name = f"{name}[instance {k} of {parent_name}]"
+        final_names.append(name)
+    renumber = np.full(len(names), -1, dtype=np.int32)
+    renumber[keep] = np.arange(len(keep), dtype=np.int32)
+    fields[2] = renumber[fields[2]]
+    order = np.argsort(fields[2], kind="stable")
+    fields = [f[order] for f in fields]
+    positions, normals, object_index, material, two_sided, casts, receives = fields
+    return TriangleSoup(positions, normals, object_index, material, two_sided, casts, receives,
+                        final_names)
+
+
+def camera_params(scene, camera_object=None) -> CameraParams:
+    """The camera of ``scene`` (or ``camera_object``) and the scene's render size, as numbers."""
+    cam_obj = scene.camera if camera_object is None else camera_object
+    if cam_obj is None:
+        raise ValueError(f"the scene {scene.name!r} has no camera; add one and make it the "
+                         "active camera (Scene properties > Camera), or pass camera_object.")
+    if cam_obj.type != "CAMERA":
+        raise ValueError(f"the scene has no camera; {cam_obj.name!r} is a {cam_obj.type.lower()} "
+                         "object, not a camera.")
+    cam = cam_obj.data
+    if cam.type not in ("PERSP", "ORTHO"):
+        raise ValueError(f"camera {cam_obj.name!r} is {cam.type}; only perspective and "
+                         "orthographic cameras are supported.")
+    render = scene.render
+    # Blender's BKE_render_resolution: integer arithmetic, rounding down.
+    width = render.resolution_x * render.resolution_percentage // 100
+    height = render.resolution_y * render.resolution_percentage // 100
+    matrix = np.array(cam_obj.matrix_world, dtype=np.float64)
+    for i in range(3):  # the view ignores the camera's scale (Blender normalizes the axes)
+        length = np.linalg.norm(matrix[:3, i])
+        if length > 0:
+            matrix[:3, i] /= length
+    return CameraParams(
+        world_from_camera=matrix,
+        projection=cam.type,
+        lens=float(cam.lens),
+        sensor_width=float(cam.sensor_width),
+        sensor_height=float(cam.sensor_height),
+        sensor_fit=cam.sensor_fit,
+        shift_x=float(cam.shift_x),
+        shift_y=float(cam.shift_y),
+        ortho_scale=float(cam.ortho_scale),
+        clip_start=float(cam.clip_start),
+        clip_end=float(cam.clip_end),
+        width=int(width),
+        height=int(height),
+        pixel_aspect_x=float(render.pixel_aspect_x),
+        pixel_aspect_y=float(render.pixel_aspect_y),
+    )
