@@ -43,7 +43,7 @@ class _MeshData:
 
 @dataclass
 class _Placement:
-    matrix: np.ndarray        # (4, 4) float64 world matrix
+    matrix: list              # the world matrix's 16 numbers, row by row
     object_index: int
     two_sided: bool | None    # None: AUTO (decided by the mesh's closedness)
     casts: bool
@@ -110,7 +110,7 @@ def object_settings(obj) -> tuple[bool | None, bool, bool]:
 def _place(data: _MeshData, placements: list[_Placement]):
     """World triangles of every placement of one mesh: positions, normals, flags (batched)."""
     k = len(placements)
-    m = np.stack([p.matrix for p in placements])                 # (k, 4, 4)
+    m = np.array([p.matrix for p in placements], dtype=np.float64).reshape(k, 4, 4)
     a = m[:, :3, :3]
     t = m[:, :3, 3]
     verts = np.einsum("kij,vj->kvi", a, data.co.astype(np.float64)) + t[:, None, :]
@@ -158,7 +158,8 @@ def extract_soup(depsgraph, *, object_filter=None) -> TriangleSoup:
     names: list = []                # per entry: (name, instancer pointer, instancer name) or None
     covered: set = set()            # (object, instancer) pairs whose evaluated mesh was listed
     pending: list = []              # non-mesh entries that may need to_mesh()
-    visible: dict = {}              # original pointer -> bool
+    visible: dict = {}              # (original pointer, check view layer) -> bool
+    settings: dict = {}             # original pointer -> object_settings()
 
     def is_visible(orig, check_view_layer: bool) -> bool:
         key = (orig.as_pointer(), check_view_layer)
@@ -213,9 +214,12 @@ def extract_soup(depsgraph, *, object_filter=None) -> TriangleSoup:
             name = (orig.name, None, None)
         else:
             name = (orig.name, parent.as_pointer(), parent.name)
-        two_sided, casts, receives = object_settings(orig)
-        placement = _Placement(np.array(inst.matrix_world, dtype=np.float64), len(names),
-                               two_sided, casts, receives)
+        settings_key = orig.as_pointer()
+        if settings_key not in settings:
+            settings[settings_key] = object_settings(orig)
+        mw = inst.matrix_world  # float32; unpacked flat (np.array(Matrix) is ten times slower)
+        placement = _Placement([*mw[0], *mw[1], *mw[2], *mw[3]], len(names),
+                               *settings[settings_key])
         names.append(name)
         if is_mesh:
             groups.setdefault(key, []).append(placement)

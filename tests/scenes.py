@@ -1,0 +1,156 @@
+"""The real test scenes of ``../shared/scenes``, loaded into Blender for tests and benchmarks.
+
+The meshes are read where they lie (``/work/shared/scenes`` beside the repository); they are never
+copied into the repository (their licences do not allow it, see each folder's PROVENANCE.txt).
+``scene_available`` needs no Blender, so it can drive ``pytest.mark.skipif``; the loaders import
+bpy. Every loader resets Blender to an empty scene, so call it before anything else of a test.
+
+    from scenes import load_sibenik, skip_unless
+    @skip_unless("sibenik")
+    def test_something():
+        scene = load_sibenik()
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+SCENES = Path(__file__).resolve().parents[2] / "shared" / "scenes"
+
+# short names for the files the loaders read
+FILES = {
+    "sibenik": "sibenik/sibenik.obj",
+    "bunny": "classics/stanford-bunny.obj",
+    "teapot": "classics/teapot.obj",
+    "suzanne": "classics/suzanne.obj",
+    "cornell": "classics/cornell.obj",
+    "tudorhouse": "classics/tudorhouse.obj",
+    "sponza_ivy": "intel_sponza/ivy/sponza_ivy.gltf",
+    "sponza_curtains": "intel_sponza/curtains/sponza_curtains.gltf",
+}
+
+# Sibenik: the central nave runs along -x towards the altar; its column rows stand at y = ±4
+# (8 m between their axes), the outer walls at y ≈ -8.5 and +8, the floor at z = 0.
+SIBENIK_CAMERA = dict(location=(25.0, 0.0, 4.0), target=(-10.0, 0.0, 6.0), lens=18.0)
+SIBENIK_DELTA = 0.4  # 1/20 of the 8 m nave
+# The bunny is scaled ×10 (about 1.55 m long, 1.54 m tall) and stands on the floor at z = 0.
+BUNNY_SCALE = 10.0
+BUNNY_DELTA = 0.25
+BUNNY_CAMERA = dict(location=(2.75, -5.5, 2.25), target=(0.0, 0.0, 0.6875), lens=50.0)
+
+
+def scene_path(name: str) -> Path:
+    """The file of a short name (see FILES) or of a path relative to the scenes folder."""
+    return SCENES / FILES.get(name, name)
+
+
+def scene_available(name: str) -> bool:
+    """True when the scene's file (a short name of FILES, or a relative path) is present."""
+    return scene_path(name).is_file()
+
+
+def skip_unless(name: str):
+    """``pytest.mark.skipif`` for a test that needs the scene ``name``."""
+    import pytest
+
+    return pytest.mark.skipif(not scene_available(name),
+                              reason=f"{scene_path(name)} is not there (../shared/scenes)")
+
+
+def _reset():
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return bpy.context.scene
+
+
+def _import_obj(name: str):
+    """Import a Y-up OBJ with Z up in Blender; returns the new objects."""
+    import bpy
+
+    path = scene_path(name)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is not there: the shared scenes are expected in {SCENES}")
+    before = set(bpy.data.objects)
+    bpy.ops.wm.obj_import(filepath=str(path), forward_axis="NEGATIVE_Z", up_axis="Y")
+    return [o for o in bpy.data.objects if o not in before]
+
+
+def _setup(scene, width, height, delta, camera, clip=(0.05, 500.0)):
+    import bpy
+    from mathutils import Vector
+
+    scene.render.resolution_x, scene.render.resolution_y = int(width), int(height)
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    data = bpy.data.cameras.new("Camera")
+    data.lens = camera["lens"]
+    data.sensor_fit = "AUTO"
+    data.clip_start, data.clip_end = clip
+    cam = bpy.data.objects.new("Camera", data)
+    cam.location = camera["location"]
+    direction = Vector(camera["target"]) - Vector(camera["location"])
+    cam.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    world = bpy.data.worlds.new("World")
+    world.light_settings.distance = delta
+    scene.world = world
+    scene["aov_delta"] = float(delta)
+    bpy.context.view_layer.update()
+    return scene
+
+
+def load_sibenik(width: int = 320, height: int = 180):
+    """The Sibenik cathedral (one object, 76,505 triangles after Blender drops the zero-area ones),
+    seen from the entrance end of the nave towards the altar: columns, floor and arches.
+    ``aov_delta`` = SIBENIK_DELTA (0.4 m). Returns the scene."""
+    scene = _reset()
+    _import_obj("sibenik")
+    return _setup(scene, width, height, SIBENIK_DELTA, SIBENIK_CAMERA, clip=(0.05, 200.0))
+
+
+def load_bunny_on_floor(width: int = 320, height: int = 180):
+    """The Stanford bunny (69,451 triangles, open at its base), scaled ×10 and standing on an open
+    6×6 m floor quad, seen from the front-right and a little above. ``aov_delta`` = BUNNY_DELTA
+    (0.25 m). Returns the scene."""
+    import bpy
+    import numpy as np
+
+    scene = _reset()
+    (bunny,) = _import_obj("bunny")
+    bunny.name = "Bunny"
+    bunny.scale = (BUNNY_SCALE,) * 3
+    bpy.context.view_layer.update()
+    # put it on the floor, centred: from the world bounding box of its vertices
+    me = bunny.data
+    co = np.empty(len(me.vertices) * 3, dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    m = np.array(bunny.matrix_world, dtype=np.float64)
+    world = co.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+    lo, hi = world.min(axis=0), world.max(axis=0)
+    shift = np.array([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    bunny.location = tuple(np.array(bunny.location) + shift)
+    floor = bpy.data.meshes.new("Floor")
+    floor.from_pydata([(-3.0, -3.0, 0.0), (3.0, -3.0, 0.0), (3.0, 3.0, 0.0), (-3.0, 3.0, 0.0)],
+                      [], [(0, 1, 2, 3)])
+    floor.update()
+    scene.collection.objects.link(bpy.data.objects.new("Floor", floor))
+    return _setup(scene, width, height, BUNNY_DELTA, BUNNY_CAMERA, clip=(0.05, 100.0))
+
+
+def preview(scene, path):
+    """Render a quick Workbench look at the scene's framing to ``path`` (PNG)."""
+    import bpy
+
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.display.shading.light = "STUDIO"
+    scene.display.shading.show_cavity = False
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    return Path(path)
+
+
+__all__ = ["SCENES", "FILES", "scene_path", "scene_available", "skip_unless", "load_sibenik",
+           "load_bunny_on_floor", "preview", "SIBENIK_CAMERA", "SIBENIK_DELTA", "BUNNY_CAMERA",
+           "BUNNY_DELTA", "BUNNY_SCALE"]
