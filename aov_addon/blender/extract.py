@@ -20,6 +20,7 @@ import bpy
 import numpy as np
 
 from ..core.soup import CameraParams, TriangleSoup
+from ..core.topology import closed_faces
 
 __all__ = ["extract_soup", "camera_params", "object_settings"]
 
@@ -38,7 +39,7 @@ class _MeshData:
     tri_verts: np.ndarray     # (t, 3) int32 vertex indices
     tri_normals: np.ndarray   # (t, 3, 3) float32 corner normals
     material: np.ndarray      # (t,) int32
-    closed: bool              # every edge with a face is used by exactly two faces
+    closed: np.ndarray        # (t,) bool: the triangle's connected surface is closed
 
 
 @dataclass
@@ -68,10 +69,15 @@ def _read_mesh(mesh) -> _MeshData | None:
     mesh.corner_normals.foreach_get("vector", corner_normals)
     edge_index = np.empty(nl, dtype=np.int32)
     mesh.loops.foreach_get("edge_index", edge_index)
-    faces_per_edge = np.bincount(edge_index, minlength=ne)
-    # Loose edges (no face) make no surface and no hole: they do not open a mesh.
-    used = faces_per_edge[faces_per_edge > 0]
-    closed = bool(used.size) and bool((used == 2).all())
+    npoly = len(mesh.polygons)
+    loop_total = np.empty(npoly, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", loop_total)
+    tri_polygon = np.empty(nt, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("polygon_index", tri_polygon)
+    # Loose edges (no face) make no surface and no hole: they do not open a mesh. Polygons' loops
+    # are stored contiguously in polygon order, so the polygon of each loop is a repeat.
+    face_of_loop = np.repeat(np.arange(npoly), loop_total)
+    closed = closed_faces(face_of_loop, edge_index, npoly, ne)[tri_polygon]
     return _MeshData(
         co=co.reshape(nv, 3),
         tri_verts=tri_verts.reshape(nt, 3),
@@ -132,13 +138,14 @@ def _place(data: _MeshData, placements: list[_Placement]):
         normals[mirrored] = normals[mirrored][:, :, [0, 2, 1]]
     nt = len(data.tri_verts)
     per = lambda values, dtype: np.repeat(np.asarray(values, dtype=dtype), nt)  # noqa: E731
-    two_sided = [(not data.closed) if p.two_sided is None else p.two_sided for p in placements]
+    two_sided = np.concatenate([~data.closed if p.two_sided is None else np.full(nt, p.two_sided)
+                                for p in placements])
     return (
         positions.reshape(k * nt, 3, 3),
         normals.astype(np.float32).reshape(k * nt, 3, 3),
         per([p.object_index for p in placements], np.int32),
         np.tile(data.material, k),
-        per(two_sided, bool),
+        two_sided,
         per([p.casts for p in placements], bool),
         per([p.receives for p in placements], bool),
     )
