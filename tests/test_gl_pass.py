@@ -110,3 +110,43 @@ def test_no_nan_on_degenerate_input(renderer):
                                  BakeSettings(1.0, falloff))
         assert np.isfinite(result.accessibility).all()
         assert ((result.accessibility >= 0) & (result.accessibility <= 1)).all()
+
+
+def test_chunked_steps_equal_one_draw_and_cancel_cleans_up(renderer):
+    soup = boxes_soup()
+    cam = boxes_camera(32, 18)
+    settings = BakeSettings(1.0, "linear", compensation="none")
+    whole = renderer.render(soup, cam, settings)
+    steps = renderer.steps(soup, cam, settings, chunk=5)
+    fractions = []
+    while True:
+        try:
+            fractions.append(next(steps)[0])
+        except StopIteration as done:
+            chunked = done.value
+            break
+    assert len(fractions) > 5 and fractions == sorted(fractions) and fractions[-1] <= 1.0
+    assert np.abs(chunked.accessibility - whole.accessibility).max() <= 1e-6
+    # cancel half-way: closing the generator releases its GL objects, and the next bake is intact
+    steps = renderer.steps(soup, cam, settings, chunk=5)
+    for _ in range(4):
+        next(steps)
+    steps.close()
+    again = renderer.render(soup, cam, settings)
+    assert again.accessibility.tobytes() == whole.accessibility.tobytes()
+
+
+def test_view_culling_drops_far_triangles(renderer):
+    soup = boxes_soup()
+    far = TriangleSoup.from_positions(np.array([[[500, 500, 0], [501, 500, 0], [500, 501, 0]]], float),
+                                      names=["far"])
+    result = renderer.render(TriangleSoup.concatenate([soup, far]), boxes_camera(16, 9), BakeSettings(1.0))
+    assert result.stats["prisms"] == result.stats["triangles"] - 1 - _outside_count(soup)
+
+
+def _outside_count(soup):
+    from aov_addon.core.camera import frustum_planes
+    from aov_addon.core.view import outside_frustum
+    cam = boxes_camera(16, 9)
+    view = to_camera_space(soup, cam)
+    return int(outside_frustum(view.positions, frustum_planes(cam), 1.0).sum())

@@ -21,6 +21,9 @@ from .soup import CameraParams, TriangleSoup
 from .tolerance import TOL
 from .view import ViewGeometry, cull_for_camera, to_camera_space
 
+# prisms per draw call: bounds GPU memory and the time between progress steps
+PRISM_CHUNK = 32768
+
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
     0, 2, 1, 1, 2, 3,   # z = 0 (outward −z)
@@ -182,7 +185,21 @@ class CameraPassRenderer:
 
     def render(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
                progress=None) -> CameraResult:
-        """The whole camera pass; ``progress(fraction, text)`` is called between stages."""
+        """The whole camera pass, blocking; ``progress(fraction, text)`` is called between steps."""
+        steps = self.steps(soup, cam, settings)
+        while True:
+            try:
+                fraction, text = next(steps)
+            except StopIteration as done:
+                return done.value
+            if progress:
+                progress(fraction, text)
+
+    def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
+              chunk: int = PRISM_CHUNK):
+        """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
+        work, returns the CameraResult. A modal operator advances it from a timer; closing it
+        early (cancel) releases every GL object it made and leaves nothing behind."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
@@ -193,25 +210,6 @@ class CameraPassRenderer:
         stats["triangles"] = int(len(soup))
         stats["triangles_valid"] = int(soup.valid.sum())
         stats["triangles_drawn"] = int(drawn.sum())
-        t1 = time.perf_counter()
-        stats["seconds_prepare"] = t1 - t0
-        if progress:
-            progress(0.05, "G-buffer")
-
-        gfbo, pos_tex, nrm_tex, depth = self.render_gbuffer(view, drawn, projection, (w, h))
-        ctx.finish()
-        t2 = time.perf_counter()
-        stats["seconds_gbuffer"] = t2 - t1
-
-        # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
-        acc_tex = ctx.texture((w, h), 1, dtype="f4")
-        acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
-        acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
-        sum_tex = ctx.texture((w, h), 1, dtype="f4")
-        sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
-        sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
-        resolve = self._program("fullscreen.vert", "resolve.frag")
-        resolve["occlusion_sum"].value = 2
         occ_pos, occ_two, occ_obj = occluder_arrays(view, occluders, settings)
         stats["prisms"] = int(len(occ_pos))
         if settings.compensation == "objects":
@@ -219,30 +217,60 @@ class CameraPassRenderer:
             groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
         else:
             groups = [np.arange(len(occ_pos))] if len(occ_pos) else []
-        for number, group in enumerate(groups):
-            sum_fbo.use()
-            sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
-            self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, occ_pos[group], occ_two[group],
-                                    projection, settings)
-            sum_tex.use(2)
-            ctx.disable(ctx.DEPTH_TEST)
-            ctx.enable(ctx.BLEND)
-            ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
-            self._fullscreen(resolve, acc_fbo)
-            ctx.disable(ctx.BLEND)
-            if progress:
-                progress(0.1 + 0.85 * (number + 1) / len(groups), f"occlusion volumes {number + 1}/{len(groups)}")
-        ctx.finish()
-        t3 = time.perf_counter()
-        stats["seconds_volumes"] = t3 - t2
         stats["groups"] = len(groups)
+        t1 = time.perf_counter()
+        stats["seconds_prepare"] = t1 - t0
+        yield 0.02, "G-buffer"
 
-        acc = np.frombuffer(acc_tex.read(), dtype=np.float32).reshape(h, w)[::-1]
-        pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
-        nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
-        self._idle_fbo.use()
-        for obj in (gfbo, pos_tex, nrm_tex, depth, acc_fbo, acc_tex, sum_fbo, sum_tex):
-            obj.release()
+        made = []
+        try:
+            gfbo, pos_tex, nrm_tex, depth = self.render_gbuffer(view, drawn, projection, (w, h))
+            made += [gfbo, pos_tex, nrm_tex, depth]
+            ctx.finish()
+            t2 = time.perf_counter()
+            stats["seconds_gbuffer"] = t2 - t1
+            # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
+            acc_tex = ctx.texture((w, h), 1, dtype="f4")
+            acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
+            sum_tex = ctx.texture((w, h), 1, dtype="f4")
+            sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
+            made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
+            sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
+            acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
+            resolve = self._program("fullscreen.vert", "resolve.frag")
+            resolve["occlusion_sum"].value = 2
+            total = max(1, len(occ_pos))
+            done = 0
+            yield 0.05, "occlusion volumes"
+            for group in groups:
+                sum_fbo.use()
+                sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
+                for first in range(0, len(group), chunk):
+                    part = group[first:first + chunk]
+                    self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, occ_pos[part], occ_two[part],
+                                            projection, settings)
+                    done += len(part)
+                    if len(group) > chunk:
+                        ctx.finish()
+                        yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+                sum_tex.use(2)
+                ctx.disable(ctx.DEPTH_TEST)
+                ctx.enable(ctx.BLEND)
+                ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
+                self._fullscreen(resolve, acc_fbo)
+                ctx.disable(ctx.BLEND)
+                if len(group) <= chunk:
+                    yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+            ctx.finish()
+            t3 = time.perf_counter()
+            stats["seconds_volumes"] = t3 - t2
+            acc = np.frombuffer(acc_tex.read(), dtype=np.float32).reshape(h, w)[::-1]
+            pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+            nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+        finally:
+            self._idle_fbo.use()
+            for obj in made:
+                obj.release()
         check_errors(ctx, "after the camera pass")
         coverage = nrm[:, :, 3] > 0.5
         accessibility = np.where(coverage, np.nan_to_num(acc, nan=1.0), 1.0).clip(0.0, 1.0).astype(np.float32)
