@@ -89,7 +89,7 @@ def main() -> int:
                 times.append(time.perf_counter() - t)
             mask = result.coverage & (ref["coverage"] > 0.5)
             stats = error_stats(result.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"], mask)
-            row = dict(scene=name, triangles=int(soup.valid.sum()), pixels=int(cam.width * cam.height),
+            row = dict(scene=name, triangles=int(soup.valid.sum()), image_pixels=int(cam.width * cam.height),
                        delta=delta, falloff=falloff, rule=rule, nodes=nodes, compensation=compensation,
                        seconds=statistics.median(times), **stats)
             rows.append(row)
