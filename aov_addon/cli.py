@@ -24,7 +24,7 @@ from pathlib import Path
 from .core.kernel import DEFAULT_NODES, FALLOFFS
 from .core.settings import COMPENSATIONS, RULES, BakeSettings, SettingsError, check_resolution
 
-TARGETS = ("camera",)
+TARGETS = ("camera", "vertex", "texture")
 
 
 class BakeError(RuntimeError):
@@ -40,7 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="aov", description="Bake ambient occlusion with Ambient Occlusion Volumes.")
     sub = parser.add_subparsers(dest="command", required=True)
     bake = sub.add_parser("bake", help="bake accessibility from a .blend file")
-    bake.add_argument("scene", help=".blend file to read (never modified)")
+    bake.add_argument("scene", nargs="*", help=".blend file(s) to read (never modified); inside "
+                      "`blender -b SCENE.blend -c aov bake`, the file Blender opened")
+    bake.add_argument("--frames", help="bake frames A-B (or N) of an animated scene, one file per "
+                      "frame: the last run of # in an output path is the frame number, else _0001 "
+                      "is added before the extension; with several .blend files, {name} in a path "
+                      "or a folder gives each file its own outputs")
     bake.add_argument("--target", choices=TARGETS, default="camera")
     bake.add_argument("--camera", help="camera object name (default: the scene's active camera)")
     bake.add_argument("--delta", type=float, help="occlusion distance δ in scene units "
@@ -56,16 +61,32 @@ def build_parser() -> argparse.ArgumentParser:
                       help="objects: occluding objects combine as independent (1 − Π(1 − AOᵢ)); none: plain sum")
     bake.add_argument("--width", type=int, help="pixels (default: the scene's render resolution)")
     bake.add_argument("--height", type=int)
-    bake.add_argument("--out", required=True, help="OpenEXR file to write")
+    bake.add_argument("--out", help="OpenEXR file to write (camera and texture targets)")
     bake.add_argument("--preview", help="also write an 8-bit PNG preview here")
     bake.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
+    # vertex and texture targets (blender/cli_targets.py)
+    bake.add_argument("--objects", help="vertex, texture: the receiving meshes, NAME[,NAME…]")
+    bake.add_argument("--save", help="vertex, texture: write the baked scene to this new .blend "
+                      "(never SCENE.blend)")
+    bake.add_argument("--replace", action="store_true",
+                      help="vertex, texture: allow replacing an existing attribute or image of that name")
+    bake.add_argument("--attribute", help="vertex: colour attribute name (default AOV)")
+    bake.add_argument("--domain", choices=("POINT", "CORNER"), help="vertex: POINT (default) or CORNER")
+    bake.add_argument("--vertex-mode", choices=("point", "area"),
+                      help="vertex: point (default, one sample at the vertex, as Cycles) or area "
+                      "(mean over the surrounding faces)")
+    bake.add_argument("--color-type", choices=("FLOAT_COLOR", "BYTE_COLOR"),
+                      help="vertex: float (default) or byte colour attribute")
+    bake.add_argument("--uv", help="texture: UV map name (default: the active render UV map)")
+    bake.add_argument("--size", type=int, help="texture: width and height in texels")
+    bake.add_argument("--margin", type=int, help="texture: margin in texels (default 16)")
+    bake.add_argument("--supersample", type=int, help="texture: samples per texel along each axis (default 1)")
+    bake.add_argument("--image", help="texture with --save: name of the Blender image (default AOV_<object>)")
     return parser
 
 
 def _scene_delta(scene):
-    settings = getattr(scene, "aov", None)
-    if settings is not None and getattr(settings, "delta", 0) > 0:
-        return float(settings.delta)
+    # the add-on's Scene.aov.delta is stored as this custom property (blender/properties.py)
     value = scene.get("aov_delta") if hasattr(scene, "get") else None
     return float(value) if value is not None else None
 
@@ -77,6 +98,11 @@ def bake(args, log=print) -> dict:
     scene_path = Path(args.scene)
     if not scene_path.is_file():
         raise BakeError(f"scene file not found: {scene_path}")
+    if args.target != "camera":  # vertex and texture bakes
+        from .blender.cli_targets import bake_target
+        return bake_target(args, scene_path, _scene_delta, BakeError)
+    if args.out is None:
+        raise BakeError("the camera target needs --out OUT.exr")
     if args.delta is not None:
         BakeSettings(args.delta, args.falloff, args.rule, args.nodes, args.compensation)
     if (args.width is None) != (args.height is None):
@@ -90,6 +116,7 @@ def bake(args, log=print) -> dict:
 
     import bpy  # only here: the rest of the command line works without Blender
 
+    from .blender import images as image_files  # OpenImageIO, or Blender's writer where it is missing
     from .blender.extract import camera_params, extract_soup
 
     try:
@@ -98,6 +125,8 @@ def bake(args, log=print) -> dict:
         raise BakeError(f"cannot open {scene_path}: {str(error).strip().splitlines()[-1]}") from None
     start = time.perf_counter()
     scene = bpy.context.scene
+    if getattr(args, "frame", None) is not None:
+        scene.frame_set(args.frame)
     delta = args.delta if args.delta is not None else _scene_delta(scene)
     if delta is None:
         raise BakeError("no --delta given and the scene has no AOV distance set; pass --delta in scene units")
@@ -126,9 +155,9 @@ def bake(args, log=print) -> dict:
     renderer = CameraPassRenderer()
     result = renderer.render(soup, cam, settings)
     rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
-    image_io.write_exr(out, rgba, {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff})
+    image_files.write_exr(out, rgba, {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff})
     if preview is not None:
-        image_io.write_png(preview, rgba)
+        image_files.write_png(preview, rgba)
     seconds = time.perf_counter() - start
     covered = result.accessibility[result.coverage]
     report = {
@@ -154,11 +183,54 @@ def bake(args, log=print) -> dict:
     return report
 
 
+def _loaded_blend() -> str:
+    """The .blend Blender opened (``blender -b SCENE.blend -c aov bake …``)."""
+    try:
+        import bpy
+    except ImportError:
+        bpy = None
+    path = bpy.data.filepath if bpy is not None else ""
+    if not path:
+        raise BakeError("give the .blend file to bake: bake SCENE.blend …, or blender -b SCENE.blend -c aov bake …")
+    return path
+
+
+def bake_all(args, log=print) -> dict:
+    """Every (scene, frame) of the command line (batch.py): all scene files and output folders are
+    checked before the first bake. With more than one bake each prints its own JSON line (with
+    ``scene`` and ``frame``) as it ends, and the returned last line is ``batch.summary``."""
+    from . import batch
+    from .core import image_io
+
+    if not args.scene:
+        args.scene = [_loaded_blend()]
+    try:
+        jobs = batch.expand(args)
+    except batch.BatchError as error:
+        raise BakeError(str(error)) from None
+    for job in jobs:
+        if not Path(job.scene).is_file():
+            raise BakeError(f"scene file not found: {job.scene}")
+        for arg in batch.PATH_ARGS:
+            if getattr(job, arg, None):
+                image_io.check_writable(getattr(job, arg))
+    reports = []
+    for job in jobs:
+        report = bake(job)
+        if job.frame is not None:
+            report["frame"] = job.frame
+        if len(jobs) > 1:
+            report["scene"] = str(job.scene)
+            log(json.dumps(report, allow_nan=False))
+        reports.append(report)
+    return reports[0] if len(jobs) == 1 else batch.summary(reports)
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(argv)
-        report = bake(args)
+        report = bake_all(args)
     except SystemExit as exit_:  # --help
         return int(exit_.code or 0)
     except (BakeError, SettingsError, OSError) as error:

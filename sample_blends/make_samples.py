@@ -117,9 +117,12 @@ def room_scene():
     # table: a thin top plane (double-sided quad) on four box legs
     tx, ty, tz, hw, hd, leg = 0.25, 0.25, 0.75, 0.625, 0.375, 0.0625
     quad("TableTop", [(-hw, -hd, 0), (hw, -hd, 0), (hw, hd, 0), (-hw, hd, 0)], (tx, ty, tz))
+    # the legs stop 1/64 m under the top: faces that coincide with it (a leg's top in the table
+    # top's plane) make every renderer's answer there arbitrary, Cycles' included
+    gap = 0.015625
     for i, (sx, sy) in enumerate([(-1, -1), (1, -1), (1, 1), (-1, 1)]):
-        box(f"TableLeg{i}", (leg, leg, tz),
-            (tx + sx * (hw - leg), ty + sy * (hd - leg), 0.5 * tz))
+        box(f"TableLeg{i}", (leg, leg, tz - gap),
+            (tx + sx * (hw - leg), ty + sy * (hd - leg), 0.5 * (tz - gap)))
     # sofa against the left wall: seat block, backrest and two arms
     box("SofaSeat", (0.875, 2.0, 0.4375), (x0 + 0.125 + 0.4375, -0.25, 0.21875))
     box("SofaBack", (0.25, 2.0, 0.875), (x0 + 0.125, -0.25, 0.4375))

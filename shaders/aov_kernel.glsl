@@ -5,7 +5,8 @@
 //   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP, AOV_RULE_EXACT or AOV_RULE_PAPER,
 //   AOV_NODES_LOG, AOV_NODES_LIN (Gauss-Legendre nodes on [0, 1] of the two parts of the radius
 //   integral of the exact linear falloff; uniforms aov_log_x/w and aov_lin_x/w), AOV_LOG_SPAN,
-//   AOV_COPLANAR, AOV_CROSS_FLOOR, AOV_DEGENERATE_AREA (from aov_addon/core/tolerance.py).
+//   AOV_COPLANAR, AOV_COPLANAR_PER_DISTANCE, AOV_CROSS_FLOOR, AOV_DEGENERATE_AREA (from
+//   aov_addon/core/tolerance.py).
 
 #ifndef AOV_KERNEL_GLSL
 #define AOV_KERNEL_GLSL
@@ -25,6 +26,11 @@ vec3 aov_edge_term(vec3 a, vec3 b) {
     float s = length(c);
     float theta = atan(s, dot(a, b));
     return c * (theta / max(s, AOV_CROSS_FLOOR));
+}
+
+// kernel.coplanar_threshold: the edge-on threshold for a receiver at this camera distance
+float aov_coplanar_threshold(float distance_to_camera, float inv_delta) {
+    return max(AOV_COPLANAR, AOV_COPLANAR_PER_DISTANCE * distance_to_camera * inv_delta);
 }
 
 vec3 aov_safe_normalize(vec3 v) {
@@ -100,7 +106,8 @@ vec3 aov_polygon_contour(vec3 poly[4]) {
 }
 
 // Occlusion of a receiver at the origin with unit normal n by the triangle (p0, p1, p2), in [0, 1].
-float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided) {
+// coplanar: the plane distance under which the triangle is seen edge-on (see coplanar_threshold).
+float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float coplanar) {
     vec3 c = cross(p1 - p0, p2 - p0);
     float area2 = length(c);
     vec3 e0 = p1 - p0, e1 = p2 - p1, e2 = p0 - p2;
@@ -108,7 +115,7 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided) {
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
     float h = dot(m, p0);
-    if (abs(h) <= AOV_COPLANAR || abs(h) >= 1.0) return 0.0;
+    if (abs(h) <= coplanar || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
     // Sutherland-Hodgman clip to n.y >= 0; crossings only between d >= 0 and d < 0 corners

@@ -16,7 +16,11 @@ void main() {
     if (normal.w == 0.0 || position.w == 0.0) discard;
     vec3 x = position.xyz;
     float occlusion = aov_occlusion((f_a - x) * inv_delta, (f_b - x) * inv_delta,
-                                    (f_c - x) * inv_delta, normal.xyz, f_two_sided > 0.5);
+                                    (f_c - x) * inv_delta, normal.xyz, f_two_sided > 0.5,
+                                    aov_coplanar_threshold(length(x), inv_delta));
     if (occlusion <= 0.0) discard;
-    out_occlusion = vec4(occlusion, 0.0, 0.0, 0.0);
+    // front (the receiver on the side the triangle's normal points to) and back contributions
+    // go to separate channels: the compensation decides how the two sides combine
+    bool front = dot(cross(f_b - f_a, f_c - f_a), f_a - x) < 0.0;
+    out_occlusion = front ? vec4(occlusion, 0.0, 0.0, 0.0) : vec4(0.0, occlusion, 0.0, 0.0);
 }

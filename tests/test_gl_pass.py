@@ -11,19 +11,25 @@ from geometry import boxes_camera, boxes_soup, look_at
 from aov_addon.core.soup import CameraParams
 
 
-def numpy_occlusion_sum(result, soup, cam, settings):
-    """Σ over every casting triangle (no culling, no prisms) of the numpy kernel at each pixel."""
+def numpy_occlusion_sum(result, soup, cam, settings, side=None):
+    """Σ over every casting triangle (no culling, no prisms) of the numpy kernel at each pixel;
+    side 'front' or 'back' keeps the triangles whose front (back) faces the receiver."""
     view = to_camera_space(soup, cam)
     tris = view.positions[view.casts].astype(np.float64)
     two = view.two_sided[view.casts]
     ys, xs = np.nonzero(result.coverage)
     total = np.zeros(result.coverage.shape)
+    normal = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
     for y, x in zip(ys, xs):
         rx = result.position[y, x].astype(np.float64)
         rn = result.normal[y, x].astype(np.float64)
         p = (tris - rx) / settings.delta
         occ = kernel.occlusion(p, np.broadcast_to(rn, (len(p), 3)), two, settings.falloff,
-                               settings.rule, settings.nodes)
+                               settings.rule, settings.nodes,
+                               kernel.coplanar_threshold(np.linalg.norm(rx), settings.delta))
+        if side is not None:
+            front = np.einsum("ij,ij->i", normal, tris[:, 0] - rx) < 0
+            occ = occ[front] if side == "front" else occ[~front]
         total[y, x] = occ.sum()
     return total
 
@@ -54,7 +60,7 @@ def test_camera_inside_prisms(renderer):
 
 
 def test_object_compensation_matches_numpy(renderer):
-    """Compensation 'objects': accessibility = Π over objects of (1 − min(1, Σ of the object))."""
+    """Compensation 'objects': accessibility = Π over objects of (1 − min(1, max(Σ front, Σ back)))."""
     soup = boxes_soup()
     cam = boxes_camera(20, 12)
     settings = BakeSettings(1.0, "linear", compensation="objects")
@@ -65,7 +71,9 @@ def test_object_compensation_matches_numpy(renderer):
         part = TriangleSoup(soup.positions[keep], soup.normals[keep], soup.object_index[keep],
                             soup.material_index[keep], soup.two_sided[keep], soup.casts[keep],
                             soup.receives[keep], [soup.object_names[obj]])
-        expected *= 1.0 - np.minimum(1.0, numpy_occlusion_sum(result, part, cam, settings))
+        front = numpy_occlusion_sum(result, part, cam, settings, "front")
+        back = numpy_occlusion_sum(result, part, cam, settings, "back")
+        expected *= 1.0 - np.minimum(1.0, np.maximum(front, back))
     diff = np.abs(result.accessibility - expected)[result.coverage]
     assert diff.max() <= TOL.gl_vs_numpy, diff.max()
 

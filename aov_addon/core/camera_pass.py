@@ -56,9 +56,20 @@ def kernel_defines(settings: BakeSettings) -> dict:
         "AOV_NODES_LIN": split_nodes(settings.nodes)[1],
         "AOV_LOG_SPAN": float(LOG_SPAN),
         "AOV_COPLANAR": float(TOL.coplanar),
+        "AOV_COPLANAR_PER_DISTANCE": float(TOL.coplanar_per_distance),
         "AOV_CROSS_FLOOR": float(TOL.cross_floor),
         "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
     }
+
+
+def set_kernel_uniforms(prog, settings: BakeSettings) -> None:
+    """The kernel's uniforms (Gauss–Legendre nodes of the exact linear falloff) on any program that
+    includes aov_kernel.glsl; programs without them (step, paper) are left alone."""
+    for part, count in zip(("log", "lin"), split_nodes(settings.nodes)):
+        if prog.get(f"aov_{part}_x", None) is not None:
+            xs, ws = gauss_legendre_01(count)
+            prog[f"aov_{part}_x"].write(xs.astype("f4").tobytes())
+            prog[f"aov_{part}_w"].write(ws.astype("f4").tobytes())
 
 
 def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSettings):
@@ -148,11 +159,7 @@ class CameraPassRenderer:
         prog["inv_delta"].value = float(1.0 / settings.delta)
         prog["gbuffer_position"].value = 0
         prog["gbuffer_normal"].value = 1
-        for part, count in zip(("log", "lin"), split_nodes(settings.nodes)):
-            if prog.get(f"aov_{part}_x", None) is not None:
-                xs, ws = gauss_legendre_01(count)
-                prog[f"aov_{part}_x"].write(xs.astype("f4").tobytes())
-                prog[f"aov_{part}_w"].write(ws.astype("f4").tobytes())
+        set_kernel_uniforms(prog, settings)
         inst = np.empty((len(positions), 10), dtype=np.float32)
         inst[:, 0:9] = positions.reshape(-1, 9)
         inst[:, 9] = two_sided
@@ -232,12 +239,13 @@ class CameraPassRenderer:
             # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
             acc_tex = ctx.texture((w, h), 1, dtype="f4")
             acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
-            sum_tex = ctx.texture((w, h), 1, dtype="f4")
+            sum_tex = ctx.texture((w, h), 2, dtype="f4")
             sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
             made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
             sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
             acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
-            resolve = self._program("fullscreen.vert", "resolve.frag")
+            resolve = self._program("fullscreen.vert", "resolve.frag",
+                                    {"AOV_SIDES_MAX": settings.compensation == "objects"})
             resolve["occlusion_sum"].value = 2
             total = max(1, len(occ_pos))
             done = 0

@@ -25,7 +25,8 @@ Occlusion of a receiver (origin, unit normal n) by a triangle P, one of:
 
 Sidedness: a one-sided triangle occludes only receivers on its front side (m·(x − p₀) > 0, m by the
 right-hand rule); a two-sided one occludes from both sides. A receiver within ``TOL.coplanar`` of
-the triangle's plane sees it edge-on: 0.
+the triangle's plane sees it edge-on: 0 (the threshold grows with the receiver's distance to the
+camera, as float32 positions do: ``coplanar_threshold``).
 
 Arrays: ``p`` is (k, 3, 3) float (k receiver–triangle pairs), ``n`` is (k, 3) float, ``two_sided``
 is (k,) bool. Results are (k,) float64 in [0, 1].
@@ -40,6 +41,11 @@ RULES = ("exact", "paper")
 FALLOFFS = ("linear", "step")
 DEFAULT_NODES = 4
 MIN_NODES = 2
+
+
+def coplanar_threshold(distance_to_camera, delta):
+    """The edge-on threshold (units of δ) for a receiver at this distance from the camera."""
+    return np.maximum(TOL.coplanar, TOL.coplanar_per_distance * np.asarray(distance_to_camera) / delta)
 
 
 def _dot(a, b):
@@ -214,10 +220,12 @@ def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
 
 
 def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",
-              nodes: int = DEFAULT_NODES) -> np.ndarray:
+              nodes: int = DEFAULT_NODES, coplanar=TOL.coplanar) -> np.ndarray:
     """Occlusion of receivers at the origin by triangles ``p`` (already relative and in δ units).
 
-    p : (k, 3, 3) float, n : (k, 3) float unit normals, two_sided : (k,) bool or scalar.
+    p : (k, 3, 3) float, n : (k, 3) float unit normals, two_sided : (k,) bool or scalar,
+    coplanar : (k,) or scalar, the plane distance (units of δ) under which a triangle is seen
+    edge-on (``coplanar_threshold`` gives it for a receiver from its distance to the camera).
     Returns (k,) float64 in [0, 1].
     """
     if falloff not in FALLOFFS or rule not in RULES:
@@ -229,7 +237,7 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
     m, h, area2 = _plane(p)
     longest2 = np.max(_dot(p - p[:, [1, 2, 0]], p - p[:, [1, 2, 0]]), axis=1)
     alive = area2 > TOL.degenerate_area_rel * longest2
-    alive &= np.abs(h) > TOL.coplanar
+    alive &= np.abs(h) > np.broadcast_to(np.asarray(coplanar, dtype=np.float64), (k,))
     alive &= two_sided | (h < 0.0)  # one-sided: the receiver must be in front (m·(0 − p₀) > 0)
     alive &= np.abs(h) < 1.0
     alive &= np.all(np.isfinite(p), axis=(1, 2))

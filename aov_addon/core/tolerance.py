@@ -18,6 +18,11 @@ class Tolerances:
     # (coplanar contact). float32 camera-relative positions are good to ~1e-6 of the distance to the
     # camera, so this must stay well above that for scenes viewed from 1e3 δ away.
     coplanar: float = 1e-5
+    # ... and never less than this fraction of the receiver's distance to the camera: a G-buffer
+    # position in float32 is off by a few ulps of that distance (2⁻²³ ≈ 1.2e-7 each), so a receiver
+    # seen from 75 δ away sits ~1e-5 δ off its own triangle, which would then cover its whole
+    # hemisphere. 64 ulps.
+    coplanar_per_distance: float = 64 * 2.0 ** -23
     # Guards the divisions by |a × b| in the edge terms; in units of δ², far below any
     # contributing edge (its term is bounded by π whatever the guard).
     cross_floor: float = 1e-30
@@ -28,6 +33,20 @@ class Tolerances:
     gl_vs_numpy: float = 1e-4
     # The scene-invariance tests (translation, scale) allow this absolute accessibility change.
     invariance: float = 1e-3
+    # The inside test (core/enclosure.py) looks from the receiver moved this far along its normal,
+    # in units of δ: well above `coplanar` and float32 noise, so a floor point under a crate tests
+    # inside the crate and a point on a closed surface tests outside it; far below any wall
+    # thickness that matters at the scale of δ.
+    inside_offset: float = 1e-3
+    # A receiver is inside a closed surface when that surface's solid angle within δ exceeds this
+    # fraction of 4π. Exactly, outside gives ≤ 0 and inside ≥ 0 (enclosure.py); the threshold only
+    # has to clear float32 noise (~1e-6). A receiver inside whose surface within δ subtends less is
+    # treated as outside, which changes its occlusion by at most about that fraction.
+    inside_threshold: float = 1e-3
+    # Texture bakes of a flat quad against the camera pass over it, and the vertex bake against the
+    # camera pass at a pixel with the same receiver: the two GL paths differ only in float32
+    # rounding of camera-relative versus chunk-relative positions.
+    gather_vs_camera: float = 1e-4
 
 
 TOL = Tolerances()

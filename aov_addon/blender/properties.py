@@ -1,0 +1,201 @@
+"""The add-on's settings: ``Scene.aov`` (what and how to bake) and ``Object.aov`` (its role).
+
+The settings the command line also reads are stored as the ID's own custom properties, so that
+``python -m aov_addon bake`` (no add-on registered) and ``blender -c aov bake`` (add-on enabled) see
+the same values in a .blend: ``Scene.aov.delta`` is ``scene["aov_delta"]``, and ``Object.aov``'s
+sidedness, casts and receives are ``obj["aov_sidedness"]``, ``obj["aov_casts"]``,
+``obj["aov_receives"]`` (what ``extract.object_settings`` reads). ``settings_from_scene`` turns the
+scene's group into the frozen ``BakeSettings`` once; nothing below the operators reads properties.
+"""
+from __future__ import annotations
+
+import bpy
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
+
+from ..core.kernel import DEFAULT_NODES, MIN_NODES
+from ..core.settings import BakeSettings
+
+DEFAULT_DELTA = 1.0
+SIDEDNESS = ("AUTO", "ONE", "TWO")
+
+# -- custom-property backed values (shared with the command line) ------------------------------
+
+
+def _get_delta(self):
+    return float(self.id_data.get("aov_delta", DEFAULT_DELTA))
+
+
+def _set_delta(self, value):
+    self.id_data["aov_delta"] = float(value)
+
+
+def _get_sidedness(self):
+    value = str(self.id_data.get("aov_sidedness", "AUTO")).upper()
+    return SIDEDNESS.index(value) if value in SIDEDNESS else 0
+
+
+def _set_sidedness(self, value):
+    self.id_data["aov_sidedness"] = SIDEDNESS[value]
+
+
+def _flag(name):
+    def get(self):
+        return bool(self.id_data.get(name, True))
+
+    def set(self, value):
+        self.id_data[name] = bool(value)
+    return get, set
+
+
+_get_casts, _set_casts = _flag("aov_casts")
+_get_receives, _set_receives = _flag("aov_receives")
+
+
+def _is_camera(_self, obj):
+    return obj.type == "CAMERA"
+
+
+class AOVObjectSettings(bpy.types.PropertyGroup):
+    sidedness: EnumProperty(
+        name="Sidedness",
+        description="Which side of this object's faces occludes",
+        items=[("AUTO", "Auto", "Closed surfaces occlude only in front of their faces, open ones "
+                "(planes, cards) from both sides"),
+               ("ONE", "One-sided", "Faces occlude only receivers in front of them (normal side)"),
+               ("TWO", "Two-sided", "Faces occlude from both sides, as Cycles' rays see them")],
+        get=_get_sidedness, set=_set_sidedness)
+    casts: BoolProperty(
+        name="Casts", description="This object darkens others (and itself) within δ",
+        get=_get_casts, set=_set_casts)
+    receives: BoolProperty(
+        name="Receives", description="This object's surface is darkened by occluders within δ; "
+        "off: it stays white in camera bakes and is skipped by vertex and texture bakes",
+        get=_get_receives, set=_set_receives)
+
+    @classmethod
+    def register(cls):  # Blender calls this when the class is registered
+        bpy.types.Object.aov = PointerProperty(type=cls)
+
+    @classmethod
+    def unregister(cls):
+        del bpy.types.Object.aov
+
+
+class AOVSceneSettings(bpy.types.PropertyGroup):
+    # how AO is computed
+    delta: FloatProperty(
+        name="Distance δ",
+        description="Occlusion distance in scene units: geometry farther than this from a surface "
+        "point does not darken it (Cycles' AO distance). Stored as the scene's aov_delta",
+        min=1e-6, soft_min=0.001, soft_max=100.0, step=10, precision=3, unit="LENGTH",
+        get=_get_delta, set=_set_delta)
+    falloff: EnumProperty(
+        name="Falloff",
+        description="How an occluder's distance t weighs its occlusion",
+        items=[("linear", "Linear", "An occluder at distance t counts 1 − t/δ (obscurance): smooth, "
+                "no hard edge at δ"),
+               ("step", "Step", "Every occluder closer than δ counts fully, as Cycles' AO does")],
+        default="linear")
+    rule: EnumProperty(
+        name="Rule",
+        description="How one triangle's occlusion is integrated",
+        items=[("exact", "Exact", "The triangle clipped to the tangent plane and to the δ-ball, "
+                "integrated in closed form"),
+               ("paper", "Paper", "McGuire 2010: falloff at the nearest distance times the form "
+                "factor (faster, less accurate for triangles larger than δ)"),
+               ("split", "Split", "The paper's rule on triangles bisected until every edge is ≤ δ/2")],
+        default="exact")
+    nodes: IntProperty(
+        name="Nodes", description="Quadrature nodes over distance for the exact linear falloff "
+        "(more is slower and closer to the exact integral)",
+        default=DEFAULT_NODES, min=MIN_NODES, max=16)
+    compensation: EnumProperty(
+        name="Overlap",
+        description="How occlusion from several objects combines",
+        items=[("objects", "Per object", "Objects occlude independently: accessibility is the "
+                "product over objects of (1 − their occlusion); avoids counting overlaps twice"),
+               ("none", "Sum", "The plain sum over all triangles, clamped")],
+        default="objects")
+    target: EnumProperty(
+        name="Target", description="What the Bake button bakes",
+        items=[("CAMERA", "Camera", "The camera's view, one value per pixel, into an image"),
+               ("VERTEX", "Vertex Colours", "The selected meshes' vertices, into a colour attribute"),
+               ("TEXTURE", "Texture", "The selected meshes' UV layout, into an image")],
+        default="CAMERA")
+
+    # camera target
+    camera: PointerProperty(
+        name="Camera", type=bpy.types.Object, poll=_is_camera,
+        description="Camera to bake from (empty: the scene's active camera)")
+    use_scene_resolution: BoolProperty(
+        name="Scene Resolution", default=True,
+        description="Bake at the render resolution (Output properties, with its percentage)")
+    width: IntProperty(name="Width", default=1920, min=1, max=16384, subtype="PIXEL",
+                       description="Image width in pixels")
+    height: IntProperty(name="Height", default=1080, min=1, max=16384, subtype="PIXEL",
+                        description="Image height in pixels")
+
+    # texture target
+    texture_size: IntProperty(name="Size", default=1024, min=1, max=16384, subtype="PIXEL",
+                              description="Width and height of the baked texture in pixels")
+    uv_map: StringProperty(name="UV Map", default="",
+                           description="UV map to bake into (empty: each mesh's active render UV map)")
+    margin: IntProperty(name="Margin", default=16, min=0, max=256, subtype="PIXEL",
+                        description="Pixels the bake is extended past UV island borders, so mip "
+                        "maps and filtering do not bleed the background in")
+    supersample: IntProperty(name="Supersample", default=1, min=1, max=4,
+                             description="Samples per texel along each axis (anti-aliasing of "
+                             "island borders and fine geometry)")
+
+    # vertex target
+    attribute: StringProperty(name="Attribute", default="AOV",
+                              description="Colour attribute that receives the bake")
+    domain: EnumProperty(
+        name="Domain", default="POINT",
+        items=[("POINT", "Vertex", "One value per vertex"),
+               ("CORNER", "Face Corner", "One value per face corner (sharp edges stay sharp)")],
+        description="Where the colour attribute stores its values")
+    data_type: EnumProperty(
+        name="Type", default="FLOAT_COLOR",
+        items=[("FLOAT_COLOR", "Float", "32-bit float colour"),
+               ("BYTE_COLOR", "Byte", "8-bit colour (smaller, what game engines import)")],
+        description="Precision of the colour attribute")
+    vertex_mode: EnumProperty(
+        name="Sampling", default="point",
+        items=[("point", "Point", "One sample at the vertex with its normal, as Cycles bakes"),
+               ("area", "Area", "The mean over the faces around the vertex: no aliasing on "
+                "low-poly meshes (game and VR assets)")],
+        description="How a vertex's value is sampled")
+
+    # results
+    image_name: StringProperty(name="Image", default="AOV",
+                               description="Blender image that receives camera and texture bakes "
+                               "(float, Non-Color, packed into the .blend)")
+    use_image: BoolProperty(name="Image", default=True,
+                            description="Put the result into a Blender image")
+    filepath: StringProperty(name="File", default="", subtype="FILE_PATH",
+                             description="Also write the result to this OpenEXR file (empty: no "
+                             "file); '//' is the .blend's folder")
+    overwrite: BoolProperty(name="Overwrite", default=False,
+                            description="Allow the bake to replace the pixels of an existing image, "
+                            "the values of an existing attribute or an existing file "
+                            "(Ctrl+Z restores an image or attribute)")
+
+    @classmethod
+    def register(cls):
+        bpy.types.Scene.aov = PointerProperty(type=cls)
+
+    @classmethod
+    def unregister(cls):
+        del bpy.types.Scene.aov
+
+
+def settings_from_scene(scene) -> BakeSettings:
+    """The scene's AOV settings as the frozen ``BakeSettings`` (raises ``SettingsError``)."""
+    aov = scene.aov
+    return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation)
+
+
+# in dependency order, for the add-on's one register_classes_factory tuple
+CLASSES = (AOVObjectSettings, AOVSceneSettings)

@@ -1,0 +1,162 @@
+"""Vertex-colour bakes into Blender meshes: read the receivers, hand the gather to a worker, write.
+
+Thin: the work is ``core.bake_targets.vertex_bake_steps``. ``prepare_vertex_bake`` (main thread)
+reads and checks everything and returns an ``operators.PreparedBake``: its ``make_steps(ctx)``
+never touches bpy (it runs on the bake's own thread and GL context), its ``apply(result)`` (main
+thread) is the only part that changes Blender data, so a cancelled or failed bake leaves every
+mesh as it was.
+
+Writing (``write_attributes``): per mesh a new colour attribute (``FLOAT_COLOR`` or
+``BYTE_COLOR``, domain ``POINT`` or ``CORNER``) under a temporary name, filled with
+R = G = B = accessibility, A = 1 (linear values: a byte attribute stores them sRGB-encoded, as
+Blender stores colours, and the Color Attribute node reads the linear value back), then renamed
+once every mesh's attribute is complete. An existing attribute of that name is an error unless
+``overwrite`` is set; it is removed only at that point. The new attribute becomes the mesh's
+active colour attribute.
+
+Modifiers: deforming modifiers (armature, shape keys, displace…) count: the values are baked at
+the deformed positions onto the original vertices. Modifiers that change the topology (subdivision,
+mirror, boolean…) leave no vertex-to-vertex mapping, and the bake refuses with a message that
+names them (never a silent wrong result); a texture bake handles them.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, vertex_bake_steps
+from ..core.gather import GatherRenderer, Occluders, limits_for_memory
+from ..core.settings import BakeSettings
+from .extract import extract_soup
+from .receivers import TargetError, find_objects, read_receiver, topology_matches, topology_message
+
+COLOR_TYPES = ("FLOAT_COLOR", "BYTE_COLOR")
+_TEMP_SUFFIX = ".aov-baking"
+_RESERVED = ("position", "sharp_face", "material_index", "UVMap")
+
+
+def check_target(objects, attribute: str, domain: str, color_type: str, overwrite: bool):
+    """Every error a vertex bake would hit when writing, before any work."""
+    if not attribute or not isinstance(attribute, str) or not attribute.strip():
+        raise TargetError("the colour attribute needs a name")
+    if attribute.startswith(".") or attribute in _RESERVED:
+        raise TargetError(f"{attribute!r} is a name Blender uses itself; choose another attribute name")
+    if domain not in DOMAINS:
+        raise TargetError(f"domain must be one of {', '.join(DOMAINS)}, got {domain!r}")
+    if color_type not in COLOR_TYPES:
+        raise TargetError(f"colour type must be one of {', '.join(COLOR_TYPES)}, got {color_type!r}")
+    meshes = {}
+    for obj in objects:
+        me = obj.data
+        if obj.library is not None or me.library is not None:
+            raise TargetError(f"object {obj.name!r} or its mesh is linked from a library; make it local first")
+        if me.as_pointer() in meshes:
+            raise TargetError(f"objects {meshes[me.as_pointer()]!r} and {obj.name!r} share the mesh "
+                              f"{me.name!r}, which can hold only one bake; make them single user "
+                              "(Object > Relations > Make Single User)")
+        meshes[me.as_pointer()] = obj.name
+        existing = me.attributes.get(attribute)
+        if existing is not None and not overwrite:
+            raise TargetError(f"mesh {me.name!r} of {obj.name!r} already has an attribute "
+                              f"{attribute!r}; choose another name or allow overwriting it")
+        if me.uv_layers.get(attribute) is not None:
+            raise TargetError(f"{attribute!r} is a UV map of {obj.name!r}; choose another attribute name")
+
+
+def write_attributes(objects, results, attribute: str, domain: str, color_type: str,
+                     overwrite: bool) -> None:
+    """Write every result (``VertexBakeResult``s in the order of ``objects``), all or nothing."""
+    check_target(objects, attribute, domain, color_type, overwrite)
+    made = []
+    try:
+        for obj, res in zip(objects, results):
+            me = obj.data
+            values = res.values(domain)
+            expected = len(me.vertices) if domain == "POINT" else len(me.loops)
+            if len(values) != expected:
+                raise TargetError(f"{obj.name!r} changed while baking ({expected} {domain.lower()}s, "
+                                  f"the bake has {len(values)}); bake again")
+            temp = attribute + _TEMP_SUFFIX
+            while me.attributes.get(temp) is not None:
+                temp += "_"
+            attr = me.color_attributes.new(temp, color_type, domain)
+            made.append((me, temp))
+            rgba = np.ones((len(values), 4), dtype=np.float32)
+            rgba[:, :3] = np.nan_to_num(values, nan=1.0).clip(0.0, 1.0)[:, None]
+            attr.data.foreach_set("color", rgba.ravel())
+    except BaseException:
+        for me, temp in made:
+            a = me.attributes.get(temp)
+            if a is not None:
+                me.attributes.remove(a)
+        raise
+    for me, temp in made:
+        old = me.attributes.get(attribute)
+        if old is not None:
+            me.attributes.remove(old)
+        me.attributes[temp].name = attribute
+        me.color_attributes.active_color = me.color_attributes[attribute]
+        me.update()
+
+
+def read_vertex_receivers(depsgraph, objects):
+    """ReceiverMeshes of ``objects`` whose topology maps back to the original mesh."""
+    meshes = []
+    for obj in objects:
+        receiver, arrays = read_receiver(obj, depsgraph)
+        if not topology_matches(obj, arrays):
+            raise TargetError(topology_message(obj, arrays))
+        meshes.append(receiver)
+    return meshes
+
+
+def prepare_vertex_bake(depsgraph, objects, settings: BakeSettings, *, attribute: str = "AOV",
+                        domain: str = "POINT", data_type: str = "FLOAT_COLOR", mode: str = "point",
+                        overwrite: bool = False, memory_limit: int | None = None,
+                        area_samples: int = 6, soup=None):
+    """A ``PreparedBake`` of ``objects`` (mesh objects or names) into a colour attribute.
+
+    ``make_steps(ctx)`` returns the generator of ``core.bake_targets.vertex_bake_steps``;
+    ``apply(result)`` writes the attributes and returns the stats (``where``, ``receivers``…).
+    ``soup``: the occluders' TriangleSoup if the caller extracted it already.
+    """
+    from .operators import PreparedBake
+
+    if objects and isinstance(objects[0], str):
+        objects = find_objects(objects)
+    if not objects:
+        raise TargetError("no mesh to bake; select the meshes that receive the bake")
+    if mode not in VERTEX_MODES:
+        raise TargetError(f"vertex mode must be one of {', '.join(VERTEX_MODES)}, got {mode!r}")
+    if area_samples not in AREA_SAMPLES:
+        raise TargetError(f"area samples must be one of {AREA_SAMPLES}, got {area_samples!r}")
+    check_target(objects, attribute, domain, data_type, overwrite)
+    meshes = read_vertex_receivers(depsgraph, objects)
+    if soup is None:
+        soup = extract_soup(depsgraph)
+    occluders = Occluders.from_soup(soup, settings)
+    limits = limits_for_memory(memory_limit)
+    triangles = int(soup.valid.sum())
+    names = [o.name for o in objects]
+    receivers_hint = sum(len(m.corner_vertex) for m in meshes)
+
+    def make_steps(ctx):
+        return vertex_bake_steps(GatherRenderer(ctx), meshes, occluders, settings, mode, area_samples,
+                                 **limits)
+
+    def apply(result):
+        results, stats = result
+        live = [o for o in objects if o.name in names]
+        if len(live) != len(objects):
+            raise TargetError("a receiver object was removed while baking; bake again")
+        write_attributes(objects, results, attribute, domain, data_type, overwrite)
+        values = np.concatenate([r.values(domain) for r in results]) if results else np.ones(1)
+        return {"where": [f"attribute '{attribute}' of {', '.join(names)}"],
+                "receivers": int(stats["receivers"]), "vertices": int(stats["vertices"]),
+                "corners": int(stats["corners"]), "occluders": int(len(occluders)),
+                "not_receiving": [m.name for m in meshes if not m.receives],
+                "mean_accessibility": float(values.mean()),
+                "gather": {k: v for k, v in stats.items() if not k.startswith("seconds")},
+                "timings": {k: v for k, v in stats.items() if k.startswith("seconds")}}
+
+    return PreparedBake("vertex", make_steps, apply, triangles=triangles, receivers=receivers_hint,
+                        stats={"objects": names})

@@ -1,0 +1,334 @@
+"""Vertex-colour and UV-texture bakes as plain arrays: meshes in, per-corner/per-vertex values or
+texel images out. bpy cannot be imported here (``aov_addon/blender/`` reads and writes Blender data).
+
+Both are generators yielding (fraction, text) after each bounded piece of GPU work and returning
+their result, like ``CameraPassRenderer.steps``: a modal operator advances them from a timer and
+cancels by closing them; nothing is written anywhere until the caller takes the returned result.
+
+Vertex receivers (``vertex_receivers``):
+* ``point``: one sample per face corner at its vertex with the corner's shading normal, which is
+  what Cycles bakes (it bakes per corner and, for a point-domain attribute, averages a vertex's
+  corners). Corners of a vertex with the same normal (smooth shading) share one receiver.
+* ``area``: the mean accessibility over the part of each face nearest the corner (the kite from
+  the corner to its edges' midpoints and the face's centre, in every loop triangle of the face),
+  sampled at ``area_samples`` points per kite (2: the centroids of its two halves; 6: a 3-point
+  Gauss rule on each half) with interpolated normals; a vertex's value is the area-weighted mean
+  over its corners' kites. It does not alias on low-poly meshes (a vertex that sits exactly in a
+  crease gets the mean of the faces around it, not a single extreme sample).
+Domain ``CORNER`` keeps one value per corner; ``POINT`` averages a vertex's corners (by area in
+``area`` mode).
+
+Texture receivers: the texel G-buffer of ``uv_raster`` (sample centres of the UV layout,
+``supersample``² per texel), gathered tile by tile so memory stays bounded, averaged per texel,
+then extended by ``margin`` texels (``dilate.extend``).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dilate import extend
+from .gather import GatherRenderer, Occluders
+from .settings import BakeSettings, SettingsError
+from .uv_raster import MAX_SAMPLES, MAX_TILE, UVRasterizer, interpolate, tile_ranges, uv_areas
+
+VERTEX_MODES = ("point", "area")
+DOMAINS = ("POINT", "CORNER")
+AREA_SAMPLES = (2, 6)
+MAX_TEXTURE_SIZE = 16384
+# each texel's UV area below this fraction of a texel: the face gets no texel
+_ZERO_UV_AREA = 1e-12
+
+
+@dataclass
+class ReceiverMesh:
+    """One receiving object's evaluated mesh, world space.
+
+    vertex_positions : (v, 3) float64; corner_vertex : (l,) int64 vertex of each face corner;
+    corner_normals : (l, 3) float32 unit shading normals; triangles : (t, 3) int64 corners of each
+    loop triangle; uv : (l, 2) float32 or None; receives : the object's *receives* flag (False:
+    accessibility 1 everywhere, as in the camera pass).
+    """
+
+    name: str
+    vertex_positions: np.ndarray
+    corner_vertex: np.ndarray
+    corner_normals: np.ndarray
+    triangles: np.ndarray
+    uv: np.ndarray | None = None
+    receives: bool = True
+
+    def __post_init__(self):
+        self.vertex_positions = np.asarray(self.vertex_positions, dtype=np.float64).reshape(-1, 3)
+        self.corner_vertex = np.asarray(self.corner_vertex, dtype=np.int64).reshape(-1)
+        self.corner_normals = np.asarray(self.corner_normals, dtype=np.float32).reshape(-1, 3)
+        self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
+        if self.uv is not None:
+            self.uv = np.asarray(self.uv, dtype=np.float32).reshape(-1, 2)
+
+    def triangle_positions(self) -> np.ndarray:
+        """(t, 3, 3) float64 world corners of the loop triangles."""
+        return self.vertex_positions[self.corner_vertex[self.triangles]]
+
+    def triangle_normals(self) -> np.ndarray:
+        """(t, 3, 3) float64 corner shading normals of the loop triangles."""
+        return self.corner_normals[self.triangles].astype(np.float64)
+
+
+def _area_pattern(area_samples: int) -> np.ndarray:
+    """(s, 3) barycentric coordinates, in the frame (corner, next, previous), of the samples of a
+    corner's kite; equal weights."""
+    V, Mva, G, Mvb = (np.array(x, dtype=np.float64) for x in
+                      ((1, 0, 0), (0.5, 0.5, 0), (1 / 3, 1 / 3, 1 / 3), (0.5, 0, 0.5)))
+    halves = [np.stack([V, Mva, G]), np.stack([V, G, Mvb])]
+    if area_samples == 2:
+        rule = np.array([[1 / 3, 1 / 3, 1 / 3]])
+    elif area_samples == 6:
+        rule = np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+    else:
+        raise SettingsError(f"area_samples must be one of {AREA_SAMPLES}, got {area_samples!r}")
+    return np.concatenate([rule @ half for half in halves])
+
+
+@dataclass
+class VertexReceivers:
+    """positions (q, 3) float64, normals (q, 3) float64 receivers of one mesh, and how to turn
+    their accessibility into per-corner and per-vertex values (``assemble``)."""
+
+    positions: np.ndarray
+    normals: np.ndarray
+    # per corner: receivers that feed it (sample → corner) and the weights
+    sample_corner: np.ndarray
+    sample_receiver: np.ndarray
+    sample_weight: np.ndarray
+    corner_count: int
+    vertex_count: int
+    corner_vertex: np.ndarray
+
+    def assemble(self, accessibility: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(corner (l,) float32, point (v,) float32) weighted means; 1 where nothing fed in."""
+        acc = np.asarray(accessibility, dtype=np.float64)[self.sample_receiver]
+        w = self.sample_weight
+        corner = _weighted_mean(self.sample_corner, acc, w, self.corner_count)
+        vertex_of_sample = self.corner_vertex[self.sample_corner]
+        point = _weighted_mean(vertex_of_sample, acc, w, self.vertex_count)
+        return corner.astype(np.float32), point.astype(np.float32)
+
+
+def _weighted_mean(group, values, weights, count):
+    """Weighted mean of ``values`` per group (unweighted where a group's weights sum to 0); 1 for
+    empty groups. A group whose values are all 1 gets exactly 1."""
+    wsum = np.bincount(group, weights=weights, minlength=count)
+    vsum = np.bincount(group, weights=weights * values, minlength=count)
+    n = np.bincount(group, minlength=count)
+    plain = np.bincount(group, weights=values, minlength=count)
+    out = np.ones(count)
+    weighted = wsum > 0
+    out[weighted] = vsum[weighted] / wsum[weighted]
+    unweighted = ~weighted & (n > 0)
+    out[unweighted] = plain[unweighted] / n[unweighted]
+    return np.clip(out, 0.0, 1.0)
+
+
+def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int = 6) -> VertexReceivers:
+    """The receivers of a vertex bake of ``mesh`` (see the module docstring)."""
+    if mode not in VERTEX_MODES:
+        raise SettingsError(f"vertex mode must be one of {', '.join(VERTEX_MODES)}, got {mode!r}")
+    l = len(mesh.corner_vertex)
+    v = len(mesh.vertex_positions)
+    if mode == "point":
+        # one receiver per distinct (vertex, normal) pair: smooth vertices are sampled once
+        key = np.empty((l, 4), dtype=np.float64)
+        key[:, 0] = mesh.corner_vertex
+        key[:, 1:] = mesh.corner_normals
+        uniq, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        pos = mesh.vertex_positions[mesh.corner_vertex[first]]
+        nrm = mesh.corner_normals[first].astype(np.float64)
+        # only corners that belong to a face are sampled (all of them in a mesh)
+        return VertexReceivers(pos, nrm, np.arange(l), inverse, np.ones(l), l, v, mesh.corner_vertex)
+    pattern = _area_pattern(area_samples)          # (s, 3)
+    s = len(pattern)
+    tris = mesh.triangles                          # (t, 3) corners
+    t = len(tris)
+    P = mesh.triangle_positions()                  # (t, 3, 3)
+    N = mesh.triangle_normals()
+    area = 0.5 * np.linalg.norm(np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), axis=1)
+    pos = np.empty((t, 3, s, 3))
+    nrm = np.empty((t, 3, s, 3))
+    for k in range(3):
+        frame = [k, (k + 1) % 3, (k + 2) % 3]
+        pos[:, k] = np.einsum("sj,tjc->tsc", pattern, P[:, frame])
+        nrm[:, k] = np.einsum("sj,tjc->tsc", pattern, N[:, frame])
+    pos = pos.reshape(-1, 3)
+    nrm = nrm.reshape(-1, 3)
+    length = np.linalg.norm(nrm, axis=1)
+    face = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    face /= np.maximum(np.linalg.norm(face, axis=1), 1e-300)[:, None]
+    face = np.repeat(face, 3 * s, axis=0)
+    ok = length > 1e-12
+    nrm = np.where(ok[:, None], nrm / np.where(ok, length, 1.0)[:, None], face)
+    corner = np.repeat(tris.reshape(-1), s)
+    weight = np.repeat(area / (3 * s), 3 * s)
+    return VertexReceivers(pos, nrm, corner, np.arange(len(pos)), weight, l, v, mesh.corner_vertex)
+
+
+@dataclass
+class VertexBakeResult:
+    """name; corner : (l,) float32 per face corner; point : (v,) float32 per vertex."""
+
+    name: str
+    corner: np.ndarray
+    point: np.ndarray
+
+    def values(self, domain: str) -> np.ndarray:
+        if domain not in DOMAINS:
+            raise SettingsError(f"domain must be one of {', '.join(DOMAINS)}, got {domain!r}")
+        return self.point if domain == "POINT" else self.corner
+
+
+def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occluders: Occluders,
+                      settings: BakeSettings, mode: str = "point", area_samples: int = 6, **limits):
+    """Generator: yields (fraction, text), returns (list[VertexBakeResult], stats)."""
+    t0 = time.perf_counter()
+    parts = [vertex_receivers(m, mode, area_samples) for m in meshes]
+    if parts:
+        pos = np.concatenate([p.positions for p in parts])
+        nrm = np.concatenate([p.normals for p in parts])
+        active = np.concatenate([np.full(len(p.positions), m.receives) for p, m in zip(parts, meshes)])
+    else:
+        pos = nrm = np.zeros((0, 3))
+        active = np.zeros(0, dtype=bool)
+    t1 = time.perf_counter()
+    result = yield from gather.steps(pos, nrm, occluders, settings, active, **limits)
+    out, start = [], 0
+    for p, m in zip(parts, meshes):
+        acc = result.accessibility[start:start + len(p.positions)]
+        start += len(p.positions)
+        corner, point = p.assemble(acc)
+        out.append(VertexBakeResult(m.name, corner, point))
+    stats = dict(result.stats)
+    stats["seconds_receivers"] = t1 - t0
+    stats["vertices"] = int(sum(len(m.vertex_positions) for m in meshes))
+    stats["corners"] = int(sum(len(m.corner_vertex) for m in meshes))
+    return out, stats
+
+
+@dataclass
+class TextureResult:
+    """accessibility : (N, N) float32, rows bottom to top (v up, Blender's order), covered texels'
+    values, the margin extended from them, 1 beyond; coverage : (N, N) bool texels whose (super)
+    samples a face covers, before the margin; filled : (N, N) bool coverage plus margin;
+    warnings : sentences for the user; stats."""
+
+    accessibility: np.ndarray
+    coverage: np.ndarray
+    filled: np.ndarray
+    warnings: list = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+    def rgba(self) -> np.ndarray:
+        """(N, N, 4) float32 rows top to bottom (as images are viewed, the EXR layout): RGB =
+        accessibility, A = coverage."""
+        out = np.empty(self.accessibility.shape + (4,), dtype=np.float32)
+        out[..., 0] = out[..., 1] = out[..., 2] = self.accessibility
+        out[..., 3] = self.coverage
+        return out[::-1].copy()
+
+
+def check_texture(size, supersample, margin) -> tuple[int, int, int]:
+    try:
+        size, supersample, margin = int(size), int(supersample), int(margin)
+    except (TypeError, ValueError):
+        raise SettingsError("size, supersample and margin must be whole numbers") from None
+    if not 1 <= size <= MAX_TEXTURE_SIZE:
+        raise SettingsError(f"texture size must be 1 to {MAX_TEXTURE_SIZE} texels, got {size}")
+    if supersample < 1 or size * supersample > MAX_SAMPLES:
+        raise SettingsError(f"supersample must be ≥ 1 with size × supersample ≤ {MAX_SAMPLES}, "
+                            f"got {size} × {supersample}")
+    if margin < 0:
+        raise SettingsError(f"margin must be ≥ 0 texels, got {margin}")
+    return size, supersample, margin
+
+
+def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occluders: Occluders,
+                       settings: BakeSettings, size: int, supersample: int = 1, margin: int = 16,
+                       uv_name: str = "the UV map", tile: int | None = None, **limits):
+    """Generator: yields (fraction, text), returns a ``TextureResult``: ``meshes`` (a ReceiverMesh
+    or a list of them, all with ``uv``) baked through their UVs into one size² image (several
+    meshes share the UV square, as in an atlas)."""
+    size, supersample, margin = check_texture(size, supersample, margin)
+    meshes = [meshes] if isinstance(meshes, ReceiverMesh) else list(meshes)
+    for mesh in meshes:
+        if mesh.uv is None:
+            raise SettingsError(f"object {mesh.name!r} has no UV map to bake into")
+    t0 = time.perf_counter()
+    uv = np.concatenate([m.uv[m.triangles] for m in meshes]).astype(np.float64)   # (t, 3, 2)
+    P = np.concatenate([m.triangle_positions() for m in meshes])
+    N = np.concatenate([m.triangle_normals() for m in meshes])
+    receives = np.concatenate([np.full(len(m.triangles), bool(m.receives)) for m in meshes])
+    names = ", ".join(m.name for m in meshes)
+    samples = size * supersample
+    warnings = []
+    area = np.abs(uv_areas(uv)) * samples * samples       # in samples
+    zero = area <= _ZERO_UV_AREA * max(1.0, samples * samples)
+    if zero.any():
+        warnings.append(f"{names}: {int(zero.sum())} of {len(uv)} triangles have no area in "
+                        f"{uv_name} and get no texels")
+    outside = ((uv < 0.0) | (uv > 1.0)).any(axis=(1, 2)) & ~zero
+    if outside.any():
+        warnings.append(f"{names}: {int(outside.sum())} triangles reach outside the 0–1 UV "
+                        f"square of {uv_name}; only their part inside it is baked")
+    total = np.zeros(size * size)
+    count = np.zeros(size * size)
+    overlap = 0
+    receivers = 0
+    stats: dict = {"seconds_gather": 0.0, "chunks": 0, "draws": 0, "pairs": 0, "gpu_bytes_peak": 0}
+    tile = int(tile or MAX_TILE)
+    tiles = list(tile_ranges(samples, tile))
+    yield 0.0, "texture: rasterizing UVs"
+    for number, tile_data in enumerate(raster.tiles(uv, samples, tile)):
+        overlap += int((tile_data.count > 1).sum())
+        ys, xs, pos, nrm = interpolate(tile_data, P, N)
+        if len(pos) == 0:
+            continue
+        receivers += len(pos)
+        active = receives[tile_data.triangle[ys, xs]]
+        result = yield from _scaled(gather.steps(pos, nrm, occluders, settings, active, **limits),
+                                    number, len(tiles))
+        for key in ("chunks", "draws", "pairs"):
+            stats[key] += result.stats.get(key, 0)
+        stats["gpu_bytes_peak"] = max(stats["gpu_bytes_peak"], result.stats.get("gpu_bytes_peak", 0))
+        stats["seconds_gather"] += result.stats.get("seconds_gather", 0.0)
+        texel = ((ys + tile_data.y0) // supersample) * size + (xs + tile_data.x0) // supersample
+        total += np.bincount(texel, weights=result.accessibility.astype(np.float64), minlength=size * size)
+        count += np.bincount(texel, minlength=size * size)
+    if overlap:
+        warnings.append(f"{names}: {overlap} texel samples are covered by more than one face in "
+                        f"{uv_name} (overlapping UVs); each takes the last face's value")
+    covered = count > 0
+    acc = np.ones(size * size)
+    acc[covered] = total[covered] / count[covered]
+    acc = np.clip(acc, 0.0, 1.0).reshape(size, size)
+    covered = covered.reshape(size, size)
+    out, filled = extend(acc, covered, margin, background=1.0)
+    stats.update({"receivers": receivers, "texels_covered": int(covered.sum()), "size": size,
+                  "supersample": supersample, "margin": margin, "overlapping_samples": overlap,
+                  "zero_area_triangles": int(zero.sum()), "seconds": time.perf_counter() - t0})
+    return TextureResult(out, covered, filled, warnings, stats)
+
+
+def _scaled(steps, number: int, count: int):
+    """Re-yield a tile's gather steps as fractions of the whole texture; returns its result.
+    Closing this closes the tile's gather (it releases its GL objects)."""
+    try:
+        while True:
+            try:
+                fraction, _text = next(steps)
+            except StopIteration as done:
+                return done.value
+            yield (number + fraction) / count, f"texture: tile {number + 1}/{count}, {fraction:.0%}"
+    finally:
+        steps.close()
