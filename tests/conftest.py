@@ -23,3 +23,7 @@ def renderer(gl_renderer):
     check_errors(gl_renderer.ctx, "left by an earlier test")
     yield gl_renderer
     check_errors(gl_renderer.ctx, "left by this test")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "e2e: end-to-end tests in a real Blender (chroot, Xvfb); run after the fast suite")

@@ -36,6 +36,10 @@ SIBENIK_DELTA = 0.4  # 1/20 of the 8 m nave
 BUNNY_SCALE = 10.0
 BUNNY_DELTA = 0.25
 BUNNY_CAMERA = dict(location=(2.75, -5.5, 2.25), target=(0.0, 0.0, 0.6875), lens=50.0)
+# Sponza curtains (glTF, Y up, imported Z up): two rows of hanging cloth along y ≈ ±3.5 m,
+# 16 m long, rods at z ≈ 4 m. Seen along the y < 0 row from its +x end, with the floor.
+CURTAINS_CAMERA = dict(location=(6.0, -9.0, 3.0), target=(-1.0, -2.5, 2.0), lens=24.0)
+CURTAINS_DELTA = 0.3
 
 
 def scene_path(name: str) -> Path:
@@ -138,6 +142,36 @@ def load_bunny_on_floor(width: int = 320, height: int = 180):
     return _setup(scene, width, height, BUNNY_DELTA, BUNNY_CAMERA, clip=(0.05, 100.0))
 
 
+def load_sponza_curtains(width: int = 320, height: int = 180):
+    """The Intel Sponza curtains (glTF: rods, hanging and draped cloth; 55,090 triangles in three
+    objects, most of it open cloth, so two-sided) on an open 20×12 m floor quad laid at the lowest
+    point of the cloth, seen along one row of curtains. The missing textures only make the importer
+    warn (geometry is complete). ``aov_delta`` = CURTAINS_DELTA (0.3 m). Returns the scene."""
+    import bpy
+    import numpy as np
+
+    scene = _reset()
+    path = scene_path("sponza_curtains")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is not there: the shared scenes are expected in {SCENES}")
+    before = set(bpy.data.objects)
+    bpy.ops.import_scene.gltf(filepath=str(path))
+    bpy.context.view_layer.update()
+    low = np.inf
+    for obj in (o for o in bpy.data.objects if o not in before and o.type == "MESH"):
+        me = obj.data
+        co = np.empty(len(me.vertices) * 3, dtype=np.float32)
+        me.vertices.foreach_get("co", co)
+        m = np.array(obj.matrix_world, dtype=np.float64)
+        low = min(low, float((co.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T + m[:3, 3])[:, 2].min()))
+    floor = bpy.data.meshes.new("Floor")
+    floor.from_pydata([(-10.0, -6.0, low), (10.0, -6.0, low), (10.0, 6.0, low), (-10.0, 6.0, low)],
+                      [], [(0, 1, 2, 3)])
+    floor.update()
+    scene.collection.objects.link(bpy.data.objects.new("Floor", floor))
+    return _setup(scene, width, height, CURTAINS_DELTA, CURTAINS_CAMERA, clip=(0.05, 100.0))
+
+
 def preview(scene, path):
     """Render a quick Workbench look at the scene's framing to ``path`` (PNG)."""
     import bpy
@@ -152,5 +186,5 @@ def preview(scene, path):
 
 
 __all__ = ["SCENES", "FILES", "scene_path", "scene_available", "skip_unless", "load_sibenik",
-           "load_bunny_on_floor", "preview", "SIBENIK_CAMERA", "SIBENIK_DELTA", "BUNNY_CAMERA",
-           "BUNNY_DELTA", "BUNNY_SCALE"]
+           "load_bunny_on_floor", "load_sponza_curtains", "preview", "SIBENIK_CAMERA", "SIBENIK_DELTA", "BUNNY_CAMERA",
+           "BUNNY_DELTA", "BUNNY_SCALE", "CURTAINS_CAMERA", "CURTAINS_DELTA"]

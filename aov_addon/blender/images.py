@@ -53,9 +53,7 @@ def store_image(name: str, rgba: np.ndarray, target: str, overwrite: bool = Fals
     if image is None:
         image = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True, is_data=True)
     else:
-        if image.packed_file is not None:
-            image.unpack(method="REMOVE")
-        image.source = "GENERATED"
+        image.source = "GENERATED"  # its packed data, if any, is replaced by pack() below
         image.use_generated_float = True
         image.generated_width, image.generated_height = w, h
         if tuple(image.size) != (w, h):

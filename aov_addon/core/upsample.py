@@ -1,0 +1,173 @@
+"""Sparse sampling: the camera pass at 1/k² of the pixels, upsampled edge-aware to full resolution.
+
+bpy cannot be imported here. The paper's "sparse sampling": occlusion is low-frequency on a surface,
+so it is computed on a coarse grid (the same camera at width/k × height/k) and brought to every
+pixel by a joint bilateral filter guided by the full-resolution G-buffer (camera-space position and
+shading normal, which is cheap: one rasterization of the scene).
+
+Weights of coarse sample q for fine pixel p (positions x, normals n, camera space):
+
+    w = s(|u_p − u_q|) · exp(−(n_p·(x_q − x_p) / (σ_plane δ))²) · max(0, n_p·n_q)^NORMAL_POWER
+
+with s a tent of radius ``radius`` coarse pixels in each axis (u: continuous coarse pixel
+coordinates). The plane term is the distance of q from p's tangent plane in units of δ: zero along
+the surface p lies on, however grazing the view, and large across a depth edge, so samples of
+another surface get no weight and no halo forms. Where no candidate has weight (a thin feature seen
+by no coarse sample), p takes the candidate nearest to it in 3D. Uncovered or non-receiving pixels
+are 1, as in the camera pass.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from .camera_pass import CameraPassRenderer, CameraResult
+from .camera import projection_matrix, view_plane
+from .settings import BakeSettings, check_resolution
+from .soup import CameraParams, TriangleSoup
+from .view import cull_for_camera, to_camera_space
+
+SIGMA_PLANE = 0.05     # plane distance scale, in units of δ
+NORMAL_POWER = 8.0
+RADIUS = 2             # tent radius in coarse pixels (support: 2·RADIUS candidates per axis)
+WEIGHT_FLOOR = 1e-6    # below this total weight, the nearest candidate in 3D is taken
+ROWS_PER_CHUNK = 64    # fine rows per vectorized block (bounds memory at 8 MP)
+
+
+@dataclasses.dataclass
+class Coarse:
+    """The coarse pass: accessibility (h, w), position and normal (h, w, 3), valid (h, w) bool
+    (covered and receiving); pitch (px, py): fine pixels per coarse pixel along x and y."""
+
+    accessibility: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    valid: np.ndarray
+    pitch: tuple
+
+
+def _candidates(coord: np.ndarray, pitch: float, size: int, radius: int):
+    """For fine pixel centres ``coord`` (continuous fine coordinates), the coarse indices (n, 2r)
+    around them and their tent weights."""
+    u = coord / pitch - 0.5                      # continuous coarse coordinate
+    base = np.floor(u).astype(np.int64) - (radius - 1)
+    idx = base[:, None] + np.arange(2 * radius)[None, :]
+    tent = np.maximum(0.0, 1.0 - np.abs(u[:, None] - idx) / radius)
+    inside = (idx >= 0) & (idx < size)
+    return np.clip(idx, 0, size - 1), np.where(inside, tent, 0.0)
+
+
+def joint_bilateral_upsample(coarse: Coarse, position: np.ndarray, normal: np.ndarray,
+                             receives: np.ndarray, delta: float, *, sigma_plane: float = SIGMA_PLANE,
+                             normal_power: float = NORMAL_POWER, radius: int = RADIUS,
+                             rows_per_chunk: int = ROWS_PER_CHUNK) -> np.ndarray:
+    """(H, W) float32 accessibility at every fine pixel.
+
+    position, normal : (H, W, 3) fine G-buffer (camera space); receives : (H, W) bool (covered and
+    receiving). Coarse pixel (i, j) has its centre at fine continuous coordinates
+    ((j + ½)·pitch_x, (i + ½)·pitch_y), fine pixel (y, x) at (x + ½, y + ½)."""
+    H, W = receives.shape
+    h, w = coarse.valid.shape
+    px, py = coarse.pitch
+    cx, tx = _candidates(np.arange(W) + 0.5, px, w, radius)     # (W, 2r)
+    out = np.ones((H, W), dtype=np.float32)
+    inv_sigma = np.float32(1.0 / (sigma_plane * delta))
+    c_acc = coarse.accessibility.astype(np.float32)
+    c_pos = coarse.position.astype(np.float32)
+    c_nrm = coarse.normal.astype(np.float32)
+    for y0 in range(0, H, rows_per_chunk):
+        y1 = min(H, y0 + rows_per_chunk)
+        cy, ty = _candidates(np.arange(y0, y1) + 0.5, py, h, radius)   # (R, 2r)
+        R, n = y1 - y0, 2 * radius
+        # candidate grids: (R, W, n, n) over (row candidate a, column candidate b)
+        iy = cy[:, None, :, None]
+        ix = cx[None, :, None, :]
+        spatial = (ty[:, None, :, None] * tx[None, :, None, :]).astype(np.float32)
+        valid = coarse.valid[iy, ix]
+        qx = c_pos[iy, ix]                                   # (R, W, n, n, 3)
+        qn = c_nrm[iy, ix]
+        px_ = position[y0:y1].astype(np.float32)[:, :, None, None, :]
+        pn = normal[y0:y1].astype(np.float32)[:, :, None, None, :]
+        diff = qx - px_
+        plane = (diff * pn).sum(axis=-1) * inv_sigma
+        cosine = np.maximum((qn * pn).sum(axis=-1), np.float32(0.0))
+        weight = spatial * np.exp(-plane * plane) * cosine ** np.float32(normal_power)
+        weight = np.where(valid, weight, np.float32(0.0))
+        acc = c_acc[iy, ix]
+        total = weight.sum(axis=(2, 3))
+        value = (weight * acc).sum(axis=(2, 3)) / np.maximum(total, np.float32(1e-30))
+        # fallback: the valid candidate nearest in 3D
+        dist = np.where(valid, (diff * diff).sum(axis=-1), np.float32(np.inf))
+        flat = dist.reshape(R, W, n * n)
+        nearest = np.take_along_axis(acc.reshape(R, W, n * n), flat.argmin(axis=2)[..., None], axis=2)[..., 0]
+        any_valid = np.isfinite(flat.min(axis=2))
+        value = np.where(total > WEIGHT_FLOOR, value, np.where(any_valid, nearest, np.float32(1.0)))
+        out[y0:y1] = np.where(receives[y0:y1], value, np.float32(1.0))
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
+
+
+def coarse_camera(cam: CameraParams, k: int) -> CameraParams:
+    """The same view at about width/k × height/k, its pixel aspect set so that its frame is exactly
+    the fine camera's (when k does not divide the resolution the coarse pixels are not square)."""
+    w, h = max(1, round(cam.width / k)), max(1, round(cam.height / k))
+    # Blender's view plane: the frame's aspect is (width·pixel_aspect_x) : (height·pixel_aspect_y)
+    ycor = (cam.pixel_aspect_y / cam.pixel_aspect_x) * (cam.height * w) / (cam.width * h)
+    coarse = dataclasses.replace(cam, width=w, height=h, pixel_aspect_x=1.0, pixel_aspect_y=ycor)
+    if not np.allclose(view_plane(coarse), view_plane(cam), rtol=1e-9, atol=1e-12):
+        raise ValueError("the coarse camera does not cover the fine camera's frame")
+    return coarse
+
+
+def render_sparse(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams,
+                  settings: BakeSettings, k: int) -> CameraResult:
+    """The camera pass at 1/k² of the pixels, upsampled to cam's resolution (``k`` = 1: the plain
+    pass). Stats: the coarse pass's (prefixed ``coarse_``), ``seconds_gbuffer_full`` (the fine
+    G-buffer), ``seconds_upsample`` and ``seconds`` (all of it)."""
+    if k == 1:
+        return renderer.render(soup, cam, settings)
+    W, H = check_resolution(cam.width, cam.height)
+    t0 = time.perf_counter()
+    small = coarse_camera(cam, k)
+    low = renderer.render(soup, small, settings)
+    t1 = time.perf_counter()
+    position, normal, coverage, receives = full_gbuffer(renderer, soup, cam, settings.delta)
+    t2 = time.perf_counter()
+    # coarse pixels of non-receiving surfaces (accessibility 1) lie on other surfaces than the
+    # receivers around them: the plane and normal weights keep them out like any other surface
+    coarse = Coarse(low.accessibility, low.position, low.normal, low.coverage,
+                    (W / small.width, H / small.height))
+    acc = joint_bilateral_upsample(coarse, position, normal, coverage & receives, settings.delta)
+    t3 = time.perf_counter()
+    stats = {f"coarse_{key}": value for key, value in low.stats.items()}
+    stats.update(triangles=low.stats["triangles"], prisms=low.stats["prisms"], pixels=W * H,
+                 coarse_pixels=small.width * small.height, sparse=k,
+                 seconds_prepare=low.stats["seconds_prepare"],
+                 seconds_gbuffer=low.stats["seconds_gbuffer"] + (t2 - t1),
+                 seconds_volumes=low.stats["seconds_volumes"],
+                 seconds_readback=low.stats["seconds_readback"],
+                 seconds_coarse=t1 - t0, seconds_gbuffer_full=t2 - t1, seconds_upsample=t3 - t2,
+                 seconds=t3 - t0)
+    return CameraResult(acc, coverage, position, normal, stats)
+
+
+def full_gbuffer(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams, delta: float):
+    """The fine G-buffer alone: position, normal (H, W, 3) float32, coverage and receives (H, W)
+    bool, rows top to bottom."""
+    W, H = check_resolution(cam.width, cam.height)
+    view = to_camera_space(soup, cam)
+    drawn, _ = cull_for_camera(view, cam, delta)
+    made = renderer.render_gbuffer(view, drawn, projection_matrix(cam), (W, H))
+    try:
+        renderer.ctx.finish()
+        pos = np.frombuffer(made[1].read(), dtype=np.float32).reshape(H, W, 4)[::-1]
+        nrm = np.frombuffer(made[2].read(), dtype=np.float32).reshape(H, W, 4)[::-1]
+    finally:
+        renderer._idle_fbo.use()
+        for obj in made:
+            obj.release()
+    coverage = nrm[:, :, 3] > 0.5
+    receives = pos[:, :, 3] > 0.5
+    return (np.ascontiguousarray(pos[:, :, :3]), np.ascontiguousarray(nrm[:, :, :3]), coverage,
+            receives)

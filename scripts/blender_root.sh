@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# A real Blender for the end-to-end tests: Debian trixie's blender (4.3, Python 3.13) in a chroot,
+# plus Xvfb and xwd on the host for its GUI. Idempotent: the root is cached outside the repository
+# (AOV_BLENDER_ROOT, default /var/cache/aov-blender-root) and reused once complete.
+# Prints the root's path on its last line. Needs root (debootstrap, chroot).
+set -euo pipefail
+ROOT=${AOV_BLENDER_ROOT:-/var/cache/aov-blender-root}
+STAMP="$ROOT/.aov-ready"
+log() { echo "blender_root: $*" >&2; }
+
+if [ "$(id -u)" != 0 ]; then
+    log "needs root (debootstrap and chroot)"; exit 1
+fi
+need=()
+for tool in debootstrap:debootstrap Xvfb:xvfb xwd:x11-apps; do
+    command -v "${tool%%:*}" >/dev/null 2>&1 || need+=("${tool#*:}")
+done
+if [ ${#need[@]} -gt 0 ]; then
+    log "installing ${need[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+fi
+
+# mount what apt and Blender need inside the root; unmount exactly what this script mounted
+mounted=()
+cleanup() {
+    local i
+    for (( i=${#mounted[@]}-1; i>=0; i-- )); do umount "${mounted[$i]}" || log "could not unmount ${mounted[$i]}"; done
+}
+trap cleanup EXIT
+bind() {  # bind SRC DEST unless DEST is already a mount point
+    mkdir -p "$2"
+    if ! mountpoint -q "$2"; then mount --bind "$1" "$2"; mounted+=("$2"); fi
+}
+
+if [ ! -f "$STAMP" ]; then
+    if [ ! -x "$ROOT/usr/bin/apt-get" ]; then
+        log "debootstrap trixie into $ROOT (about a minute)"
+        rm -rf "$ROOT"
+        mkdir -p "$(dirname "$ROOT")"
+        debootstrap --variant=minbase trixie "$ROOT.partial" >&2
+        mv "$ROOT.partial" "$ROOT"
+    fi
+    bind /proc "$ROOT/proc"
+    bind /dev "$ROOT/dev"
+    cp /etc/resolv.conf "$ROOT/etc/resolv.conf" 2>/dev/null || true
+    [ -e "$ROOT/etc/mtab" ] || ln -s /proc/self/mounts "$ROOT/etc/mtab"
+    log "installing blender python3-numpy in the root"
+    chroot "$ROOT" env DEBIAN_FRONTEND=noninteractive apt-get update -qq >&2
+    chroot "$ROOT" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+        blender python3-numpy libegl1 libgl1-mesa-dri >&2
+    chroot "$ROOT" apt-get clean
+    chroot "$ROOT" blender --version | head -1 >&2
+    touch "$STAMP"
+fi
+echo "$ROOT"

@@ -1,0 +1,282 @@
+"""End to end in a real Blender: Debian trixie's Blender 4.3 (Python 3.13) in a chroot
+(scripts/blender_root.sh, cached in /var/cache/aov-blender-root), run `-b` and, under Xvfb, with
+its full UI on Mesa's llvmpipe.
+
+* the extension zip, built by scripts/build_extension.sh for this Blender's Python line, installs
+  with `blender --command extension install-file --enable`;
+* `blender -b SCENE.blend -c aov bake …` gives what the pip bpy's `python -m aov_addon bake` gives
+  (max difference ≤ 1e-4: the chroot's Mesa is newer), and `blender -c aov --help` documents it;
+* in the GUI each bake operator runs with INVOKE_DEFAULT (modal, progress), one is cancelled with
+  Esc and leaves nothing, no Python error is printed, and the panel's screenshot is docs/panel.png.
+
+Marked ``e2e``: the fast suite runs first (pytest -m "not e2e"), then this one (pytest -m e2e).
+Needs root (debootstrap, chroot, mounts); skipped without it.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aov_addon.core.image_io import read_image
+
+pytestmark = pytest.mark.e2e
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "sample_blends"
+# inside the repository (bound at the same path in the chroot); one per run, as runs may overlap
+WORK = ROOT / "build" / "e2e" / f"run-{os.getpid()}"
+HOME = f"/tmp/aov-e2e-home-{os.getpid()}"   # the chroot's HOME for this run (fresh preferences)
+TOLERANCE = 1e-4
+# Blender's own harmless lines (the .blend files are from 4.5, a newer Blender than 4.3)
+HARMLESS = re.compile(r"File written by newer Blender binary|could not get a list of mounted|"
+                      r"^Color management: |^Read blend:|ALSA|^Warning: Unable to open|XDG_RUNTIME_DIR|"
+                      r"^Writing: |^Info: ")
+PYTHON_ERROR = re.compile(r"Traceback \(most recent call last\)|^Error|^[A-Za-z]*Error: |Exception", re.M)
+
+
+def in_root(*args, env=None, timeout=600, check=True, background=False):
+    cmd = ["bash", str(ROOT / "scripts" / "in_blender_root.sh"), *map(str, args)]
+    full_env = {**os.environ, "AOV_HOME": HOME, **(env or {})}
+    if background:
+        return subprocess.Popen(cmd, cwd=ROOT, env=full_env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.run(cmd, cwd=ROOT, env=full_env, capture_output=True, text=True, timeout=timeout)
+    if check:
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc
+
+
+def python_errors(text: str) -> list[str]:
+    lines = [line for line in text.splitlines() if not HARMLESS.search(line)]
+    return [line for line in lines if PYTHON_ERROR.search(line)]
+
+
+@pytest.fixture(scope="module")
+def blender_root():
+    if os.geteuid() != 0:
+        pytest.skip("the end-to-end suite needs root (debootstrap, chroot, mounts)")
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "blender_root.sh")], capture_output=True,
+                          text=True, timeout=3000)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return Path(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def installed(blender_root):
+    """The zip of this Blender's Python line, installed and enabled in a fresh HOME."""
+    shutil.rmtree(WORK, ignore_errors=True)
+    WORK.mkdir(parents=True)
+    home = blender_root / HOME.lstrip("/")
+    shutil.rmtree(home, ignore_errors=True)
+    home.mkdir(parents=True)
+    version = in_root("python3", "-c", "import sys; print('%d.%d' % sys.version_info[:2])").stdout.strip()
+    build = subprocess.run(["bash", str(ROOT / "scripts" / "build_extension.sh"), "--python", version,
+                            "--blender-min", "4.2.0", "--out", str(WORK)], cwd=ROOT,
+                           capture_output=True, text=True, timeout=900)
+    assert build.returncode == 0, build.stderr[-4000:]
+    zip_path = Path(build.stdout.strip().splitlines()[-1])
+    proc = in_root("blender", "-b", "--command", "extension", "install-file", "--enable",
+                   "-r", "user_default", zip_path)
+    assert "Installed" in proc.stdout + proc.stderr
+    yield zip_path
+    shutil.rmtree(WORK, ignore_errors=True)
+    shutil.rmtree(home, ignore_errors=True)
+
+
+def pip_bake(out, scene, *args):
+    proc = subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(scene), *map(str, args),
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+CAMERA_CASES = [("boxes.blend", ["--delta", "1.0", "--falloff", "linear", "--width", "96", "--height", "54"]),
+                ("room.blend", ["--falloff", "step", "--width", "80", "--height", "45"])]
+
+
+@pytest.mark.parametrize("scene,args", CAMERA_CASES)
+def test_blender_command_line_matches_pip_bpy(installed, scene, args):
+    out_blender = WORK / f"blender_{scene}.exr"
+    proc = in_root("blender", "-b", SAMPLES / scene, "-c", "aov", "bake", *args, "--out", out_blender)
+    assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    reference = pip_bake(WORK / f"pip_{scene}.exr", SAMPLES / scene, *args)
+    for key in ("triangles", "pixels", "width", "height", "delta", "prisms", "covered_pixels"):
+        assert report[key] == reference[key], key
+    got, expected = read_image(out_blender), read_image(WORK / f"pip_{scene}.exr")
+    assert got.shape == expected.shape
+    assert np.array_equal(got[..., 3], expected[..., 3])
+    assert np.abs(got - expected).max() <= TOLERANCE
+
+
+UV_SCENE = """
+import bpy, math, sys
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene.render.resolution_x, scene.render.resolution_y = 48, 32
+scene["aov_delta"] = 1.0
+bpy.ops.mesh.primitive_plane_add(size=6)
+bpy.context.object.name = "Floor"
+bpy.ops.mesh.primitive_cube_add(size=1, location=(0, 0, 0.5))
+bpy.context.object.name = "Box"
+cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+scene.collection.objects.link(cam)
+cam.location = (4, -4, 3)
+cam.rotation_euler = (math.radians(63), 0, math.radians(45))
+scene.camera = cam
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[-1])
+"""
+
+DUMP_ATTRIBUTE = """
+import bpy, sys, numpy as np
+out = {}
+for i, path in enumerate(sys.argv[sys.argv.index("--") + 1:-1]):
+    bpy.ops.wm.open_mainfile(filepath=path)
+    for obj in bpy.data.objects:
+        if obj.type == "MESH":
+            attr = obj.data.color_attributes["AOV"]
+            v = np.empty(len(attr.data) * 4, dtype=np.float32)
+            attr.data.foreach_get("color", v)
+            out[f"{i}_{obj.name}"] = v
+np.savez(sys.argv[-1], **out)
+"""
+
+
+def test_blender_command_line_vertex_and_texture_match_pip_bpy(installed):
+    scene = WORK / "uv_scene.blend"
+    subprocess.run([sys.executable, "-c", UV_SCENE, str(scene)], check=True, capture_output=True, timeout=300)
+    common = ["--delta", "1.0", "--falloff", "linear"]
+    # texture
+    tex_args = ["--target", "texture", "--objects", "Box", "--size", "32", *common]
+    proc = in_root("blender", "-b", scene, "-c", "aov", "bake", *tex_args, "--out", WORK / "blender_tex.exr")
+    assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
+    pip_bake(WORK / "pip_tex.exr", scene, *tex_args)
+    got, expected = read_image(WORK / "blender_tex.exr"), read_image(WORK / "pip_tex.exr")
+    assert got.shape == expected.shape and np.abs(got - expected).max() <= TOLERANCE
+    # vertex colours, saved to new .blend files
+    vert_args = ["--target", "vertex", "--objects", "Floor,Box", *common]
+    for who, out in (("blender", WORK / "blender_vertex.blend"), ("pip", WORK / "pip_vertex.blend")):
+        if who == "blender":
+            proc = in_root("blender", "-b", scene, "-c", "aov", "bake", *vert_args, "--save", out)
+            assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
+        else:
+            proc = subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(scene), *vert_args,
+                                   "--save", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+            assert proc.returncode == 0, proc.stderr
+    dump = WORK / "vertex.npz"
+    subprocess.run([sys.executable, "-c", DUMP_ATTRIBUTE, "--", str(WORK / "blender_vertex.blend"),
+                    str(WORK / "pip_vertex.blend"), str(dump)], check=True, capture_output=True, timeout=300)
+    values = np.load(dump)
+    for name in ("Floor", "Box"):
+        a, b = values[f"0_{name}"], values[f"1_{name}"]
+        assert a.shape == b.shape and np.abs(a - b).max() <= TOLERANCE, name
+
+
+def test_blender_command_line_frames_and_batches(installed):
+    out = WORK / "batch"
+    out.mkdir(exist_ok=True)
+    proc = in_root("blender", "-b", "-c", "aov", "bake", SAMPLES / "boxes.blend", SAMPLES / "room.blend",
+                   "--frames", "1-2", "--width", "32", "--height", "18", "--out", f"{out}/{{name}}_##.exr")
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(summary["bakes"]) == 4
+    assert sorted(p.name for p in out.iterdir()) == ["boxes_01.exr", "boxes_02.exr", "room_01.exr", "room_02.exr"]
+
+
+def test_blender_command_help(installed):
+    proc = in_root("blender", "-c", "aov", "--help")
+    assert "bake" in proc.stdout
+    proc = in_root("blender", "-c", "aov", "bake", "--help")
+    for option in ("--frames", "--delta", "--falloff", "--out"):
+        assert option in proc.stdout
+
+
+def test_blender_command_errors_are_one_line(installed):
+    proc = in_root("blender", "-b", SAMPLES / "boxes.blend", "-c", "aov", "bake", "--delta", "-1",
+                   "--out", WORK / "bad.exr", check=False)
+    assert proc.returncode != 0
+    assert "aov: error: delta must be a finite distance" in proc.stderr
+    assert not (WORK / "bad.exr").exists()
+
+
+def xwd_to_rgb(data: bytes) -> np.ndarray:
+    """(H, W, 3) uint8 from an `xwd -root` dump (ZPixmap, 24/32 bits per pixel)."""
+    header = np.frombuffer(data[:100], dtype=">u4")
+    header_size, _version, pixmap_format, _depth, width, height = header[:6]
+    byte_order, bits_per_pixel, bytes_per_line = header[7], header[11], header[12]
+    masks = header[14:17]
+    ncolors = header[19]
+    assert pixmap_format == 2 and bits_per_pixel == 32, "expected a 32-bit ZPixmap"
+    start = int(header_size) + 12 * int(ncolors)
+    rows = np.frombuffer(data[start:start + int(height) * int(bytes_per_line)], dtype=np.uint8)
+    rows = rows.reshape(int(height), int(bytes_per_line))[:, :int(width) * 4]
+    words = rows.view("<u4" if byte_order == 0 else ">u4").reshape(int(height), int(width))
+    channels = []
+    for mask in masks:
+        shift = (int(mask) & -int(mask)).bit_length() - 1
+        channels.append(((words & int(mask)) >> shift).astype(np.uint8))
+    return np.stack(channels, axis=-1)
+
+
+def test_gui_modal_bakes_cancel_and_screenshot(installed):
+    from aov_addon.core import image_io
+
+    read_fd, write_fd = os.pipe()
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1600x900x24",
+                             "-nolisten", "tcp"], pass_fds=(write_fd,),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_fd)
+    with os.fdopen(read_fd) as pipe:
+        display = ":" + pipe.readline().strip()
+    gui_dir = WORK / "gui"
+    shutil.rmtree(gui_dir, ignore_errors=True)
+    gui_dir.mkdir(parents=True)
+    blender = None
+    try:
+        blender = in_root("blender", "--enable-event-simulate", "-p", "0", "0", "1600", "900",
+                          SAMPLES / "boxes.blend", "--python", ROOT / "tests" / "e2e_gui_driver.py", "--",
+                          gui_dir, env={"DISPLAY": display}, background=True)
+        deadline = time.time() + 900
+        while not (gui_dir / "gui.json").exists():
+            assert blender.poll() is None, blender.stdout.read()
+            assert time.time() < deadline, "the GUI driver did not report"
+            time.sleep(0.5)
+        time.sleep(1.5)  # a redraw after the last bake
+        shot = subprocess.run(["xwd", "-root", "-silent", "-display", display], capture_output=True, timeout=60)
+        (gui_dir / "shot.done").write_text("")
+        output, _ = blender.communicate(timeout=120)
+    finally:
+        if blender is not None and blender.poll() is None:
+            blender.kill()
+        xvfb.terminate()
+        xvfb.wait(30)
+    report = json.loads((gui_dir / "gui.json").read_text())
+    assert report["errors"] == [], "\n".join(report["errors"]) + output[-6000:]
+    assert not python_errors(output), output
+    steps = {s["label"]: s for s in report["steps"]}
+    assert steps["camera"]["invoke"] == ["RUNNING_MODAL"] and steps["cancel"]["invoke"] == ["RUNNING_MODAL"]
+    assert "seconds" in steps["cancel"]  # checked in the driver: no image, no running bake
+
+    # the modal camera bake equals the pip bpy's command line bake of the same settings
+    reference = WORK / "pip_gui_camera.exr"
+    pip_bake(reference, SAMPLES / "boxes.blend", "--delta", "1.0", "--falloff", "linear",
+             "--width", "64", "--height", "36")
+    gui = np.load(gui_dir / "gui_camera.npy")
+    assert np.abs(gui - read_image(reference)).max() <= TOLERANCE
+
+    assert shot.returncode == 0, shot.stderr
+    rgb = xwd_to_rgb(shot.stdout)
+    assert rgb.std() > 5, "the screenshot is blank"
+    rgba = np.concatenate([rgb.astype(np.float32) / 255, np.ones(rgb.shape[:2] + (1,), np.float32)], axis=-1)
+    image_io.write_png(gui_dir / "panel.png", rgba)
+    docs = ROOT / "docs"
+    docs.mkdir(exist_ok=True)
+    shutil.copyfile(gui_dir / "panel.png", docs / "panel.png")
