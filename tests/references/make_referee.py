@@ -1,0 +1,99 @@
+"""Referee for the camera references: where the AOV camera pass and Cycles disagree by more than
+0.15 on a pixel, trace that pixel's receiver again with Blender's own BVH (``Scene.ray_cast``, an
+independent tracer: origin 1e-5 δ above the surface along the shading normal, so a coincident twin
+face is not hit at t ≈ 0 as Cycles' AO rays hit it), 2048 cosine-distributed stratified rays.
+
+    .venv/bin/python tests/references/make_referee.py [--only sibenik]
+
+Writes tests/references/referee_<scene>.npz: y, x (pixels), step, linear (BVH accessibility),
+cycles_step, cycles_linear. Tests treat a pixel as a Cycles artifact when the BVH referee differs
+from Cycles by more than 0.15 (both falloffs reported).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))
+
+THRESHOLD = 0.15
+RAYS = 2048
+
+
+def directions(count: int) -> np.ndarray:
+    """(count, 3) stratified cosine-weighted directions about +z (fixed, deterministic)."""
+    side = int(np.sqrt(count))
+    u, v = np.meshgrid((np.arange(side) + 0.5) / side, (np.arange(side) + 0.5) / side)
+    u, v = u.ravel(), v.ravel()
+    r, phi = np.sqrt(u), 2 * np.pi * v
+    return np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u)], axis=1)
+
+
+def main() -> int:
+    import bpy
+    from mathutils import Vector
+
+    from aov_addon.blender.extract import camera_params, extract_soup
+    from aov_addon.core import camera as camera_model
+    from aov_addon.core.camera_pass import CameraPassRenderer
+    from aov_addon.core.settings import BakeSettings
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--only", default="boxes,room,sibenik")
+    args = parser.parse_args()
+    renderer = CameraPassRenderer()
+    local = directions(RAYS)
+    for name in args.only.split(","):
+        t0 = time.perf_counter()
+        if name == "sibenik":
+            import scenes
+            scene = scenes.load_sibenik()
+        else:
+            bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"), load_ui=False)
+            scene = bpy.context.scene
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        soup, cam = extract_soup(depsgraph), camera_params(scene)
+        delta = float(scene["aov_delta"])
+        ref = np.load(ROOT / "tests" / "references" / f"cycles_{name}.npz")
+        cyc = {f: 0.5 * (ref[f"{f}_a"].astype(np.float64) + ref[f"{f}_b"]) for f in ("step", "linear")}
+        bad = np.zeros(ref["coverage"].shape, dtype=bool)
+        for falloff in ("step", "linear"):
+            result = renderer.render(soup, cam, BakeSettings(delta, falloff))
+            covered = result.coverage & (ref["coverage"] > 0.5)
+            bad |= covered & (np.abs(result.accessibility - cyc[falloff]) > THRESHOLD)
+        world = camera_model.normalized_world_from_camera(cam)
+        ys, xs = np.nonzero(bad)
+        out = {"y": ys, "x": xs, "step": [], "linear": []}
+        for y, x in zip(ys, xs):
+            p = world[:3, :3] @ result.position[y, x].astype(np.float64) + world[:3, 3]
+            n = world[:3, :3] @ result.normal[y, x].astype(np.float64)
+            n /= np.linalg.norm(n)
+            t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+            t /= np.linalg.norm(t)
+            b = np.cross(n, t)
+            origin = Vector(p + 1e-5 * delta * n)
+            hits = np.full(len(local), np.inf)
+            for k, (lx, ly, lz) in enumerate(local):
+                ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(lx * t + ly * b + lz * n),
+                                                  distance=delta)
+                if ok:
+                    hits[k] = (Vector(location) - origin).length
+            out["step"].append(1.0 - np.mean(hits < delta))
+            out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
+        np.savez_compressed(ROOT / "tests" / "references" / f"referee_{name}.npz",
+                            y=ys, x=xs, step=np.array(out["step"]), linear=np.array(out["linear"]),
+                            cycles_step=cyc["step"][ys, xs], cycles_linear=cyc["linear"][ys, xs],
+                            rays=RAYS, threshold=THRESHOLD)
+        artifacts = {f: int(np.sum(np.abs(np.array(out[f]) - cyc[f][ys, xs]) > THRESHOLD)) for f in ("step", "linear")}
+        print(f"{name}: {len(ys)} disputed pixels, Cycles artifacts {artifacts}, {time.perf_counter() - t0:.0f}s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
