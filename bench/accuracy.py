@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from aov_addon.core.camera_pass import CameraPassRenderer  # noqa: E402
 from aov_addon.core.metrics import error_stats  # noqa: E402
 from aov_addon.core.settings import BakeSettings  # noqa: E402
+from test_cycles_camera import cycles_artifacts  # noqa: E402
 
 CONFIGS = [
     # (falloff, rule, nodes, compensation)
@@ -76,10 +77,7 @@ def main() -> int:
             continue
         ref = np.load(ref_path)
         soup, cam, delta = scene_inputs(name)
-        single_object = len(soup.object_names) == 1
         for falloff, rule, nodes, compensation in CONFIGS:
-            if single_object and compensation == "none":
-                continue  # one object: compensation changes nothing
             settings = BakeSettings(delta, falloff, rule, nodes, compensation)
             renderer.render(soup, cam, settings)  # warm-up: shader compilation
             times = []
@@ -89,19 +87,22 @@ def main() -> int:
                 times.append(time.perf_counter() - t)
             mask = result.coverage & (ref["coverage"] > 0.5)
             stats = error_stats(result.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"], mask)
+            trusted = error_stats(result.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"],
+                                  mask & ~cycles_artifacts(name, falloff, mask.shape))
+            stats["rmse_trusted"] = trusted["rmse"]
             row = dict(scene=name, triangles=int(soup.valid.sum()), image_pixels=int(cam.width * cam.height),
                        delta=delta, falloff=falloff, rule=rule, nodes=nodes, compensation=compensation,
                        seconds=statistics.median(times), **stats)
             rows.append(row)
             print(f"{name:8s} {falloff:6s} {rule:5s} n={nodes} {compensation:7s} {row['seconds']:7.3f}s "
-                  f"rmse {stats['rmse']:.4f} p99 {stats['p99']:.3f} max {stats['max']:.3f} bias {stats['bias']:+.4f}",
+                  f"rmse {stats['rmse']:.4f} trusted {stats['rmse_trusted']:.4f} p99 {stats['p99']:.3f} max {stats['max']:.3f} bias {stats['bias']:+.4f}",
                   flush=True)
     Path(args.out + ".json").write_text(json.dumps(rows, indent=1))
-    lines = ["| scene | falloff | rule | nodes | compensation | seconds | RMSE | p99 | max | bias |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| scene | falloff | rule | nodes | compensation | seconds | RMSE | RMSE (trusted) | p99 | max | bias |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['falloff']} | {r['rule']} | {r['nodes'] if r['rule'] == 'exact' and r['falloff'] == 'linear' else '–'} "
-                     f"| {r['compensation']} | {r['seconds']:.3f} | {r['rmse']:.4f} | {r['p99']:.3f} | {r['max']:.3f} | {r['bias']:+.4f} |")
+                     f"| {r['compensation']} | {r['seconds']:.3f} | {r['rmse']:.4f} | {r['rmse_trusted']:.4f} | {r['p99']:.3f} | {r['max']:.3f} | {r['bias']:+.4f} |")
     Path(args.out + ".md").write_text("\n".join(lines) + "\n")
     return 0
 

@@ -158,3 +158,21 @@ def _outside_count(soup):
     cam = boxes_camera(16, 9)
     view = to_camera_space(soup, cam)
     return int(outside_frustum(view.positions, frustum_planes(cam), 1.0).sum())
+
+
+def test_orthographic_camera_with_shift(renderer):
+    soup = boxes_soup()
+    cam = boxes_camera(20, 14, projection="ORTHO", ortho_scale=7.0, shift_x=0.1, shift_y=-0.05)
+    settings = BakeSettings(1.0, "linear", compensation="none")
+    result = renderer.render(soup, cam, settings)
+    expected = np.clip(1.0 - numpy_occlusion_sum(result, soup, cam, settings), 0.0, 1.0)
+    assert result.coverage.sum() > 50
+    assert np.abs(result.accessibility - expected)[result.coverage].max() <= TOL.gl_vs_numpy
+    # the G-buffer holds the points the camera model projects to the pixel centres
+    from aov_addon.core.camera import projection_matrix
+    ys, xs = np.nonzero(result.coverage)
+    p = np.c_[result.position[ys, xs], np.ones(len(ys))] @ projection_matrix(cam).T
+    ndc = p[:, :2] / p[:, 3:4]
+    px = (ndc[:, 0] + 1) / 2 * cam.width
+    py = (1 - ndc[:, 1]) / 2 * cam.height
+    assert np.abs(px - (xs + 0.5)).max() < 1e-3 and np.abs(py - (ys + 0.5)).max() < 1e-3
