@@ -22,7 +22,7 @@ from .tolerance import TOL
 from .view import ViewGeometry, cull_for_camera, to_camera_space
 
 # prisms per draw call: bounds GPU memory and the time between progress steps
-PRISM_CHUNK = 32768
+PRISM_CHUNK = 8192
 
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
@@ -259,6 +259,8 @@ class CameraPassRenderer:
                                             projection, settings)
                     done += len(part)
                     if len(group) > chunk:
+                        # finish here, not at the readback, so that a cancel between steps is
+                        # noticed within one chunk's GPU time
                         ctx.finish()
                         yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
                 sum_tex.use(2)
