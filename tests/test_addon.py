@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BOXES = ROOT / "sample_blends" / "boxes.blend"
 CLASS_NAMES = ("AOV_OT_bake_camera",
                "AOV_OT_bake_vertex", "AOV_OT_bake_texture", "AOV_OT_check_gpu", "VIEW3D_PT_aov",
-               "VIEW3D_PT_aov_advanced", "VIEW3D_PT_aov_object", "RENDER_PT_aov", "OBJECT_PT_aov")
+               "VIEW3D_PT_aov_advanced", "VIEW3D_PT_aov_object", "VIEW3D_PT_aov_preview", "RENDER_PT_aov",
+              "OBJECT_PT_aov")
 HANDLER_LISTS = ("undo_post", "redo_post", "load_post", "depsgraph_update_post", "save_pre")
 
 
@@ -343,3 +344,53 @@ def test_blender_image_writer_matches_openimageio(addon, tmp_path, suffix):
         from aov_addon.core import image_io
         reference = read_image(image_io.write_png(tmp_path / "oiio.png", rgba))
         assert np.abs(got - reference).max() <= 1.5 / 255
+
+
+# -- viewport preview (blender/preview.py; its drawing is tested in test_e2e_viewport.py) -----
+
+def test_preview_toggle_keeps_at_most_one_handler(addon):
+    from aov_addon.blender import preview
+    scene = bpy.context.scene
+    for _ in range(100):
+        scene.aov.preview = True
+        assert preview.handler_count() == 1
+        scene.aov.preview = False
+        assert preview.handler_count() == 0
+    scene.aov.preview = True
+    scene.aov.preview = True
+    assert preview.handler_count() == 1
+    assert preview.stats["handler_adds"] - preview.stats["handler_removes"] == 1
+    assert preview._shader is None and preview._worker is None  # nothing drawn in background mode
+    scene.aov.preview = False
+
+
+def test_preview_survives_file_load_and_unregister_removes_it(boxes, tmp_path):
+    from aov_addon.blender import preview
+    boxes.aov.preview = True
+    path = str(tmp_path / "aov_preview.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert preview.handler_count() == 0  # the new file does not want it
+    bpy.ops.wm.open_mainfile(filepath=path)
+    assert bpy.context.scene.aov.preview and preview.handler_count() == 1
+    aov_addon.unregister()
+    try:
+        assert preview.handler_count() == 0 and preview._worker is None
+        assert not any(t.name == "aov-preview" for t in threading.enumerate())
+    finally:
+        aov_addon.register()  # the fixture unregisters
+
+
+def test_register_with_the_preview_on_leaves_nothing():
+    from aov_addon.blender import preview
+    before = blender_state()
+    for _ in range(10):
+        aov_addon.register()
+        bpy.context.scene.aov.preview = True
+        assert preview.handler_count() == 1
+        aov_addon.unregister()
+        assert preview.handler_count() == 0
+    aov_addon.register()
+    bpy.context.scene.aov.preview = False
+    aov_addon.unregister()
+    assert blender_state() == before

@@ -7,7 +7,7 @@ import sys
 
 import bpy
 
-from . import images, operators, preferences, properties, ui
+from . import images, operators, preferences, preview, properties, ui
 
 CLASSES = (*properties.CLASSES, *preferences.CLASSES, *operators.CLASSES, *ui.CLASSES)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
@@ -33,12 +33,14 @@ def register():
     _register_classes()
     for name, handler in images.HANDLERS:
         getattr(bpy.app.handlers, name).append(handler)
+    preview.register()
     if hasattr(bpy.utils, "register_cli_command"):  # Blender 4.2+
         _cli_handles.append(bpy.utils.register_cli_command("aov", _cli_command))
 
 
 def unregister():
     operators.stop_all()
+    preview.unregister()
     while _cli_handles:
         bpy.utils.unregister_cli_command(_cli_handles.pop())
     for name, handler in images.HANDLERS:

@@ -52,6 +52,16 @@ _get_casts, _set_casts = _flag("aov_casts")
 _get_receives, _set_receives = _flag("aov_receives")
 
 
+def _preview_toggled(self, context):
+    from . import preview
+    preview.on_toggle(self, context)
+
+
+def _preview_changed(_self, _context):
+    from . import preview
+    preview.sync()
+
+
 def _is_camera(_self, obj):
     return obj.type == "CAMERA"
 
@@ -181,6 +191,22 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                             description="Allow the bake to replace the pixels of an existing image, "
                             "the values of an existing attribute or an existing file "
                             "(Ctrl+Z restores an image or attribute)")
+
+    # viewport preview (blender/preview.py)
+    preview: BoolProperty(
+        name="AOV Preview", default=False, update=_preview_toggled, options=set(),
+        description="Multiply the 3D viewport by the accessibility of its view, computed with the "
+        "bake's kernel (δ, falloff, rule, overlap above); recomputed when the view or the scene "
+        "changes")
+    preview_scale: EnumProperty(
+        name="Resolution", default="2", update=_preview_changed,
+        items=[("1", "1", "Every viewport pixel"),
+               ("2", "1/2", "Half the width and height, upsampled edge-aware"),
+               ("4", "1/4", "A quarter of the width and height, upsampled edge-aware")],
+        description="Resolution the preview is computed at, relative to the viewport")
+    preview_intensity: FloatProperty(
+        name="Intensity", default=1.0, min=0.0, max=1.0, subtype="FACTOR", update=_preview_changed,
+        description="How strongly the preview darkens the viewport (1: by the accessibility itself)")
 
     @classmethod
     def register(cls):

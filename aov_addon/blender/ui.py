@@ -84,6 +84,39 @@ class VIEW3D_PT_aov(bpy.types.Panel):
         draw_scene_settings(self.layout, context)
 
 
+def draw_preview(layout, context):
+    aov = context.scene.aov
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    col = layout.column()
+    col.active = aov.preview
+    col.prop(aov, "delta")
+    col.prop(aov, "falloff")
+    col.row().prop(aov, "preview_scale", expand=True)
+    col.prop(aov, "preview_intensity")
+    if aov.preview:
+        from . import preview
+        error = preview.stats["last_error"]
+        if error:
+            layout.label(text=error, icon="ERROR")
+        elif preview.stats["results"]:
+            layout.label(text=f"last update {preview.stats['last_seconds'] * 1000:.0f} ms",
+                         icon="INFO")
+
+
+class VIEW3D_PT_aov_preview(bpy.types.Panel):
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "AOV"
+    bl_label = "AOV Preview"
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.aov, "preview", text="")
+
+    def draw(self, context):
+        draw_preview(self.layout, context)
+
+
 class VIEW3D_PT_aov_advanced(bpy.types.Panel):
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
@@ -151,5 +184,5 @@ class OBJECT_PT_aov(bpy.types.Panel):
 
 
 # parents before their children
-CLASSES = (VIEW3D_PT_aov, VIEW3D_PT_aov_advanced, VIEW3D_PT_aov_object, RENDER_PT_aov,
+CLASSES = (VIEW3D_PT_aov, VIEW3D_PT_aov_advanced, VIEW3D_PT_aov_object, VIEW3D_PT_aov_preview, RENDER_PT_aov,
            RENDER_PT_aov_advanced, OBJECT_PT_aov)

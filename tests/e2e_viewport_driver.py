@@ -1,0 +1,170 @@
+"""Runs inside a real Blender GUI (test_e2e_viewport.py starts it under Xvfb with the extension
+enabled): blender boxes.blend --python tests/e2e_viewport_driver.py -- WORKDIR
+
+Puts the 3D viewport in the camera's view (frame centred), writes WORKDIR/view.json (region and
+camera frame in screen pixels) and WORKDIR/ready_off, waits for the test's screenshot (off.done),
+turns *AOV Preview* on, waits for its result to be drawn, writes ready_on, waits for on.done; then
+toggles the preview 100 times and checks that one handler is left (one redraw = one draw call),
+times redraws with the preview off and on, bakes the camera pass of the camera (in this Blender, on
+a worker thread) at the camera frame's size into WORKDIR/bake.npy, writes WORKDIR/report.json and
+quits.
+"""
+import importlib
+import json
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+WORK = Path(sys.argv[sys.argv.index("--") + 1])
+report = {"errors": []}
+state = {"phase": "start", "t": time.time()}
+
+
+def module(name):
+    import addon_utils
+    mods = [m.__name__ for m in addon_utils.modules() if m.__name__.endswith(".aov")]
+    if not mods:
+        raise RuntimeError("the aov extension is not enabled")
+    return importlib.import_module(mods[0] + ".aov_addon." + name)
+
+
+def view3d():
+    win = bpy.context.window_manager.windows[0]
+    for area in win.screen.areas:
+        if area.type == "VIEW_3D":
+            region = next(r for r in area.regions if r.type == "WINDOW")
+            return win, area, region
+    raise RuntimeError("no 3D viewport")
+
+
+def redraw_seconds(iterations=10):
+    win, area, region = view3d()
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        t0 = time.perf_counter()
+        bpy.ops.wm.redraw_timer(type="DRAW", iterations=iterations)
+        return (time.perf_counter() - t0) / iterations
+
+
+def setup_view():
+    win, area, region = view3d()
+    space = area.spaces.active
+    space.region_3d.view_perspective = "CAMERA"
+    space.show_gizmo = False
+    for obj in bpy.context.scene.objects:
+        obj.select_set(False)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.view3d.view_center_camera()
+    aov = bpy.context.scene.aov
+    aov.falloff, aov.preview_scale, aov.preview_intensity = "linear", "2", 1.0
+
+
+def frame_rect():
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    win, area, region = view3d()
+    scene = bpy.context.scene
+    cam = scene.camera
+    corners = [cam.matrix_world @ v for v in cam.data.view_frame(scene=scene)]
+    rv3d = area.spaces.active.region_3d
+    pts = np.array([tuple(location_3d_to_region_2d(region, rv3d, c)) for c in corners])
+    return {"window_height": win.height, "region": [region.x, region.y, region.width, region.height],
+            "frame": [float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
+                      float(pts[:, 1].max())]}
+
+
+def bake(width, height):
+    extract = module("blender.extract")
+    props = module("blender.properties")
+    camera_pass = module("core.camera_pass")
+    worker = module("core.worker")
+    import dataclasses
+    scene = bpy.context.scene
+    cam = dataclasses.replace(extract.camera_params(scene), width=width, height=height)
+    soup = extract.extract_soup(bpy.context.evaluated_depsgraph_get())
+    settings = props.settings_from_scene(scene)
+    job = worker.BakeWorker(lambda ctx: camera_pass.CameraPassRenderer(ctx).steps(soup, cam, settings))
+    result = job.start().wait()
+    np.save(WORK / "bake.npy", result.accessibility)
+
+
+def step():
+    try:
+        return _step()
+    except Exception:
+        report["errors"].append(traceback.format_exc())
+        finish()
+        return None
+
+
+def _step():
+    phase = state["phase"]
+    preview = module("blender.preview")
+    if phase == "start":
+        setup_view()
+        state["phase"] = "off"
+        return 1.0
+    if phase == "off":
+        report["view_off"] = frame_rect()
+        report["redraw_off_s"] = redraw_seconds()
+        (WORK / "ready_off").write_text("")
+        state["phase"] = "wait_off"
+        return 0.2
+    if phase == "wait_off":
+        if not (WORK / "off.done").exists():
+            return 0.2
+        bpy.context.scene.aov.preview = True
+        state.update(phase="computing", started=time.time())
+        return 0.2
+    if phase == "computing":
+        _win, _area, region = view3d()
+        region_state = preview._regions.get(region.as_pointer())
+        drawn = region_state is not None and region_state.texture is not None and \
+            region_state.key == region_state.submitted
+        if not drawn:
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the preview was not drawn in 300 s: {preview.stats}")
+            return 0.2
+        report["preview_seconds"] = time.time() - state["started"]
+        report["preview_stats"] = {k: v for k, v in preview.stats.items() if k != "last_stats"}
+        report["preview_last_stats"] = preview.stats["last_stats"]
+        report["redraw_on_s"] = redraw_seconds()  # the cached result: no recomputation
+        report["jobs_after_redraws"] = preview.stats["jobs"]
+        report["view_on"] = frame_rect()
+        (WORK / "ready_on").write_text("")
+        state["phase"] = "wait_on"
+        return 0.5
+    if phase == "wait_on":
+        if not (WORK / "on.done").exists():
+            return 0.2
+        aov = bpy.context.scene.aov
+        most = 0
+        for i in range(100):
+            aov.preview = not aov.preview
+            most = max(most, preview.handler_count())
+        aov.preview = True
+        report["toggles_max_handlers"] = most
+        report["handlers_after_toggles"] = preview.handler_count()
+        before = preview.stats["draws"]
+        redraw_seconds(iterations=1)
+        report["draws_per_redraw"] = preview.stats["draws"] - before
+        aov.preview = False
+        before = preview.stats["draws"]
+        redraw_seconds(iterations=1)
+        report["draws_per_redraw_off"] = preview.stats["draws"] - before
+        report["handlers_off"] = preview.handler_count()
+        x0, y0, x1, y1 = report["view_on"]["frame"]
+        bake(max(8, round(x1 - x0)), max(8, round(y1 - y0)))
+        finish()
+        return None
+    return None
+
+
+def finish():
+    (WORK / "report.json").write_text(json.dumps(report, default=str))
+    bpy.ops.wm.quit_blender()
+
+
+bpy.app.timers.register(step, first_interval=2.0)
