@@ -3,7 +3,7 @@
 The contract scripts rely on (keep it stable, extend it compatibly):
 
     bake SCENE.blend --target camera [--camera NAME] --delta D --falloff linear|step
-         [--width W --height H] --out OUT.exr [--preview OUT.png] [--rule exact|paper]
+         [--width W --height H] --out OUT.exr [--preview OUT.png] [--rule exact|quadrature|paper|split]
          [--compensation objects|none] [--nodes N]
 
 writes a float32 RGBA OpenEXR (R = G = B = accessibility, A = coverage, rows top to bottom) and
@@ -53,10 +53,11 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--falloff", choices=FALLOFFS, default="linear",
                       help="linear: weight 1 − t/δ; step: occluders within δ count fully (Cycles AO)")
     bake.add_argument("--rule", choices=RULES, default="exact",
-                      help="exact: triangle clipped to the δ-ball; paper: McGuire's g(d)·form factor; "
+                      help="exact: triangle clipped to the δ-ball, closed form; quadrature: linear "
+                      "as Gauss–Legendre over radii; paper: McGuire's g(d)·form factor; "
                       "split: paper on triangles bisected to edges ≤ δ/2")
     bake.add_argument("--nodes", type=int, default=DEFAULT_NODES,
-                      help="Gauss–Legendre nodes of the exact linear falloff")
+                      help="Gauss–Legendre nodes of the quadrature rule")
     bake.add_argument("--compensation", choices=COMPENSATIONS, default="objects",
                       help="objects: occluding objects combine as independent (1 − Π(1 − AOᵢ)); none: plain sum")
     bake.add_argument("--width", type=int, help="pixels (default: the scene's render resolution)")

@@ -31,8 +31,9 @@ CONFIGS = [
     # (falloff, rule, nodes, compensation)
     ("linear", "exact", 4, "objects"),
     ("linear", "exact", 4, "none"),
-    ("linear", "exact", 2, "objects"),
-    ("linear", "exact", 8, "objects"),
+    ("linear", "quadrature", 2, "objects"),
+    ("linear", "quadrature", 4, "objects"),
+    ("linear", "quadrature", 8, "objects"),
     ("linear", "paper", 4, "objects"),
     ("linear", "paper", 4, "none"),
     ("linear", "split", 4, "objects"),
@@ -101,7 +102,7 @@ def main() -> int:
     lines = ["| scene | falloff | rule | nodes | compensation | seconds | RMSE | RMSE (trusted) | p99 | max | bias |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
-        lines.append(f"| {r['scene']} | {r['falloff']} | {r['rule']} | {r['nodes'] if r['rule'] == 'exact' and r['falloff'] == 'linear' else '–'} "
+        lines.append(f"| {r['scene']} | {r['falloff']} | {r['rule']} | {r['nodes'] if r['rule'] == 'quadrature' else '–'} "
                      f"| {r['compensation']} | {r['seconds']:.3f} | {r['rmse']:.4f} | {r['rmse_trusted']:.4f} | {r['p99']:.3f} | {r['max']:.3f} | {r['bias']:+.4f} |")
     Path(args.out + ".md").write_text("\n".join(lines) + "\n")
     return 0

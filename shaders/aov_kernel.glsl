@@ -2,7 +2,7 @@
 // for the derivation); keep the two in step, tests compare them pixel by pixel.
 //
 // Inputs are relative to the receiver and in units of delta. Defines:
-//   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP, AOV_RULE_EXACT or AOV_RULE_PAPER,
+//   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP, AOV_RULE_EXACT, AOV_RULE_QUADRATURE or AOV_RULE_PAPER,
 //   AOV_NODES_LOG, AOV_NODES_LIN (Gauss-Legendre nodes on [0, 1] of the two parts of the radius
 //   integral of the exact linear falloff; uniforms aov_log_x/w and aov_lin_x/w), AOV_LOG_SPAN,
 //   AOV_COPLANAR, AOV_COPLANAR_PER_DISTANCE, AOV_CROSS_FLOOR, AOV_DEGENERATE_AREA (from
@@ -13,7 +13,7 @@
 
 #define AOV_PI 3.14159265358979
 
-#if defined(AOV_FALLOFF_LINEAR) && defined(AOV_RULE_EXACT)
+#if defined(AOV_FALLOFF_LINEAR) && defined(AOV_RULE_QUADRATURE)
 uniform float aov_log_x[AOV_NODES_LOG];
 uniform float aov_log_w[AOV_NODES_LOG];
 uniform float aov_lin_x[AOV_NODES_LIN];
@@ -99,6 +99,79 @@ float aov_polygon_near(vec3 poly[4], vec3 m, float h) {
     return inside ? abs(h) : sqrt(near2);
 }
 
+// Signed solid angle of the triangle (a, b, c) seen from the origin (Van Oosterom-Strackee).
+float aov_solid_angle(vec3 a, vec3 b, vec3 c) {
+    float la = length(a), lb = length(b), lc = length(c);
+    float num = dot(a, cross(b, c));
+    float den = la * lb * lc + dot(a, b) * lc + dot(a, c) * lb + dot(b, c) * la;
+    return 2.0 * atan(num, den);
+}
+
+float aov_asinh(float x) {
+    float ax = abs(x);
+    return sign(x) * log(ax + sqrt(ax * ax + 1.0));
+}
+
+// kernel.linear_ball_terms: pi * (linear occlusion) over Q = polygon ∩ unit ball,
+// = |n.V|/2 - |h| J with V the contour of aov_ball_contour and J = ∫_Q (n.y)/|y|^3 dA.
+float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
+    float rho2 = max(1.0 - h * h, 0.0);
+    float rho = sqrt(rho2);
+    float hh = abs(h);
+    float sgn = h < 0.0 ? -1.0 : 1.0;
+    vec3 centre = m * h;
+    vec3 total = vec3(0.0);
+    float omega = 0.0;
+    float boundary = 0.0;
+    for (int i = 0; i < 4; ++i) {
+        vec3 a = poly[i];
+        vec3 b = poly[(i + 1) & 3];
+        vec3 d = b - a;
+        float qa = dot(d, d);
+        if (qa <= AOV_CROSS_FLOOR) continue;
+        float qb = dot(a, d);
+        float qc = dot(a, a) - 1.0;
+        float disc = qb * qb - qa * qc;
+        float sq = sqrt(max(disc, 0.0));
+        float qq = -(qb + (qb >= 0.0 ? sq : -sq));
+        if (abs(qq) <= AOV_CROSS_FLOOR) qq = -AOV_CROSS_FLOOR;
+        float t_one = qq / qa;
+        float t_two = qc / qq;
+        float t0 = clamp(min(t_one, t_two), 0.0, 1.0);
+        float t1 = clamp(max(t_one, t_two), 0.0, 1.0);
+        bool inside = disc > 0.0 && t1 > t0;
+        vec3 enter = a + d * t0;
+        vec3 leave = a + d * t1;
+        vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
+        vec3 on_b = centre + rho * aov_safe_normalize(b - centre);
+        vec3 arc_start[2];
+        vec3 arc_end[2];
+        int arcs = 0;
+        if (inside) {
+            total += aov_edge_term(enter, leave);
+            omega += sgn * aov_solid_angle(centre, enter, leave);
+            vec3 e_hat = d * inversesqrt(qa);
+            float s_in = dot(enter, e_hat), s_out = dot(leave, e_hat);
+            float line = sqrt(max(dot(enter, enter) - s_in * s_in, hh * hh));
+            boundary -= dot(n, cross(e_hat, m)) * (aov_asinh(s_out / line) - aov_asinh(s_in / line));
+            if (t0 > 0.0) { arc_start[arcs] = on_a; arc_end[arcs] = enter; ++arcs; }
+            if (t1 < 1.0) { arc_start[arcs] = leave; arc_end[arcs] = on_b; ++arcs; }
+        } else {
+            arc_start[0] = on_a; arc_end[0] = on_b; arcs = 1;
+        }
+        for (int k = 0; k < arcs; ++k) {
+            vec3 u = arc_start[k] - centre;
+            vec3 v = arc_end[k] - centre;
+            float dphi = atan(dot(m, cross(u, v)), dot(u, v));
+            total += h * cross(m, arc_end[k] - arc_start[k]) + (rho2 * dphi) * m;
+            omega += (1.0 - hh) * dphi;
+            boundary -= dot(n, cross(m, arc_start[k] - arc_end[k]));
+        }
+    }
+    float j = sgn * dot(n, m) * abs(omega) + boundary;
+    return abs(0.5 * dot(n, total)) - hh * j;
+}
+
 vec3 aov_polygon_contour(vec3 poly[4]) {
     vec3 total = vec3(0.0);
     for (int i = 0; i < 4; ++i) total += aov_edge_term(poly[i], poly[(i + 1) & 3]);
@@ -153,6 +226,8 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
   #endif
 #elif defined(AOV_FALLOFF_STEP)
     value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
+#elif defined(AOV_RULE_EXACT)
+    value = aov_linear_ball(poly, m, h, n) / AOV_PI;
 #else
     // see kernel.linear_nodes: log-spaced on [near, mid], linear on [mid, upper]
     float upper = min(far, 1.0);

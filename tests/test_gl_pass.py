@@ -34,7 +34,8 @@ def numpy_occlusion_sum(result, soup, cam, settings, side=None):
     return total
 
 
-@pytest.mark.parametrize("falloff,rule", [("linear", "exact"), ("step", "exact"), ("linear", "paper"), ("step", "paper")])
+@pytest.mark.parametrize("falloff,rule", [("linear", "exact"), ("step", "exact"), ("linear", "quadrature"),
+                                          ("linear", "paper"), ("step", "paper")])
 def test_gl_matches_numpy_kernel(renderer, falloff, rule):
     soup = boxes_soup()
     cam = boxes_camera(24, 14)

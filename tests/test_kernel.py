@@ -34,8 +34,14 @@ def test_paper_rule(cases, falloff, key):
     assert err.max() <= 1e-9, (err.max(), str(cases["label"][worst]))
 
 
+def test_linear_is_exact(cases):
+    err = np.abs(ours(cases, "linear", "exact") - cases["linear"])
+    worst = int(np.argmax(err))
+    assert err.max() <= 1e-9, (err.max(), str(cases["label"][worst]))
+
+
 def test_linear_quadrature_converges(cases):
-    errors = {nodes: np.abs(ours(cases, "linear", "exact", nodes) - cases["linear"]).max()
+    errors = {nodes: np.abs(ours(cases, "linear", "quadrature", nodes) - cases["linear"]).max()
               for nodes in (2, 4, 8, 16)}
     # measured: 2.4e-3 (4 nodes), 8.3e-4 (8), 1.4e-4 (16); the kinks of step(s) where the sphere
     # starts to cut an edge or passes a corner limit the order
@@ -66,8 +72,9 @@ def test_plane_analytic():
         tri = np.array([[[-1e4, -1e4, h], [3e4, -1e4, h], [-1e4, 3e4, h]]])
         n = np.array([[0.0, 0.0, 1.0]])
         assert kernel.occlusion(tri, n, True, "step")[0] == pytest.approx(1 - h * h, abs=1e-9)
-        assert kernel.occlusion(tri, n, True, "linear", nodes=16)[0] == pytest.approx((1 - h) ** 2, abs=5e-6)
-        assert kernel.occlusion(tri, n, True, "linear")[0] == pytest.approx((1 - h) ** 2, abs=1e-3)
+        assert kernel.occlusion(tri, n, True, "linear")[0] == pytest.approx((1 - h) ** 2, abs=1e-9)
+        assert kernel.occlusion(tri, n, True, "linear", "quadrature", nodes=16)[0] == pytest.approx((1 - h) ** 2, abs=5e-6)
+        assert kernel.occlusion(tri, n, True, "linear", "quadrature")[0] == pytest.approx((1 - h) ** 2, abs=1e-3)
 
 
 def test_degenerate_pairs_never_nan():

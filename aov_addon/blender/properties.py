@@ -112,12 +112,14 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
         description="How one triangle's occlusion is integrated",
         items=[("exact", "Exact", "The triangle clipped to the tangent plane and to the δ-ball, "
                 "integrated in closed form"),
+               ("quadrature", "Quadrature", "Linear falloff as a Gauss–Legendre sum of exact "
+                "step answers over distances (slower; kept for comparison)"),
                ("paper", "Paper", "McGuire 2010: falloff at the nearest distance times the form "
                 "factor (faster, less accurate for triangles larger than δ)"),
                ("split", "Split", "The paper's rule on triangles bisected until every edge is ≤ δ/2")],
         default="exact")
     nodes: IntProperty(
-        name="Nodes", description="Quadrature nodes over distance for the exact linear falloff "
+        name="Nodes", description="Gauss–Legendre nodes over distance for the Quadrature rule "
         "(more is slower and closer to the exact integral)",
         default=DEFAULT_NODES, min=MIN_NODES, max=16)
     compensation: EnumProperty(

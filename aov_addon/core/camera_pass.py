@@ -51,7 +51,8 @@ class CameraResult:
 def kernel_defines(settings: BakeSettings) -> dict:
     return {
         "AOV_FALLOFF_LINEAR" if settings.falloff == "linear" else "AOV_FALLOFF_STEP": True,
-        "AOV_RULE_EXACT" if settings.rule == "exact" else "AOV_RULE_PAPER": True,  # split: paper
+        {"exact": "AOV_RULE_EXACT", "quadrature": "AOV_RULE_QUADRATURE"}.get(
+            settings.rule, "AOV_RULE_PAPER"): True,  # split: paper
         "AOV_NODES_LOG": split_nodes(settings.nodes)[0],
         "AOV_NODES_LIN": split_nodes(settings.nodes)[1],
         "AOV_LOG_SPAN": float(LOG_SPAN),

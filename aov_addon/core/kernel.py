@@ -16,10 +16,13 @@ Occlusion of a receiver (origin, unit normal n) by a triangle P, one of:
   ρ² = s² − h², Δφ its signed angle about m. The polygon ∩ disk is decomposed into the fan of
   triangles (c, pᵢ, pⱼ) around the disk centre c = h m, whose radial sides cancel, so every arc spans
   less than π and its angle is a plain atan2.
-* ``exact`` with ``linear``: (1/π) ∫ (1 − t(ω))⁺ (n·ω)⁺ dω = ∫₀¹ step(s) ds, where step(s) is the
-  step answer for a ball of radius s. step(s) is 0 below the point–polygon distance d and constant
-  above the farthest corner D, so the integral is (1 − D)⁺ · step(D) plus a Gauss–Legendre sum over
-  [d, min(D, 1)], log-spaced near d (``linear_nodes``).
+* ``exact`` with ``linear``: (1/π) ∫ (1 − t(ω))⁺ (n·ω)⁺ dω over the same region Q. On P's plane
+  t = |y|, so it is step − (|h|/π) ∫_Q (n·y)/|y|³ dA, and that integral is closed form too: a solid
+  angle plus a boundary integral (``linear_ball_terms``).
+* ``quadrature`` with ``linear``: the same as ∫₀¹ step(s) ds, where step(s) is the step answer for a
+  ball of radius s. step(s) is 0 below the point–polygon distance d and constant above the farthest
+  corner D, so the integral is (1 − D)⁺ · step(D) plus a Gauss–Legendre sum over [d, min(D, 1)],
+  log-spaced near d (``linear_nodes``). Kept to measure against the closed form.
 * ``paper``: McGuire's rule, g(d) times the form factor of P clipped to the tangent plane only, with
   d the distance to the whole (unclipped) triangle and g(d) = (1 − d)⁺ (linear) or [d < 1] (step).
 
@@ -37,7 +40,7 @@ import numpy as np
 
 from .tolerance import TOL
 
-RULES = ("exact", "paper")
+RULES = ("exact", "quadrature", "paper")
 FALLOFFS = ("linear", "step")
 DEFAULT_NODES = 4
 MIN_NODES = 2
@@ -193,6 +196,77 @@ def ball_contour(poly: np.ndarray, m: np.ndarray, h: np.ndarray, radius) -> np.n
     return total
 
 
+def _solid_angle(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Signed solid angle of the triangle (a, b, c) seen from the origin (Van Oosterom–Strackee):
+    2 atan2(a·(b × c), |a||b||c| + (a·b)|c| + (a·c)|b| + (b·c)|a|)."""
+    la, lb, lc = (np.linalg.norm(v, axis=-1) for v in (a, b, c))
+    num = _dot(a, np.cross(b, c))
+    den = la * lb * lc + _dot(a, b) * lc + _dot(a, c) * lb + _dot(b, c) * la
+    return 2.0 * np.arctan2(num, den)
+
+
+def linear_ball_terms(poly: np.ndarray, m: np.ndarray, h: np.ndarray, n: np.ndarray):
+    """(V, J) over Q = polygon ∩ unit ball: V = ∮ ω × dω (as ``ball_contour``) and
+    J = ∫_Q (n·y)/|y|³ dA, the second part of the linear falloff:
+    π·linear = ½|n·V| − |h|·J, because (1 − t) = 1 − |y| on the plane.
+
+    J = (n·m̂)Ω(Q) + B with m̂ the plane normal towards the plane (|h| m̂ the foot point c):
+    (n·m̂)|h|∫dA/|y|³ is the solid angle Ω(Q) (fan of triangles (c, q₁, q₂) summed with signed
+    Van Oosterom–Strackee terms, arcs adding (1 − |h|)Δφ), and B = ∫_Q n·∇(−1/|y|) dA =
+    −∮ (n·ν)/|y| ds over Q's outline (ν outward: an edge gives (n·(ê × m))·Δasinh(s/ℓ) with ℓ ≥ |h|
+    its line's distance, an arc n·(m × (q₀ − q₁))).
+    """
+    k = len(poly)
+    rho2 = np.maximum(1.0 - h * h, 0.0)
+    rho = np.sqrt(rho2)
+    hh = np.abs(h)
+    sign = np.where(h < 0.0, -1.0, 1.0)
+    centre = m * h[:, None]
+    total = np.zeros((k, 3))
+    omega = np.zeros(k)
+    boundary = np.zeros(k)
+    for i in range(4):
+        a = poly[:, i]
+        b = poly[:, (i + 1) % 4]
+        d = b - a
+        qa = _dot(d, d)
+        qb = _dot(a, d)
+        qc = _dot(a, a) - 1.0
+        disc = qb * qb - qa * qc
+        has_edge = qa > TOL.cross_floor
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        qq = -(qb + np.copysign(sq, qb))
+        qq = np.where(np.abs(qq) > TOL.cross_floor, qq, -TOL.cross_floor)
+        t_one = qq / np.where(has_edge, qa, 1.0)
+        t_two = qc / qq
+        t0 = np.clip(np.minimum(t_one, t_two), 0.0, 1.0)
+        t1 = np.clip(np.maximum(t_one, t_two), 0.0, 1.0)
+        inside = has_edge & (disc > 0.0) & (t1 > t0)
+        enter = a + d * t0[:, None]
+        leave = a + d * t1[:, None]
+        total += np.where(inside[:, None], _edge_term(enter, leave), 0.0)
+        omega += np.where(inside, sign * _solid_angle(centre, enter, leave), 0.0)
+        e_hat = d / np.sqrt(np.maximum(qa, TOL.cross_floor))[:, None]
+        s_in, s_out = _dot(enter, e_hat), _dot(leave, e_hat)
+        line = np.sqrt(np.maximum(_dot(enter, enter) - s_in * s_in, hh * hh))
+        ds_over_r = np.arcsinh(s_out / line) - np.arcsinh(s_in / line)
+        boundary -= np.where(inside, _dot(n, np.cross(e_hat, m)) * ds_over_r, 0.0)
+        on_a = centre + rho[:, None] * _safe_normalize(a - centre)
+        on_b = centre + rho[:, None] * _safe_normalize(b - centre)
+        arcs = ((on_a, np.where(inside[:, None], enter, on_b), has_edge & (~inside | (t0 > 0.0))),
+                (leave, on_b, inside & (t1 < 1.0)))
+        for start, end, on in arcs:
+            u = start - centre
+            v = end - centre
+            dphi = np.arctan2(_dot(m, np.cross(u, v)), _dot(u, v))
+            term = h[:, None] * np.cross(m, end - start) + (rho2 * dphi)[:, None] * m
+            total += np.where(on[:, None], term, 0.0)
+            omega += np.where(on, (1.0 - hh) * dphi, 0.0)
+            boundary -= np.where(on, _dot(n, np.cross(m, start - end)), 0.0)
+    j = sign * _dot(n, m) * np.abs(omega) + boundary
+    return total, j
+
+
 def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit normal m (k, 3), signed offset h = m·p₀ (k,) and |e₁ × e₂| (k,) of each triangle."""
     c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
@@ -266,6 +340,9 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
         value = g * full
     elif falloff == "step":
         value = step_at(np.ones(len(idx)))
+    elif rule == "exact":
+        contour, j = linear_ball_terms(P, M, H, N)
+        value = (np.abs(0.5 * _dot(N, contour)) - np.abs(H) * j) / np.pi
     else:
         value = np.maximum(1.0 - far, 0.0) * full
         for s_k, w_k in linear_nodes(near, far, nodes):

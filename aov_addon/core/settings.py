@@ -7,9 +7,10 @@ from dataclasses import dataclass
 
 from .kernel import DEFAULT_NODES, FALLOFFS, MIN_NODES
 
-# exact: clipped to the δ-ball (step) and Gauss–Legendre over radii (linear); paper: McGuire's
-# g(d)·form factor; split: paper on triangles bisected until every edge is ≤ δ/2
-RULES = ("exact", "paper", "split")
+# exact: clipped to the δ-ball, closed form for both falloffs; quadrature: linear as Gauss–Legendre
+# over ball radii (step as exact); paper: McGuire's g(d)·form factor; split: paper on triangles
+# bisected until every edge is ≤ δ/2
+RULES = ("exact", "quadrature", "paper", "split")
 SPLIT_EDGE = 0.5  # in units of δ
 
 COMPENSATIONS = ("none", "objects")
