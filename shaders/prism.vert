@@ -21,8 +21,8 @@ void main() {
     vec3 w = cross(m, e);
     vec3 rb = tri_b - tri_a, rc = tri_c - tri_a;
     float size = sqrt(max(lab, max(lbc, lca)));
-    // float32 rounding of the frame is relative to the triangle's size
-    float grow = reach + 1e-5 * size;
+    // float32 rounding of the frame is relative to the triangle's size (TOL.prism_margin_size)
+    float grow = reach + AOV_PRISM_MARGIN_SIZE * size;
     vec2 lo = min(vec2(0.0), min(vec2(dot(rb, e), dot(rb, w)), vec2(dot(rc, e), dot(rc, w)))) - grow;
     vec2 hi = max(vec2(0.0), max(vec2(dot(rb, e), dot(rb, w)), vec2(dot(rc, e), dot(rc, w)))) + grow;
     int corner = gl_VertexID;

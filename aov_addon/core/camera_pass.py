@@ -59,6 +59,7 @@ def kernel_defines(settings: BakeSettings) -> dict:
         "AOV_COPLANAR": float(TOL.coplanar),
         "AOV_COPLANAR_PER_DISTANCE": float(TOL.coplanar_per_distance),
         "AOV_CROSS_FLOOR": float(TOL.cross_floor),
+        "AOV_PRISM_MARGIN_SIZE": float(TOL.prism_margin_size),
         "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
     }
 

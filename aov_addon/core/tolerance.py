@@ -29,6 +29,9 @@ class Tolerances:
     # Prisms are inflated by this fraction of δ so that float32 rounding of their corners never
     # cuts a receiver that the kernel would count.
     prism_margin: float = 1e-3
+    # ... plus this fraction of the triangle's longest edge: float32 rounding of the prism's frame
+    # (its edge direction and normal) is relative to the triangle's size.
+    prism_margin_size: float = 1e-5
     # The GL pass must match the float64 numpy kernel to this absolute accessibility.
     gl_vs_numpy: float = 1e-4
     # The scene-invariance tests (translation, scale) allow this absolute accessibility change.
@@ -43,6 +46,14 @@ class Tolerances:
     # has to clear float32 noise (~1e-6). A receiver inside whose surface within δ subtends less is
     # treated as outside, which changes its occlusion by at most about that fraction.
     inside_threshold: float = 1e-3
+    # The gather's own edge-on threshold per unit of distance from its chunk origin: its float32
+    # positions are rounded once from float64 (no interpolation, unlike a G-buffer), so 8 ulps.
+    gather_coplanar_per_distance: float = 8 * 2.0 ** -23
+    # Point-mode vertex receivers sit this far (units of δ) inside their corner's face: the limit
+    # from inside the face, which Cycles' bake samples too. A crate's side corner on the floor then
+    # sees the floor below it (Cycles: half the hemisphere blocked) instead of an edge-on plane
+    # through it. Far above the edge-on threshold within a chunk tile (≤ 2.7e-5 δ), far below δ.
+    corner_inset: float = 1e-3
     # Texture bakes of a flat quad against the camera pass over it, and the vertex bake against the
     # camera pass at a pixel with the same receiver: the two GL paths differ only in float32
     # rounding of camera-relative versus chunk-relative positions.
