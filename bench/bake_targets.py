@@ -2,7 +2,7 @@
 timings beside Cycles AO bakes of the same targets, measured in the same run on the same machine.
 
     .venv/bin/python bench/bake_targets.py [--accuracy] [--sibenik] [--samples 16,64,256]
-        [--ref-samples 1024] [--size 1024] [--out bench/bake_targets]
+        [--size 1024] [--out bench/bake_targets]
 
 Writes bench/bake_targets.md and .json.
 
@@ -14,9 +14,10 @@ max and bias (ours − Cycles) against ``tests/references/cycles_bake_<scene>.np
 ``--sibenik``: the Sibenik cathedral (tests/scenes.py) with its floor (the faces at z = 0 facing
 up) split off into the object ``Floor`` with a planar UV map. Vertex bake of every vertex of both
 objects and a size² texture bake of the floor, falloff ``step`` (Cycles AO at δ is its truth):
-seconds (the bake after the scene is loaded: extraction, receivers, GPU work) and RMSE of ours
-and of Cycles at each of ``--samples``, against a Cycles reference of two seeds at
-``--ref-samples`` (its noise removed as above).
+seconds (the bake after the scene is loaded: extraction, receivers, GPU work; Cycles: one bake)
+and RMSE. Cycles at each of ``--samples`` bakes twice (seeds 1, 2): it converges to the truth, so
+its RMSE is its noise, RMSE(a − b)/√2; ours is measured against the pair at the highest count,
+that pair's noise removed (core/metrics.error_stats).
 """
 from __future__ import annotations
 
@@ -63,9 +64,12 @@ def accuracy(ctx) -> list[dict]:
             t0 = time.perf_counter()
             values, stats = bake_scenes.aov_vertex_values(info, settings, ctx)
             seconds = time.perf_counter() - t0
-            a, b = ref[f"vertex_{falloff}_a"].astype(np.float64), ref[f"vertex_{falloff}_b"].astype(np.float64)
+            part = info.reference_slice(meta["vertex_counts"])
+            a = ref[f"vertex_{falloff}_a"].astype(np.float64)[part]
+            b = ref[f"vertex_{falloff}_b"].astype(np.float64)[part]
             err = error_stats(values, a, b, np.ones(len(values), bool))
-            rows.append({"scene": name, "target": "vertex", "falloff": falloff, "receivers": stats["receivers"],
+            rows.append({"scene": name, "target": "vertex " + "+".join(info.compared_objects()),
+                         "falloff": falloff, "receivers": stats["receivers"],
                          "values": len(values), "seconds": round(seconds, 4), **_round(err)})
             print(rows[-1], flush=True)
             for supersample in (1, 2):
@@ -101,7 +105,7 @@ def split_floor():
     for f in bm.faces:
         zs = [(m @ np.r_[v.co[:], 1.0])[2] for v in f.verts]
         n = m[:3, :3] @ np.array(f.normal[:])
-        if max(abs(z) for z in zs) < 1e-3 and n[2] > 0.99:
+        if max(abs(z) for z in zs) < 0.01 and n[2] > 0.99:
             floor_faces.append(f)
     verts, faces, index = [], [], {}
     for f in floor_faces:
@@ -131,7 +135,7 @@ def split_floor():
     return cathedral, floor
 
 
-def sibenik(ctx, samples: list[int], ref_samples: int, size: int) -> dict:
+def sibenik(ctx, samples: list[int], size: int) -> dict:
     import make_cycles_bake_refs as cyc
     import scenes
 
@@ -145,21 +149,27 @@ def sibenik(ctx, samples: list[int], ref_samples: int, size: int) -> dict:
            "triangles": sum(len(o.data.loop_triangles) for o in (cathedral, floor)), "size": size,
            "floor_triangles": len(floor.data.loop_triangles), "rows": []}
     objects = [cathedral, floor]
-    # Cycles: the reference pair first, then the timed bakes
-    ref_v = [cyc.bake_vertices(objects, ref_samples, seed, delta) for seed in (101, 102)]
-    ref_t = [cyc.bake_texture(floor, size, ref_samples, seed, delta) for seed in (101, 102)]
-    print(f"sibenik: references done ({[r[1] for r in ref_v]}, {[r[2] for r in ref_t]} s)", flush=True)
+    # Cycles at each sample count, two seeds: Cycles converges to the truth, so its RMSE at N
+    # samples is its noise, measured from the two seeds (RMSE(a − b)/√2); the pair at the highest
+    # count is the reference for ours (its noise removed by error_stats)
+    pairs_v, pairs_t = {}, {}
+    for n in samples:
+        pairs_v[n] = [cyc.bake_vertices(objects, n, seed, delta) for seed in (1, 2)]
+        pairs_t[n] = [cyc.bake_texture(floor, size, n, seed, delta) for seed in (1, 2)]
+        (va, tva), (vb, _) = pairs_v[n]
+        (ta, ca, tta), (tb, cb, _) = pairs_t[n]
+        for target, seconds, a, b, mask in (("vertex", tva, va, vb, np.ones(len(va), bool)),
+                                            (f"texture {size}²", tta, ta, tb, ca & cb)):
+            d = (a - b)[mask]
+            out["rows"].append({"method": f"Cycles {n} samples", "target": target,
+                                "seconds": round(seconds, 3), "rmse": float(np.sqrt(np.mean(d * d) / 2)),
+                                "values": int(mask.sum())})
+        print(out["rows"][-2:], flush=True)
+    top = max(samples)
+    ref_v = [(v, t) for v, t in pairs_v[top]]
+    ref_t = pairs_t[top]
     covered = ref_t[0][1] & ref_t[1][1]
     everyone = np.ones(len(ref_v[0][0]), bool)
-    for n in samples:
-        v, tv = cyc.bake_vertices(objects, n, 1, delta)
-        t, cov, tt = cyc.bake_texture(floor, size, n, 1, delta)
-        out["rows"].append({"method": f"Cycles {n} samples", "target": "vertex", "seconds": round(tv, 3),
-                            **_round(error_stats(v, ref_v[0][0], ref_v[1][0], everyone))})
-        out["rows"].append({"method": f"Cycles {n} samples", "target": f"texture {size}²",
-                            "seconds": round(tt, 3),
-                            **_round(error_stats(t, ref_t[0][0], ref_t[1][0], covered & cov))})
-        print(out["rows"][-2:], flush=True)
     # ours (the scene has Cycles' bake attributes and material now; they change nothing here)
     for falloff in ("step", "linear"):
         s = BakeSettings(delta, falloff)
@@ -180,8 +190,7 @@ def sibenik(ctx, samples: list[int], ref_samples: int, size: int) -> dict:
             row_t.update(_round(error_stats(t, ref_t[0][0], ref_t[1][0], covered & cov)))
         out["rows"] += [row_v, row_t]
         print(out["rows"][-2:], flush=True)
-    out["reference_samples"] = ref_samples
-    out["reference_seconds"] = {"vertex": [r[1] for r in ref_v], "texture": [r[2] for r in ref_t]}
+    out["reference_samples"] = top
     return out
 
 
@@ -206,9 +215,10 @@ def write(report: dict, base: Path):
         lines += [f"## Sibenik: {s['vertices']} vertices ({s['corners']} corners), {s['triangles']} triangles, "
                   f"δ = {s['delta']}", "",
                   f"Vertex bake of every vertex (cathedral and floor), texture bake of the floor "
-                  f"({s['floor_triangles']} triangles) at {s['size']}², falloff step; RMSE against Cycles at "
-                  f"{s['reference_samples']} samples × 2 seeds (its noise removed). Seconds: the bake "
-                  "after the scene is loaded.", "",
+                  f"({s['floor_triangles']} triangles) at {s['size']}², falloff step. Cycles' RMSE is its "
+                  "noise (two seeds); ours is against Cycles at "
+                  f"{s['reference_samples']} samples × 2 seeds, their noise removed. Seconds: one bake "
+                  "after the scene is loaded (AOV: extraction, receivers and GPU work).", "",
                   "| method | target | seconds | RMSE | p99 | max | bias |",
                   "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
         for r in s["rows"]:
@@ -225,7 +235,6 @@ def main(argv=None):
     parser.add_argument("--accuracy", action="store_true")
     parser.add_argument("--sibenik", action="store_true")
     parser.add_argument("--samples", default="16,64,256")
-    parser.add_argument("--ref-samples", type=int, default=1024)
     parser.add_argument("--size", type=int, default=1024)
     parser.add_argument("--out", default=str(ROOT / "bench" / "bake_targets"))
     args = parser.parse_args(argv)
@@ -240,7 +249,7 @@ def main(argv=None):
     if args.accuracy:
         report["accuracy"] = accuracy(ctx)
     if args.sibenik:
-        report["sibenik"] = sibenik(ctx, [int(x) for x in args.samples.split(",")], args.ref_samples, args.size)
+        report["sibenik"] = sibenik(ctx, [int(x) for x in args.samples.split(",")], args.size)
     write(report, base)
 
 

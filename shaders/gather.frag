@@ -1,16 +1,31 @@
 #version 410 core
 // The gather pass: one fragment per receiver (a vertex, a face corner, a texel...). Each receiver
-// loops over the occluder triangles binned in its grid cell (aov_addon/core/gather.py) and applies
-// the same kernel, falloff and compensation as the camera pass.
+// walks the occluder triangles binned in its grid cell (aov_addon/core/gather.py) with the same
+// kernel, falloff and compensation as the camera pass.
+//
+// The walk is a state machine that advances at most AOV_GATHER_STEPS list entries per draw; its
+// state is read from the previous draw's targets and written to this draw's (ping-pong), so no
+// invocation loops for long (Mesa's llvmpipe stops any invocation's loops after 65535 iterations in
+// all, and desktop drivers reset GPUs that run one draw for seconds).
 //
 // Layout (every table is a 2D texture AOV_GATHER_WIDTH wide, entry i at (i % width, i / width)):
 //   receiver_position  RGBA32F  xyz relative to the chunk origin, w = the receiver's cell
-//   receiver_normal    RGBA32F  xyz unit shading normal, w = 1 for a receiver that receives
+//   receiver_normal    RGBA32F  xyz unit shading normal; w = 0: does not receive; 1: receives,
+//                               no object of its own given; 3 + its own object (−1: not here)
 //   cells              RG32I    (first ref, ref count) per cell
-//   refs               R32I     triangle index, sorted per cell by (object, surface, triangle)
+//   refs               RG32I    (triangle index, end of its run): sorted per cell by (object,
+//                               surface, triangle); a run is the entries of one (object, surface),
+//                               its end the index one past its last entry
 //   triangles          RGBA32F  3 entries per triangle: (p0, two_sided), (p1, object), (p2, surface)
-// Defines: the kernel's (camera_pass.kernel_defines), AOV_GATHER_WIDTH, AOV_COMPENSATION_OBJECTS,
-// AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD (aov_addon/core/enclosure.py).
+// State (two RGBA32F targets, same layout as the receivers):
+//   state0 = (accessibility so far, sum of the current object, current object, next entry k)
+//   state1 = (solid angle of the current run, its first entry, flags, contact)
+//   flags = phase + 4·blocked + 8·flip; phase 0: at a run's head, 1: summing the solid angle of a
+//   one-sided run (inside test), 2: summing occlusion, 3: done (state0.x is the result).
+// Defines: the kernel's (camera_pass.kernel_defines), AOV_GATHER_WIDTH, AOV_GATHER_STEPS,
+// AOV_COMPENSATION_OBJECTS, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD
+// (aov_addon/core/enclosure.py), AOV_CONTACT (units of δ: a receiver this close to another object's
+// face is in contact with it).
 #include "aov_kernel.glsl"
 #include "aov_inside.glsl"
 
@@ -19,74 +34,149 @@ uniform sampler2D receiver_normal;
 uniform sampler2D triangles;
 uniform isampler2D cells;
 uniform isampler2D refs;
+uniform sampler2D state0_in;
+uniform sampler2D state1_in;
+uniform int first_draw;        // 1: start from scratch (the state inputs are not read)
 uniform float inv_delta;
 uniform int receiver_count;
-layout(location = 0) out vec4 out_accessibility;
+layout(location = 0) out vec4 state0_out;
+layout(location = 1) out vec4 state1_out;
 
 ivec2 aov_at(int i) {
     return ivec2(i % AOV_GATHER_WIDTH, i / AOV_GATHER_WIDTH);
 }
 
+// The triangle (relative to the receiver, units of δ) lies wholly beyond δ: its bounding sphere
+// about the centroid misses the unit ball, so every term of it is exactly 0 (skip the kernel).
+bool aov_beyond(vec3 a, vec3 b, vec3 c) {
+    vec3 g = (a + b + c) * (1.0 / 3.0);
+    float r = sqrt(max(dot(a - g, a - g), max(dot(b - g, b - g), dot(c - g, c - g))));
+    return length(g) - r > 1.0 + 1e-4;
+}
+
+// How far the receiver (origin) is from lying on the triangle: the larger of its distance to the
+// plane and of how far its foot is outside the extent (0 inside). A receiver on another object's
+// face (a floor under a crate's coincident bottom) is fully occluded by that object, as Cycles'
+// rays that start on a face hit it.
+float aov_face_distance(vec3 a, vec3 b, vec3 c) {
+    vec3 cr = cross(b - a, c - a);
+    float len = length(cr);
+    if (!(len > 0.0)) return 1e30;
+    vec3 m = cr / len;
+    float h = dot(m, a);
+    vec3 f = m * h;
+    float out_ab = -dot(m, cross(b - a, f - a)) / length(b - a);
+    float out_bc = -dot(m, cross(c - b, f - b)) / length(c - b);
+    float out_ca = -dot(m, cross(a - c, f - c)) / length(a - c);
+    return max(abs(h), max(0.0, max(out_ab, max(out_bc, out_ca))));
+}
+
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     int id = texel.y * AOV_GATHER_WIDTH + texel.x;
-    if (id >= receiver_count) { out_accessibility = vec4(1.0); return; }
-    vec4 position = texelFetch(receiver_position, texel, 0);
     vec4 normal = texelFetch(receiver_normal, texel, 0);
-    if (normal.w == 0.0) { out_accessibility = vec4(1.0); return; }
+    if (id >= receiver_count || normal.w == 0.0) {
+        state0_out = vec4(1.0, 0.0, -1.0, 0.0);
+        state1_out = vec4(0.0, 0.0, 3.0, 0.0);
+        return;
+    }
+    vec4 position = texelFetch(receiver_position, texel, 0);
     vec3 x = position.xyz;
     vec3 n = normal.xyz;
+    bool own_known = normal.w > 1.5;
+    float own = normal.w - 3.0;
     // float32 positions relative to the chunk origin are good to a few ulps of that distance
     float coplanar = aov_coplanar_threshold(length(x), inv_delta);
     ivec2 cell = texelFetch(cells, aov_at(int(position.w)), 0).xy;
-    int i = cell.x;
     int end = cell.x + cell.y;
-    float accessibility = 1.0;
-    float sum = 0.0;
-    float object = -1.0;
-    while (i < end) {
-        int head = texelFetch(refs, aov_at(i), 0).x;
-        vec4 h0 = texelFetch(triangles, aov_at(3 * head), 0);
-        vec4 h1 = texelFetch(triangles, aov_at(3 * head + 1), 0);
-        vec4 h2 = texelFetch(triangles, aov_at(3 * head + 2), 0);
-        bool two_sided = h0.w > 0.5;
-#if defined(AOV_COMPENSATION_OBJECTS)
-        if (h1.w != object) {
-            accessibility *= 1.0 - min(1.0, sum);
-            sum = 0.0;
-            object = h1.w;
-        }
-#endif
-        // pass A: find the end of this surface's run (and, one-sided, its solid angle in reach)
-        float surface = h2.w;
-        float omega = 0.0;
-        int j = i;
-        vec3 xi = x + AOV_INSIDE_OFFSET * n / inv_delta;
-        for (; j < end; ++j) {
-            int t = texelFetch(refs, aov_at(j), 0).x;
-            vec4 c0 = texelFetch(triangles, aov_at(3 * t), 0);
-            vec4 c1 = texelFetch(triangles, aov_at(3 * t + 1), 0);
-            vec4 c2 = texelFetch(triangles, aov_at(3 * t + 2), 0);
-            if (c2.w != surface) break;
-#if defined(AOV_INSIDE_TEST)
-            if (!two_sided)
-                omega += aov_ball_solid_angle((c0.xyz - xi) * inv_delta, (c1.xyz - xi) * inv_delta,
-                                              (c2.xyz - xi) * inv_delta);
-#endif
-        }
-        // inside this closed surface: its triangles occlude from behind (their inner side)
-        bool flip = !two_sided && omega > AOV_INSIDE_THRESHOLD * 4.0 * AOV_PI;
-        // pass B: the occlusion of the run
-        for (int k = i; k < j; ++k) {
-            int t = texelFetch(refs, aov_at(k), 0).x;
-            vec3 a = (texelFetch(triangles, aov_at(3 * t), 0).xyz - x) * inv_delta;
-            vec3 b = (texelFetch(triangles, aov_at(3 * t + 1), 0).xyz - x) * inv_delta;
-            vec3 c = (texelFetch(triangles, aov_at(3 * t + 2), 0).xyz - x) * inv_delta;
-            sum += flip ? aov_occlusion(a, c, b, n, false, coplanar)
-                        : aov_occlusion(a, b, c, n, two_sided, coplanar);
-        }
-        i = j;
+
+    vec4 s0, s1;
+    if (first_draw != 0) {
+        s0 = vec4(1.0, 0.0, -1.0, float(cell.x));
+        s1 = vec4(0.0, float(cell.x), 0.0, 0.0);
+    } else {
+        s0 = texelFetch(state0_in, texel, 0);
+        s1 = texelFetch(state1_in, texel, 0);
     }
-    accessibility *= 1.0 - min(1.0, sum);
-    out_accessibility = vec4(clamp(accessibility, 0.0, 1.0));
+    float accessibility = s0.x;
+    float sum = s0.y;
+    float object = s0.z;
+    int k = int(s0.w);
+    float omega = s1.x;
+    int run_start = int(s1.y);
+    int flags = int(s1.z);
+    int phase = flags & 3;
+    bool blocked = (flags & 4) != 0;
+    bool flip = (flags & 8) != 0;
+    bool contact = s1.w > 0.5;
+    vec3 xi = x + AOV_INSIDE_OFFSET * n / inv_delta;
+
+    for (int step = 0; step < AOV_GATHER_STEPS && phase != 3; ++step) {
+        if (phase == 0) {
+            if (k >= end) {                        // the list is done: close the last object
+                accessibility *= blocked ? 0.0 : 1.0 - min(1.0, sum);
+                phase = 3;
+                break;
+            }
+            int head = texelFetch(refs, aov_at(k), 0).x;
+            bool head_two_sided = texelFetch(triangles, aov_at(3 * head), 0).w > 0.5;
+            float head_object = texelFetch(triangles, aov_at(3 * head + 1), 0).w;
+#if defined(AOV_COMPENSATION_OBJECTS)
+            if (head_object != object) {
+                accessibility *= blocked ? 0.0 : 1.0 - min(1.0, sum);
+                sum = 0.0;
+                blocked = false;
+            }
+#endif
+            object = head_object;
+            run_start = k;
+            omega = 0.0;
+            flip = false;
+#if defined(AOV_INSIDE_TEST)
+            phase = head_two_sided ? 2 : 1;
+#else
+            phase = 2;
+#endif
+            continue;
+        }
+        ivec2 entry = texelFetch(refs, aov_at(k), 0).xy;
+        int t = entry.x;
+        int run_end = entry.y;
+        vec4 c0 = texelFetch(triangles, aov_at(3 * t), 0);
+        vec4 c1 = texelFetch(triangles, aov_at(3 * t + 1), 0);
+        vec4 c2 = texelFetch(triangles, aov_at(3 * t + 2), 0);
+        if (phase == 1) {
+            // a one-sided run: its closed surface's solid angle within reach decides the side
+            vec3 a = (c0.xyz - xi) * inv_delta;
+            vec3 b = (c1.xyz - xi) * inv_delta;
+            vec3 c = (c2.xyz - xi) * inv_delta;
+            if (!aov_beyond(a, b, c)) omega += aov_ball_solid_angle(a, b, c);
+            ++k;
+            if (k >= run_end) {
+                // inside this closed surface: its triangles occlude from behind (their inner side)
+                flip = omega > AOV_INSIDE_THRESHOLD * 4.0 * AOV_PI;
+                phase = 2;
+                k = run_start;
+            }
+            continue;
+        }
+        vec3 a = (c0.xyz - x) * inv_delta;
+        vec3 b = (c1.xyz - x) * inv_delta;
+        vec3 c = (c2.xyz - x) * inv_delta;
+        if (!aov_beyond(a, b, c)) {
+            if (own_known && object != own) {
+                float away = aov_face_distance(a, b, c);
+                blocked = blocked || away <= coplanar;
+                contact = contact || away <= AOV_CONTACT;
+            }
+            sum += flip ? aov_occlusion(a, c, b, n, false, coplanar)
+                        : aov_occlusion(a, b, c, n, c0.w > 0.5, coplanar);
+        }
+        ++k;
+        if (k >= run_end) phase = 0;
+    }
+    if (phase == 3) accessibility = clamp(accessibility, 0.0, 1.0);
+    state0_out = vec4(accessibility, sum, object, float(k));
+    state1_out = vec4(omega, float(run_start), float(phase + (blocked ? 4 : 0) + (flip ? 8 : 0)),
+                      contact ? 1.0 : 0.0);
 }

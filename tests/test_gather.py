@@ -317,3 +317,49 @@ def test_surface_labels_split_closed_parts():
     labels = surface_labels(tris, obj, one_sided)
     assert len(set(labels[:12])) == 1 and len(set(labels[12:24])) == 1
     assert labels[0] != labels[12] and (labels[24:] == -1).all()
+
+
+def test_receivers_on_another_objects_face_are_occluded_by_it(g):
+    """Cycles' rays that start on a face hit it: a floor point on a crate's coincident bottom face,
+    or on a coincident plane of another object, is black; its own faces never count so."""
+    crate = box_triangles((0, 0, 0.5), (4, 4, 1))              # larger than δ: walls far away
+    floor = quad_triangles((0, 0, 0), 6, 6)
+    other = quad_triangles((5, 0, 0), 2, 2)                     # coincident with the floor's edge
+    soup = TriangleSoup.concatenate([
+        TriangleSoup.from_positions(floor, two_sided=True, names=["floor"]),
+        TriangleSoup.from_positions(crate, two_sided=False, names=["crate"]),
+        TriangleSoup.from_positions(other, two_sided=True, names=["other"])])
+    settings = BakeSettings(0.5, "step")
+    occ = Occluders.from_soup(soup, settings)
+    pos = np.array([[0.3, 0.2, 0.0], [5.5, 0.5, 0.0], [0.0, -4.0, 0.0], [0.0, 2.0, 0.5], [0.3, -2.0, 0.0]])
+    nrm = np.array([[0, 0, 1.0], [0, 0, 1.0], [0, 0, 1.0], [0, 1.0, 0], [0, 0, -1.0]])
+    own = np.array([0, 0, 0, 1, 1])      # floor, floor, floor, crate side, crate bottom
+    got = g.run(pos, nrm, occ, settings, receiver_object=own).accessibility
+    want = gather_numpy(pos, nrm, occ, settings, receiver_object=own)
+    assert np.abs(got - want).max() <= TOL.gl_vs_numpy
+    assert got[0] == 0.0 and got[1] == 0.0          # under the crate; on the other plane
+    assert got[2] == 1.0 and got[3] == 1.0          # open floor; the crate's own side face
+    assert got[4] == 0.0                            # the crate's bottom lies on the floor
+    # without object information the rule is off (camera G-buffer receivers)
+    off = g.run(pos, nrm, occ, settings).accessibility
+    assert off[0] == 1.0 and off[1] == 1.0
+
+
+def test_long_cell_lists_are_walked_to_the_end(g):
+    """Thousands of triangles within δ of each receiver (a dense mesh): the walk spans many draws
+    and every entry counts (Mesa's llvmpipe silently stops a shader's loops after 65535 iterations,
+    which cut such sums short before the walk was split into bounded draws)."""
+    rng = np.random.default_rng(8)
+    n = 6000
+    centres = np.c_[rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(0.05, 0.6, n)]
+    tris = centres[:, None, :] + rng.normal(size=(n, 3, 3)) * 0.01
+    soup = TriangleSoup.from_positions(tris, two_sided=True)
+    settings = BakeSettings(1.0, "linear", compensation="none")
+    occ = Occluders.from_soup(soup, settings)
+    pos = np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.0], [-0.4, 0.4, 0.0], [0.9, 0.9, 0.0]])
+    nrm = np.tile([0.0, 0.0, 1.0], (4, 1))
+    res = g.run(pos, nrm, occ, settings)
+    assert res.stats["draws"] >= 3 and res.stats["pairs"] >= 4 * 5000
+    want = gather_numpy(pos, nrm, occ, settings)
+    assert np.abs(res.accessibility - want).max() <= TOL.gl_vs_numpy
+    assert 0.05 < want.min() and want[:3].max() < 0.95   # partial: neither empty nor saturated

@@ -39,8 +39,9 @@ def run(steps):
             return done.value
 
 
-def tris_mesh(name, tris3d, uv, normals=None):
-    """A ReceiverMesh whose loop triangles are tris3d (t, 3, 3) with per-corner uv (t, 3, 2)."""
+def tris_mesh(name, tris3d, uv, normals=None, object_index=0):
+    """A ReceiverMesh whose loop triangles are tris3d (t, 3, 3) with per-corner uv (t, 3, 2); it is
+    object ``object_index`` of the test's soup (the floor of boxes_soup, or the soup itself)."""
     t = len(tris3d)
     verts = np.asarray(tris3d, dtype=np.float64).reshape(-1, 3)
     if normals is None:
@@ -48,7 +49,7 @@ def tris_mesh(name, tris3d, uv, normals=None):
         n /= np.linalg.norm(n, axis=1)[:, None]
         normals = np.repeat(n, 3, axis=0)
     return ReceiverMesh(name, verts, np.arange(3 * t), normals, np.arange(3 * t).reshape(t, 3),
-                        np.asarray(uv, dtype=np.float32).reshape(-1, 2))
+                        np.asarray(uv, dtype=np.float32).reshape(-1, 2), object_index=object_index)
 
 
 def floor_mesh(half=4.0, uv_of=None):
@@ -133,7 +134,7 @@ def test_supersampling_is_the_mean_of_the_samples(gather, raster):
     tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, n, supersample=s, margin=0))
     (tile,) = raster.tiles(mesh.uv[mesh.triangles], n * s)
     ys, xs, pos, nrm = interpolate(tile, mesh.triangle_positions(), mesh.triangle_normals())
-    ref = gather_numpy(pos, nrm, occ, settings)
+    ref = gather_numpy(pos, nrm, occ, settings, receiver_object=np.zeros(len(pos), int))
     want = np.zeros(n * n)
     np.add.at(want, (ys // s) * n + xs // s, ref / (s * s))
     assert np.abs(tex.accessibility.ravel() - want).max() <= TOL.gl_vs_numpy
@@ -234,7 +235,7 @@ def test_lone_quad_is_exactly_one_and_bowl_shades_itself(gather, raster):
     tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, 8, margin=0))
     (tile,) = raster.tiles(mesh.uv[mesh.triangles], 8)
     ys, xs, pos, nrm = interpolate(tile, mesh.triangle_positions(), mesh.triangle_normals())
-    want = gather_numpy(pos, nrm, occ, settings)
+    want = gather_numpy(pos, nrm, occ, settings, receiver_object=np.zeros(len(pos), int))
     assert np.abs(tex.accessibility[ys, xs] - want).max() <= TOL.gl_vs_numpy
     assert want.max() < 0.95
 
@@ -377,10 +378,12 @@ print(im.packed_file is not None, float(px.reshape(48, 48, 4)[..., 0].min()))
 REFS = ROOT / "tests" / "references"
 # RMSE (Cycles' noise removed) per (scene, falloff) over the texels both baked: the values measured
 # by bench/bake_targets.py (README "Vertex and texture bakes") with headroom
-TEXTURE_RMSE = {("boxes", "step"): None, ("boxes", "linear"): None,
-                ("room", "step"): None, ("room", "linear"): None,
-                ("bunny", "step"): None, ("bunny", "linear"): None}
-SUPERSAMPLE = 2
+# measured at supersample 1 (Cycles bakes texel centres: 2 is closer on boxes, farther in the room):
+# boxes 0.0095 / 0.0085, room 0.0222 / 0.0109 (step / linear)
+TEXTURE_RMSE = {("boxes", "step"): 0.012, ("boxes", "linear"): 0.011,
+                ("room", "step"): 0.027, ("room", "linear"): 0.014,
+                ("bunny", "step"): 0.021, ("bunny", "linear"): 0.017}  # measured 0.0181 / 0.0146
+SUPERSAMPLE = 1
 
 
 @pytest.mark.parametrize("name,falloff", sorted(TEXTURE_RMSE))

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from aov_addon.core import camera as camera_model
-from aov_addon.core.bake_targets import ReceiverMesh, vertex_bake_steps, vertex_receivers
+from aov_addon.core.bake_targets import (ReceiverMesh, inset_corner_positions, vertex_bake_steps,
+                                         vertex_receivers)
 from aov_addon.core.gather import GatherRenderer, Occluders, gather_numpy
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
@@ -93,18 +94,34 @@ def test_area_receivers_cover_each_face_evenly():
     assert (corner == 1.0).all() and (point == 1.0).all()
 
 
+def numpy_vertex_bake(mesh, occ, settings, mode="point", area_samples=6):
+    """The float64 reference of vertex_bake_steps for one mesh: (corner, point)."""
+    rec = vertex_receivers(mesh, mode, area_samples)
+    own = np.full(len(rec.positions), mesh.object_index)
+    acc, contact = gather_numpy(rec.positions, rec.normals, occ, settings, receiver_object=own,
+                                return_contact=True)
+    if mode != "point":
+        return rec.assemble(acc)
+    corners = np.nonzero(contact[rec.sample_receiver])[0]
+    pos = inset_corner_positions(mesh, corners, TOL.corner_inset * settings.delta)
+    values = gather_numpy(pos, mesh.corner_normals[corners], occ, settings,
+                          receiver_object=np.full(len(corners), mesh.object_index))
+    return rec.assemble(acc, corners, values)
+
+
 def test_vertex_bake_steps_against_numpy(gather):
     soup = boxes_soup()
     settings = BakeSettings(1.0, "linear")
     occ = Occluders.from_soup(soup, settings)
     floor = quad_mesh("floor", n=6, size=4.0)
+    floor.object_index = 0          # it lies on the soup's floor, its own object
     for mode in ("point", "area"):
         results, stats = run(vertex_bake_steps(gather, [floor], occ, settings, mode, area_samples=2))
-        rec = vertex_receivers(floor, mode, area_samples=2)
-        want_corner, want_point = rec.assemble(gather_numpy(rec.positions, rec.normals, occ, settings))
+        want_corner, want_point = numpy_vertex_bake(floor, occ, settings, mode, area_samples=2)
         assert np.abs(results[0].point - want_point).max() <= TOL.gl_vs_numpy
         assert np.abs(results[0].corner - want_corner).max() <= TOL.gl_vs_numpy
-        assert stats["receivers"] == len(rec.positions)
+        if mode == "point":   # the floor vertices on box0's and box1's footprint borders
+            assert 0 < stats["contact_corners"] < len(floor.corner_vertex)
     # the floor vertex at the origin is under box0: its walls count from inside (linear: ~0.74)
     centre = np.argmin(np.linalg.norm(floor.vertex_positions, axis=1))
     assert results[0].point[centre] < 0.8
@@ -163,8 +180,20 @@ def world_vertices(obj):
     return co.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T + m[:3, 3]
 
 
-def test_blender_vertex_bake_matches_gather(scene, gl_renderer):
+def expected_point_values(obj, settings):
+    """The float64 reference of a point-mode POINT bake of ``obj`` in the current scene: its
+    receivers (corner inset, own object) gathered by gather_numpy."""
     from aov_addon.blender.extract import extract_soup
+    from aov_addon.blender.receivers import link_to_soup, read_receiver
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    soup = extract_soup(depsgraph)
+    rec, _ = read_receiver(obj, depsgraph)
+    link_to_soup([rec], soup)
+    _, point = numpy_vertex_bake(rec, Occluders.from_soup(soup, settings), settings)
+    return point, rec
+
+
+def test_blender_vertex_bake_matches_gather(scene, gl_renderer):
     floor = grid("Floor")
     cube("Crate")
     settings = BakeSettings(1.0, "step")
@@ -174,13 +203,15 @@ def test_blender_vertex_bake_matches_gather(scene, gl_renderer):
     assert floor.data.color_attributes.active_color.name == "AOV"
     assert (rgba[:, 3] == 1.0).all() and np.array_equal(rgba[:, 0], rgba[:, 1])
     pos = world_vertices(floor)
-    occ = Occluders.from_soup(extract_soup(bpy.context.evaluated_depsgraph_get()), settings)
-    want = gather_numpy(pos, np.tile([0, 0, 1.0], (len(pos), 1)), occ, settings)
+    want, _ = expected_point_values(floor, settings)
     assert np.abs(rgba[:, 0] - want).max() <= TOL.gl_vs_numpy
-    # no light leak: the floor vertex under the crate's centre is dark (walls 0.5 away, top at 1)
-    centre = np.argmin(np.linalg.norm(pos, axis=1))
-    assert rgba[centre, 0] < 0.35
-    assert stats["receivers"] == len(pos) and stats["where"]
+    # no light leak: the floor vertices under the crate (on its coincident bottom face) are black,
+    # as in Cycles; those on its footprint's border are partly dark
+    under = np.all(np.abs(pos[:, :2]) < 0.49, axis=1)
+    border = np.all(np.abs(pos[:, :2]) < 0.51, axis=1) & ~under
+    assert under.sum() == 1 and (rgba[under, 0] == 0.0).all()
+    assert border.sum() == 8 and (rgba[border, 0] < 0.6).all()
+    assert stats["receivers"] >= len(floor.data.vertices) and stats["where"]
 
 
 def test_corner_domain_byte_colour_and_area_mode(scene, gl_renderer):
@@ -271,15 +302,10 @@ def test_topology_modifiers_are_refused_deformations_are_baked(scene, gl_rendere
     settings = BakeSettings(1.0, "linear")
     bake([floor], settings, gl_renderer)
     rgba, _ = colors(floor)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    from aov_addon.blender.receivers import read_receiver
-    rec, _ = read_receiver(floor, depsgraph)
+    want, rec = expected_point_values(floor, settings)
     assert np.abs(rec.vertex_positions - world_vertices(floor)).max() > 0.05   # it did move
     centre = np.argmin(np.linalg.norm(rec.vertex_positions[:, :2], axis=1))
     assert np.isclose(rec.vertex_positions[centre, 2], 0.25) and rgba[centre, 0] < 0.8
-    rcv = vertex_receivers(rec, "point")
-    occ = Occluders.from_soup(extract_soup(depsgraph), settings)
-    _, want = rcv.assemble(gather_numpy(rcv.positions, rcv.normals, occ, settings))
     assert np.abs(rgba[:, 0] - want).max() <= TOL.gl_vs_numpy
 
 
@@ -331,7 +357,7 @@ def test_cli_vertex_target(tmp_path):
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     for key in ("seconds", "triangles", "pixels", "gl_renderer", "receivers"):
         assert key in report
-    assert report["target"] == "vertex" and report["receivers"] == 4 + 24 + 24
+    assert report["target"] == "vertex" and report["receivers"] >= 4 + 24 + 24   # + contact corners
     assert _digest(scene) == before and out.is_file()
     check = subprocess.run([sys.executable, "-c", f"""
 import bpy, numpy as np
@@ -360,9 +386,10 @@ print(a.domain, len(a.data), float(v.reshape(-1, 4)[:, 0].min()))
 REFS = ROOT / "tests" / "references"
 # RMSE (Cycles' noise removed) per (scene, falloff): the values measured by bench/bake_targets.py
 # (README "Vertex and texture bakes") with headroom; issue 3's targets are 0.02 (linear), 0.04 (step)
-VERTEX_RMSE = {("boxes", "step"): None, ("boxes", "linear"): None,
-               ("room", "step"): None, ("room", "linear"): None,
-               ("bunny", "step"): None, ("bunny", "linear"): None}
+# measured: boxes 0.0044 / 0.0019, room 0.0287 / 0.0162 (step / linear)
+VERTEX_RMSE = {("boxes", "step"): 0.006, ("boxes", "linear"): 0.003,
+               ("room", "step"): 0.034, ("room", "linear"): 0.019,
+               ("bunny", "step"): 0.018, ("bunny", "linear"): 0.015}  # measured 0.0152 / 0.0128
 
 
 @pytest.mark.parametrize("name,falloff", sorted(VERTEX_RMSE))
@@ -376,10 +403,12 @@ def test_vertex_bake_against_cycles(name, falloff, gl_renderer):
     if name == "bunny" and not scene_available("bunny"):
         pytest.skip("the bunny is not in ../shared/scenes")
     ref = np.load(path)
+    meta = json.loads(str(ref["meta"]))
     info = bake_scenes.prepare(name)
     values, _ = bake_scenes.aov_vertex_values(info, BakeSettings(info.delta, falloff), gl_renderer.ctx)
-    a = ref[f"vertex_{falloff}_a"].astype(np.float64)
-    b = ref[f"vertex_{falloff}_b"].astype(np.float64)
+    part = info.reference_slice(meta["vertex_counts"])
+    a = ref[f"vertex_{falloff}_a"].astype(np.float64)[part]
+    b = ref[f"vertex_{falloff}_b"].astype(np.float64)[part]
     assert len(values) == len(a)
     stats = error_stats(values, a, b, np.ones(len(a), bool))
     assert stats["rmse"] <= VERTEX_RMSE[(name, falloff)], stats

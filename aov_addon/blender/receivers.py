@@ -12,7 +12,7 @@ import numpy as np
 from ..core.bake_targets import ReceiverMesh
 from .extract import object_settings
 
-__all__ = ["TargetError", "find_objects", "read_receiver", "topology_matches"]
+__all__ = ["TargetError", "find_objects", "read_receiver", "topology_matches", "link_to_soup"]
 
 
 class TargetError(ValueError):
@@ -116,3 +116,11 @@ def topology_message(obj, arrays: dict) -> str:
             f"{len(arrays['corner_vertex'])} corners), so its vertex colours cannot be mapped back to "
             "the mesh; apply the modifiers (Object > Apply > Visual Geometry to Mesh), disable them in "
             "the viewport, or bake a texture instead")
+
+
+def link_to_soup(meshes, soup) -> None:
+    """Set each receiver's ``object_index`` to its object's entry in the occluders' soup (−1 when
+    it casts nothing): its own faces never count as a coincident foreign face."""
+    index = {name: i for i, name in enumerate(soup.object_names)}
+    for mesh in meshes:
+        mesh.object_index = int(index.get(mesh.name, -1))

@@ -18,7 +18,7 @@ from ..core.settings import BakeSettings
 from ..core.uv_raster import MAX_TILE, UVRasterizer
 from . import images
 from .extract import extract_soup
-from .receivers import TargetError, find_objects, read_receiver
+from .receivers import TargetError, find_objects, link_to_soup, read_receiver
 
 
 def uv_map_name(obj, uv_map: str) -> str:
@@ -70,6 +70,7 @@ def prepare_texture_bake(depsgraph, objects, settings: BakeSettings, *, uv_map: 
         meshes.append(receiver)
     if soup is None:
         soup = extract_soup(depsgraph)
+    link_to_soup(meshes, soup)
     occluders = Occluders.from_soup(soup, settings)
     limits = limits_for_memory(memory_limit)
     tile = tile_for_memory(memory_limit)

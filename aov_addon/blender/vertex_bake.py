@@ -27,7 +27,7 @@ from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, vertex_bake
 from ..core.gather import GatherRenderer, Occluders, limits_for_memory
 from ..core.settings import BakeSettings
 from .extract import extract_soup
-from .receivers import TargetError, find_objects, read_receiver, topology_matches, topology_message
+from .receivers import TargetError, find_objects, link_to_soup, read_receiver, topology_matches, topology_message
 
 COLOR_TYPES = ("FLOAT_COLOR", "BYTE_COLOR")
 _TEMP_SUFFIX = ".aov-baking"
@@ -133,6 +133,7 @@ def prepare_vertex_bake(depsgraph, objects, settings: BakeSettings, *, attribute
     meshes = read_vertex_receivers(depsgraph, objects)
     if soup is None:
         soup = extract_soup(depsgraph)
+    link_to_soup(meshes, soup)
     occluders = Occluders.from_soup(soup, settings)
     limits = limits_for_memory(memory_limit)
     triangles = int(soup.valid.sum())

@@ -8,7 +8,9 @@ cancels by closing them; nothing is written anywhere until the caller takes the 
 Vertex receivers (``vertex_receivers``):
 * ``point``: one sample per face corner at its vertex with the corner's shading normal, which is
   what Cycles bakes (it bakes per corner and, for a point-domain attribute, averages a vertex's
-  corners). Corners of a vertex with the same normal (smooth shading) share one receiver.
+  corners). Corners of a vertex with the same normal (smooth shading) share one receiver; where
+  that receiver is in contact with another object's face (GatherResult.contact), its corners are
+  baked again, each ``TOL.corner_inset``·δ inside its face (``inset_corner_positions``).
 * ``area``: the mean accessibility over the part of each face nearest the corner (the kite from
   the corner to its edges' midpoints and the face's centre, in every loop triangle of the face),
   sampled at ``area_samples`` points per kite (2: the centroids of its two halves; 6: a 3-point
@@ -32,6 +34,7 @@ import numpy as np
 from .dilate import extend
 from .gather import GatherRenderer, Occluders
 from .settings import BakeSettings, SettingsError
+from .tolerance import TOL
 from .uv_raster import MAX_SAMPLES, MAX_TILE, UVRasterizer, interpolate, tile_ranges, uv_areas
 
 VERTEX_MODES = ("point", "area")
@@ -49,7 +52,9 @@ class ReceiverMesh:
     vertex_positions : (v, 3) float64; corner_vertex : (l,) int64 vertex of each face corner;
     corner_normals : (l, 3) float32 unit shading normals; triangles : (t, 3) int64 corners of each
     loop triangle; uv : (l, 2) float32 or None; receives : the object's *receives* flag (False:
-    accessibility 1 everywhere, as in the camera pass).
+    accessibility 1 everywhere, as in the camera pass); object_index : the object's index among
+    the occluders (TriangleSoup.object_names; −1 when it does not cast): a receiver lying on a face
+    of another object is fully occluded by it (a floor under a crate's coincident bottom).
     """
 
     name: str
@@ -59,6 +64,7 @@ class ReceiverMesh:
     triangles: np.ndarray
     uv: np.ndarray | None = None
     receives: bool = True
+    object_index: int = -1
 
     def __post_init__(self):
         self.vertex_positions = np.asarray(self.vertex_positions, dtype=np.float64).reshape(-1, 3)
@@ -92,6 +98,30 @@ def _area_pattern(area_samples: int) -> np.ndarray:
     return np.concatenate([rule @ half for half in halves])
 
 
+def inset_corner_positions(mesh: ReceiverMesh, corners: np.ndarray, inset: float) -> np.ndarray:
+    """(k, 3) float64 positions of ``corners`` (k,) moved ``inset`` (scene units, at most half the
+    way) from their vertex towards the centroid of the first loop triangle that holds each: the
+    limit from inside the corner's face (a crate's side corner on the floor then sees the floor
+    below it, not an edge-on plane through it)."""
+    corners = np.asarray(corners, dtype=np.int64)
+    base = mesh.vertex_positions[mesh.corner_vertex[corners]]
+    if len(mesh.triangles) == 0 or len(corners) == 0:
+        return base
+    l = len(mesh.corner_vertex)
+    tri_of = np.full(l, -1, dtype=np.int64)
+    flat = mesh.triangles.reshape(-1)
+    tri_of[flat[::-1]] = np.repeat(np.arange(len(mesh.triangles)), 3)[::-1]   # the first one wins
+    t = tri_of[corners]
+    has = t >= 0
+    d = np.zeros((len(corners), 3))
+    d[has] = mesh.triangle_positions()[t[has]].mean(axis=1) - base[has]
+    length = np.linalg.norm(d, axis=1)
+    move = has & (length > 0)
+    out = base.copy()
+    out[move] += d[move] * (np.minimum(inset, 0.5 * length[move]) / length[move])[:, None]
+    return out
+
+
 @dataclass
 class VertexReceivers:
     """positions (q, 3) float64, normals (q, 3) float64 receivers of one mesh, and how to turn
@@ -107,9 +137,14 @@ class VertexReceivers:
     vertex_count: int
     corner_vertex: np.ndarray
 
-    def assemble(self, accessibility: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(corner (l,) float32, point (v,) float32) weighted means; 1 where nothing fed in."""
+    def assemble(self, accessibility: np.ndarray, corners=None, corner_values=None) -> tuple[np.ndarray, np.ndarray]:
+        """(corner (l,) float32, point (v,) float32) weighted means; 1 where nothing fed in.
+        Point mode: ``corner_values`` (k,) replace the samples of ``corners`` (k,) (the corners
+        re-sampled with the inset)."""
         acc = np.asarray(accessibility, dtype=np.float64)[self.sample_receiver]
+        if corners is not None and len(corners):
+            acc = acc.copy()
+            acc[np.asarray(corners)] = corner_values
         w = self.sample_weight
         corner = _weighted_mean(self.sample_corner, acc, w, self.corner_count)
         vertex_of_sample = self.corner_vertex[self.sample_corner]
@@ -132,20 +167,30 @@ def _weighted_mean(group, values, weights, count):
     return np.clip(out, 0.0, 1.0)
 
 
-def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int = 6) -> VertexReceivers:
-    """The receivers of a vertex bake of ``mesh`` (see the module docstring)."""
+def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int = 6,
+                     inset: float = 0.0) -> VertexReceivers:
+    """The receivers of a vertex bake of ``mesh`` (see the module docstring).
+
+    ``inset`` (scene units; the bakes use TOL.corner_inset·δ): point-mode receivers are moved that
+    far from the vertex into the corner's face (towards the centroid of the first loop triangle
+    that holds the corner), the one-sided limit from inside the face: a crate's side corner on the
+    floor then sees the floor below it rather than an edge-on plane through it. Corners of a
+    vertex share a receiver only without inset.
+    """
     if mode not in VERTEX_MODES:
         raise SettingsError(f"vertex mode must be one of {', '.join(VERTEX_MODES)}, got {mode!r}")
     l = len(mesh.corner_vertex)
     v = len(mesh.vertex_positions)
     if mode == "point":
-        # one receiver per distinct (vertex, normal) pair: smooth vertices are sampled once
-        key = np.empty((l, 4), dtype=np.float64)
-        key[:, 0] = mesh.corner_vertex
-        key[:, 1:] = mesh.corner_normals
+        corner_pos = (inset_corner_positions(mesh, np.arange(l), inset) if inset > 0.0
+                      else mesh.vertex_positions[mesh.corner_vertex])
+        # one receiver per distinct (position, normal) pair: without inset, a smooth vertex once
+        key = np.empty((l, 6), dtype=np.float64)
+        key[:, :3] = corner_pos
+        key[:, 3:] = mesh.corner_normals
         uniq, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
-        pos = mesh.vertex_positions[mesh.corner_vertex[first]]
+        pos = corner_pos[first]
         nrm = mesh.corner_normals[first].astype(np.float64)
         # only corners that belong to a face are sampled (all of them in a mesh)
         return VertexReceivers(pos, nrm, np.arange(l), inverse, np.ones(l), l, v, mesh.corner_vertex)
@@ -193,23 +238,57 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
                       settings: BakeSettings, mode: str = "point", area_samples: int = 6, **limits):
     """Generator: yields (fraction, text), returns (list[VertexBakeResult], stats)."""
     t0 = time.perf_counter()
+    inset = TOL.corner_inset * settings.delta
     parts = [vertex_receivers(m, mode, area_samples) for m in meshes]
     if parts:
         pos = np.concatenate([p.positions for p in parts])
         nrm = np.concatenate([p.normals for p in parts])
         active = np.concatenate([np.full(len(p.positions), m.receives) for p, m in zip(parts, meshes)])
+        own = np.concatenate([np.full(len(p.positions), m.object_index) for p, m in zip(parts, meshes)])
     else:
         pos = nrm = np.zeros((0, 3))
         active = np.zeros(0, dtype=bool)
+        own = np.zeros(0, dtype=np.int64)
     t1 = time.perf_counter()
-    result = yield from gather.steps(pos, nrm, occluders, settings, active, **limits)
-    out, start = [], 0
+    two = mode == "point"
+    result = yield from _scaled_steps(gather.steps(pos, nrm, occluders, settings, active,
+                                                   receiver_object=own, **limits),
+                                      0.0, 0.9 if two else 1.0, "vertices")
+    # point mode, pass 2: the corners of vertices in contact with another object's face, each
+    # moved TOL.corner_inset·δ into its face (elsewhere the inset changes nothing that matters)
+    refine, starts, start = [], [], 0
     for p, m in zip(parts, meshes):
-        acc = result.accessibility[start:start + len(p.positions)]
+        starts.append(start)
+        if two:
+            corners = np.nonzero(result.contact[start + p.sample_receiver])[0]
+            refine.append(corners)
         start += len(p.positions)
-        corner, point = p.assemble(acc)
+    refined = None
+    if two and sum(len(c) for c in refine):
+        pos2 = np.concatenate([inset_corner_positions(m, c, inset) for m, c in zip(meshes, refine)])
+        nrm2 = np.concatenate([m.corner_normals[c].astype(np.float64) for m, c in zip(meshes, refine)])
+        act2 = np.concatenate([np.full(len(c), m.receives) for m, c in zip(meshes, refine)])
+        own2 = np.concatenate([np.full(len(c), m.object_index) for m, c in zip(meshes, refine)])
+        refined = yield from _scaled_steps(gather.steps(pos2, nrm2, occluders, settings, act2,
+                                                        receiver_object=own2, **limits),
+                                           0.9, 1.0, "contact corners")
+    out, at = [], 0
+    for i, (p, m) in enumerate(zip(parts, meshes)):
+        acc = result.accessibility[starts[i]:starts[i] + len(p.positions)]
+        if refined is not None and len(refine[i]):
+            values = refined.accessibility[at:at + len(refine[i])]
+            at += len(refine[i])
+            corner, point = p.assemble(acc, refine[i], values)
+        else:
+            corner, point = p.assemble(acc)
         out.append(VertexBakeResult(m.name, corner, point))
     stats = dict(result.stats)
+    stats["contact_corners"] = int(sum(len(c) for c in refine))
+    if refined is not None:
+        stats["receivers"] += refined.stats["receivers"]
+        stats["pairs"] += refined.stats["pairs"]
+        stats["seconds_gather"] += refined.stats["seconds_gather"]
+        stats["gpu_bytes_peak"] = max(stats["gpu_bytes_peak"], refined.stats["gpu_bytes_peak"])
     stats["seconds_receivers"] = t1 - t0
     stats["vertices"] = int(sum(len(m.vertex_positions) for m in meshes))
     stats["corners"] = int(sum(len(m.corner_vertex) for m in meshes))
@@ -269,6 +348,7 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
     P = np.concatenate([m.triangle_positions() for m in meshes])
     N = np.concatenate([m.triangle_normals() for m in meshes])
     receives = np.concatenate([np.full(len(m.triangles), bool(m.receives)) for m in meshes])
+    owner = np.concatenate([np.full(len(m.triangles), m.object_index) for m in meshes])
     names = ", ".join(m.name for m in meshes)
     samples = size * supersample
     warnings = []
@@ -296,8 +376,9 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
             continue
         receivers += len(pos)
         active = receives[tile_data.triangle[ys, xs]]
-        result = yield from _scaled(gather.steps(pos, nrm, occluders, settings, active, **limits),
-                                    number, len(tiles))
+        own = owner[tile_data.triangle[ys, xs]]
+        result = yield from _scaled(gather.steps(pos, nrm, occluders, settings, active,
+                                                 receiver_object=own, **limits), number, len(tiles))
         for key in ("chunks", "draws", "pairs"):
             stats[key] += result.stats.get(key, 0)
         stats["gpu_bytes_peak"] = max(stats["gpu_bytes_peak"], result.stats.get("gpu_bytes_peak", 0))
@@ -318,6 +399,20 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
                   "supersample": supersample, "margin": margin, "overlapping_samples": overlap,
                   "zero_area_triangles": int(zero.sum()), "seconds": time.perf_counter() - t0})
     return TextureResult(out, covered, filled, warnings, stats)
+
+
+def _scaled_steps(steps, lo: float, hi: float, label: str):
+    """Re-yield a gather's steps as fractions in [lo, hi]; returns its result (closes it when
+    closed)."""
+    try:
+        while True:
+            try:
+                fraction, _text = next(steps)
+            except StopIteration as done:
+                return done.value
+            yield lo + (hi - lo) * fraction, f"{label}: {fraction:.0%}"
+    finally:
+        steps.close()
 
 
 def _scaled(steps, number: int, count: int):

@@ -6,8 +6,9 @@ the camera pass's, evaluated in a different loop:
 
 1. ``Occluders.from_soup``: the casting, valid triangles (bisected for the split rule), each with
    its object and, for one-sided ones, its connected closed surface (``enclosure.surface_labels``).
-2. ``plan_chunks``: a uniform grid of cells (``CELL_FACTOR``·δ) over the receivers' bounds. Only
-   cells that hold receivers exist; a triangle is listed in every such cell that its δ-bounds
+2. ``plan_chunks``: a uniform grid of cells (``CELL_FACTOR``·δ) over the receivers' bounds, taken
+   tile by tile (``TILE_CELLS``³ cells, so a chunk spans at most 32 δ and its float32 positions,
+   relative to its centre, stay within a few 1e-6 δ). Only cells that hold receivers exist; a triangle is listed in every such cell that its δ-bounds
    reach (axis-aligned box grown by δ, then the slab |m·y − h| ≤ δ around its plane), so triangles
    farther than δ from every receiver never reach the GPU. Cells are taken in order and cut into
    chunks of at most ``MAX_CHUNK_RECEIVERS`` receivers and ``MAX_CHUNK_REFS`` cell entries, so GPU
@@ -47,6 +48,8 @@ MAX_CHUNK_RECEIVERS = 1 << 18  # receivers per GPU upload
 MAX_CHUNK_REFS = 1 << 22       # cell entries (triangle references) per GPU upload
 MAX_DRAW_WORK = 1 << 23        # receiver-triangle pairs per draw call (time between steps)
 MAX_CHUNK_BYTES = 128 << 20    # GPU memory of one upload's textures (GatherChunk.gpu_bytes)
+CONTACT = 2 * TOL.corner_inset  # units of δ: closer to another object's face is "in contact"
+TILE_CELLS = 64                # a chunk's receivers lie in one tile of TILE_CELLS³ cells (32 δ)
 _ENUMERATE_BATCH = 1 << 22     # candidate (triangle, cell) pairs tested at once on the CPU
 
 
@@ -92,6 +95,7 @@ class GatherChunk:
 
     receivers : (r,) int64 rows of the receiver arrays; receiver_cell : (r,) int32 local cell;
     cell_start, cell_count : (c,) int32 into ``refs``; refs : (m,) int32 local triangle;
+    run_end : (m,) int32 one past the last entry of each entry's run (same cell, object, surface);
     triangles : (t,) int64 rows of the occluders; origin : (3,) float64 (positions are uploaded
     relative to it).
     """
@@ -103,6 +107,7 @@ class GatherChunk:
     refs: np.ndarray
     triangles: np.ndarray
     origin: np.ndarray
+    run_end: np.ndarray | None = None
 
     @property
     def work(self) -> int:
@@ -115,8 +120,8 @@ class GatherChunk:
         def table(entries, texel_bytes):
             return -(-max(int(entries), 1) // GATHER_WIDTH) * GATHER_WIDTH * texel_bytes
         r = len(self.receivers)
-        return (table(r, 16) * 2 + table(r, 4) + table(len(self.cell_start), 8)
-                + table(len(self.refs), 4) + table(3 * len(self.triangles), 16))
+        return (table(r, 16) * 6 + table(len(self.cell_start), 8)
+                + table(len(self.refs), 8) + table(3 * len(self.triangles), 16))
 
 
 def _sort_rank(occ: Occluders) -> np.ndarray:
@@ -158,9 +163,19 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
     lo = pos.min(axis=0)
     rc = np.floor((pos - lo) / size).astype(np.int64)
     dims = rc.max(axis=0) + 1
-    key = (rc[:, 0] * dims[1] + rc[:, 1]) * dims[2] + rc[:, 2]
+    tiles = -(-dims // TILE_CELLS)
+
+    def cell_key(c):
+        """Cells ordered tile by tile (TILE_CELLS³ cells each), then within the tile."""
+        t, l = c // TILE_CELLS, c % TILE_CELLS
+        tile = (t[:, 0] * tiles[1] + t[:, 1]) * tiles[2] + t[:, 2]
+        return (tile * TILE_CELLS + l[:, 0]) * TILE_CELLS ** 2 + l[:, 1] * TILE_CELLS + l[:, 2]
+
+    key = cell_key(rc)
     order = np.argsort(key, kind="stable")
     cell_keys, first, counts = np.unique(key[order], return_index=True, return_counts=True)
+    cell_xyz = rc[order][first]
+    cell_tile = cell_keys // TILE_CELLS ** 3
 
     tri = occ.positions
     if len(tri):
@@ -176,16 +191,10 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
     cand_all = np.nonzero(keep)[0]
     rank = _sort_rank(occ) if len(occ) else np.zeros(0, dtype=np.int64)
 
-    def cells_coords(keys):
-        z = keys % dims[2]
-        y = (keys // dims[2]) % dims[1]
-        x = keys // (dims[1] * dims[2])
-        return np.stack([x, y, z], axis=1)
-
     def pairs_for(c0, c1):
         """(local cell, triangle) pairs for the cells c0..c1 of the sorted cell list."""
         keys = cell_keys[c0:c1]
-        coords = cells_coords(keys)
+        coords = cell_xyz[c0:c1]
         blo, bhi = coords.min(axis=0), coords.max(axis=0)
         cand = cand_all[np.all((thi[cand_all] >= blo) & (tlo[cand_all] <= bhi), axis=1)]
         if len(cand) == 0:
@@ -197,11 +206,15 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
         big = total > len(keys)
         out_cell, out_tri = [], []
         # triangles whose box covers more cells than the chunk has: test them against every cell
-        for t in cand[big]:
-            inside = np.all((coords >= np.maximum(tlo[t], blo)) & (coords <= np.minimum(thi[t], bhi)), axis=1)
-            cells = np.nonzero(inside)[0]
-            out_cell.append(cells)
-            out_tri.append(np.full(len(cells), t, dtype=np.int64))
+        bigs = cand[big]
+        per = max(1, _ENUMERATE_BATCH // len(keys))
+        for s0 in range(0, len(bigs), per):
+            bt = bigs[s0:s0 + per]
+            inside = np.all((coords[None] >= np.maximum(tlo[bt], blo)[:, None])
+                            & (coords[None] <= np.minimum(thi[bt], bhi)[:, None]), axis=2)
+            ti, ci = np.nonzero(inside)
+            out_cell.append(ci)
+            out_tri.append(bt[ti])
         small = np.nonzero(~big)[0]
         cum = np.cumsum(total[small])
         start = 0
@@ -218,7 +231,7 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
             cy = (offs // e[:, 2]) % e[:, 1]
             cx = offs // (e[:, 2] * e[:, 1])
             cc = a[sel][which] + np.stack([cx, cy, cz], axis=1)
-            k = (cc[:, 0] * dims[1] + cc[:, 1]) * dims[2] + cc[:, 2]
+            k = cell_key(cc)
             at = np.searchsorted(keys, k)
             hit = (at < len(keys)) & (keys[np.minimum(at, len(keys) - 1)] == k)
             out_cell.append(at[hit])
@@ -246,8 +259,17 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
         receiver_cell = np.repeat(np.arange(ncell, dtype=np.int32), counts[c0:c1])
         p = pos[receivers]
         origin = 0.5 * (p.min(axis=0) + p.max(axis=0))
+        # runs: consecutive entries of one cell with one (object, surface)
+        m = len(cell)
+        new = np.ones(m, dtype=bool)
+        if m:
+            o, su = occ.object_index[tri_idx], occ.surface[tri_idx]
+            new[1:] = (cell[1:] != cell[:-1]) | (o[1:] != o[:-1]) | (su[1:] != su[:-1])
+        starts = np.nonzero(new)[0]
+        ends = np.r_[starts[1:], m].astype(np.int32)
+        run_end = ends[np.cumsum(new) - 1] if m else np.zeros(0, dtype=np.int32)
         return GatherChunk(receivers, receiver_cell, cell_start, cell_count,
-                           local.astype(np.int32), triangles, origin)
+                           local.astype(np.int32), triangles, origin, run_end.astype(np.int32))
 
     def split(c0, c1):
         cell, tri_idx = pairs_for(c0, c1)
@@ -270,13 +292,13 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
             part = slice(r0, r0 + max_receivers)
             yield (chunk if len(chunk.receivers) <= max_receivers else
                    GatherChunk(chunk.receivers[part], chunk.receiver_cell[part], chunk.cell_start,
-                               chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin))
+                               chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin, chunk.run_end))
 
     def _halve(chunk):
         half = len(chunk.receivers) // 2
         for part in (slice(0, half), slice(half, None)):
             sub = GatherChunk(chunk.receivers[part], chunk.receiver_cell[part], chunk.cell_start,
-                              chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin)
+                              chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin, chunk.run_end)
             if sub.gpu_bytes > max_bytes:
                 if len(sub.receivers) == 1:
                     raise MemoryError(_too_dense(sub, max_bytes))
@@ -290,9 +312,33 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
     while c0 < len(cell_keys):
         base = cum[c0 - 1] if c0 else 0
         c1 = int(np.searchsorted(cum, base + max_receivers, side="right"))
+        # a chunk stays within one tile: its positions relative to its origin stay small in float32
+        c1 = min(c1, int(np.searchsorted(cell_tile, cell_tile[c0], side="right")))
         c1 = max(c1, c0 + 1)
         yield from split(c0, c1)
         c0 = c1
+
+
+def walk_steps_per_draw(settings: BakeSettings) -> int:
+    """List entries a receiver advances per draw: Mesa's llvmpipe stops an invocation's loops after
+    65535 iterations in all (the kernel's own loops count, about 6 + 6 per Gauss node), so a draw
+    stays well under that; it also bounds a draw's time on any GPU."""
+    return int(max(64, 32768 // (6 + 6 * int(settings.nodes))))
+
+
+def _walk_steps(chunk: GatherChunk, occ: Occluders, inside_test: bool) -> np.ndarray:
+    """(c,) int64 steps of each cell's walk in gather.frag: one per run head, one per entry, one
+    more per entry of a one-sided run (its solid angle, with the inside test), one to finish."""
+    m = len(chunk.refs)
+    if m == 0:
+        return np.ones(len(chunk.cell_start), dtype=np.int64)
+    cell_of = np.repeat(np.arange(len(chunk.cell_start)), chunk.cell_count)
+    heads = np.ones(m, dtype=bool)
+    heads[1:] = chunk.run_end[1:] != chunk.run_end[:-1]
+    per = 1 + heads.astype(np.int64)
+    if inside_test:
+        per += ~occ.two_sided[chunk.triangles[chunk.refs]]
+    return np.bincount(cell_of, weights=per, minlength=len(chunk.cell_start)).astype(np.int64) + 1
 
 
 def _too_dense(chunk: GatherChunk, max_bytes: int) -> str:
@@ -303,10 +349,12 @@ def _too_dense(chunk: GatherChunk, max_bytes: int) -> str:
 
 @dataclass
 class GatherResult:
-    """accessibility : (r,) float32 in [0, 1] per receiver; stats : counts and seconds."""
+    """accessibility : (r,) float32 in [0, 1] per receiver; contact : (r,) bool, the receiver is
+    within CONTACT·δ of another object's face (only with ``receiver_object``); stats."""
 
     accessibility: np.ndarray
     stats: dict = field(default_factory=dict)
+    contact: np.ndarray | None = None
 
 
 def _valid_receivers(positions, normals, active):
@@ -347,7 +395,10 @@ class GatherRenderer:
 
     def _program(self, settings: BakeSettings, inside_test: bool):
         defines = dict(kernel_defines(settings))
+        defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
         defines["AOV_GATHER_WIDTH"] = GATHER_WIDTH
+        defines["AOV_CONTACT"] = float(CONTACT)
+        defines["AOV_GATHER_STEPS"] = walk_steps_per_draw(settings)
         defines["AOV_COMPENSATION_OBJECTS"] = settings.compensation == "objects"
         defines["AOV_INSIDE_TEST"] = bool(inside_test)
         defines["AOV_INSIDE_OFFSET"] = float(TOL.inside_offset)
@@ -361,9 +412,10 @@ class GatherRenderer:
         return self._programs[key], self._vaos[key]
 
     def run(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
-            inside_test: bool = True, progress=None, **limits) -> GatherResult:
+            inside_test: bool = True, progress=None, receiver_object=None, **limits) -> GatherResult:
         """The whole gather, blocking; ``progress(fraction, text)`` between steps."""
-        steps = self.steps(positions, normals, occluders, settings, active, inside_test, **limits)
+        steps = self.steps(positions, normals, occluders, settings, active, inside_test,
+                           receiver_object=receiver_object, **limits)
         while True:
             try:
                 fraction, text = next(steps)
@@ -375,28 +427,37 @@ class GatherRenderer:
     def steps(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
               inside_test: bool = True, max_receivers: int = MAX_CHUNK_RECEIVERS,
               max_refs: int = MAX_CHUNK_REFS, max_work: int = MAX_DRAW_WORK,
-              cell_factor: float = CELL_FACTOR, max_bytes: int = MAX_CHUNK_BYTES):
+              cell_factor: float = CELL_FACTOR, max_bytes: int = MAX_CHUNK_BYTES,
+              receiver_object=None):
         """The gather as a generator: yields (fraction, text) after each draw, returns a
         ``GatherResult``. positions : (r, 3) float64 world; normals : (r, 3) unit shading normals;
-        active : optional (r,) bool (False: accessibility 1, e.g. objects that do not receive).
+        active : optional (r,) bool (False: accessibility 1, e.g. objects that do not receive);
+        receiver_object : optional (r,) int, the occluders' object index each receiver belongs to
+        (−1: none): a receiver lying on a face of *another* object is fully occluded by it (None:
+        no such rule, e.g. for camera G-buffer receivers).
         Closing it early releases every GL object it made."""
         ctx = self.ctx
         t0 = time.perf_counter()
         pos, nrm, ok = _valid_receivers(positions, normals, active)
+        own_known = receiver_object is not None
+        own = (np.full(len(pos), -1, dtype=np.int64) if receiver_object is None
+               else np.asarray(receiver_object, dtype=np.int64).reshape(len(pos)))
         out = np.ones(len(pos), dtype=np.float32)
+        contact = np.zeros(len(pos), dtype=bool)
         stats = {"receivers": int(len(pos)), "receivers_active": int(ok.sum()), "chunks": 0,
                  "draws": 0, "refs": 0, "cells": 0, "pairs": 0, "gpu_bytes_peak": 0,
                  "occluders": int(len(occluders)), "occluders_used": 0}
         live = np.nonzero(ok)[0]
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
-            return GatherResult(out, stats)
+            return GatherResult(out, stats, contact)
         prog, vao = self._program(settings, inside_test)
         set_kernel_uniforms(prog, settings)
         prog["inv_delta"].value = float(1.0 / settings.delta)
         for name, unit in (("receiver_position", 0), ("receiver_normal", 1), ("triangles", 2),
-                           ("cells", 3), ("refs", 4)):
+                           ("cells", 3), ("refs", 4), ("state0_in", 5), ("state1_in", 6)):
             prog[name].value = unit
+        steps_per_draw = walk_steps_per_draw(settings)
         used = np.zeros(len(occluders), dtype=bool)
         done = 0
         yield 0.0, "gather: binning occluders"
@@ -419,13 +480,15 @@ class GatherRenderer:
                 rp = np.empty((r, 4), dtype=np.float32)
                 rp[:, :3] = pos[rows_idx] - chunk.origin
                 rp[:, 3] = chunk.receiver_cell
-                rn = np.empty((r, 4), dtype=np.float32)
-                rn[:, :3] = nrm[rows_idx]
-                rn[:, 3] = 1.0
                 tri = np.empty((len(chunk.triangles), 3, 4), dtype=np.float32)
                 tri[:, :, :3] = occluders.positions[chunk.triangles] - chunk.origin
                 tri[:, 0, 3] = occluders.two_sided[chunk.triangles]
-                _, local_obj = np.unique(occluders.object_index[chunk.triangles], return_inverse=True)
+                objects, local_obj = np.unique(occluders.object_index[chunk.triangles], return_inverse=True)
+                at = np.searchsorted(objects, own[rows_idx])
+                hit = (at < len(objects)) & (objects[np.minimum(at, len(objects) - 1)] == own[rows_idx])
+                rn = np.empty((r, 4), dtype=np.float32)
+                rn[:, :3] = nrm[rows_idx]
+                rn[:, 3] = 3.0 + np.where(hit, at, -1) if own_known else 1.0
                 surf_key = np.stack([occluders.object_index[chunk.triangles],
                                      occluders.surface[chunk.triangles]], axis=1)
                 _, local_surf = np.unique(surf_key, axis=0, return_inverse=True)
@@ -434,38 +497,64 @@ class GatherRenderer:
                 cells = np.stack([chunk.cell_start, chunk.cell_count], axis=1)
                 textures = [_table(ctx, rp, 4, "f4"), _table(ctx, rn, 4, "f4"),
                             _table(ctx, tri.reshape(-1, 4), 4, "f4"),
-                            _table(ctx, cells, 2, "i4"), _table(ctx, chunk.refs, 1, "i4")]
+                            _table(ctx, cells, 2, "i4"),
+                            _table(ctx, np.stack([chunk.refs, chunk.run_end], axis=1), 2, "i4")]
                 made += textures
                 rows = textures[0].size[1]
-                target = ctx.texture((GATHER_WIDTH, rows), 1, dtype="f4")
-                fbo = ctx.framebuffer(color_attachments=[target])
-                made += [fbo, target]
+                # two sets of state targets (state0, state1), ping-pong between draws
+                states = [[ctx.texture((GATHER_WIDTH, rows), 4, dtype="f4") for _ in range(2)]
+                          for _ in range(2)]
+                fbos = [ctx.framebuffer(color_attachments=pair) for pair in states]
+                made += fbos + [t for pair in states for t in pair]
                 for unit, tex in enumerate(textures):
                     tex.use(unit)
                 prog["receiver_count"].value = r
-                fbo.use()
-                fbo.viewport = (0, 0, GATHER_WIDTH, rows)
                 ctx.disable(ctx.DEPTH_TEST | ctx.BLEND | ctx.CULL_FACE)
-                # bands of whole rows, each at most max_work pairs (one long row is one band)
+                # steps each receiver's walk takes (a head per run, its entries, again for the
+                # solid angle of one-sided runs, one to finish), and the draws that makes
+                walk = _walk_steps(chunk, occluders, inside_test)[chunk.receiver_cell]
+                row_steps = np.zeros(rows * GATHER_WIDTH, dtype=np.int64)
+                row_steps[:r] = walk
+                row_steps = row_steps.reshape(rows, GATHER_WIDTH).max(axis=1)
+                # bands of whole rows, each at most max_work pairs per draw (a long row is one band)
                 row_work = np.zeros(rows * GATHER_WIDTH, dtype=np.int64)
-                row_work[:r] = work
+                row_work[:r] = np.minimum(work, steps_per_draw)
                 row_work = row_work.reshape(rows, GATHER_WIDTH).sum(axis=1)
                 cum = np.cumsum(row_work)
+                final = np.zeros(rows, dtype=np.int64)      # the state set holding each row's result
                 y0 = 0
                 while y0 < rows:
                     base = cum[y0 - 1] if y0 else 0
                     y1 = max(int(np.searchsorted(cum, base + max_work, side="right")), y0 + 1)
-                    fbo.scissor = (0, y0, GATHER_WIDTH, y1 - y0)
-                    vao.render(ctx.TRIANGLES, vertices=3)
-                    ctx.finish()
-                    stats["draws"] += 1
-                    frac_rows = min(y1, rows) * GATHER_WIDTH
-                    yield ((done + min(r, frac_rows)) / len(live),
-                           f"gather: {done + min(r, frac_rows)}/{len(live)} receivers")
+                    draws = max(1, -(-int(row_steps[y0:y1].max()) // steps_per_draw))
+                    for d in range(draws):
+                        src, dst = d % 2, (d + 1) % 2
+                        states[src][0].use(5)
+                        states[src][1].use(6)
+                        prog["first_draw"].value = 1 if d == 0 else 0
+                        fbos[dst].use()
+                        fbos[dst].viewport = (0, 0, GATHER_WIDTH, rows)
+                        fbos[dst].scissor = (0, y0, GATHER_WIDTH, y1 - y0)
+                        vao.render(ctx.TRIANGLES, vertices=3)
+                        ctx.finish()
+                        stats["draws"] += 1
+                        part = min(r, y0 * GATHER_WIDTH + int((y1 - y0) * GATHER_WIDTH * (d + 1) / draws))
+                        yield (done + part) / len(live), f"gather: {done + part}/{len(live)} receivers"
+                    final[y0:y1] = draws % 2
+                    fbos[dst].scissor = None
                     y0 = y1
-                fbo.scissor = None
-                values = np.frombuffer(target.read(), dtype=np.float32)[:r]
-                out[rows_idx] = values
+                result = [np.frombuffer(states[i][0].read(), dtype=np.float32).reshape(rows, GATHER_WIDTH, 4)
+                          for i in range(2)]
+                flags = [np.frombuffer(states[i][1].read(), dtype=np.float32).reshape(rows, GATHER_WIDTH, 4)
+                         for i in range(2)]
+                pick = final[:, None] == 1
+                acc = np.where(pick, result[1][..., 0], result[0][..., 0]).reshape(-1)[:r]
+                touch = np.where(pick, flags[1][..., 3], flags[0][..., 3]).reshape(-1)[:r]
+                phase = np.where(pick, flags[1][..., 2], flags[0][..., 2]).reshape(-1)[:r].astype(int) & 3
+                if not (phase == 3).all():
+                    raise RuntimeError(f"gather: {(phase != 3).sum()} receivers did not finish their walk")
+                out[rows_idx] = acc
+                contact[rows_idx] = touch > 0.5
                 done += r
             finally:
                 self._idle_fbo.use()
@@ -475,17 +564,39 @@ class GatherRenderer:
         stats["occluders_used"] = int(used.sum())
         out = np.where(np.isfinite(out), out, 1.0).clip(0.0, 1.0).astype(np.float32)
         stats["seconds_gather"] = time.perf_counter() - t0
-        return GatherResult(out, stats)
+        return GatherResult(out, stats, contact)
+
+
+def _face_distance(p: np.ndarray) -> np.ndarray:
+    """(k,) how far the origin is from lying on the triangle p (k, 3, 3) (units of δ): the larger of
+    its plane distance and of how far its foot is outside the extent (the GLSL aov_face_distance)."""
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    cr = np.cross(b - a, c - a)
+    length = np.linalg.norm(cr, axis=1)
+    m = cr / np.maximum(length, 1e-300)[:, None]
+    h = np.einsum("ij,ij->i", m, a)
+    f = m * h[:, None]
+    out = np.abs(h)
+    for u, v in ((a, b), (b, c), (c, a)):
+        edge = np.linalg.norm(v - u, axis=1)
+        outside = -np.einsum("ij,ij->i", m, np.cross(v - u, f - u)) / np.maximum(edge, 1e-300)
+        out = np.maximum(out, outside)
+    return np.where(length > 0, out, np.inf)
 
 
 def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
-                 inside_test: bool = True) -> np.ndarray:
+                 inside_test: bool = True, receiver_object=None, return_contact: bool = False):
     """(r,) float64 accessibility by the float64 kernel, brute force over every occluder: the
     reference of the GL gather (tiny inputs only). Same rules: per-object sums combined as
     1 − min(1, Σ) products (compensation 'objects') or one clamped sum ('none'); one-sided
-    triangles of a closed surface occlude from behind for a receiver inside it."""
+    triangles of a closed surface occlude from behind for a receiver inside it; a receiver on a
+    face of another object than ``receiver_object`` (when given) is fully occluded by it.
+    ``return_contact``: also the (r,) bool contact flags of GatherResult."""
     pos, nrm, ok = _valid_receivers(positions, normals, active)
+    own = (None if receiver_object is None
+           else np.asarray(receiver_object, dtype=np.int64).reshape(len(pos)))
     out = np.ones(len(pos))
+    contact = np.zeros(len(pos), dtype=bool)
     tri = occluders.positions
     objects = np.unique(occluders.object_index)
     surfaces = np.unique(occluders.surface[occluders.surface >= 0])
@@ -504,11 +615,18 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
         occ = kernel_np.occlusion(q, np.broadcast_to(n, (len(p), 3)), occluders.two_sided & ~flip,
                                   settings.falloff, "paper" if settings.rule != "exact" else "exact",
                                   settings.nodes)
+        if own is None:
+            on = np.zeros(len(p), bool)
+        else:
+            away = np.where(occluders.object_index != own[i], _face_distance(p), np.inf)
+            on = away <= TOL.coplanar
+            contact[i] = bool((away <= CONTACT).any())
         if settings.compensation == "objects":
             acc = 1.0
             for o in objects:
-                acc *= 1.0 - min(1.0, occ[occluders.object_index == o].sum())
+                member = occluders.object_index == o
+                acc *= 0.0 if on[member].any() else 1.0 - min(1.0, occ[member].sum())
         else:
-            acc = 1.0 - min(1.0, occ.sum())
+            acc = 0.0 if on.any() else 1.0 - min(1.0, occ.sum())
         out[i] = min(max(acc, 0.0), 1.0)
-    return out
+    return (out, contact) if return_contact else out

@@ -1,0 +1,197 @@
+"""The limit: the bare kernel's throughput on this GL, and what the full camera pass reaches.
+
+No bpy. Three measurements on one G-buffer of a real scene:
+
+* microbenchmark: a full-screen pass in which every covered pixel evaluates the same N triangles,
+  placed in its own tangent frame within δ (every pair does the kernel's full work, no lane
+  diverges): pairs per second of ``aov_occlusion`` alone;
+* count pass: the scene's prisms drawn exactly as the camera pass draws them (same depth test,
+  culling, blending) with a fragment shader that only adds 1: the pairs (fragments) the real pass
+  evaluates, and the time of rasterization and blending alone;
+* the real pass with an occlusion query: how many of those pairs contribute (are not discarded).
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from aov_addon.core import camera as camera_model
+from aov_addon.core import camera_pass as cp
+from aov_addon.core import shader_source
+from aov_addon.core.settings import BakeSettings
+from aov_addon.core.tolerance import TOL
+from aov_addon.core.view import cull_for_camera, to_camera_space
+
+MICRO_FRAG = """
+#include "aov_kernel.glsl"
+uniform sampler2D gbuffer_position;
+uniform sampler2D gbuffer_normal;
+uniform vec3 tris[3 * MICRO_N];
+layout(location = 0) out vec4 out_sum;
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    vec4 normal = texelFetch(gbuffer_normal, texel, 0);
+    vec4 position = texelFetch(gbuffer_position, texel, 0);
+    if (normal.w == 0.0) discard;
+    vec3 n = normal.xyz;
+    vec3 t = normalize(abs(n.x) < 0.9 ? cross(n, vec3(1.0, 0.0, 0.0)) : cross(n, vec3(0.0, 1.0, 0.0)));
+    vec3 b = cross(n, t);
+    float total = 0.0;
+    float coplanar = aov_coplanar_threshold(length(position.xyz), 1.0);
+    for (int i = 0; i < MICRO_N; ++i) {
+        vec3 p0 = tris[3 * i].x * t + tris[3 * i].y * b + tris[3 * i].z * n;
+        vec3 p1 = tris[3 * i + 1].x * t + tris[3 * i + 1].y * b + tris[3 * i + 1].z * n;
+        vec3 p2 = tris[3 * i + 2].x * t + tris[3 * i + 2].y * b + tris[3 * i + 2].z * n;
+        total += aov_occlusion(p0, p1, p2, n, true, coplanar);
+    }
+    out_sum = vec4(total);
+}
+"""
+
+COUNT_FRAG = """#version 410 core
+layout(location = 0) out vec4 out_count;
+void main() { out_count = vec4(1.0, 0.0, 0.0, 0.0); }
+"""
+
+
+def micro_triangles(count: int, seed: int = 5) -> np.ndarray:
+    """(count, 3, 3) triangles in a receiver's frame (z = normal), in units of δ: centres in the
+    upper half ball of radius 0.7, sides about 0.3, some crossing the tangent plane."""
+    rng = np.random.default_rng(seed)
+    centre = rng.normal(size=(count, 3))
+    centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+    centre *= rng.uniform(0.2, 0.7, size=(count, 1))
+    centre[:, 2] = np.abs(centre[:, 2]) + 0.05
+    corners = centre[:, None, :] + 0.3 * rng.normal(size=(count, 3, 3))
+    return corners.astype(np.float32)
+
+
+def _timed(fn, runs=3, warm=True):
+    if warm:
+        fn()
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: str) -> dict:
+    ctx = renderer.ctx
+    W, H = cam.width, cam.height
+    view = to_camera_space(soup, cam)
+    drawn, occluders = cull_for_camera(view, cam, delta)
+    projection = camera_model.projection_matrix(cam)
+    made = []
+    out = dict(scene=name, width=W, height=H)
+    try:
+        gfbo, pos_tex, nrm_tex, depth = renderer.render_gbuffer(view, drawn, projection, (W, H))
+        made += [gfbo, pos_tex, nrm_tex, depth]
+        nrm = np.frombuffer(nrm_tex.read(), np.float32).reshape(H, W, 4)
+        covered = nrm[:, :, 3] > 0.5
+        out["covered_pixels"] = int(covered.sum())
+        sum_tex = ctx.texture((W, H), 2, dtype="f4")
+        fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
+        fbo.depth_mask = False
+        made += [fbo, sum_tex]
+
+        # -- microbenchmark
+        if micro is not None:
+            _, _, count = micro
+            tris = micro_triangles(count)
+            for falloff in ("linear", "step"):
+                settings = BakeSettings(1.0, falloff)
+                defines = cp.kernel_defines(settings)
+                defines["MICRO_N"] = int(count)
+                head = ["#version 410 core"] + [shader_source.format_define(k, v)
+                                                for k, v in defines.items() if v is not False]
+                prog = ctx.program(vertex_shader=shader_source.load("fullscreen.vert"),
+                                   fragment_shader="\n".join(head) + "\n" + _resolve(MICRO_FRAG))
+                cp.set_kernel_uniforms(prog, settings)
+                prog["tris"].write(tris.reshape(-1, 3).tobytes())
+                prog["gbuffer_position"].value = 0
+                prog["gbuffer_normal"].value = 1
+                vao = ctx.vertex_array(prog, [])
+                made += [vao, prog]
+
+                def draw():
+                    pos_tex.use(0)
+                    nrm_tex.use(1)
+                    fbo.use()
+                    ctx.disable(ctx.DEPTH_TEST | ctx.BLEND | ctx.CULL_FACE)
+                    vao.render(ctx.TRIANGLES, vertices=3)
+                    ctx.finish()
+                seconds = _timed(draw)
+                pairs = out["covered_pixels"] * count
+                out[f"micro_{falloff}"] = dict(triangles_per_pixel=count, pairs=pairs, seconds=seconds,
+                                               pairs_per_second=pairs / seconds)
+
+        # -- count pass: the camera pass's prisms, a trivial fragment shader
+        pos, two, _ = cp.occluder_arrays(view, occluders, BakeSettings(delta, "step"))
+        out["prisms"] = int(len(pos))
+        prog = ctx.program(vertex_shader=shader_source.load("prism.vert",
+                                                            cp.kernel_defines(BakeSettings(delta, "step"))),
+                           fragment_shader=COUNT_FRAG)
+        prog["projection"].write(projection.T.astype("f4").tobytes())
+        prog["reach"].value = float(delta * (1.0 + TOL.prism_margin))
+        inst = np.zeros((len(pos), 10), dtype=np.float32)
+        inst[:, 0:9] = pos.reshape(-1, 9)
+        vbo = ctx.buffer(inst.tobytes())
+        vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 4x/i", "tri_a", "tri_b", "tri_c")],
+                               index_buffer=renderer._box, index_element_size=4)
+        made += [prog, vbo, vao]
+
+        def state():
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 0.0)
+            ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+            ctx.enable_direct(0x864F)
+            ctx.front_face = "ccw"
+            ctx.cull_face = "front"
+            ctx.depth_func = ">="
+            ctx.blend_func = ctx.ONE, ctx.ONE
+            ctx.blend_equation = ctx.FUNC_ADD
+
+        def count_draw():
+            state()
+            vao.render(ctx.TRIANGLES, vertices=len(cp.BOX_INDICES), instances=len(pos))
+            ctx.finish()
+        out["count_seconds"] = _timed(count_draw)
+        counts = np.frombuffer(sum_tex.read(), np.float32).reshape(H, W, 2)[:, :, 0]
+        out["pairs"] = float(counts[covered].sum())
+        out["fragments_all"] = float(counts.sum())
+        out["pairs_per_covered_pixel"] = out["pairs"] / max(1, out["covered_pixels"])
+
+        # -- the real accumulation, with an occlusion query
+        for falloff in ("linear", "step"):
+            settings = BakeSettings(delta, falloff)
+            query = ctx.query(samples=True)
+            renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos[:4], two[:4], projection, settings)
+
+            def real():
+                state()
+                renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos, two, projection, settings)
+                ctx.finish()
+            seconds = _timed(real, runs=1, warm=False)
+            state()
+            with query:
+                renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos, two, projection, settings)
+            ctx.finish()
+            out[f"pass_{falloff}"] = dict(seconds=seconds, contributing=int(query.samples),
+                                          pairs_per_second=out["pairs"] / seconds)
+    finally:
+        renderer._idle_fbo.use()
+        ctx.disable_direct(0x864F)
+        ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+        for obj in made:
+            obj.release()
+    return out
+
+
+def _resolve(source: str) -> str:
+    """MICRO_FRAG with its include resolved (shader_source resolves files, not strings)."""
+    kernel = shader_source.load("aov_kernel.glsl", version=None)
+    return source.replace('#include "aov_kernel.glsl"', kernel)

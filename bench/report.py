@@ -1,0 +1,568 @@
+"""bench/REPORT.md and bench/speed_vs_error.png from the results of bench/run_bench.py. No bpy.
+
+    .venv/bin/python bench/run_bench.py --report-only [--out DIR]
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+import plot
+
+SCENE_TITLES = {"boxes": "Boxes", "room": "Room", "sibenik": "Sibenik", "bunny": "Bunny on a floor",
+                "curtains": "Sponza curtains"}
+
+
+# ----------------------------------------------------------------------------- Cycles time model
+
+def fit_cycles_model(points):
+    """Relative least squares fit of t = K·(a + b·P) + c·P·S over points (pixels P, renders K,
+    samples per pixel S in all, seconds t): a per-render overhead (scene sync, BVH, file), a
+    per-pixel cost of each render and a cost per sample. dict(a, b, c, max_rel_residual)."""
+    if len(points) < 3:
+        return None
+    A = np.array([[p["renders"], p["renders"] * p["pixels"], p["pixels"] * p["samples"]] for p in points], float)
+    t = np.array([p["seconds"] for p in points], float)
+    w = 1.0 / t
+    coef, *_ = np.linalg.lstsq(A * w[:, None], t * w, rcond=None)
+    if (coef < 0).any():  # refit without the negative terms
+        keep = coef >= 0
+        sub, *_ = np.linalg.lstsq((A * w[:, None])[:, keep], t * w, rcond=None)
+        coef = np.zeros(3)
+        coef[keep] = np.maximum(sub, 0.0)
+    pred = A @ coef
+    rel = np.abs(pred - t) / t
+    return dict(a=float(coef[0]), b=float(coef[1]), c=float(coef[2]), max_rel_residual=float(rel.max()),
+                median_rel_residual=float(np.median(rel)), points=len(points))
+
+
+def model_seconds(model, pixels, renders, samples):
+    return renders * (model["a"] + model["b"] * pixels) + model["c"] * pixels * samples
+
+
+def scene_model(results, name):
+    entry = results["scenes"][name]
+    pts = [dict(pixels=r["width"] * r["height"], renders=r.get("renders", 1), samples=r["samples"],
+                seconds=r["seconds"])
+           for r in entry["rows"] if r["kind"] in ("cycles", "cycles_probe")]
+    if name == "sibenik":
+        pts += [dict(pixels=r["pixels"], renders=1, samples=r["samples"], seconds=r["seconds"])
+                for r in results.get("cycles_scaling") or []]
+    return fit_cycles_model(pts)
+
+
+def uses_trusted(entry, falloff) -> bool:
+    """Scenes with a BVH referee: errors are compared on the pixels where Cycles is trusted."""
+    return bool((entry.get("artifact_pixels") or {}).get(falloff))
+
+
+def score(entry, r):
+    """The RMSE the headline and the plot use (trusted pixels where the scene has a referee)."""
+    return r.get("rmse_trusted", r["rmse"]) if uses_trusted(entry, r["falloff"]) else r["rmse"]
+
+
+def cycles_curve(entry, falloff):
+    rows = sorted((r for r in entry["rows"] if r["kind"] == "cycles" and r["falloff"] == falloff),
+                  key=lambda r: r["samples"])
+    return rows
+
+
+def time_to_reach(target, curve, model, pixels, entry=None):
+    """Cycles seconds at ``pixels`` to reach RMSE ``target`` along the measured curve, interpolated
+    in log-log between the two rungs that bracket it. Returns (seconds, relation, samples):
+    relation '=' (interpolated), '<=' (1 sample already does better) or '>' (not reached by the
+    last rung: seconds is that rung's time, a lower bound)."""
+    if not curve or model is None:
+        return None, "?", None
+    pts = [(max(score(entry, r) if entry else r["rmse"], 1e-9),
+            model_seconds(model, pixels, r["renders"], r["samples"]), r["samples"]) for r in curve]
+    if target >= pts[0][0]:
+        return pts[0][1], "<=", pts[0][2]
+    for (e0, t0, s0), (e1, t1, s1) in zip(pts, pts[1:]):
+        if e0 >= target >= e1:
+            if e0 == e1:
+                return t0, "=", s0
+            f = (math.log(target) - math.log(e0)) / (math.log(e1) - math.log(e0))
+            return (math.exp(math.log(t0) + f * (math.log(t1) - math.log(t0))), "=",
+                    math.exp(math.log(s0) + f * (math.log(s1) - math.log(s0))))
+    return pts[-1][1], ">", pts[-1][2]
+
+
+# ----------------------------------------------------------------------------- formatting
+
+def f3(v):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if abs(v) >= 100:
+        return f"{v:.0f}"
+    if abs(v) >= 10:
+        return f"{v:.1f}"
+    return f"{v:.3f}"
+
+
+def ms(v):
+    return "–" if v is None else f"{v * 1000:.0f}"
+
+
+def ratio_text(ratio, rel, top=None):
+    if ratio is None:
+        return "–"
+    if rel == ">":
+        return f"> {ratio:.1f}× (not reached at {top or 'the top'} spp)"
+    if rel == "<=":
+        return f"≤ {ratio:.2f}× (1 spp is already as good)"
+    return f"{ratio:.2f}×" if ratio < 10 else f"{ratio:.0f}×"
+
+
+def headline_rows(results):
+    out = []
+    for name, entry in results["scenes"].items():
+        model = scene_model(results, name)
+        for r in entry["rows"]:
+            if r["kind"] != "aov" or r["rule"] != "exact" or r["compensation"] != "objects":
+                continue
+            if r["sparse"] != 1 and r["resolution"] != "hd":
+                continue
+            curve = cycles_curve(entry, r["falloff"])
+            pixels = r["width"] * r["height"]
+            t_cyc, rel, spp = time_to_reach(score(entry, r), curve, model, pixels, entry)
+            out.append(dict(scene=name, row=r, rmse=score(entry, r), trusted=uses_trusted(entry, r["falloff"]),
+                            cycles_seconds=t_cyc, relation=rel, samples=spp,
+                            ratio=(t_cyc / r["seconds"]) if t_cyc else None))
+    return out
+
+
+# ----------------------------------------------------------------------------- the report
+
+def write(results, out: Path):
+    out = Path(out)
+    lines = []
+    m = results["machine"]
+    cfg = results["config"]
+    quick = cfg["quick"]
+    add = lines.append
+    add("# Speed against error" + (" (QUICK smoke run: tiny resolutions, 1 run; not the numbers)" if quick else ""))
+    add("")
+    add("Generated by `make bench` (`.venv/bin/python bench/run_bench.py`; code in `bench/`). "
+        "Do not edit by hand: rerun, or `bench/run_bench.py --report-only` to rewrite this file "
+        "from `results.json`.")
+    add("")
+    add("| machine | |")
+    add("| --- | --- |")
+    add(f"| CPU | {m['cpu']}, {m['cores']} cores |")
+    add(f"| GL | {m['gl_renderer']} (AOV runs here; Cycles runs on the same CPU) |")
+    add(f"| Blender / bpy | {m['blender']} (Cycles CPU), Python {m['python']}, numpy {m['numpy']} |")
+    add(f"| commit | `{m['commit']}`{' + uncommitted changes' if m.get('dirty') else ''} |")
+    add(f"| date | {m['date']}; load average at start {fmt_load(m.get('load_at_start'))} |")
+    add(f"| run | {results.get('seconds_total', 0) / 60:.1f} min in all; phases: "
+        + ", ".join(f"{k} {v / 60:.1f} min" for k, v in results.get("phases", {}).items()) + " |")
+    add("")
+
+    heads = headline_rows(results)
+    add("## Headline: Cycles' time to reach AOV's error, divided by AOV's time")
+    add("")
+    add("Per scene and falloff, the default AOV (exact rule, per-object compensation) against Cycles AO "
+        "of the same falloff. *Cycles s* is the time Cycles needs for AOV's RMSE, interpolated in log-log "
+        "between the two ladder rungs that bracket it (never extrapolated; beyond the top rung it says *not "
+        "reached* and the ratio is a lower bound), at the same pixel count as AOV (see *How* for the "
+        "time model). Both on this CPU: AOV through " + m["gl_renderer"].split("|")[0].strip() + ". "
+        "ᵗ: RMSE over the pixels where Cycles is trusted (scenes with a BVH referee, "
+        "`tests/references/referee_<scene>.npz`: pixels where Cycles' own AO rays hit a coincident twin "
+        "face are left out, for AOV and Cycles alike; the all-pixel numbers are in the scene's table).")
+    add("")
+    add("| scene | triangles | pixels | falloff | method | AOV s | AOV RMSE | Cycles spp for it | Cycles s | speed-up |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for h in sorted(heads, key=lambda h: (list(results["scenes"]).index(h["scene"]), h["row"]["resolution"],
+                                          h["row"]["falloff"], h["row"]["sparse"])):
+        r = h["row"]
+        add(f"| {SCENE_TITLES.get(h['scene'], h['scene'])} | {results['scenes'][h['scene']]['triangles']:,} | "
+            f"{r['width']}×{r['height']} | {r['falloff']} | {r['label']} | {f3(r['seconds'])} | {h['rmse']:.4f}{'ᵗ' if h['trusted'] else ''} | "
+            f"{'–' if h['samples'] is None else ('%.0f' % h['samples'])} | {f3(h['cycles_seconds'])} | "
+            f"**{ratio_text(h['ratio'], h['relation'], results['config']['ladder'][-1])}** |")
+    add("")
+    target = [h for h in heads if h["scene"] == "sibenik" and h["row"]["resolution"] == "hd"
+              and h["row"]["sparse"] == 1 and h["row"]["falloff"] == "linear"]
+    if target and target[0]["ratio"]:
+        t = target[0]
+        verdict = "met" if (t["relation"] != "<=" and t["ratio"] >= 50) else "NOT met"
+        add(f"Target ≥ 50× on Sibenik at 1280×720 (linear, full resolution): **{verdict}** "
+            f"({ratio_text(t['ratio'], t['relation'], results['config']['ladder'][-1])}). " + sparse_sentence(heads))
+        add("")
+    add("![speed against error](speed_vs_error.png)")
+    add("")
+    add("`speed_vs_error.png`: seconds against RMSE, log-log, per scene at its table resolution (and "
+        "Sibenik at 1280×720): Cycles' ladder (1…1024 spp, times from the scene's time model at that "
+        "pixel count), AOV's methods as points, sparse sampling as a curve from full resolution to 1/5².")
+    add("")
+    how_section(add, results)
+    scene_sections(add, results)
+    scaling_sections(add, results)
+    limit_section(add, results)
+    bakes_section(add, results)
+    perf_section(add, results)
+    if results.get("notes"):
+        add("## Notes from this run")
+        add("")
+        for n in results["notes"]:
+            add(f"* {n}")
+        add("")
+    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
+    write_plot(results, out / "speed_vs_error.png")
+
+
+def trusted_text(r):
+    return f"{r['rmse_trusted']:.4f}" if "rmse_trusted" in r else "–"
+
+
+def fmt_load(v):
+    return "–" if not v else " / ".join(f"{x:.2f}" for x in v)
+
+
+def sparse_sentence(heads):
+    sp = [h for h in heads if h["scene"] == "sibenik" and h["row"]["resolution"] == "hd"
+          and h["row"]["sparse"] != 1 and h["ratio"]]
+    if not sp:
+        return ""
+    best = max(sp, key=lambda h: h["ratio"])
+    return (f"With sparse sampling the best is {best['row']['label']}: "
+            f"{ratio_text(best['ratio'], best['relation'])} at RMSE {best['rmse']:.4f}.")
+
+
+def how_section(add, results):
+    cfg = results["config"]
+    add("## How it is measured")
+    add("")
+    add(f"* **Cells.** Each cell is the median of {cfg['runs']} runs (AOV; {cfg['hd_runs']} at "
+        f"{cfg['hd'][0]}×{cfg['hd'][1]}) or {cfg['cycles_runs']} runs with different seeds (Cycles; its RMSE, "
+        "p99 and bias are the medians over the runs too). AOV seconds are the whole camera pass after the "
+        "scene is loaded and extracted (camera space and culling, G-buffer, prisms + kernel + compensation, "
+        "readback; sparse adds the full-resolution G-buffer and the upsampling), after one 8×8 warm-up "
+        "that compiles the programs. Cycles seconds are the render call (scene sync, BVH, sampling, "
+        "writing a tiny EXR).")
+    add("* **Error.** RMSE, p99 |error| and bias (mean signed error) of accessibility against the truth "
+        "of the falloff: Cycles AO at distance δ (step), the mean of Cycles AO at the 16 midpoint distances "
+        "δ(k − ½)/16 (linear), from the two-seed high-sample references (`tests/references/cycles_*.npz`; "
+        "bunny and curtains in `bench/references/`, made the same way). The reference's noise is removed: "
+        "MSE against the mean of the two seeds minus MSE(ref₁, ref₂)/4, i.e. "
+        "MSE − MSE(ref₁, ref₂)/2 for one seed's noise (`core/metrics.error_stats`). Pixels covered "
+        "in both.")
+    add("* **Any resolution against one reference.** A pixel's AOV value, and a Cycles pixel's estimate at N "
+        "samples, depend only on the surface point under the pixel centre (and that pixel's own samples). "
+        "So renders at ½×, ¼× or 4× the reference resolution use a camera shifted by a fraction of a pixel "
+        "(`bench/align.py`) so that their pixel centres are exactly a subset of the reference's (or the "
+        "reference's a subset of theirs), and the error is computed on those pixels: the 1280×720 rows "
+        "are compared on the 57,600 of their pixels that fall on the 320×180 reference's pixel centres. "
+        "Checked: AOV at ½, ¼, 2 and 4× agrees with AOV at 1× on the shared pixels to 1e-5 (silhouette "
+        "pixels aside), and Cycles' coverage at ½× matches the reference's on every pixel "
+        "(48 mismatches without the shift). Sparse sampling is not a per-pixel function (its upsampling "
+        "spans pixels), so its rows are measured at their own resolution the same way: the upsampled "
+        "1280×720 image on the reference's pixels.")
+    add(f"* **Cycles ladders** at {cfg['cycles_width']} px wide (aligned with the references; "
+        f"rungs from {cfg['high_from']} spp on at {cfg['cycles_width_high']} px wide, to fit the run in "
+        "its budget: their RMSE is over fewer pixels, their time is scaled by the time model), "
+        f"{', '.join(str(s) for s in cfg['ladder'])} samples per pixel, adaptive sampling, denoising and "
+        "light paths off, 0.01 px filter, plain diffuse override, terminator offset 0 "
+        "(`tests/cycles_reference.py`). Linear at N samples = the mean of K = min(16, N) renders at the "
+        "K midpoint distances with N/K samples each: the same samples per pixel as step, K times the "
+        "per-render overhead, and at N < 16 the midpoint rule's bias is part of its error.")
+    add("* **Cycles at other pixel counts.** Cycles' time is fitted per scene as t = K·(a + b·P) + c·P·S "
+        "(K renders, P pixels, S samples per pixel in all) to every Cycles render of that scene: the ladder, "
+        "two probes at twice the width and height (1 and 16 spp), and for Sibenik the pixel-scaling "
+        "series up to 1280×720 (section *Scaling*), which is what justifies scaling by pixel count. "
+        "Headline and plot times of Cycles at a pixel count other than the ladder's come from that fit; "
+        "its residuals are in each scene's section.")
+    if cfg["quick"]:
+        add("* **QUICK run**: every resolution, ladder and repeat count is cut to a smoke test; "
+            "the numbers only show that the pipeline works.")
+    add("")
+    add("### What was scaled down to fit the run in an hour on 2 cores, and why")
+    add("")
+    add("AOV runs on Mesa llvmpipe here (the CPU), at about 1 M kernel pairs per second (*The limit*), "
+        "so its passes take seconds, not milliseconds, and the run is planned around them:")
+    add("")
+    ew = cfg["eval_width"]
+    small = [f"{SCENE_TITLES.get(k, k)} at {v} px wide" for k, v in ew.items() if v < 320 and k in results["scenes"]]
+    add(f"* Method tables at the references' 320×180, except {', '.join(small) or 'none'} (aligned, "
+        "a subset of the reference's pixels): the bunny's 69k small triangles put about 3,000 prism "
+        "fragments on each pixel, about 50 s per linear pass at 320×180.")
+    add(f"* 1280×720 passes only for {', '.join(SCENE_TITLES.get(s, s) for s in cfg['hd_scenes'])}: the "
+        "bunny would take about a quarter of an hour per linear pass there.")
+    add(f"* Cycles ladders at {cfg['cycles_width']} px wide, the {', '.join(str(n) for n in cfg['ladder'] if n >= cfg['high_from'])} "
+        f"spp rungs at {cfg['cycles_width_high']} px wide (a Cycles pixel's error at N samples does not "
+        "depend on the resolution; its time is scaled by the measured time model).")
+    add(f"* Pixel scaling with {cfg['pixel_runs']} run per point (a pass at 8 MP is about two minutes); "
+        f"triangle scaling with {cfg['tri_runs']} runs at {cfg['tri_width']} px wide, step falloff.")
+    add(f"* Texture bakes at {cfg['texture_eval_size']}² (the size of their references) and "
+        f"{cfg['texture_size']}² instead of the issue's 1024² (see *Vertex and texture bakes*).")
+    add("* The curtains' linear reference hit its 240 s budget: one seed's noise 0.010 (the others "
+        "≤ 0.006); the noise removal accounts for it, but its RMSEs are less certain (±~0.001).")
+    add("")
+
+
+def scene_sections(add, results):
+    add("## Per scene")
+    add("")
+    for name, e in results["scenes"].items():
+        model = scene_model(results, name)
+        add(f"### {SCENE_TITLES.get(name, name)}")
+        add("")
+        add(f"{e['triangles']:,} triangles in {e['objects']} object(s), δ = {e['delta']:g}; reference "
+            f"`{e['reference']}` ({e['ref_width']}×{e['ref_height']}, noise of one seed: step "
+            f"{e['reference_noise_step']:.4f}, linear {e['reference_noise_linear']:.4f}); load "
+            f"{e['seconds_load']:.2f} s, extract {e['seconds_extract']:.2f} s (not in the cells).")
+        art = e.get("artifact_pixels") or {}
+        if any(art.values()):
+            add(f" BVH referee: {art.get('step', 0)} (step) and {art.get('linear', 0)} (linear) reference "
+                "pixels where Cycles is contradicted; *RMSE trusted* leaves them out.")
+        add("")
+        add("| method | pixels | seconds | prepare | G-buffer | volumes | readback | upsample | prisms | RMSE | RMSE trusted | p99 | bias |")
+        add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for r in e["rows"]:
+            if r["kind"] != "aov":
+                continue
+            add(f"| {r['label']} | {r['width']}×{r['height']} | {f3(r['seconds'])} | {ms(r['seconds_prepare'])} ms "
+                f"| {ms(r['seconds_gbuffer'])} ms | {ms(r['seconds_volumes'])} ms | {ms(r['seconds_readback'])} ms "
+                f"| {ms(r['seconds_upsample'])} ms | {r['prisms']:,} | {r['rmse']:.4f} | {trusted_text(r)} | {r['p99']:.3f} | {r['bias']:+.4f} |")
+        add("")
+        add("| Cycles | spp | renders | pixels | seconds (measured) | RMSE | RMSE trusted | p99 | bias | runs' RMSE |")
+        add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for r in e["rows"]:
+            if r["kind"] != "cycles":
+                continue
+            add(f"| {r['falloff']} | {r['samples']} | {r['renders']} | {r['width']}×{r['height']} | {f3(r['seconds'])} "
+                f"| {r['rmse']:.4f} | {trusted_text(r)} | {r['p99']:.3f} | {r['bias']:+.4f} | "
+                + ", ".join(f"{x:.4f}" for x in r.get("rmse_all", [])) + " |")
+        add("")
+        if model:
+            add(f"Cycles time model: a = {model['a']:.3f} s per render, b = {model['b'] * 1e6:.3f} µs per pixel "
+                f"per render, c = {model['c'] * 1e6:.4f} µs per sample; over {model['points']} renders the "
+                f"residual is {100 * model['median_rel_residual']:.0f} % median, {100 * model['max_rel_residual']:.0f} % max.")
+            probes = [r for r in e["rows"] if r["kind"] == "cycles_probe"]
+            if probes:
+                add(" Probes (step, measured vs model): " + "; ".join(
+                    f"{p['width']}×{p['height']} {p['samples']} spp {p['seconds']:.3f} s vs "
+                    f"{model_seconds(model, p['width'] * p['height'], 1, p['samples']):.3f} s" for p in probes) + ".")
+        add("")
+
+
+def scaling_sections(add, results):
+    add("## Scaling")
+    add("")
+    ts = results.get("triangle_scaling")
+    if ts:
+        rows = ts["rows"]
+        slope = slope_of([r["triangles"] for r in rows], [r["seconds"] for r in rows])
+        add(f"**Triangles.** The bunny decimated to {ts['bunny_triangles']:,} triangles (Blender's Decimate "
+            f"modifier on the {ts['full_bunny']:,}-face original), instanced n×n on one floor "
+            "(a TriangleSoup built from arrays, one object per copy, 2.2 m apart), the camera pulled back n× "
+            f"along its line of sight so that the grid fills the same frame; δ = {ts['delta']} fixed, "
+            f"{ts['falloff']} falloff, {rows[0]['width']}×{rows[0]['height']}. Fitted log-log slope of "
+            f"seconds against triangles: **{slope:.2f}**.")
+        add("")
+        add("| grid | triangles | prisms drawn | seconds | prepare | G-buffer | volumes |")
+        add("| --- | --- | --- | --- | --- | --- | --- |")
+        for r in rows:
+            add(f"| {r['grid']}×{r['grid']} | {r['triangles']:,} | {r['prisms']:,} | {f3(r['seconds'])} "
+                f"| {ms(r['seconds_prepare'])} ms | {ms(r['seconds_gbuffer'])} ms | {ms(r['seconds_volumes'])} ms |")
+        add("")
+        first, last = rows[0], rows[-1]
+        add(f"Reading: {verdict(slope, 'independent of triangle count', 'linear in the triangle count')}. "
+            f"From {first['triangles']:,} to {last['triangles']:,} triangles the volumes went from "
+            f"{first['seconds_volumes']:.2f} s to {last['seconds_volumes']:.2f} s and *prepare* (camera space, "
+            f"culling, upload: CPU work per triangle) from {first['seconds_prepare']:.2f} s to "
+            f"{last['seconds_prepare']:.2f} s. Each copy is smaller on screen, so its prisms cover less, but "
+            "the prism's depth test only rejects receivers *behind* a prism: the rows of bunnies behind the "
+            "first ones put their prisms over the nearer ones' pixels, and that depth complexity grows with "
+            "the grid. The other reading of 'more triangles' (the same surface tessellated finer at the same "
+            "δ) costs in proportion: every triangle's prism covers at least the δ-ball around it, so the pairs "
+            "per pixel grow as (δ / triangle size)²: compare the pairs per pixel of Sibenik and the bunny "
+            "under *The limit*.")
+        add("")
+    ps = results.get("pixel_scaling")
+    if ps:
+        rows = ps["rows"]
+        slope = slope_of([r["pixels"] for r in rows], [r["seconds"] for r in rows])
+        slope_v = slope_of([r["pixels"] for r in rows], [r["seconds_volumes"] for r in rows])
+        add(f"**Pixels.** {SCENE_TITLES.get(ps['scene'], ps['scene'])}, {ps['falloff']} falloff, 16:9 from "
+            f"{rows[0]['pixels'] / 1e6:.2f} to {rows[-1]['pixels'] / 1e6:.2f} MP. Fitted log-log slope: "
+            f"**{slope:.2f}** for the whole pass, {slope_v:.2f} for the volumes alone. The paper's claim, "
+            f"linear in pixels: {'confirmed' if abs(slope - 1) < 0.1 else ('sublinear here' if slope < 1 else 'superlinear here')}"
+            + ("; likely because llvmpipe shades fragments in 4×4 blocks and at a low resolution each "
+               "prism covers few pixels, so more of its blocks are partly empty (and each prism's "
+               "vertex processing and setup is paid whatever its size); not measured separately"
+               if slope < 0.9 else "") + ".")
+        add("")
+        add("| pixels | MP | seconds | volumes | G-buffer | prepare | readback |")
+        add("| --- | --- | --- | --- | --- | --- | --- |")
+        for r in rows:
+            add(f"| {r['width']}×{r['height']} | {r['pixels'] / 1e6:.2f} | {f3(r['seconds'])} | {ms(r['seconds_volumes'])} ms "
+                f"| {ms(r['seconds_gbuffer'])} ms | {ms(r['seconds_prepare'])} ms | {ms(r['seconds_readback'])} ms |")
+        add("")
+    cs = results.get("cycles_scaling")
+    if cs:
+        add("**Cycles against pixels** (Sibenik, step, the justification for scaling Cycles' times by "
+            "pixel count):")
+        add("")
+        add("| spp | " + " | ".join(f"{r['width']}×{r['height']}" for r in cs if r["samples"] == cs[0]["samples"]) + " | log-log slope |")
+        add("| --- | " + " | ".join("---" for r in cs if r["samples"] == cs[0]["samples"]) + " | --- |")
+        for n in sorted({r["samples"] for r in cs}):
+            rr = [r for r in cs if r["samples"] == n]
+            add(f"| {n} | " + " | ".join(f"{r['seconds']:.3f} s" for r in rr)
+                + f" | {slope_of([r['pixels'] for r in rr], [r['seconds'] for r in rr]):.2f} |")
+        add("")
+        add("The slope tends to 1 as the sampling work dominates the per-render overhead: the time model's "
+            "split into a per-render constant, a per-pixel term and a per-sample term is what the "
+            "headline uses (fit and residuals per scene above).")
+        add("")
+
+
+def verdict(slope, flat_claim, linear):
+    if slope < 0.15:
+        return f"slope {slope:.2f}: {flat_claim}, as the paper claims"
+    if slope < 0.85:
+        return f"slope {slope:.2f}: neither {flat_claim} (the paper's claim) nor {linear}"
+    return f"slope {slope:.2f}: {linear}; the paper's claim ({flat_claim}) does not hold here"
+
+
+def slope_of(x, y):
+    x, y = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
+    return float(np.polyfit(x, y, 1)[0]) if len(x) >= 2 else float("nan")
+
+
+def limit_section(add, results):
+    lim = results.get("limit")
+    others = results.get("limit_other") or []
+    if not lim:
+        return
+    add("## The limit: the bare kernel on this GL")
+    add("")
+    for falloff in ("linear", "step"):
+        mk = lim.get(f"micro_{falloff}")
+        if mk:
+            add(f"* Microbenchmark, {falloff}: a full-screen pass over {lim['scene']}'s {lim['width']}×{lim['height']} "
+                f"G-buffer where each of its {lim['covered_pixels']:,} covered pixels evaluates the same "
+                f"{mk['triangles_per_pixel']} triangles within δ (the full kernel path, no divergence): "
+                f"**{mk['pairs_per_second'] / 1e6:.2f} M pairs/s**.")
+    add("")
+    add("| scene | pixels | prisms | pairs (fragments on covered pixels) | per pixel | raster+blend only | "
+        "falloff | pass (volumes) | pairs/s | of the bare kernel | contributing pairs | contributing pairs/s "
+        "| of the bare kernel |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for L in [lim] + others:
+        for falloff in ("linear", "step"):
+            p = L.get(f"pass_{falloff}")
+            mk = lim.get(f"micro_{falloff}")
+            if not p:
+                continue
+            frac = p["pairs_per_second"] / mk["pairs_per_second"] if mk else None
+            useful = (f"{100 * p['contributing'] / p['seconds'] / mk['pairs_per_second']:.0f} %"
+                      if mk else "–")
+            add(f"| {SCENE_TITLES.get(L['scene'], L['scene'])} | {L['width']}×{L['height']} | {L['prisms']:,} | "
+                f"{L['pairs']:,.0f} | {L['pairs_per_covered_pixel']:.0f} | {L['count_seconds']:.3f} s | {falloff} | "
+                f"{p['seconds']:.3f} s | {p['pairs_per_second'] / 1e6:.2f} M | "
+                f"{'–' if frac is None else f'{100 * frac:.0f} %'} | "
+                f"{100 * p['contributing'] / max(1, L['pairs']):.0f} % | "
+                f"{p['contributing'] / p['seconds'] / 1e6:.2f} M | "
+                f"{useful} |")
+    add("")
+    add("*Of the bare kernel*: the pass's rate over the microbenchmark's. Over all pairs it can pass "
+        "100 %, since most pairs return early; over the contributing pairs (the useful work) it says how "
+        "much of the kernel's throughput the pass turns into occlusion.")
+    add("")
+    add("Where the rest goes: the prisms are boxes around each triangle's δ-neighbourhood drawn with "
+        "a depth test that only rejects receivers *behind* them, so most fragments the kernel is run "
+        "on are receivers in front of a prism, in a box corner outside the δ-ball, or with the triangle "
+        "below their tangent plane; they return 0 (*contributing pairs* is the fraction that adds "
+        "anything). On llvmpipe such fragments are not free: the shader runs as SIMD over blocks of "
+        "fragments and a block takes the kernel's longest path if any of its lanes does, so an early "
+        "return saves time only where a whole block returns. Rasterization and blending alone "
+        "(*raster+blend only*: the same prisms with a shader that adds 1) are a small part; the "
+        "pass's G-buffer, preparation and readback are in each scene's table.")
+    add("")
+
+
+def bakes_section(add, results):
+    add("## Vertex and texture bakes")
+    add("")
+    b = results.get("bakes")
+    if not b or not b.get("rows"):
+        add("TODO: not measured in this run" + (f" ({b['missing']})" if b and b.get("missing") else "") + ".")
+        add("")
+        return
+    add("Issue 3's bakes (`core/bake_targets.py` through `tests/bake_scenes.py`, the scenes of its "
+        "references): every vertex of the listed objects, and the texture of one object through its UV "
+        "map. Seconds are the whole bake after the scene is prepared (receivers, occluders from the "
+        "soup, the gather); error against `tests/references/cycles_bake_<scene>.npz` where it exists "
+        "(its texture reference is 128², so error is given at 128² and the larger texture is timed only). "
+        f"The issue's 1024² texture is not in the run: the gather on llvmpipe costs about 0.7 ms per texel "
+        "(boxes: 128² in 11 s, 256² in 46 s), about 12 minutes per scene and falloff at 1024², out of the "
+        "hour the whole run is given; TODO on a GPU. The bunny's vertex bake (its ~35k vertices each "
+        "within δ of thousands of triangles) did not finish in 9 minutes (linear) on this machine and "
+        "is left out: TODO.")
+    add("")
+    add("| scene | target | falloff | receivers | seconds | RMSE | p99 | bias |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in b["rows"]:
+        if r.get("failed"):
+            add(f"| {r['scene']} | {r['target']} | – | – | FAILED: {r['failed']} | | | |")
+            continue
+        e = r.get("error")
+        add(f"| {r['scene']} | {r['target']} | {r['falloff']} | {r['receivers']:,} | {f3(r['seconds'])} | "
+            + (f"{e['rmse']:.4f} | {e['p99']:.3f} | {e['bias']:+.4f} |" if e else "TODO: no reference | | |"))
+    add("")
+
+
+def perf_section(add, results):
+    add("## Performance work")
+    add("")
+    add("Measured on the side, not merged: an exact early-out in "
+        "`prism.frag` (reject receivers farther than δ from the triangle's plane or from a ball that "
+        "holds it, before the normal is fetched) gives bit-identical images and was 4–25 % faster on "
+        "Sibenik and the bunny at 160–320 px wide: small, because on llvmpipe a fragment block pays "
+        "the kernel if any lane needs it. Sparse sampling (`core/upsample.py`) is the optimisation in "
+        "this report (its rows in every table). Not done: buffer reuse between frames, tighter prisms, "
+        "chunking beyond the camera pass's 32,768-prism draws. A rewrite of the kernel's polygon clip "
+        "without run-time array indices (bit-identical) was slower on llvmpipe, so it is not the "
+        "dynamic indexing that makes the kernel slow here: it is the length of its path (a ball "
+        "contour per quadrature node, each with several atan2).")
+    add("")
+
+
+# ----------------------------------------------------------------------------- the plot
+
+def write_plot(results, path):
+    panels = []
+    colours = {"Cycles step": "grey", "Cycles linear": "blue"}
+    for name, e in results["scenes"].items():
+        model = scene_model(results, name)
+        for tag in ("eval", "hd"):
+            aov = [r for r in e["rows"] if r["kind"] == "aov" and r["resolution"] == tag]
+            if not aov:
+                continue
+            w, h = aov[0]["width"], aov[0]["height"]
+            series = []
+            for falloff in ("step", "linear"):
+                curve = cycles_curve(e, falloff)
+                if curve and model:
+                    series.append(plot.Series(f"CYCLES {falloff} 1-{curve[-1]['samples']} SPP",
+                                              [model_seconds(model, w * h, r["renders"], r["samples"]) for r in curve],
+                                              [score(e, r) for r in curve], colours[f"Cycles {falloff}"], "o"))
+            sparse = sorted((r for r in aov if r["falloff"] == "linear" and r["rule"] == "exact"
+                             and r["compensation"] == "objects"), key=lambda r: r["sparse"])
+            if len(sparse) > 1:
+                series.append(plot.Series("AOV LINEAR SPARSE 1,2,3,5", [r["seconds"] for r in sparse],
+                                          [score(e, r) for r in sparse], "green", "+"))
+            marks = {("linear", "exact", "objects"): ("AOV LINEAR", "red", "x"),
+                     ("step", "exact", "objects"): ("AOV STEP", "orange", "x"),
+                     ("linear", "exact", "none"): ("LINEAR, NO COMPENSATION", "purple", "o"),
+                     ("step", "exact", "none"): ("STEP, NO COMPENSATION", "pink", "o"),
+                     ("linear", "paper", "objects"): ("PAPER RULE LINEAR", "brown", "+"),
+                     ("step", "paper", "objects"): ("PAPER RULE STEP", "cyan", "+")}
+            for key, (label, colour, marker) in marks.items():
+                rr = [r for r in aov if (r["falloff"], r["rule"], r["compensation"]) == key and r["sparse"] == 1]
+                if rr:
+                    series.append(plot.Series(label, [rr[0]["seconds"]], [score(e, rr[0])], colour, marker, False))
+            panels.append(plot.Panel(f"{SCENE_TITLES.get(name, name)} {w}×{h}", series))
+    plot.write_png(path, panels or [plot.Panel("NO DATA", [])], columns=3)
