@@ -31,7 +31,7 @@ from .receivers import TargetError, find_objects, link_to_soup, read_receiver, t
 
 COLOR_TYPES = ("FLOAT_COLOR", "BYTE_COLOR")
 _TEMP_SUFFIX = ".aov-baking"
-_RESERVED = ("position", "sharp_face", "material_index", "UVMap")
+_RESERVED = ("position", "sharp_face", "material_index", "normal")
 
 
 def check_target(objects, attribute: str, domain: str, color_type: str, overwrite: bool):

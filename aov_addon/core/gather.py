@@ -320,10 +320,12 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
 
 
 def walk_steps_per_draw(settings: BakeSettings) -> int:
-    """List entries a receiver advances per draw: Mesa's llvmpipe stops an invocation's loops after
-    65535 iterations in all (the kernel's own loops count, about 6 + 6 per Gauss node), so a draw
-    stays well under that; it also bounds a draw's time on any GPU."""
-    return int(max(64, 32768 // (6 + 6 * int(settings.nodes))))
+    """List entries a receiver advances per draw. Mesa's llvmpipe stops an invocation's loops after
+    65535 iterations in all, nested ones included; one kernel call runs about 30 (the exact rule:
+    clip, nearest point, 4 edges with up to 2 arcs each) or 15 + 5 per Gauss node (quadrature),
+    so a draw stays under half of that budget. It also bounds a draw's time on any GPU."""
+    per_call = 30 + (5 * int(settings.nodes) if settings.rule == "quadrature" else 0)
+    return int(max(64, 32768 // per_call))
 
 
 def _walk_steps(chunk: GatherChunk, occ: Occluders, inside_test: bool) -> np.ndarray:
@@ -613,7 +615,7 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
                     flip |= member
         q = np.where(flip[:, None, None], p[:, [0, 2, 1]], p)
         occ = kernel_np.occlusion(q, np.broadcast_to(n, (len(p), 3)), occluders.two_sided & ~flip,
-                                  settings.falloff, "paper" if settings.rule != "exact" else "exact",
+                                  settings.falloff, {"split": "paper"}.get(settings.rule, settings.rule),
                                   settings.nodes)
         if own is None:
             on = np.zeros(len(p), bool)

@@ -31,7 +31,9 @@ from .view import cull_for_camera, to_camera_space
 
 SIGMA_PLANE = 0.05     # plane distance scale, in units of δ
 NORMAL_POWER = 8.0
-RADIUS = 2             # tent radius in coarse pixels (support: 2·RADIUS candidates per axis)
+RADIUS = 1             # tent radius in coarse pixels (support: 2·RADIUS candidates per axis);
+                       # 2 was no better on Sibenik (RMSE against the full pass 0.061 vs 0.062 at
+                       # 1/2², 0.065 vs 0.065 at 1/3²) at three times the cost
 WEIGHT_FLOOR = 1e-6    # below this total weight, the nearest candidate in 3D is taken
 ROWS_PER_CHUNK = 64    # fine rows per vectorized block (bounds memory at 8 MP)
 
@@ -98,12 +100,13 @@ def joint_bilateral_upsample(coarse: Coarse, position: np.ndarray, normal: np.nd
         acc = c_acc[iy, ix]
         total = weight.sum(axis=(2, 3))
         value = (weight * acc).sum(axis=(2, 3)) / np.maximum(total, np.float32(1e-30))
-        # fallback: the valid candidate nearest in 3D
-        dist = np.where(valid, (diff * diff).sum(axis=-1), np.float32(np.inf))
-        flat = dist.reshape(R, W, n * n)
-        nearest = np.take_along_axis(acc.reshape(R, W, n * n), flat.argmin(axis=2)[..., None], axis=2)[..., 0]
-        any_valid = np.isfinite(flat.min(axis=2))
-        value = np.where(total > WEIGHT_FLOOR, value, np.where(any_valid, nearest, np.float32(1.0)))
+        # fallback where no candidate has weight: the valid candidate nearest in 3D (or 1 if none)
+        lost = (total <= WEIGHT_FLOOR) & receives[y0:y1]
+        if lost.any():
+            dist = np.where(valid[lost], (diff[lost] * diff[lost]).sum(axis=-1), np.float32(np.inf))
+            flat = dist.reshape(-1, n * n)
+            pick = np.take_along_axis(acc[lost].reshape(-1, n * n), flat.argmin(axis=1)[:, None], axis=1)[:, 0]
+            value[lost] = np.where(np.isfinite(flat.min(axis=1)), pick, np.float32(1.0))
         out[y0:y1] = np.where(receives[y0:y1], value, np.float32(1.0))
     return np.clip(out, 0.0, 1.0).astype(np.float32)
 
