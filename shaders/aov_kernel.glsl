@@ -44,6 +44,22 @@ vec3 aov_arc_term(vec3 start, vec3 end, vec3 centre, vec3 m, float h, float rho2
     return (h / r2) * cross(m, end - start) + ((rho2 / r2) * dphi) * m;
 }
 
+// kernel._edge_in_ball: the part [t0, t1] of the edge a + t d (t in [0, 1], qa = |d|^2 > 0) inside
+// the ball |y|^2 <= r2, from the roots of |a + t d|^2 = r2 without cancellation.
+bool aov_edge_in_ball(vec3 a, vec3 d, float qa, float r2, out float t0, out float t1) {
+    float qb = dot(a, d);
+    float qc = dot(a, a) - r2;
+    float disc = qb * qb - qa * qc;
+    float sq = sqrt(max(disc, 0.0));
+    float qq = -(qb + (qb >= 0.0 ? sq : -sq));
+    if (abs(qq) <= AOV_CROSS_FLOOR) qq = -AOV_CROSS_FLOOR;
+    float t_one = qq / qa;
+    float t_two = qc / qq;
+    t0 = clamp(min(t_one, t_two), 0.0, 1.0);
+    t1 = clamp(max(t_one, t_two), 0.0, 1.0);
+    return disc > 0.0 && t1 > t0;
+}
+
 // Contour integral of w x dw around (polygon ∩ ball of the given radius).
 vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
     float r2 = radius * radius;
@@ -57,17 +73,8 @@ vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
         vec3 d = b - a;
         float qa = dot(d, d);
         if (qa <= AOV_CROSS_FLOOR) continue;
-        float qb = dot(a, d);
-        float qc = dot(a, a) - r2;
-        float disc = qb * qb - qa * qc;
-        float sq = sqrt(max(disc, 0.0));
-        float qq = -(qb + (qb >= 0.0 ? sq : -sq));
-        if (abs(qq) <= AOV_CROSS_FLOOR) qq = -AOV_CROSS_FLOOR;
-        float t_one = qq / qa;
-        float t_two = qc / qq;
-        float t0 = clamp(min(t_one, t_two), 0.0, 1.0);
-        float t1 = clamp(max(t_one, t_two), 0.0, 1.0);
-        bool inside = disc > 0.0 && t1 > t0;
+        float t0, t1;
+        bool inside = aov_edge_in_ball(a, d, qa, r2, t0, t1);
         vec3 enter = a + d * t0;
         vec3 leave = a + d * t1;
         vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
@@ -129,17 +136,8 @@ float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
         vec3 d = b - a;
         float qa = dot(d, d);
         if (qa <= AOV_CROSS_FLOOR) continue;
-        float qb = dot(a, d);
-        float qc = dot(a, a) - 1.0;
-        float disc = qb * qb - qa * qc;
-        float sq = sqrt(max(disc, 0.0));
-        float qq = -(qb + (qb >= 0.0 ? sq : -sq));
-        if (abs(qq) <= AOV_CROSS_FLOOR) qq = -AOV_CROSS_FLOOR;
-        float t_one = qq / qa;
-        float t_two = qc / qq;
-        float t0 = clamp(min(t_one, t_two), 0.0, 1.0);
-        float t1 = clamp(max(t_one, t_two), 0.0, 1.0);
-        bool inside = disc > 0.0 && t1 > t0;
+        float t0, t1;
+        bool inside = aov_edge_in_ball(a, d, qa, 1.0, t0, t1);
         vec3 enter = a + d * t0;
         vec3 leave = a + d * t1;
         vec3 on_a = centre + rho * aov_safe_normalize(a - centre);

@@ -138,6 +138,27 @@ def _safe_normalize(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(length, TOL.cross_floor)[..., None]
 
 
+def _edge_in_ball(a: np.ndarray, b: np.ndarray, r2):
+    """The part of each edge a→b inside the ball |y|² ≤ r2: (d = b − a, |d|², has_edge, inside,
+    t0, t1, enter = a + t0 d, leave = a + t1 d), from the roots of |a + t d|² = r2 taken without
+    cancellation; ``inside`` is False for zero-length edges and edges that miss the ball."""
+    d = b - a
+    qa = _dot(d, d)
+    qb = _dot(a, d)
+    qc = _dot(a, a) - r2
+    disc = qb * qb - qa * qc
+    has_edge = qa > TOL.cross_floor
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    qq = -(qb + np.copysign(sq, qb))
+    qq = np.where(np.abs(qq) > TOL.cross_floor, qq, -TOL.cross_floor)
+    t_one = qq / np.where(has_edge, qa, 1.0)
+    t_two = qc / qq
+    t0 = np.clip(np.minimum(t_one, t_two), 0.0, 1.0)
+    t1 = np.clip(np.maximum(t_one, t_two), 0.0, 1.0)
+    inside = has_edge & (disc > 0.0) & (t1 > t0)
+    return d, qa, has_edge, inside, t0, t1, a + d * t0[:, None], a + d * t1[:, None]
+
+
 def polygon_contour(poly: np.ndarray) -> np.ndarray:
     """∮ ω × dω around a padded polygon (k, 4, 3): its form factor vector, no ball."""
     total = np.zeros((len(poly), 3))
@@ -163,23 +184,7 @@ def ball_contour(poly: np.ndarray, m: np.ndarray, h: np.ndarray, radius) -> np.n
     for i in range(4):
         a = poly[:, i]
         b = poly[:, (i + 1) % 4]
-        d = b - a
-        qa = _dot(d, d)
-        qb = _dot(a, d)
-        qc = _dot(a, a) - r2
-        disc = qb * qb - qa * qc
-        has_edge = qa > TOL.cross_floor
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        # the roots of qa t² + 2 qb t + qc = 0 without cancellation
-        qq = -(qb + np.copysign(sq, qb))
-        qq = np.where(np.abs(qq) > TOL.cross_floor, qq, -TOL.cross_floor)
-        t_one = qq / np.where(has_edge, qa, 1.0)
-        t_two = qc / qq
-        t0 = np.clip(np.minimum(t_one, t_two), 0.0, 1.0)
-        t1 = np.clip(np.maximum(t_one, t_two), 0.0, 1.0)
-        inside = has_edge & (disc > 0.0) & (t1 > t0)
-        enter = a + d * t0[:, None]
-        leave = a + d * t1[:, None]
+        d, qa, has_edge, inside, t0, t1, enter, leave = _edge_in_ball(a, b, r2)
         total += np.where(inside[:, None], _edge_term(enter, leave), 0.0)
         # arcs of the circle of the fan triangle (c, a, b): from a's direction to the entry (or
         # to b's direction when the edge misses the ball), and from the exit to b's direction
@@ -228,22 +233,7 @@ def linear_ball_terms(poly: np.ndarray, m: np.ndarray, h: np.ndarray, n: np.ndar
     for i in range(4):
         a = poly[:, i]
         b = poly[:, (i + 1) % 4]
-        d = b - a
-        qa = _dot(d, d)
-        qb = _dot(a, d)
-        qc = _dot(a, a) - 1.0
-        disc = qb * qb - qa * qc
-        has_edge = qa > TOL.cross_floor
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        qq = -(qb + np.copysign(sq, qb))
-        qq = np.where(np.abs(qq) > TOL.cross_floor, qq, -TOL.cross_floor)
-        t_one = qq / np.where(has_edge, qa, 1.0)
-        t_two = qc / qq
-        t0 = np.clip(np.minimum(t_one, t_two), 0.0, 1.0)
-        t1 = np.clip(np.maximum(t_one, t_two), 0.0, 1.0)
-        inside = has_edge & (disc > 0.0) & (t1 > t0)
-        enter = a + d * t0[:, None]
-        leave = a + d * t1[:, None]
+        d, qa, has_edge, inside, t0, t1, enter, leave = _edge_in_ball(a, b, 1.0)
         total += np.where(inside[:, None], _edge_term(enter, leave), 0.0)
         omega += np.where(inside, sign * _solid_angle(centre, enter, leave), 0.0)
         e_hat = d / np.sqrt(np.maximum(qa, TOL.cross_floor))[:, None]
