@@ -102,7 +102,7 @@ def numpy_vertex_bake(mesh, occ, settings, mode="point", area_samples=6):
                                 return_contact=True)
     if mode != "point":
         return rec.assemble(acc)
-    corners = np.nonzero(contact[rec.sample_receiver])[0]
+    corners = np.nonzero(contact[rec.sample_receiver] & ~rec.inset_done)[0]
     pos = inset_corner_positions(mesh, corners, TOL.corner_inset * settings.delta)
     values = gather_numpy(pos, mesh.corner_normals[corners], occ, settings,
                           receiver_object=np.full(len(corners), mesh.object_index))

@@ -8,9 +8,12 @@ cancels by closing them; nothing is written anywhere until the caller takes the 
 Vertex receivers (``vertex_receivers``):
 * ``point``: one sample per face corner at its vertex with the corner's shading normal, which is
   what Cycles bakes (it bakes per corner and, for a point-domain attribute, averages a vertex's
-  corners). Corners of a vertex with the same normal (smooth shading) share one receiver; where
+  corners). Corners of a vertex with the same normal share one receiver at the vertex; where
   that receiver is in contact with another object's face (GatherResult.contact), its corners are
-  baked again, each ``TOL.corner_inset``·δ inside its face (``inset_corner_positions``).
+  baked again, each ``TOL.corner_inset``·δ inside its face (``inset_corner_positions``: the
+  one-sided limit Cycles' bake takes there). Within one mesh the neighbouring faces of a vertex are
+  seen edge-on, as Cycles' rays from a vertex mostly see them (measured on Sibenik: insetting
+  every crease corner makes the bake 0.15 darker than Cycles on average).
 * ``area``: the mean accessibility over the part of each face nearest the corner (the kite from
   the corner to its edges' midpoints and the face's centre, in every loop triangle of the face),
   sampled at ``area_samples`` points per kite (2: the centroids of its two halves; 6: a 3-point
@@ -98,6 +101,14 @@ def _area_pattern(area_samples: int) -> np.ndarray:
     return np.concatenate([rule @ half for half in halves])
 
 
+def _first_triangle(mesh: ReceiverMesh) -> np.ndarray:
+    """(l,) int64 the first loop triangle holding each corner (−1: none)."""
+    tri_of = np.full(len(mesh.corner_vertex), -1, dtype=np.int64)
+    flat = mesh.triangles.reshape(-1)
+    tri_of[flat[::-1]] = np.repeat(np.arange(len(mesh.triangles)), 3)[::-1]   # the first one wins
+    return tri_of
+
+
 def inset_corner_positions(mesh: ReceiverMesh, corners: np.ndarray, inset: float) -> np.ndarray:
     """(k, 3) float64 positions of ``corners`` (k,) moved ``inset`` (scene units, at most half the
     way) from their vertex towards the centroid of the first loop triangle that holds each: the
@@ -107,11 +118,7 @@ def inset_corner_positions(mesh: ReceiverMesh, corners: np.ndarray, inset: float
     base = mesh.vertex_positions[mesh.corner_vertex[corners]]
     if len(mesh.triangles) == 0 or len(corners) == 0:
         return base
-    l = len(mesh.corner_vertex)
-    tri_of = np.full(l, -1, dtype=np.int64)
-    flat = mesh.triangles.reshape(-1)
-    tri_of[flat[::-1]] = np.repeat(np.arange(len(mesh.triangles)), 3)[::-1]   # the first one wins
-    t = tri_of[corners]
+    t = _first_triangle(mesh)[corners]
     has = t >= 0
     d = np.zeros((len(corners), 3))
     d[has] = mesh.triangle_positions()[t[has]].mean(axis=1) - base[has]
@@ -136,6 +143,7 @@ class VertexReceivers:
     corner_count: int
     vertex_count: int
     corner_vertex: np.ndarray
+    inset_done: np.ndarray | None = None     # (l,) bool: point mode, the corner's sample is inset
 
     def assemble(self, accessibility: np.ndarray, corners=None, corner_values=None) -> tuple[np.ndarray, np.ndarray]:
         """(corner (l,) float32, point (v,) float32) weighted means; 1 where nothing fed in.
@@ -182,9 +190,12 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
     l = len(mesh.corner_vertex)
     v = len(mesh.vertex_positions)
     if mode == "point":
+        # corners with one normal share a receiver at the vertex (the corners of one in contact
+        # with another object's face are baked again, inset: vertex_bake_steps); ``inset`` > 0
+        # insets every corner instead (no sharing)
+        inset_done = np.full(l, inset > 0.0)
         corner_pos = (inset_corner_positions(mesh, np.arange(l), inset) if inset > 0.0
                       else mesh.vertex_positions[mesh.corner_vertex])
-        # one receiver per distinct (position, normal) pair: without inset, a smooth vertex once
         key = np.empty((l, 6), dtype=np.float64)
         key[:, :3] = corner_pos
         key[:, 3:] = mesh.corner_normals
@@ -192,8 +203,8 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
         inverse = inverse.ravel()
         pos = corner_pos[first]
         nrm = mesh.corner_normals[first].astype(np.float64)
-        # only corners that belong to a face are sampled (all of them in a mesh)
-        return VertexReceivers(pos, nrm, np.arange(l), inverse, np.ones(l), l, v, mesh.corner_vertex)
+        return VertexReceivers(pos, nrm, np.arange(l), inverse, np.ones(l), l, v, mesh.corner_vertex,
+                               inset_done)
     pattern = _area_pattern(area_samples)          # (s, 3)
     s = len(pattern)
     tris = mesh.triangles                          # (t, 3) corners
@@ -260,7 +271,7 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
     for p, m in zip(parts, meshes):
         starts.append(start)
         if two:
-            corners = np.nonzero(result.contact[start + p.sample_receiver])[0]
+            corners = np.nonzero(result.contact[start + p.sample_receiver] & ~p.inset_done)[0]
             refine.append(corners)
         start += len(p.positions)
     refined = None
