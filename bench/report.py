@@ -192,8 +192,8 @@ def write(results, out: Path):
         add("")
     add("![speed against error](speed_vs_error.png)")
     add("")
-    add("`speed_vs_error.png`: seconds against RMSE, log-log, per scene at its table resolution (and "
-        "Sibenik at 1280×720): Cycles' ladder (1…1024 spp, times from the scene's time model at that "
+    add("`speed_vs_error.png`: seconds against RMSE, log-log, per scene at its table resolution and "
+        "at 1280×720: Cycles' ladder (1…1024 spp, times from the scene's time model at that "
         "pixel count), AOV's methods as points, sparse sampling as a curve from full resolution to 1/5².")
     add("")
     how_section(add, results)
@@ -294,8 +294,8 @@ def how_section(add, results):
         "depend on the resolution; its time is scaled by the measured time model).")
     add(f"* Pixel scaling with {cfg['pixel_runs']} run per point (a pass at 8 MP is about two minutes); "
         f"triangle scaling with {cfg['tri_runs']} runs at {cfg['tri_width']} px wide, step falloff.")
-    add(f"* Texture bakes at {cfg['texture_eval_size']}² (the size of their references) and "
-        f"{cfg['texture_size']}² instead of the issue's 1024² (see *Vertex and texture bakes*).")
+    add(f"* Texture bakes: errors at {cfg['texture_eval_size']}² (the size of their references); "
+        f"{cfg['texture_size']}² timed with 1 run, linear only.")
     add("* The curtains' linear reference hit its 240 s budget: one seed's noise 0.010 (the others "
         "≤ 0.006); the noise removal accounts for it, but its RMSEs are less certain (±~0.001).")
     add("")
@@ -495,12 +495,8 @@ def bakes_section(add, results):
         "references): every vertex of the listed objects, and the texture of one object through its UV "
         "map. Seconds are the whole bake after the scene is prepared (receivers, occluders from the "
         "soup, the gather); error against `tests/references/cycles_bake_<scene>.npz` where it exists "
-        "(its texture reference is 128², so error is given at 128² and the larger texture is timed only). "
-        f"The issue's 1024² texture is not in the run: the gather on llvmpipe costs about 0.7 ms per texel "
-        "(boxes: 128² in 11 s, 256² in 46 s), about 12 minutes per scene and falloff at 1024², out of the "
-        "hour the whole run is given; TODO on a GPU. The bunny's vertex bake (its ~35k vertices each "
-        "within δ of thousands of triangles) did not finish in 9 minutes (linear) on this machine and "
-        "is left out: TODO.")
+        "(its texture reference is 128², so error is given at 128² and the larger texture is timed once, "
+        "linear, without error: TODO, a 1024² reference).")
     add("")
     add("| scene | target | falloff | receivers | seconds | RMSE | p99 | bias |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- |")

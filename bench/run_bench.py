@@ -53,10 +53,8 @@ SCENES = ("boxes", "room", "sibenik", "bunny", "curtains")
 LADDER = (1, 4, 16, 64, 256, 1024)
 K_LINEAR = 16
 HD = (1280, 720)
-# The issue's texture target is 1024²; on llvmpipe the gather costs ~0.7 ms per texel (boxes: 128² in
-# 11 s, 256² in 46 s on the 2-core machine), so 1024² is ~12 min per scene and falloff: out of the
-# run's hour. The full run times 256² (and 128², where the references are); see the report.
-TEXTURE_SIZE = 256
+# The issue's texture target: 1024², timed once per scene (linear); errors at the references' 128²
+TEXTURE_SIZE = 1024
 
 
 @dataclasses.dataclass
@@ -97,7 +95,7 @@ def make_config(quick: bool, scenes) -> Config:
                                      "bunny": 160}, 160, 80, 256, LADDER, 3,
                   ("boxes", "room", "sibenik", "curtains"), HD, 3, (2, 3, 5),
                   ((160, 320, 640, 1280), (4, 16)), (1, 2, 3, 5, 7, 10, 14), 10000, 320, 3,
-                  (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), 1, (320, 180, 64), ("boxes", "room"),
+                  (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), 1, (320, 180, 64), ("boxes", "room", "bunny"),
                   TEXTURE_SIZE, 128, 3)
 
 
