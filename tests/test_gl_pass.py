@@ -60,6 +60,27 @@ def test_camera_inside_prisms(renderer):
     assert diff.max() <= TOL.gl_vs_numpy, diff.max()
 
 
+@pytest.mark.parametrize("eye", [(2.0, -2.0, 0.3), (6.0, -5.0, 4.0), (0.4, 0.2, 0.5)])
+def test_entry_faces_equal_exit_faces(renderer, eye):
+    """Prisms drawn by their entry faces (the eye outside) give the same image as every prism drawn
+    by its exit faces, with the eye inside some prisms, near the floor and far away."""
+    soup = boxes_soup()
+    cam = CameraParams(look_at(eye, (0.0, 0.0, 0.3)), width=32, height=20, clip_start=0.01)
+    settings = BakeSettings(1.0, "linear")
+    fast = renderer.render(soup, cam, settings)
+    steps = renderer.steps(soup, cam, settings, entry_faces=False)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            slow = done.value
+            break
+    assert fast.coverage.sum() > 100
+    assert (slow.accessibility < 0.95).sum() > 10
+    assert np.abs(fast.accessibility - slow.accessibility).max() <= 1e-6
+    assert fast.stats["prisms_around_eye"] < fast.stats["prisms"]
+
+
 def test_object_compensation_matches_numpy(renderer):
     """Compensation 'objects': accessibility = Π over objects of (1 − min(1, max(Σ front, Σ back)))."""
     soup = boxes_soup()

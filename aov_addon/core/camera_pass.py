@@ -86,6 +86,39 @@ def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSet
     return positions, view.two_sided[idx], view.object_index[idx]
 
 
+def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str) -> np.ndarray:
+    """(k,) bool: the prisms (oriented boxes of prism.vert around triangles (k, 3, 3) camera space)
+    that may contain a perspective camera's eye, in float64 with a margin for the shader's float32
+    box. Those are drawn by their exit faces; every other prism by its entry faces, so that the
+    depth test rejects the receivers in front of it (the eye outside, each view ray enters the box
+    through a face that faces the camera; depth clamp keeps faces cut by the near plane). An
+    orthographic eye is at infinity: no prism contains it."""
+    if projection == "ORTHO" or len(positions) == 0:
+        return np.zeros(len(positions), dtype=bool)
+    p = positions.astype(np.float64)
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    edges = np.stack([b - a, c - b, a - c], axis=1)
+    lengths2 = np.einsum("kij,kij->ki", edges, edges)
+    longest = np.argmax(lengths2, axis=1)
+    along = edges[np.arange(len(p)), longest]
+    size = np.sqrt(lengths2.max(axis=1))
+    e = along / np.maximum(size, 1e-300)[:, None]
+    m = np.cross(b - a, c - a)
+    m /= np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
+    w = np.cross(m, e)
+    grow = reach + TOL.prism_margin_size * size
+    # the float32 box may be larger than the float64 one by rounding relative to its size
+    slack = grow * 1e-3 + 1e-5 * (size + np.linalg.norm(a, axis=1))
+    coords = []
+    for axis in (e, w):
+        corners = np.stack([np.zeros(len(p)), np.einsum("ki,ki->k", b - a, axis),
+                            np.einsum("ki,ki->k", c - a, axis)], axis=1)
+        eye = np.einsum("ki,ki->k", -a, axis)
+        coords.append((eye >= corners.min(axis=1) - grow - slack) & (eye <= corners.max(axis=1) + grow + slack))
+    height = np.abs(np.einsum("ki,ki->k", -a, m)) <= grow + slack
+    return coords[0] & coords[1] & height
+
+
 class CameraPassRenderer:
     """GL programs and targets for camera passes; reuse one for many bakes of the same size."""
 
@@ -147,10 +180,14 @@ class CameraPassRenderer:
 
     # -- stage 2 ---------------------------------------------------------------------------
     def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
-                           two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings) -> int:
+                           two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
+                           entry: bool = False) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space, two_sided
-        (k,) bool) into target_fbo's first attachment: back faces of each prism that lie behind the
-        receiver (depth ≥), so a camera inside a prism still shades every pixel behind its exit."""
+        (k,) bool) into target_fbo's first attachment. entry=False: the back faces of each prism
+        that lie behind the receiver (depth ≥), right for any prism, the eye inside it included;
+        entry=True: the front faces in front of the receiver (depth ≤), which also rejects the
+        receivers in front of the prism, for prisms that do not contain the eye
+        (``prisms_containing_eye``). Either way the kernel is exact outside the prism (it is 0)."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
@@ -174,8 +211,8 @@ class CameraPassRenderer:
         ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
         ctx.enable_direct(0x864F)  # GL_DEPTH_CLAMP: exit faces beyond the far plane still count
         ctx.front_face = "ccw"
-        ctx.cull_face = "front"
-        ctx.depth_func = ">="
+        ctx.cull_face = "back" if entry else "front"
+        ctx.depth_func = "<=" if entry else ">="
         ctx.blend_func = ctx.ONE, ctx.ONE
         ctx.blend_equation = ctx.FUNC_ADD
         vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=len(positions))
@@ -205,10 +242,11 @@ class CameraPassRenderer:
                 progress(fraction, text)
 
     def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
-              chunk: int = PRISM_CHUNK):
+              chunk: int = PRISM_CHUNK, entry_faces: bool = True):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
-        early (cancel) releases every GL object it made and leaves nothing behind."""
+        early (cancel) releases every GL object it made and leaves nothing behind.
+        entry_faces=False draws every prism by its exit faces (the slower reference path)."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
@@ -221,6 +259,10 @@ class CameraPassRenderer:
         stats["triangles_drawn"] = int(drawn.sum())
         occ_pos, occ_two, occ_obj = occluder_arrays(view, occluders, settings)
         stats["prisms"] = int(len(occ_pos))
+        eye_inside = prisms_containing_eye(occ_pos, settings.delta * (1.0 + TOL.prism_margin), cam.projection)
+        if not entry_faces:
+            eye_inside[:] = True
+        stats["prisms_around_eye"] = int(eye_inside.sum())
         if settings.compensation == "objects":
             order = np.argsort(occ_obj, kind="stable")
             groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
@@ -257,8 +299,10 @@ class CameraPassRenderer:
                 sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
                 for first in range(0, len(group), chunk):
                     part = group[first:first + chunk]
-                    self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, occ_pos[part], occ_two[part],
-                                            projection, settings)
+                    for entry in (True, False):
+                        drawn_part = part[eye_inside[part] != entry]
+                        self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, occ_pos[drawn_part],
+                                                occ_two[drawn_part], projection, settings, entry)
                     done += len(part)
                     if len(group) > chunk:
                         # finish here, not at the readback, so that a cancel between steps is
