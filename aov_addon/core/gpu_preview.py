@@ -1,0 +1,130 @@
+"""The data of the viewport preview's ``gpu``-module path (``blender/gpu_preview.py`` draws it).
+
+bpy cannot be imported here. Everything the GPU needs for one view, as plain arrays: the G-buffer's
+vertices (camera space, as the camera pass), the occluder triangles packed for vertex pulling
+(``TRIANGLES_PER_ROW`` triangles of 3 RGBA32F texels per row: a.xyz + two-sided, b.xyz, c.xyz),
+sorted by object so that each compensation group is one range of instances, and the projection:
+the region's own window matrix with its depth row replaced so that no prism face is lost to the
+far plane (Blender's gpu module has no depth clamp). Perspective: the far plane at infinity
+(depth 1 − near/distance); orthographic: the clip range widened by 3·reach on both sides (an
+occluder within δ of the frustum plus its prism's reach). The G-buffer and the prisms share that
+matrix, so the depth test between them is exact wherever the view's own one was.
+
+Shader sources come from ``shader_source`` (the same files as the moderngl pass, their interface
+declarations split off for Blender's ``GPUShaderCreateInfo``).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import shader_source
+from .camera_pass import kernel_defines
+from .settings import BakeSettings
+from .soup import CameraParams, TriangleSoup
+from .tolerance import TOL
+from .view import cull_for_camera, to_camera_space
+from .viewport import camera_from_matrices
+
+TRIANGLES_PER_ROW = 1024
+
+# the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from
+# outside (camera_pass.BOX_INDICES; repeated here so the gpu path does not need moderngl loaded)
+BOX_TRIANGLES = [(0, 2, 1), (1, 2, 3), (4, 5, 6), (5, 7, 6), (0, 1, 4), (1, 5, 4),
+                 (2, 6, 3), (3, 6, 7), (0, 4, 2), (2, 4, 6), (1, 3, 5), (3, 7, 5)]
+
+
+def supported(settings: BakeSettings) -> str:
+    """'' when the gpu path can run these settings, else why not (the moderngl path runs them)."""
+    if settings.rule == "quadrature" and settings.falloff == "linear":
+        return "the quadrature rule needs uniform arrays: computed by the moderngl path"
+    if settings.rule == "split":
+        return "the split rule subdivides occluders: computed by the moderngl path"
+    return ""
+
+
+def preview_projection(window_matrix, reach: float) -> np.ndarray:
+    """(4, 4) float64: ``window_matrix`` (row-major) with the far plane at infinity (perspective)
+    or the clip range widened by 3·reach (orthographic); x and y rows untouched."""
+    p = np.array(window_matrix, dtype=np.float64).reshape(4, 4).copy()
+    ortho = abs(p[3, 3] - 1.0) < 1e-6 and abs(p[3, 2]) < 1e-6
+    if ortho:
+        near = (p[2, 3] + 1.0) / p[2, 2] - 3.0 * reach
+        far = (p[2, 3] - 1.0) / p[2, 2] + 3.0 * reach
+        p[2, 2] = -2.0 / (far - near)
+        p[2, 3] = -(far + near) / (far - near)
+    else:
+        near = p[2, 3] / (p[2, 2] - 1.0)
+        p[2, 2] = -1.0
+        p[2, 3] = -2.0 * near
+    return p
+
+
+@dataclasses.dataclass
+class GpuFrame:
+    """One view's arrays. gbuffer_* : (m, 3) float32 per vertex (m = 3 × drawn triangles), receives
+    (m,); triangles : (rows, 3 · TRIANGLES_PER_ROW, 4) float32; groups : [(first, count)] ranges of
+    instances, one per compensation group; projection : (4, 4) float32 row-major."""
+
+    width: int
+    height: int
+    gbuffer_position: np.ndarray
+    gbuffer_normal: np.ndarray
+    gbuffer_face_normal: np.ndarray
+    gbuffer_receives: np.ndarray
+    triangles: np.ndarray
+    groups: list
+    projection: np.ndarray
+    camera: CameraParams
+    prisms: int
+
+
+def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: int,
+            settings: BakeSettings, clip_end: float | None = None) -> GpuFrame:
+    """The arrays of the view with these matrices (row-major 4×4) at width × height pixels."""
+    cam = camera_from_matrices(view_matrix, window_matrix, width, height, clip_end=clip_end)
+    view = to_camera_space(soup, cam)
+    drawn, occluders = cull_for_camera(view, cam, settings.delta)
+    d = np.nonzero(drawn)[0]
+    position = view.positions[d].reshape(-1, 3)
+    normal = view.normals[d].reshape(-1, 3)
+    face = np.repeat(view.face_normals[d], 3, axis=0)
+    receives = np.repeat(view.receives[d].astype(np.float32), 3)
+
+    occ = np.nonzero(occluders)[0]
+    order = occ[np.argsort(view.object_index[occ], kind="stable")] if settings.compensation == "objects" else occ
+    k = len(order)
+    rows = max(1, -(-k // TRIANGLES_PER_ROW))
+    packed = np.zeros((rows * TRIANGLES_PER_ROW, 3, 4), dtype=np.float32)
+    packed[:k, :, :3] = view.positions[order]
+    packed[:k, 0, 3] = view.two_sided[order]
+    if settings.compensation == "objects" and k:
+        objects = view.object_index[order]
+        starts = np.concatenate([[0], np.nonzero(np.diff(objects))[0] + 1])
+        counts = np.diff(np.concatenate([starts, [k]]))
+        groups = [(int(s), int(c)) for s, c in zip(starts, counts)]
+    else:
+        groups = [(0, k)] if k else []
+    reach = settings.delta * (1.0 + TOL.prism_margin)
+    return GpuFrame(int(width), int(height), np.ascontiguousarray(position, np.float32),
+                    np.ascontiguousarray(normal, np.float32), np.ascontiguousarray(face, np.float32),
+                    receives, packed.reshape(rows, 3 * TRIANGLES_PER_ROW, 4), groups,
+                    preview_projection(window_matrix, reach).astype(np.float32), cam, k)
+
+
+def shader_sources(settings: BakeSettings) -> dict:
+    """{name: (vertex source, fragment source)} of the gpu path's programs, #version-free."""
+    kernel = kernel_defines(settings)
+    prism_defines = {**kernel, "AOV_TRIANGLES_PER_ROW": TRIANGLES_PER_ROW}
+    return {
+        "gbuffer": (shader_source.load("gbuffer.vert", version=None),
+                    shader_source.load("gbuffer.frag", version=None)),
+        "prism": (shader_source.load("gpu_prism.vert", prism_defines, version=None),
+                  shader_source.load("prism.frag", prism_defines, version=None)),
+        "resolve": (shader_source.load("fullscreen.vert", version=None),
+                    shader_source.load("resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"},
+                                       version=None)),
+        "upsample": (shader_source.load("fullscreen.vert", version=None),
+                     shader_source.load("upsample.frag", version=None)),
+    }

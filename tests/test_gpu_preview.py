@@ -1,0 +1,207 @@
+"""The viewport preview's gpu-module path, without Blender: the shader interface split for
+GPUShaderCreateInfo, the infinite-far projection, the packed occluders, and the whole path's
+programs (the same files, vertex pulling, one draw per compensation group) run through moderngl
+against the camera pass. The gpu module itself runs in tests/test_e2e_viewport.py."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from aov_addon.core import camera as camera_model
+from aov_addon.core import gpu_preview, shader_source
+from aov_addon.core.settings import BakeSettings
+from aov_addon.core.tolerance import TOL
+
+
+def test_split_interface_reads_the_declarations_and_drops_them():
+    source = "\n".join([
+        "#version 410 core", "#define A", "uniform mat4 projection;", "uniform sampler2D tex;",
+        "#if defined(A) && !defined(B)", "uniform float xs[N];", "#else", "uniform float ys[3];",
+        "#endif", "#ifdef B", "in vec3 never;", "#endif", "flat in vec3 f_a;  // comment",
+        "noperspective out float v;", "layout(location = 1) out vec4 colour;",
+        "void main() { colour = vec4(1.0); }"])
+    body, decls = shader_source.split_interface(source.replace("[N]", "[4]"))
+    assert "#version" not in body and "uniform" not in body and "void main()" in body
+    assert "#define A" in body and "in vec3" not in body
+    got = [(d.kind, d.type, d.name, d.interpolation, d.location, d.size) for d in decls]
+    assert got == [("uniform", "mat4", "projection", "smooth", None, 0),
+                   ("sampler", "sampler2D", "tex", "smooth", None, 0),
+                   ("uniform", "float", "xs", "smooth", None, 4),
+                   ("in", "vec3", "f_a", "flat", None, 0),
+                   ("out", "float", "v", "noperspective", None, 0),
+                   ("out", "vec4", "colour", "smooth", 1, 0)]
+    with pytest.raises(shader_source.ShaderSourceError):
+        shader_source.split_interface("#ifdef A\nuniform float x;\n")
+    with pytest.raises(shader_source.ShaderSourceError):
+        shader_source.split_interface("#if A + 1\n#endif\n")
+
+
+def test_split_interface_of_the_kernel_follows_its_defines():
+    for rule, arrays in (("exact", False), ("quadrature", True)):
+        sources = gpu_preview.shader_sources(BakeSettings(1.0, "linear", rule=rule))
+        _body, decls = shader_source.split_interface(sources["prism"][1])
+        names = {d.name: d for d in decls}
+        assert ("aov_log_x" in names) == arrays
+        assert names["gbuffer_position"].kind == "sampler" and names["f_a"].interpolation == "flat"
+        for vertex, fragment in sources.values():
+            assert "#version" not in vertex + fragment and "#include" not in vertex + fragment
+
+
+def test_load_without_version_keeps_the_other_users_unchanged():
+    with_version = shader_source.load("resolve.frag", {"AOV_SIDES_MAX": True})
+    assert with_version.startswith("#version 410 core\n#define AOV_SIDES_MAX\n")
+    assert shader_source.load("resolve.frag", {"AOV_SIDES_MAX": True}, version=None) == \
+        with_version.split("\n", 1)[1]
+
+
+@pytest.mark.parametrize("ortho", [False, True])
+def test_preview_projection_keeps_x_y_and_loses_no_depth(ortho):
+    from aov_addon.core.soup import CameraParams
+    cam = CameraParams(world_from_camera=np.eye(4), projection="ORTHO" if ortho else "PERSP",
+                       lens=35.0, ortho_scale=6.0, clip_start=0.1 if not ortho else -20.0,
+                       clip_end=20.0, width=64, height=48)
+    p = camera_model.projection_matrix(cam)
+    q = gpu_preview.preview_projection(p, reach=1.0)
+    assert np.allclose(q[[0, 1, 3]], p[[0, 1, 3]])
+    points = np.array([[0.3, -0.2, -z, 1.0] for z in (0.2, 1.0, 19.0, 22.9, 1e4 if not ortho else 22.9)])
+    clip_p, clip_q = points @ p.T, points @ q.T
+    ndc_q = clip_q[:, 2] / clip_q[:, 3]
+    assert np.all(np.abs(ndc_q) <= 1.0) and np.all(np.diff(ndc_q) >= 0)
+    assert np.allclose(clip_p[:, :2] / clip_p[:, 3:4], clip_q[:, :2] / clip_q[:, 3:4])
+
+
+def test_prepare_packs_each_object_as_one_range():
+    from tests.geometry import boxes_camera, boxes_soup
+    soup, cam = boxes_soup(), boxes_camera(64, 36)
+    settings = BakeSettings(1.0)
+    p = camera_model.projection_matrix(cam)
+    frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, 64, 36, settings,
+                                clip_end=cam.clip_end)
+    tris, groups = frame.triangles.reshape(-1, 3, 4), frame.groups
+    assert sum(c for _s, c in groups) == frame.prisms and len(groups) > 1
+    assert [s for s, _c in groups] == sorted(s for s, _c in groups)
+    assert np.all(tris[frame.prisms:] == 0)
+    assert frame.triangles.shape[1] == 3 * gpu_preview.TRIANGLES_PER_ROW
+    none = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, 64, 36,
+                               BakeSettings(1.0, compensation="none"), clip_end=cam.clip_end)
+    assert none.groups == [(0, frame.prisms)]
+
+
+def emulate(ctx, frame, settings, scale):
+    """The gpu path's passes in moderngl, as blender/gpu_preview.py draws them with the gpu
+    module: the same programs, textures, blend modes and depth tests."""
+    from aov_addon.core import upsample
+    kernel = gpu_preview.shader_sources(settings)
+    prog = {name: ctx.program(vertex_shader="#version 410 core\n" + v, fragment_shader="#version 410 core\n" + f)
+            for name, (v, f) in kernel.items()}
+    W, H = frame.width, frame.height
+    proj = frame.projection.T.astype("f4").tobytes()
+
+    def gbuffer(w, h):
+        pos, nrm = ctx.texture((w, h), 4, dtype="f4"), ctx.texture((w, h), 4, dtype="f4")
+        depth = ctx.depth_texture((w, h))
+        fbo = ctx.framebuffer([pos, nrm], depth)
+        fbo.use()
+        fbo.clear(0, 0, 0, 0, depth=1.0)
+        data = np.concatenate([frame.gbuffer_position, frame.gbuffer_normal, frame.gbuffer_face_normal,
+                               frame.gbuffer_receives[:, None]], axis=1).astype("f4")
+        if len(data):
+            p = prog["gbuffer"]
+            p["projection"].write(proj)
+            vbo = ctx.buffer(data.tobytes())
+            vao = ctx.vertex_array(p, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal", "in_face_normal",
+                                        "in_receives")])
+            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+            ctx.enable(ctx.DEPTH_TEST)
+            ctx.depth_func = "<"
+            vao.render()
+        return pos, nrm, depth
+
+    w, h = (W, H) if scale == 1 else (max(1, round(W / scale)), max(1, round(H / scale)))
+    pos, nrm, depth = gbuffer(w, h)
+    tri_tex = ctx.texture(frame.triangles.shape[1::-1], 4, frame.triangles.tobytes(), dtype="f4")
+    tri_tex.filter = ctx.NEAREST, ctx.NEAREST
+    acc = ctx.texture((w, h), 1, dtype="f4")
+    acc_fbo = ctx.framebuffer([acc])
+    acc_fbo.clear(1, 1, 1, 1)
+    sums = ctx.texture((w, h), 2, dtype="f4")
+    sum_fbo = ctx.framebuffer([sums], depth)
+    sum_fbo.depth_mask = False
+    pp = prog["prism"]
+    pp["projection"].write(proj)
+    pp["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
+    pp["inv_delta"].value = 1.0 / settings.delta
+    pp["triangles"].value, pp["gbuffer_position"].value, pp["gbuffer_normal"].value = 2, 0, 1
+    corners = ctx.buffer(np.arange(8, dtype="f4").tobytes())
+    index = ctx.buffer(np.array(gpu_preview.BOX_TRIANGLES, dtype="i4").tobytes())
+    vao = ctx.vertex_array(pp, [(corners, "1f", "corner")], index_buffer=index, index_element_size=4)
+    rp = prog["resolve"]
+    rp["occlusion_sum"].value = 3
+    empty = ctx.vertex_array(rp, [])
+    for first, count in frame.groups:
+        sum_fbo.use()
+        sum_fbo.clear(0, 0, 0, 0)
+        pos.use(0)
+        nrm.use(1)
+        tri_tex.use(2)
+        pp["first"].value = first
+        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+        ctx.cull_face, ctx.depth_func = "front", ">="
+        ctx.blend_func = ctx.ONE, ctx.ONE
+        vao.render(instances=count)
+        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        sums.use(3)
+        acc_fbo.use()
+        ctx.blend_func = ctx.DST_COLOR, ctx.ZERO
+        empty.render(vertices=3)
+        ctx.disable(ctx.BLEND)
+    if scale == 1:
+        out = acc
+    else:
+        fpos, fnrm, _fdepth = gbuffer(W, H)
+        up = prog["upsample"]
+        out = ctx.texture((W, H), 1, dtype="f4")
+        out_fbo = ctx.framebuffer([out])
+        for unit, (name, tex) in enumerate((("fine_position", fpos), ("fine_normal", fnrm),
+                                            ("coarse_acc", acc), ("coarse_position", pos),
+                                            ("coarse_normal", nrm))):
+            up[name].value = unit
+            tex.use(unit)
+        up["pitch"].value = (W / w, H / h)
+        up["inv_sigma"].value = 1.0 / (upsample.SIGMA_PLANE * settings.delta)
+        up["normal_power"].value = upsample.NORMAL_POWER
+        up["radius"].value = upsample.RADIUS
+        up["weight_floor"].value = upsample.WEIGHT_FLOOR
+        out_fbo.use()
+        ctx.vertex_array(up, []).render(vertices=3)
+    return np.frombuffer(out.read(), dtype="f4").reshape(H, W)[::-1]
+
+
+@pytest.mark.parametrize("case", [("linear", "objects", 1, False), ("step", "none", 1, False),
+                                  ("linear", "objects", 2, False), ("linear", "objects", 1, "ortho"),
+                                  ("linear", "objects", 1, "inside")])
+def test_the_gpu_path_equals_the_camera_pass(case):
+    from aov_addon.core.camera_pass import CameraPassRenderer
+    from aov_addon.core.viewport import render_preview
+    from tests.geometry import boxes_camera, boxes_soup
+    falloff, compensation, scale, view = case
+    soup = boxes_soup()
+    cam = boxes_camera(96, 54)
+    if view == "inside":   # the eye 0.4 above the floor, within δ of it and of the large box
+        from tests.geometry import look_at
+        cam = dataclasses.replace(cam, world_from_camera=look_at(np.array([1.2, -1.2, 0.4]),
+                                                                 np.array([0.0, 0.5, 0.3])), lens=18.0)
+    if view == "ortho":
+        cam = dataclasses.replace(cam, projection="ORTHO", ortho_scale=12.0, clip_start=-40.0, clip_end=40.0)
+    settings = BakeSettings(1.0, falloff, compensation=compensation)
+    renderer = CameraPassRenderer()
+    p = camera_model.projection_matrix(cam).astype(np.float32)
+    frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, cam.width, cam.height,
+                                settings, clip_end=cam.clip_end)
+    got = emulate(renderer.ctx, frame, settings, scale)
+    want, _stats = render_preview(renderer, soup, frame.camera, settings, scale)
+    diff = np.abs(got - want)
+    assert diff.mean() < 2e-3 and np.quantile(diff, 0.99) < 0.05, (diff.mean(), diff.max())
+    assert (want < 0.9).mean() > 0.02   # something is occluded
