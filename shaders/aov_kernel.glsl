@@ -37,13 +37,6 @@ vec3 aov_safe_normalize(vec3 v) {
     return v / max(length(v), AOV_CROSS_FLOOR);
 }
 
-vec3 aov_arc_term(vec3 start, vec3 end, vec3 centre, vec3 m, float h, float rho2, float r2) {
-    vec3 u = start - centre;
-    vec3 v = end - centre;
-    float dphi = atan(dot(m, cross(u, v)), dot(u, v));
-    return (h / r2) * cross(m, end - start) + ((rho2 / r2) * dphi) * m;
-}
-
 // kernel._edge_in_ball: the part [t0, t1] of the edge a + t d (t in [0, 1], qa = |d|^2 > 0) inside
 // the ball |y|^2 <= r2, from the roots of |a + t d|^2 = r2 without cancellation.
 bool aov_edge_in_ball(vec3 a, vec3 d, float qa, float r2, out float t0, out float t1) {
@@ -60,34 +53,60 @@ bool aov_edge_in_ball(vec3 a, vec3 d, float qa, float r2, out float t0, out floa
     return disc > 0.0 && t1 > t0;
 }
 
-// Contour integral of w x dw around (polygon ∩ ball of the given radius).
+// The part of the contour of (polygon ∩ ball) along edge (a, b): the chord [enter, leave] of the edge
+// inside the ball and the circle arcs on_a -> arc_mid and arc_mid2 -> on_b that replace the rest (an
+// edge outside the ball: enter = leave = arc_mid = arc_mid2, a point of the circle between on_a and
+// on_b, splitting that arc in two). Branch free: SIMD lanes (llvmpipe) run every path anyway, so
+// each edge costs one chord and two arcs whatever its case.
+struct AovEdge {
+    vec3 enter; vec3 leave; vec3 arc1_start; vec3 arc1_end; vec3 arc2_start; vec3 arc2_end;
+};
+
+AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, float rho, float r2) {
+    vec3 d = b - a;
+    float qa = max(dot(d, d), AOV_CROSS_FLOOR);
+    float t0, t1;
+    bool inside = aov_edge_in_ball(a, d, qa, r2, t0, t1);
+    vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
+    vec3 on_b = centre + rho * aov_safe_normalize(b - centre);
+    vec3 middle = centre + rho * aov_safe_normalize(0.5 * (a + b) - centre);
+    AovEdge edge;
+    edge.enter = inside ? a + d * t0 : middle;
+    edge.leave = inside ? a + d * t1 : middle;
+    edge.arc1_start = on_a;
+    edge.arc1_end = inside && t0 <= 0.0 ? on_a : edge.enter;
+    edge.arc2_start = inside && t1 >= 1.0 ? on_b : edge.leave;
+    edge.arc2_end = on_b;
+    return edge;
+}
+
+float aov_arc_angle(vec3 start, vec3 end, vec3 centre, vec3 m) {
+    vec3 u = start - centre;
+    vec3 v = end - centre;
+    return atan(dot(m, cross(u, v)), dot(u, v));
+}
+
+// Contour integral of w x dw around (polygon ∩ ball of the given radius): chords' great arcs plus
+// circle arcs, each arc (h/r2) m x (end - start) + (rho2/r2) dphi m, summed as one chord and one angle.
 vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
     float r2 = radius * radius;
     float rho2 = max(r2 - h * h, 0.0);
     float rho = sqrt(rho2);
     vec3 centre = m * h;
     vec3 total = vec3(0.0);
+    vec3 chord = vec3(0.0);
+    float dphi = 0.0;
     for (int i = 0; i < 4; ++i) {
         vec3 a = poly[i];
         vec3 b = poly[(i + 1) & 3];
-        vec3 d = b - a;
-        float qa = dot(d, d);
-        if (qa <= AOV_CROSS_FLOOR) continue;
-        float t0, t1;
-        bool inside = aov_edge_in_ball(a, d, qa, r2, t0, t1);
-        vec3 enter = a + d * t0;
-        vec3 leave = a + d * t1;
-        vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
-        vec3 on_b = centre + rho * aov_safe_normalize(b - centre);
-        if (inside) {
-            total += aov_edge_term(enter, leave);
-            if (t0 > 0.0) total += aov_arc_term(on_a, enter, centre, m, h, rho2, r2);
-            if (t1 < 1.0) total += aov_arc_term(leave, on_b, centre, m, h, rho2, r2);
-        } else {
-            total += aov_arc_term(on_a, on_b, centre, m, h, rho2, r2);
-        }
+        if (dot(b - a, b - a) <= AOV_CROSS_FLOOR) continue;
+        AovEdge edge = aov_edge_parts(a, b, centre, rho, r2);
+        total += aov_edge_term(edge.enter, edge.leave);
+        chord += (edge.arc1_end - edge.arc1_start) + (edge.arc2_end - edge.arc2_start);
+        dphi += aov_arc_angle(edge.arc1_start, edge.arc1_end, centre, m)
+              + aov_arc_angle(edge.arc2_start, edge.arc2_end, centre, m);
     }
-    return total;
+    return total + (h / r2) * cross(m, chord) + ((rho2 / r2) * dphi) * m;
 }
 
 // Distance from the origin to the convex polygon (its plane: unit normal m, offset h).
@@ -128,6 +147,8 @@ float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
     float sgn = h < 0.0 ? -1.0 : 1.0;
     vec3 centre = m * h;
     vec3 total = vec3(0.0);
+    vec3 chord = vec3(0.0);
+    float dphi = 0.0;
     float omega = 0.0;
     float boundary = 0.0;
     for (int i = 0; i < 4; ++i) {
@@ -136,36 +157,20 @@ float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
         vec3 d = b - a;
         float qa = dot(d, d);
         if (qa <= AOV_CROSS_FLOOR) continue;
-        float t0, t1;
-        bool inside = aov_edge_in_ball(a, d, qa, 1.0, t0, t1);
-        vec3 enter = a + d * t0;
-        vec3 leave = a + d * t1;
-        vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
-        vec3 on_b = centre + rho * aov_safe_normalize(b - centre);
-        vec3 arc_start[2];
-        vec3 arc_end[2];
-        int arcs = 0;
-        if (inside) {
-            total += aov_edge_term(enter, leave);
-            omega += sgn * aov_solid_angle(centre, enter, leave);
-            vec3 e_hat = d * inversesqrt(qa);
-            float s_in = dot(enter, e_hat), s_out = dot(leave, e_hat);
-            float line = sqrt(max(dot(enter, enter) - s_in * s_in, hh * hh));
-            boundary -= dot(n, cross(e_hat, m)) * (aov_asinh(s_out / line) - aov_asinh(s_in / line));
-            if (t0 > 0.0) { arc_start[arcs] = on_a; arc_end[arcs] = enter; ++arcs; }
-            if (t1 < 1.0) { arc_start[arcs] = leave; arc_end[arcs] = on_b; ++arcs; }
-        } else {
-            arc_start[0] = on_a; arc_end[0] = on_b; arcs = 1;
-        }
-        for (int k = 0; k < arcs; ++k) {
-            vec3 u = arc_start[k] - centre;
-            vec3 v = arc_end[k] - centre;
-            float dphi = atan(dot(m, cross(u, v)), dot(u, v));
-            total += h * cross(m, arc_end[k] - arc_start[k]) + (rho2 * dphi) * m;
-            omega += (1.0 - hh) * dphi;
-            boundary -= dot(n, cross(m, arc_start[k] - arc_end[k]));
-        }
+        AovEdge edge = aov_edge_parts(a, b, centre, rho, 1.0);
+        total += aov_edge_term(edge.enter, edge.leave);
+        omega += sgn * aov_solid_angle(centre, edge.enter, edge.leave);
+        vec3 e_hat = d * inversesqrt(qa);
+        float s_in = dot(edge.enter, e_hat), s_out = dot(edge.leave, e_hat);
+        float line = sqrt(max(dot(edge.enter, edge.enter) - s_in * s_in, hh * hh));
+        boundary -= dot(n, cross(e_hat, m)) * (aov_asinh(s_out / line) - aov_asinh(s_in / line));
+        chord += (edge.arc1_end - edge.arc1_start) + (edge.arc2_end - edge.arc2_start);
+        dphi += aov_arc_angle(edge.arc1_start, edge.arc1_end, centre, m)
+              + aov_arc_angle(edge.arc2_start, edge.arc2_end, centre, m);
     }
+    total += h * cross(m, chord) + (rho2 * dphi) * m;
+    omega += (1.0 - hh) * dphi;
+    boundary += dot(n, cross(m, chord));
     float j = sgn * dot(n, m) * abs(omega) + boundary;
     return abs(0.5 * dot(n, total)) - hh * j;
 }
@@ -189,23 +194,32 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
     if (abs(h) <= coplanar || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
-    // Sutherland-Hodgman clip to n.y >= 0; crossings only between d >= 0 and d < 0 corners
-    vec3 p[3] = vec3[3](p0, p1, p2);
-    float dist[3] = float[3](dot(p0, n), dot(p1, n), dot(p2, n));
+    // clip to n.y >= 0 (Sutherland-Hodgman's polygon, in closed form): rotate the corners so that
+    // q0 is the first kept one of the run of kept corners, then the polygon is q0 [q1 [q2]] and the
+    // crossings. No dynamically indexed array: on SIMD software GL each such store is a per-lane
+    // scatter, which cost more than the whole contour.
+    float d0 = dot(p0, n), d1 = dot(p1, n), d2 = dot(p2, n);
+    bool k0 = d0 >= 0.0, k1 = d1 >= 0.0, k2 = d2 >= 0.0;
+    int count = int(k0) + int(k1) + int(k2);
+    if (count == 0) return 0.0;
+    // first corner of the kept run: the kept corner whose predecessor is not kept (corner 0 if all)
+    int first = (k0 && !k2) ? 0 : ((k1 && !k0) ? 1 : ((k2 && !k1) ? 2 : 0));
+    vec3 q0 = first == 0 ? p0 : (first == 1 ? p1 : p2);
+    vec3 q1 = first == 0 ? p1 : (first == 1 ? p2 : p0);
+    vec3 q2 = first == 0 ? p2 : (first == 1 ? p0 : p1);
+    float g0 = first == 0 ? d0 : (first == 1 ? d1 : d2);
+    float g1 = first == 0 ? d1 : (first == 1 ? d2 : d0);
+    float g2 = first == 0 ? d2 : (first == 1 ? d0 : d1);
+    // crossings on the edges q0->q1 (count 1), q1->q2 (count 2) and q2->q0 (count 1 or 2), in the
+    // arithmetic order of the clip loop (edge start i, end j): (d_i p_j - d_j p_i) / (d_i - d_j)
+    vec3 cut01 = (g0 * q1 - g1 * q0) / (count == 1 ? g0 - g1 : 1.0);
+    vec3 cut12 = (g1 * q2 - g2 * q1) / (count == 2 ? g1 - g2 : 1.0);
+    vec3 cut20 = (g2 * q0 - g0 * q2) / (count < 3 ? g2 - g0 : 1.0);
     vec3 poly[4];
-    int count = 0;
-    for (int i = 0; i < 3; ++i) {
-        int j = (i + 1) % 3;
-        bool keep = dist[i] >= 0.0;
-        if (keep) { poly[count] = p[i]; ++count; }
-        if (keep != (dist[j] >= 0.0)) {
-            poly[count] = (dist[i] * p[j] - dist[j] * p[i]) / (dist[i] - dist[j]);
-            ++count;
-        }
-    }
-    if (count < 3) return 0.0;
-    if (count == 3) poly[3] = poly[2];
-
+    poly[0] = q0;
+    poly[1] = count == 1 ? cut01 : q1;
+    poly[2] = count == 1 ? cut20 : (count == 2 ? cut12 : q2);
+    poly[3] = count == 3 ? q2 : cut20;
     // nearest point and farthest corner of the clipped polygon
     float near = aov_polygon_near(poly, m, h);
     if (near >= 1.0) return 0.0;
