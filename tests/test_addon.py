@@ -257,10 +257,17 @@ def test_vertex_operator_bakes_and_undoes(boxes):
 def test_texture_operator_says_what_to_change(boxes):
     for obj in bpy.context.scene.objects:
         obj.select_set(obj.type == "MESH")
-    images = len(bpy.data.images)
-    with pytest.raises(RuntimeError, match="UV map"):
+    images = sorted(i.name for i in bpy.data.images)
+    bare = [o for o in bpy.context.selected_objects if not o.data.uv_layers]
+    assert bare, "the boxes scene has meshes without a UV map"
+    layers = {o.name: (sorted(a.name for a in o.data.attributes), len(o.data.uv_layers))
+              for o in bpy.context.selected_objects}
+    # a clear message that names the object and says what to do; nothing made, nothing changed
+    with pytest.raises(RuntimeError, match=r"(?i)object '.+' has no UV map; add one \(UV Editing > Unwrap\)"):
         bpy.ops.aov.bake_texture()
-    assert len(bpy.data.images) == images
+    assert sorted(i.name for i in bpy.data.images) == images
+    assert {o.name: (sorted(a.name for a in o.data.attributes), len(o.data.uv_layers))
+            for o in bpy.context.selected_objects} == layers
     bpy.ops.object.select_all(action="DESELECT")
     with pytest.raises(RuntimeError, match="select"):
         bpy.ops.aov.bake_texture()

@@ -295,6 +295,31 @@ def test_blender_texture_bake_into_image(scene, gl_renderer, tmp_path):
     assert stats["receivers"] == 32 * 32 and not stats["warnings"]
 
 
+def test_baked_image_survives_save_and_reload(scene, gl_renderer, tmp_path):
+    """A baked image has no user until a material uses it; Blender drops such images on save. It
+    gets a fake user, so the saved .blend holds it, with its pixels (packed)."""
+    from aov_addon.blender.targets import run_prepared
+    floor = uv_grid("Floor")
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0, 0, 0.5))
+    run_prepared(prepare([floor], BakeSettings(2.0, "step"), size=16, margin=1, image_name="AOV saved"),
+                 gl_renderer.ctx)
+    image = bpy.data.images["AOV saved"]
+    assert image.use_fake_user and image.packed_file is not None
+    before = np.empty(16 * 16 * 4, dtype=np.float32)
+    image.pixels.foreach_get(before)
+    assert before[0::4].min() < 0.1 < 0.9 < before[0::4].max()   # a real bake: dark under the cube
+    path = tmp_path / "saved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert "AOV saved" not in bpy.data.images
+    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    image = bpy.data.images["AOV saved"]
+    assert tuple(image.size) == (16, 16) and image.is_float
+    after = np.empty(16 * 16 * 4, dtype=np.float32)
+    image.pixels.foreach_get(after)
+    assert np.array_equal(after, before)
+
+
 def test_missing_uv_map_and_existing_image(scene, gl_renderer):
     from aov_addon.blender.receivers import TargetError
     from aov_addon.blender.targets import run_prepared

@@ -1,7 +1,8 @@
 """Bake results into Blender images and image files.
 
 ``store_image`` puts an (H, W, 4) RGBA array (rows top to bottom, the engine's layout) into a float,
-Non-Color Blender image and packs it, so the pixels live in the .blend and the global undo step
+Non-Color Blender image with a fake user (so saving the .blend keeps it before any material uses
+it) and packs it, so the pixels live in the .blend and the global undo step
 holds them: after Ctrl+Z the packed data is the previous bake's and ``undo_post`` frees the cached
 pixels so Blender reads them again (Blender keeps image caches across undo otherwise).
 
@@ -63,6 +64,9 @@ def store_image(name: str, rgba: np.ndarray, target: str, overwrite: bool = Fals
     flat = np.ascontiguousarray(rgba[::-1], dtype=np.float32).reshape(-1)  # Blender: bottom up
     image.pixels.foreach_set(flat)
     image.pack()
+    # a fake user: nothing else uses a baked image until the user wires it into a material, and
+    # Blender drops images with no users when the file is saved
+    image.use_fake_user = True
     image[BAKE_TAG] = target
     image.update()
     return image
