@@ -96,7 +96,7 @@ def test_area_receivers_cover_each_face_evenly():
 
 def numpy_vertex_bake(mesh, occ, settings, mode="point", area_samples=6):
     """The float64 reference of vertex_bake_steps for one mesh: (corner, point)."""
-    rec = vertex_receivers(mesh, mode, area_samples)
+    rec = vertex_receivers(mesh, mode, area_samples, TOL.corner_inset * settings.delta)
     own = np.full(len(rec.positions), mesh.object_index)
     acc, contact = gather_numpy(rec.positions, rec.normals, occ, settings, receiver_object=own,
                                 return_contact=True)
@@ -107,6 +107,82 @@ def numpy_vertex_bake(mesh, occ, settings, mode="point", area_samples=6):
     values = gather_numpy(pos, mesh.corner_normals[corners], occ, settings,
                           receiver_object=np.full(len(corners), mesh.object_index))
     return rec.assemble(acc, corners, values)
+
+
+def crease_mesh(delta, nx=4, ny=4, nz=4):
+    """One mesh (object 0): a floor (z = 0, x in [0, 4δ], y in [−2δ, 2δ], facing +z) and a wall
+    (x = 0, z up to 4δ, facing +x) welded along their shared edge, flat-shaded; returns
+    (mesh, occluders' soup, crease vertices)."""
+    from aov_addon.core.soup import TriangleSoup
+    ys = np.linspace(-2 * delta, 2 * delta, ny + 1)
+    xs = np.linspace(0.0, 4 * delta, nx + 1)
+    zs = np.linspace(0.0, 4 * delta, nz + 1)
+    floor_id = {(i, j): len(ys) * i + j for i in range(nx + 1) for j in range(ny + 1)}
+    verts = [(x, y, 0.0) for x in xs for y in ys]
+    wall_id = {(j, 0): floor_id[(0, j)] for j in range(ny + 1)}
+    for k in range(1, nz + 1):
+        for j in range(ny + 1):
+            wall_id[(j, k)] = len(verts)
+            verts.append((0.0, ys[j], zs[k]))
+    corner_vertex, normals, tris = [], [], []
+
+    def quad(a, b, c, d, n):
+        base = len(corner_vertex)
+        corner_vertex.extend([a, b, c, d])
+        normals.extend([n] * 4)
+        tris.extend([(base, base + 1, base + 2), (base, base + 2, base + 3)])
+
+    for i in range(nx):
+        for j in range(ny):
+            quad(floor_id[(i, j)], floor_id[(i + 1, j)], floor_id[(i + 1, j + 1)], floor_id[(i, j + 1)], (0, 0, 1))
+    for j in range(ny):
+        for k in range(nz):
+            quad(wall_id[(j, k)], wall_id[(j + 1, k)], wall_id[(j + 1, k + 1)], wall_id[(j, k + 1)], (1, 0, 0))
+    mesh = ReceiverMesh("crease", verts, corner_vertex, normals, tris, object_index=0)
+    soup = TriangleSoup.from_positions(mesh.triangle_positions(), two_sided=True, names=["crease"])
+    return mesh, soup, np.array([floor_id[(0, j)] for j in range(ny + 1)])
+
+
+@pytest.mark.parametrize("falloff", ["step", "linear"])
+def test_crease_vertices_take_the_limit_from_inside_their_faces(gather, falloff):
+    """A floor and a wall welded in one mesh (the receiver is its own occluder). Exactly at a crease
+    vertex both faces are edge-on (what the bake gave before: 1.0); from inside the floor face the
+    wall blocks the half of the hemisphere towards it, from inside the wall the floor blocks the
+    lower half. So a crease vertex's corners tend to 0.5 (both falloffs: the blocking face is at
+    distance → 0, where the linear weight is 1). The bake equals the float64 kernel at the inset
+    corners within TOL.gather_vs_camera, and the inset's own error is small: at a tenth of it the
+    kernel moves < 2e-3 (step; linear, whose weight 1 − t/δ of the hits at t ∝ inset adds
+    O(inset·log(1/inset)): < 5e-3)."""
+    delta = 0.5
+    mesh, soup, crease = crease_mesh(delta)
+    settings = BakeSettings(delta, falloff)
+    occ = Occluders.from_soup(soup, settings)
+    results, stats = run(vertex_bake_steps(gather, [mesh], occ, settings, "point"))
+    (res,) = results
+    corner_ref, point_ref = numpy_vertex_bake(mesh, occ, settings, "point")
+    assert np.abs(res.corner - corner_ref).max() <= TOL.gather_vs_camera
+    assert np.abs(res.point - point_ref).max() <= TOL.gather_vs_camera
+    # the crease vertices in the middle of the wall (≥ δ from its ends): every corner ≈ 0.5
+    middle = crease[1:-1]
+    corners = np.nonzero(np.isin(mesh.corner_vertex, middle))[0]
+    ref_corners = gather_numpy(inset_corner_positions(mesh, corners, 1e-4 * delta),
+                               mesh.corner_normals[corners], occ, settings,
+                               receiver_object=np.zeros(len(corners), int))
+    limit_error = 2e-3 if falloff == "step" else 5e-3
+    assert np.abs(res.corner[corners] - ref_corners).max() < limit_error
+    assert np.abs(ref_corners - 0.5).max() < 1e-3
+    assert np.abs(res.point[middle] - 0.5).max() < limit_error
+    # exactly at the vertex (the old behaviour) both faces are edge-on: fully open
+    at_vertex = gather_numpy(mesh.vertex_positions[middle], np.tile([0.0, 0.0, 1.0], (len(middle), 1)), occ,
+                             settings, receiver_object=np.zeros(len(middle), int))
+    assert (at_vertex > 0.99).all()
+    # a vertex where the floor is flat all around keeps one shared receiver at the vertex
+    far = int(np.argmin(np.linalg.norm(mesh.vertex_positions - [4 * delta, 0.0, 0.0], axis=1)))
+    assert res.point[far] == 1.0
+    rec = vertex_receivers(mesh, "point", inset=TOL.corner_inset * delta)
+    flat = ~np.isin(mesh.corner_vertex, crease)
+    assert not rec.inset_done[flat & (mesh.vertex_positions[mesh.corner_vertex][:, 0] > 0)].any()
+    assert rec.inset_done[np.isin(mesh.corner_vertex, crease)].all()
 
 
 def test_vertex_bake_steps_against_numpy(gather):

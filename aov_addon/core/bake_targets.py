@@ -6,14 +6,18 @@ their result, like ``CameraPassRenderer.steps``: a modal operator advances them 
 cancels by closing them; nothing is written anywhere until the caller takes the returned result.
 
 Vertex receivers (``vertex_receivers``):
-* ``point``: one sample per face corner at its vertex with the corner's shading normal, which is
-  what Cycles bakes (it bakes per corner and, for a point-domain attribute, averages a vertex's
-  corners). Corners of a vertex with the same normal share one receiver at the vertex; where
-  that receiver is in contact with another object's face (GatherResult.contact), its corners are
-  baked again, each ``TOL.corner_inset``·δ inside its face (``inset_corner_positions``: the
-  one-sided limit Cycles' bake takes there). Within one mesh the neighbouring faces of a vertex are
-  seen edge-on, as Cycles' rays from a vertex mostly see them (measured on Sibenik: insetting
-  every crease corner makes the bake 0.15 darker than Cycles on average).
+* ``point``: one sample per face corner with the corner's shading normal, at the limit of the
+  accessibility approached from inside the corner's face: ``TOL.corner_inset``·δ from the vertex
+  towards the centroid of the first loop triangle that holds the corner
+  (``inset_corner_positions``). That is what Cycles bakes too (it bakes per corner, nudging a
+  sample that lies exactly on a vertex towards its triangle's centre, and for a point-domain
+  attribute averages a vertex's corners), and what an artist expects where a wall meets the
+  floor: exactly at the vertex both faces are edge-on (1.0 under a tall wall), from inside the
+  floor face the wall blocks half the hemisphere (0.5). Where every triangle around a vertex lies
+  in one plane facing one way (``crease_corners`` False) the limit is the value at the vertex, and
+  its corners with one normal share one receiver there; where that receiver is in contact with
+  another object's face (GatherResult.contact: a crate's side corner on the floor, not welded to
+  it) its corners are baked again, inset.
 * ``area``: the mean accessibility over the part of each face nearest the corner (the kite from
   the corner to its edges' midpoints and the face's centre, in every loop triangle of the face),
   sampled at ``area_samples`` points per kite (2: the centroids of its two halves; 6: a 3-point
@@ -109,6 +113,43 @@ def _first_triangle(mesh: ReceiverMesh) -> np.ndarray:
     return tri_of
 
 
+def crease_corners(mesh: ReceiverMesh) -> np.ndarray:
+    """(l,) bool: the corner's vertex has loop triangles in more than one plane orientation around
+    it (a crease: a wall's base on the floor, a step, a box's edge), or the corner is in no loop
+    triangle. Elsewhere every triangle at the vertex lies in one plane, facing one way, so the value
+    at the vertex equals the limit from inside each face (the neighbours are edge-on either way).
+    Triangles with no area do not count."""
+    l = len(mesh.corner_vertex)
+    out = np.ones(l, dtype=bool)
+    if len(mesh.triangles) == 0:
+        return out
+    P = mesh.triangle_positions()
+    c = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    length = np.linalg.norm(c, axis=1)
+    e = P - P[:, [1, 2, 0]]
+    longest2 = np.max(np.einsum("tkc,tkc->tk", e, e), axis=1)
+    ok = length > TOL.degenerate_area_rel * longest2
+    unit = c / np.where(ok, length, 1.0)[:, None]
+    vert = mesh.corner_vertex[mesh.triangles]                 # (t, 3)
+    v = len(mesh.vertex_positions)
+    # the first triangle with area at each vertex sets the vertex's plane orientation
+    ref = np.full((v, 3), np.nan)
+    rows = np.repeat(np.nonzero(ok)[0], 3)
+    vv = vert[ok].reshape(-1)
+    ref[vv[::-1]] = unit[rows[::-1]]
+    dots = np.einsum("ic,ic->i", unit[rows], ref[vv])
+    worst = np.full(v, 1.0)
+    np.minimum.at(worst, vv, dots)
+    has = np.zeros(v, dtype=bool)
+    has[vv] = True
+    # 1e-6: orientations that differ by more than ~0.1° (float32 corners of one plane agree to ~1e-7)
+    flat_vertex = has & (worst > 1.0 - 1e-6)
+    in_triangle = np.zeros(l, dtype=bool)
+    in_triangle[mesh.triangles.reshape(-1)] = True
+    out[in_triangle] = ~flat_vertex[mesh.corner_vertex[in_triangle]]
+    return out
+
+
 def inset_corner_positions(mesh: ReceiverMesh, corners: np.ndarray, inset: float) -> np.ndarray:
     """(k, 3) float64 positions of ``corners`` (k,) moved ``inset`` (scene units, at most half the
     way) from their vertex towards the centroid of the first loop triangle that holds each: the
@@ -176,26 +217,30 @@ def _weighted_mean(group, values, weights, count):
 
 
 def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int = 6,
-                     inset: float = 0.0) -> VertexReceivers:
+                     inset: float = 0.0, inset_all: bool = False) -> VertexReceivers:
     """The receivers of a vertex bake of ``mesh`` (see the module docstring).
 
-    ``inset`` (scene units; the bakes use TOL.corner_inset·δ): point-mode receivers are moved that
-    far from the vertex into the corner's face (towards the centroid of the first loop triangle
-    that holds the corner), the one-sided limit from inside the face: a crate's side corner on the
-    floor then sees the floor below it rather than an edge-on plane through it. Corners of a
-    vertex share a receiver only without inset.
+    ``inset`` (scene units; the bakes use TOL.corner_inset·δ) > 0: the point-mode receivers of
+    the corners at creases (``crease_corners``; every corner with ``inset_all``) are moved that far
+    from the vertex into the corner's face (towards the centroid of the first loop triangle that
+    holds the corner), the one-sided limit from inside the face; the other corners of a vertex
+    with one normal share one receiver at the vertex. ``inset`` 0: every corner at its vertex.
     """
     if mode not in VERTEX_MODES:
         raise SettingsError(f"vertex mode must be one of {', '.join(VERTEX_MODES)}, got {mode!r}")
     l = len(mesh.corner_vertex)
     v = len(mesh.vertex_positions)
     if mode == "point":
-        # corners with one normal share a receiver at the vertex (the corners of one in contact
-        # with another object's face are baked again, inset: vertex_bake_steps); ``inset`` > 0
-        # insets every corner instead (no sharing)
-        inset_done = np.full(l, inset > 0.0)
-        corner_pos = (inset_corner_positions(mesh, np.arange(l), inset) if inset > 0.0
-                      else mesh.vertex_positions[mesh.corner_vertex])
+        if inset > 0.0:
+            inset_done = np.ones(l, dtype=bool) if inset_all else crease_corners(mesh)
+        else:
+            inset_done = np.zeros(l, dtype=bool)
+        corner_pos = mesh.vertex_positions[mesh.corner_vertex]
+        moved = np.nonzero(inset_done)[0]
+        if len(moved):
+            corner_pos = corner_pos.copy()
+            corner_pos[moved] = inset_corner_positions(mesh, moved, inset)
+        # one receiver per distinct (position, normal) pair: a smooth flat vertex once
         key = np.empty((l, 6), dtype=np.float64)
         key[:, :3] = corner_pos
         key[:, 3:] = mesh.corner_normals
@@ -250,7 +295,7 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
     """Generator: yields (fraction, text), returns (list[VertexBakeResult], stats)."""
     t0 = time.perf_counter()
     inset = TOL.corner_inset * settings.delta
-    parts = [vertex_receivers(m, mode, area_samples) for m in meshes]
+    parts = [vertex_receivers(m, mode, area_samples, inset) for m in meshes]
     if parts:
         pos = np.concatenate([p.positions for p in parts])
         nrm = np.concatenate([p.normals for p in parts])
@@ -265,8 +310,9 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
     result = yield from _scaled_steps(gather.steps(pos, nrm, occluders, settings, active,
                                                    receiver_object=own, **limits),
                                       0.0, 0.9 if two else 1.0, "vertices")
-    # point mode, pass 2: the corners of vertices in contact with another object's face, each
-    # moved TOL.corner_inset·δ into its face (elsewhere the inset changes nothing that matters)
+    # point mode, pass 2: the corners of flat vertices in contact with another object's face, each
+    # moved TOL.corner_inset·δ into its face (crease corners are inset already; elsewhere the
+    # inset changes nothing)
     refine, starts, start = [], [], 0
     for p, m in zip(parts, meshes):
         starts.append(start)
