@@ -3,8 +3,11 @@ enabled): blender boxes.blend --python tests/e2e_viewport_driver.py -- WORKDIR
 
 Puts the 3D viewport in the camera's view (frame centred), writes WORKDIR/view.json (region and
 camera frame in screen pixels) and WORKDIR/ready_off, waits for the test's screenshot (off.done),
-turns *AOV Preview* on, waits for its result to be drawn, writes ready_on, waits for on.done; then
-toggles the preview 100 times and checks that one handler is left (one redraw = one draw call),
+turns *AOV Preview* on (Device: Blender GPU, the default), waits for its result to be drawn, writes
+ready_on, waits for on.done; does the same with Device: Standalone GL (ready_on_moderngl,
+on_moderngl.done); then, in a user orthographic view, compares the gpu path's accessibility (read
+back from its texture) with the moderngl path's for the same matrices; moves an object and undoes
+it (the preview recomputes, one handler); toggles the preview 100 times and checks that one handler is left (one redraw = one draw call),
 times redraws with the preview off and on, bakes the camera pass of the camera (in this Blender, on
 a worker thread) at the camera frame's size into WORKDIR/bake.npy, writes WORKDIR/report.json and
 quits.
@@ -90,6 +93,60 @@ def bake(width, height):
     np.save(WORK / "bake.npy", result.accessibility)
 
 
+def drawn_state(preview):
+    _win, _area, region = view3d()
+    region_state = preview._regions.get(region.as_pointer())
+    return region_state if region_state is not None and region_state.texture is not None and \
+        region_state.key == region_state.submitted else None
+
+
+def moderngl_accessibility(soup, cam, settings, scale):
+    viewport = module("core.viewport")
+    worker = viewport.PreviewWorker()
+    try:
+        worker.submit(viewport.PreviewJob("check", soup, cam, settings, scale))
+        deadline = time.time() + 300
+        while time.time() < deadline:
+            result = worker.take()
+            if result is not None:
+                if result.error:
+                    raise RuntimeError(result.error)
+                return result.accessibility
+            time.sleep(0.1)
+        raise RuntimeError("the moderngl check did not finish")
+    finally:
+        worker.stop()
+
+
+def compare_paths(name):
+    """The gpu path's texture of the current view against the moderngl path on the same matrices."""
+    preview = module("blender.preview")
+    props = module("blender.properties")
+    extract = module("blender.extract")
+    win, area, region = view3d()
+    rv3d = area.spaces.active.region_3d
+    region_state = drawn_state(preview)
+    if region_state is None or not region_state.accessibility:
+        raise RuntimeError(f"{name}: no gpu result drawn: {preview.stats}")
+    w, h = region_state.size
+    buffer = region_state.texture.read()
+    report[f"{name}_buffer_dimensions"] = list(buffer.dimensions) if hasattr(buffer.dimensions, "__len__") else buffer.dimensions
+    got = np.array(buffer.to_list(), dtype=np.float32).reshape(h, w)[::-1]
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        cam = preview._camera(bpy.context, region, rv3d)
+    scene = bpy.context.scene
+    soup = extract.extract_soup(bpy.context.evaluated_depsgraph_get())
+    want = moderngl_accessibility(soup, cam, props.settings_from_scene(scene), int(scene.aov.preview_scale))
+    np.save(WORK / f"{name}_gpu.npy", got)
+    np.save(WORK / f"{name}_moderngl.npy", want)
+    varied = want < 0.999
+    report[f"{name}_projection"] = cam.projection
+    report[f"{name}_mean_abs_diff"] = float(np.abs(got - want).mean())
+    report[f"{name}_correlation"] = float(np.corrcoef(got[varied | (got < 0.999)].ravel(),
+                                                      want[varied | (got < 0.999)].ravel())[0, 1])
+    report[f"{name}_occluded_fraction"] = float(varied.mean())
+
+
 def step():
     try:
         return _step()
@@ -118,27 +175,82 @@ def _step():
         bpy.context.scene.aov.preview = True
         state.update(phase="computing", started=time.time())
         return 0.2
-    if phase == "computing":
-        _win, _area, region = view3d()
-        region_state = preview._regions.get(region.as_pointer())
-        drawn = region_state is not None and region_state.texture is not None and \
-            region_state.key == region_state.submitted
-        if not drawn:
+    if phase in ("computing", "computing_moderngl"):
+        suffix = "" if phase == "computing" else "_moderngl"
+        if drawn_state(preview) is None:
             if time.time() - state["started"] > 300:
                 raise RuntimeError(f"the preview was not drawn in 300 s: {preview.stats}")
             return 0.2
-        report["preview_seconds"] = time.time() - state["started"]
-        report["preview_stats"] = {k: v for k, v in preview.stats.items() if k != "last_stats"}
-        report["preview_last_stats"] = preview.stats["last_stats"]
-        report["redraw_on_s"] = redraw_seconds()  # the cached result: no recomputation
-        report["jobs_after_redraws"] = preview.stats["jobs"]
-        report["view_on"] = frame_rect()
-        (WORK / "ready_on").write_text("")
-        state["phase"] = "wait_on"
+        report[f"preview{suffix}_seconds"] = time.time() - state["started"]
+        report[f"preview{suffix}_stats"] = {k: v for k, v in preview.stats.items() if k != "last_stats"}
+        report[f"preview{suffix}_last_stats"] = preview.stats["last_stats"]
+        report[f"redraw_on{suffix}_s"] = redraw_seconds()  # the cached result: no recomputation
+        report[f"updates_after_redraws{suffix}"] = preview.stats["jobs"] + preview.stats["gpu_updates"]
+        report[f"view_on{suffix}"] = frame_rect()
+        (WORK / f"ready_on{suffix}").write_text("")
+        state["phase"] = f"wait_on{suffix}"
         return 0.5
     if phase == "wait_on":
         if not (WORK / "on.done").exists():
             return 0.2
+        bpy.context.scene.aov.preview_path = "MODERNGL"
+        state.update(phase="computing_moderngl", started=time.time())
+        return 0.2
+    if phase == "wait_on_moderngl":
+        if not (WORK / "on_moderngl.done").exists():
+            return 0.2
+        bpy.context.scene.aov.preview_path = "GPU"
+        state.update(phase="back_to_gpu", started=time.time())
+        return 0.2
+    if phase == "back_to_gpu":
+        if drawn_state(preview) is None or not drawn_state(preview).accessibility:
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the gpu path did not draw again: {preview.stats}")
+            return 0.2
+        compare_paths("camera")
+        # a user orthographic view from the front, computed by the gpu path, against moderngl
+        _win, area, _region = view3d()
+        rv3d = area.spaces.active.region_3d
+        rv3d.view_perspective = "ORTHO"
+        rv3d.view_rotation = (0.8, 0.45, 0.2, 0.35)
+        rv3d.view_distance = 14.0
+        rv3d.view_location = (0.0, 0.0, 0.5)
+        state.update(phase="ortho", started=time.time())
+        return 0.5
+    if phase == "ortho":
+        if drawn_state(preview) is None or not rv3d_is_ortho():
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the ortho view was not drawn: {preview.stats}")
+            return 0.2
+        compare_paths("ortho")
+        # an edit and its undo: each recomputes the preview, one handler stays
+        before = preview.stats["gpu_updates"]
+        obj = next(o for o in bpy.context.scene.objects if o.type == "MESH" and o.name != "Floor")
+        report["undo_object"] = obj.name
+        report["undo_original_z"] = obj.location.z
+        bpy.ops.ed.undo_push(message="AOV test: before the move")
+        obj.location.z += 0.5
+        bpy.ops.ed.undo_push(message="AOV test: move")
+        state.update(phase="moved", started=time.time(), before=before, obj=obj.name)
+        return 0.5
+    if phase == "moved":
+        if preview.stats["gpu_updates"] == state["before"] or drawn_state(preview) is None:
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the move was not recomputed: {preview.stats}")
+            return 0.2
+        win, area, region = view3d()
+        with bpy.context.temp_override(window=win, area=area, region=region):
+            bpy.ops.ed.undo()
+        state.update(phase="undone", started=time.time(), before=preview.stats["gpu_updates"])
+        return 0.5
+    if phase == "undone":
+        if preview.stats["gpu_updates"] == state["before"] or drawn_state(preview) is None:
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the undo was not recomputed: {preview.stats}")
+            return 0.2
+        report["undo_location_z"] = bpy.context.scene.objects[state["obj"]].location.z
+        report["handlers_after_undo"] = preview.handler_count()
+        report["gpu_fallback"] = preview.stats["gpu_fallback"]
         aov = bpy.context.scene.aov
         most = 0
         for i in range(100):
@@ -160,6 +272,11 @@ def _step():
         finish()
         return None
     return None
+
+
+def rv3d_is_ortho():
+    _win, area, _region = view3d()
+    return not area.spaces.active.region_3d.is_perspective
 
 
 def finish():

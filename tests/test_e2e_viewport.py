@@ -1,9 +1,12 @@
 """*AOV Preview* in a real Blender 4.3 GUI under Xvfb (the chroot of test_e2e.py, llvmpipe).
 
-sample_blends/boxes.blend from the camera's view: screenshots with the preview off and on; the
+sample_blends/boxes.blend from the camera's view: screenshots with the preview off and on, on with
+each device (Blender's gpu module, the default, and the standalone moderngl context); for each, the
 darkening ratio on/off inside the camera frame correlates ≥ 0.9 with the camera pass baked (in the
-same Blender) from the scene's camera at the frame's size and resampled to the screen; no Python or
-GPU error is printed; toggling 100 times leaves one handler (one redraw calls it once) and toggling
+same Blender) from the scene's camera at the frame's size and resampled to the screen; in the camera
+view and in a user orthographic view the gpu path's accessibility equals the moderngl path's for the
+same matrices (mean difference ≤ 0.01); an edit and its undo each recompute it; no Python or GPU
+error is printed and the gpu path never falls back; toggling 100 times leaves one handler (one redraw calls it once) and toggling
 off leaves none; redrawing an unchanged view starts no new computation.
 """
 from __future__ import annotations
@@ -52,7 +55,7 @@ def test_viewport_preview_matches_the_bake(installed):
                           "--python", ROOT / "tests" / "e2e_viewport_driver.py", "--", work,
                           env={"DISPLAY": display}, background=True)
         deadline = time.time() + 900
-        for name in ("off", "on"):
+        for name in ("off", "on", "on_moderngl"):
             wait_for(work / f"ready_{name}", blender, deadline)
             time.sleep(1.0)  # the frame after the driver's last change
             shot = subprocess.run(["xwd", "-root", "-silent", "-display", display],
@@ -66,6 +69,7 @@ def test_viewport_preview_matches_the_bake(installed):
             blender.kill()
         xvfb.terminate()
         xvfb.wait(30)
+    shutil.copytree(work, ROOT / "build" / "e2e-viewport-last", dirs_exist_ok=True)
     report = json.loads((work / "report.json").read_text())
     assert report["errors"] == [], "\n".join(report["errors"]) + output[-6000:]
     assert not python_errors(output), output
@@ -73,11 +77,20 @@ def test_viewport_preview_matches_the_bake(installed):
     assert report["toggles_max_handlers"] <= 1 and report["handlers_after_toggles"] == 1
     assert report["draws_per_redraw"] == 1 and report["draws_per_redraw_off"] == 0
     assert report["handlers_off"] == 0
-    assert report["preview_stats"]["jobs"] == report["jobs_after_redraws"]
+    # the gpu path drew "on", the worker "on_moderngl"; redraws of an unchanged view recompute nothing
+    assert report["preview_stats"]["gpu_updates"] >= 1 and report["preview_stats"]["jobs"] == 0
+    assert report["preview_last_stats"]["path"] == "gpu"
+    assert report["preview_moderngl_stats"]["jobs"] >= 1
+    for suffix in ("", "_moderngl"):
+        stats = report[f"preview{suffix}_stats"]
+        assert stats["jobs"] + stats["gpu_updates"] == report[f"updates_after_redraws{suffix}"]
+    assert report["gpu_fallback"] == ""
+    assert abs(report["undo_location_z"] - report["undo_original_z"]) < 1e-6
+    assert report["handlers_after_undo"] == 1
 
     # the camera frame in screen pixels (Blender's window coordinates grow upwards)
     view = report["view_on"]
-    assert view == report["view_off"]
+    assert view == report["view_off"] == report["view_on_moderngl"]
     rx, ry, _rw, _rh = view["region"]
     x0, y0, x1, y1 = view["frame"]
     height = view["window_height"]
@@ -91,16 +104,25 @@ def test_viewport_preview_matches_the_bake(installed):
     screen_rows = height - 1 - (ry + rows)
     screen_cols = rx + cols
     off = shots["off"][screen_rows][:, screen_cols].mean(axis=-1)
-    on = shots["on"][screen_rows][:, screen_cols].mean(axis=-1)
     expected = bake[by][:, bx]
     lit = off > 20
-    ratio = np.where(lit, on / np.maximum(off, 1), 1.0)
-    r = np.corrcoef(ratio[lit], expected[lit])[0, 1]
-    (work / "correlation.txt").write_text(f"{r}\n")
-    ratio_img = np.clip(ratio, 0, 1).astype(np.float32)
-    for name, img in (("ratio", ratio_img), ("bake_resampled", expected.astype(np.float32))):
-        image_io.write_png(work / f"{name}.png", np.dstack([img, img, img, np.ones_like(img)]))
+    correlations = {}
+    for name in ("on", "on_moderngl"):
+        on = shots[name][screen_rows][:, screen_cols].mean(axis=-1)
+        ratio = np.where(lit, on / np.maximum(off, 1), 1.0)
+        correlations[name] = np.corrcoef(ratio[lit], expected[lit])[0, 1]
+        img = np.clip(ratio, 0, 1).astype(np.float32)
+        image_io.write_png(work / f"ratio_{name}.png", np.dstack([img, img, img, np.ones_like(img)]))
+        assert (on <= off + 2).mean() > 0.99, f"the preview ({name}) brightened the viewport"
+    (work / "correlation.txt").write_text(json.dumps(correlations) + "\n")
+    print("correlations", correlations)
+    img = expected.astype(np.float32)
+    image_io.write_png(work / "bake_resampled.png", np.dstack([img, img, img, np.ones_like(img)]))
     shutil.copytree(work, ROOT / "build" / "e2e-viewport-last", dirs_exist_ok=True)
     assert lit.mean() > 0.5
-    assert (on <= off + 2).mean() > 0.99, "the preview brightened the viewport"
-    assert r >= 0.9, f"correlation {r:.3f}; report {report}"
+    for name, r in correlations.items():
+        assert r >= 0.9, f"correlation ({name}) {r:.3f}; report {report}"
+    for name, projection in (("camera", "PERSP"), ("ortho", "ORTHO")):
+        assert report[f"{name}_projection"] == projection
+        assert report[f"{name}_mean_abs_diff"] <= 0.01, {k: v for k, v in report.items() if k.startswith(name)}
+        assert report[f"{name}_occluded_fraction"] > 0.02, report

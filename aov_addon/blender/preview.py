@@ -16,7 +16,13 @@ the new result as an R32F ``gpu`` texture once and otherwise draws the last one,
 alpha = intensity · (1 − accessibility) (standard alpha blending: the colour underneath is
 multiplied by 1 − alpha). A result is drawn only over the view it was computed for.
 
-The shader is created on the first draw (never at import, never in background mode, where nothing
+With *Device* = Blender GPU (the default) a changed key is computed right in the draw callback
+instead, through Blender's ``gpu`` module (``gpu_preview.py``: the same G-buffer, prisms with the
+shared kernel, compensation and upsampling shaders, on the viewport's own GPU context; nothing is
+read back but one texel to time it). It falls back to the worker (printing why, once) where that
+path cannot run: the quadrature and split rules, or a shader that fails to build.
+
+Shaders are created on the first draw (never at import, never in background mode, where nothing
 draws). GPU state (blend, depth test, depth mask) is saved and restored around the draw.
 """
 from __future__ import annotations
@@ -34,15 +40,18 @@ _timer_registered = False
 _worker = None
 _shader = None
 _batch = None
+_gpu_renderer = None
+_gpu_failed = ""             # why the gpu path is off for this session ('' while it works)
 _version = 0
 _soup = None                 # (version, TriangleSoup)
 _regions: dict = {}          # region pointer -> _RegionState
-stats = {"draws": 0, "jobs": 0, "results": 0, "uploads": 0, "last_seconds": 0.0,
-         "last_error": "", "last_stats": {}, "handler_adds": 0, "handler_removes": 0}
+stats = {"draws": 0, "jobs": 0, "results": 0, "uploads": 0, "gpu_updates": 0, "last_seconds": 0.0,
+         "last_error": "", "last_stats": {}, "last_path": "", "gpu_fallback": "",
+         "handler_adds": 0, "handler_removes": 0}
 
 
 class _RegionState:
-    __slots__ = ("key", "submitted", "texture", "size", "done_at")
+    __slots__ = ("key", "submitted", "texture", "size", "done_at", "accessibility")
 
     def __init__(self):
         self.key = None          # key of the texture drawn
@@ -50,6 +59,7 @@ class _RegionState:
         self.texture = None
         self.size = (0, 0)
         self.done_at = 0.0
+        self.accessibility = False   # the texture holds accessibility (gpu path), not occlusion
 
 
 VERTEX = """
@@ -63,6 +73,7 @@ FRAGMENT = """
 void main()
 {
     float a = texture(occlusion, uv).r;
+    if (holds_accessibility != 0) a = 1.0 - a;
     FragColor = vec4(0.0, 0.0, 0.0, clamp(intensity * a, 0.0, 1.0));
 }
 """
@@ -81,6 +92,7 @@ def _get_shader():
         info.vertex_out(iface)
         info.sampler(0, "FLOAT_2D", "occlusion")
         info.push_constant("FLOAT", "intensity")
+        info.push_constant("INT", "holds_accessibility")
         info.fragment_out(0, "VEC4", "FragColor")
         info.vertex_source(VERTEX)
         info.fragment_source(FRAGMENT)
@@ -229,17 +241,58 @@ def _view_key(region, rv3d):
             region.width, region.height)
 
 
-def _camera(context, region, rv3d):
-    from ..core.viewport import camera_from_matrices
-    space = context.space_data
-    clip_end = None
+def _clip_end(context, rv3d):
+    """The far clip distance of a perspective view (its matrix holds it imprecisely), else None."""
     if rv3d.view_perspective == "CAMERA" and context.scene.camera is not None \
             and context.scene.camera.type == "CAMERA":
-        clip_end = context.scene.camera.data.clip_end
-    elif rv3d.is_perspective:
-        clip_end = space.clip_end
+        return context.scene.camera.data.clip_end
+    if rv3d.is_perspective:
+        return context.space_data.clip_end
+    return None
+
+
+def _camera(context, region, rv3d):
+    from ..core.viewport import camera_from_matrices
     return camera_from_matrices(np.array(rv3d.view_matrix), np.array(rv3d.window_matrix),
-                                region.width, region.height, clip_end=clip_end)
+                                region.width, region.height, clip_end=_clip_end(context, rv3d))
+
+
+def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
+    """Compute the view through the gpu module into state; False where the gpu path cannot run
+    (the reason printed once, then the worker computes it)."""
+    global _gpu_renderer, _gpu_failed
+    from ..core import gpu_preview as core_gpu
+    if context.scene.aov.preview_path != "GPU" or _gpu_failed:
+        return False
+    why = core_gpu.supported(settings)
+    if why:
+        if stats["gpu_fallback"] != why:
+            stats["gpu_fallback"] = why
+            print(f"AOV preview: {why}")
+        return False
+    try:
+        from .gpu_preview import GpuPreviewRenderer
+        if _gpu_renderer is None:
+            _gpu_renderer = GpuPreviewRenderer()
+        frame = core_gpu.prepare(_scene_soup(context), np.array(rv3d.view_matrix),
+                                 np.array(rv3d.window_matrix), region.width, region.height, settings,
+                                 clip_end=_clip_end(context, rv3d))
+        texture, result_stats = _gpu_renderer.render(frame, settings, scale)
+    except Exception as error:  # e.g. a shader this GPU backend does not build: use the worker
+        _gpu_failed = f"{type(error).__name__}: {error}"
+        stats["gpu_fallback"] = _gpu_failed
+        print(f"AOV preview: the gpu path failed, using the standalone GL context: {_gpu_failed}")
+        return False
+    state.texture, state.accessibility = texture, True
+    state.key = state.submitted = key
+    state.size, state.done_at = (region.width, region.height), time.perf_counter()
+    stats["gpu_updates"] += 1
+    stats["results"] += 1
+    stats["last_seconds"] = result_stats["seconds"]
+    stats["last_stats"] = result_stats
+    stats["last_path"] = "gpu"
+    stats["last_error"] = ""
+    return True
 
 
 def _draw():
@@ -273,7 +326,7 @@ def _draw_region(context):
     scale = int(aov.preview_scale)
     pointer = region.as_pointer()
     view = _view_key(region, rv3d)
-    key = (pointer, view, settings, scale, _version)
+    key = (pointer, view, settings, scale, _version, aov.preview_path)
     state = _regions.setdefault(pointer, _RegionState())
 
     result = _pending.pop(pointer, None)
@@ -284,9 +337,12 @@ def _draw_region(context):
         buffer = gpu.types.Buffer("FLOAT", w * h, occlusion.ravel())
         state.texture = gpu.types.GPUTexture((w, h), format="R32F", data=buffer)
         state.key, state.size, state.done_at = result.key, (w, h), time.perf_counter()
+        state.accessibility = False
         stats["uploads"] += 1
+        stats["last_path"] = "moderngl"
 
-    if key != state.key and key != state.submitted:
+    if key != state.key and key != state.submitted and \
+            not _gpu_update(context, region, rv3d, settings, scale, state, key):
         from ..core.viewport import PreviewJob
         job = PreviewJob(key, _scene_soup(context), _camera(context, region, rv3d), settings, scale)
         _get_worker().submit(job)
@@ -307,6 +363,7 @@ def _draw_region(context):
         shader.bind()
         shader.uniform_sampler("occlusion", state.texture)
         shader.uniform_float("intensity", float(aov.preview_intensity))
+        shader.uniform_int("holds_accessibility", int(state.accessibility))
         batch.draw(shader)
     finally:
         gpu.state.blend_set(blend)
@@ -335,7 +392,7 @@ def register():
 
 
 def unregister():
-    global _worker, _shader, _batch, _soup, _timer_registered
+    global _worker, _shader, _batch, _soup, _timer_registered, _gpu_renderer, _gpu_failed
     for name, handler in HANDLERS:
         handlers = getattr(bpy.app.handlers, name)
         while handler in handlers:
@@ -352,5 +409,6 @@ def unregister():
     if _worker is not None:
         _worker.stop()
         _worker = None
-    _shader = _batch = None
+    _shader = _batch = _gpu_renderer = None
+    _gpu_failed = ""
     _soup = None

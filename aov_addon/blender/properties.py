@@ -206,6 +206,14 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                ("2", "1/2", "Half the width and height, upsampled edge-aware"),
                ("4", "1/4", "A quarter of the width and height, upsampled edge-aware")],
         description="Resolution the preview is computed at, relative to the viewport")
+    preview_path: EnumProperty(
+        name="Device", default="GPU", update=_preview_changed,
+        items=[("GPU", "Blender GPU", "Blender's gpu module in the viewport's own GPU context "
+                "(falls back to the standalone context where it cannot run: the quadrature and "
+                "split rules, a shader error)"),
+               ("MODERNGL", "Standalone GL", "The bake's camera pass on a standalone OpenGL "
+                "context on a worker thread, its result uploaded (the UI never waits)")],
+        description="Where the preview's kernel runs")
     preview_intensity: FloatProperty(
         name="Intensity", default=1.0, min=0.0, max=1.0, subtype="FACTOR", update=_preview_changed,
         description="How strongly the preview darkens the viewport (1: by the accessibility itself)")

@@ -94,6 +94,7 @@ def draw_preview(layout, context):
     col.prop(aov, "falloff")
     col.row().prop(aov, "preview_scale", expand=True)
     col.prop(aov, "preview_intensity")
+    col.prop(aov, "preview_path")
     if aov.preview:
         from . import preview
         error = preview.stats["last_error"]
