@@ -205,3 +205,10 @@ def test_the_gpu_path_equals_the_camera_pass(case):
     diff = np.abs(got - want)
     assert diff.mean() < 2e-3 and np.quantile(diff, 0.99) < 0.05, (diff.mean(), diff.max())
     assert (want < 0.9).mean() > 0.02   # something is occluded
+
+
+def test_rules_the_gpu_path_leaves_to_moderngl():
+    assert gpu_preview.supported(BakeSettings(1.0, "linear")) == ""
+    assert gpu_preview.supported(BakeSettings(1.0, "step", rule="paper")) == ""
+    assert gpu_preview.supported(BakeSettings(1.0, "linear", rule="quadrature"))
+    assert gpu_preview.supported(BakeSettings(1.0, "linear", rule="split"))
