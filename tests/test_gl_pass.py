@@ -198,3 +198,40 @@ def test_orthographic_camera_with_shift(renderer):
     px = (ndc[:, 0] + 1) / 2 * cam.width
     py = (1 - ndc[:, 1]) / 2 * cam.height
     assert np.abs(px - (xs + 0.5)).max() < 1e-3 and np.abs(py - (ys + 0.5)).max() < 1e-3
+
+
+def test_prepared_view_is_reused_only_for_unchanged_geometry_and_view(renderer):
+    """A second bake of the same scene (even re-extracted: a copy) from the same view reuses the
+    prepared view and gives the same bits; moved geometry or another view prepares again."""
+    import dataclasses
+
+    from aov_addon.core import camera_pass
+
+    soup, cam = boxes_soup(), boxes_camera(24, 14)
+    settings = BakeSettings(1.0, "linear")
+    camera_pass.clear_prepared()
+    first = renderer.render(soup, cam, settings)
+    again = renderer.render(dataclasses.replace(soup, positions=soup.positions.copy()), cam, settings)
+    assert not first.stats["prepared_reused"] and again.stats["prepared_reused"]
+    assert np.array_equal(first.accessibility, again.accessibility)
+    # the step falloff shares the view prepared for linear
+    assert renderer.render(soup, cam, dataclasses.replace(settings, falloff="step")).stats["prepared_reused"]
+    moved = dataclasses.replace(soup, positions=soup.positions + np.array([0.0, 0.0, 0.05]))
+    assert not renderer.render(moved, cam, settings).stats["prepared_reused"]
+    other = dataclasses.replace(cam, clip_start=cam.clip_start * 1.5)
+    assert not renderer.render(soup, other, settings).stats["prepared_reused"]
+    assert not renderer.render(soup, cam, dataclasses.replace(settings, delta=0.8)).stats["prepared_reused"]
+
+
+def test_gbuffer_in_chunks_equals_one_draw(renderer, monkeypatch):
+    from aov_addon.core import camera_pass
+
+    soup, cam = boxes_soup(), boxes_camera(32, 18)
+    settings = BakeSettings(1.0, "step")
+    whole = renderer.render(soup, cam, settings)
+    monkeypatch.setattr(camera_pass, "GBUFFER_CHUNK", 7)
+    camera_pass.clear_prepared()
+    chunked = renderer.render(soup, cam, settings)
+    assert np.array_equal(whole.accessibility, chunked.accessibility)
+    assert np.array_equal(whole.position, chunked.position)
+    assert whole.stats["gpu_bytes"] >= 32 * 18 * camera_pass.BYTES_PER_PIXEL

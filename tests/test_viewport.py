@@ -66,13 +66,11 @@ def test_worker_renders_the_newest_job_and_stops():
     assert not worker.alive
 
 
-def test_preview_of_the_camera_matrices_is_the_camera_bake():
-    from aov_addon.core.camera_pass import CameraPassRenderer
+def test_preview_of_the_camera_matrices_is_the_camera_bake(renderer):
     from aov_addon.core.settings import BakeSettings
     from aov_addon.core.viewport import render_preview
     from tests.geometry import boxes_camera, boxes_soup
     soup, cam = boxes_soup(), boxes_camera(96, 54)
-    renderer = CameraPassRenderer()
     settings = BakeSettings(1.0)
     bake = renderer.render(soup, cam, settings).accessibility
     view = camera_from_matrices(camera_model.camera_from_world(cam),
@@ -88,14 +86,12 @@ def test_preview_of_the_camera_matrices_is_the_camera_bake():
 
 
 @pytest.mark.parametrize("scale", [2, 4])
-def test_gpu_upsampling_equals_the_numpy_upsampling(scale):
-    from aov_addon.core.camera_pass import CameraPassRenderer
+def test_gpu_upsampling_equals_the_numpy_upsampling(renderer, scale):
     from aov_addon.core.settings import BakeSettings
     from aov_addon.core.upsample import render_sparse
     from aov_addon.core.viewport import render_preview
     from tests.geometry import boxes_camera, boxes_soup
     soup, cam = boxes_soup(), boxes_camera(160, 90)
-    renderer = CameraPassRenderer()
     settings = BakeSettings(1.0)
     gpu, stats = render_preview(renderer, soup, cam, settings, scale)
     cpu = render_sparse(renderer, soup, cam, settings, scale).accessibility

@@ -6,8 +6,11 @@ extract (blender/) → ``view.to_camera_space`` → ``render_gbuffer`` → ``acc
 """
 from __future__ import annotations
 
+import hashlib
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +26,14 @@ from .view import ViewGeometry, cull_for_camera, to_camera_space
 
 # prisms per draw call: bounds GPU memory and the time between progress steps
 PRISM_CHUNK = 8192
+# G-buffer triangles per draw call (120 bytes each): the vertex buffer stays under 32 MB however
+# many triangles the scene has
+GBUFFER_CHUNK = 262144
+# bytes of GPU memory per pixel: G-buffer position and normal (RGBA32F), depth (32 bit),
+# accessibility (R32F), front/back sums (RG32F)
+BYTES_PER_PIXEL = 16 + 16 + 4 + 4 + 8
+# prepared views kept for unchanged geometry and camera (see ``prepare``)
+PREPARED_KEEP = 2
 
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
@@ -119,11 +130,86 @@ def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str) 
     return coords[0] & coords[1] & height
 
 
+@dataclass
+class PreparedView:
+    """What a camera pass needs before the GPU, for one soup, camera and δ: the camera-space view,
+    the masks of the triangles drawn into the G-buffer and of the occluders, the occluders' arrays
+    (positions (k, 3, 3) float32, two_sided (k,), object index (k,)), which boxes contain the
+    eye, and the occluder groups of the per-object compensation."""
+
+    view: ViewGeometry
+    drawn: np.ndarray
+    occluders: np.ndarray
+    occ_pos: np.ndarray
+    occ_two: np.ndarray
+    occ_obj: np.ndarray
+    eye_inside: np.ndarray
+    groups: list
+
+
+_PREPARED: OrderedDict = OrderedDict()
+
+
+def _soup_digest(soup: TriangleSoup) -> bytes:
+    """A digest of everything in the soup the camera pass reads: a re-extracted, unchanged scene
+    gives the same digest (hashing is ~100× cheaper than preparing)."""
+    h = hashlib.blake2b(digest_size=20)
+    for array in (soup.positions, soup.normals, soup.valid, soup.casts, soup.receives,
+                  soup.two_sided, soup.object_index):
+        a = np.ascontiguousarray(array)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.data)
+    return h.digest()
+
+
+def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
+            frustum_culling: bool = True, reuse: bool = True) -> tuple[PreparedView, bool]:
+    """The CPU side of a camera pass, and whether it was reused: the last PREPARED_KEEP results
+    are kept by the soup's digest, the camera (its matrix, projection and frustum, not its pixel
+    count, so a sparse pass's coarse and fine cameras share one) and δ, rule and compensation, so
+    that bakes and frames of unchanged geometry from the same view skip it (the paper's "precompute
+    volumes for static geometry")."""
+    key = None
+    if reuse:
+        frustum = camera_model.frustum_planes(cam) if frustum_culling else None
+        key = (_soup_digest(soup), np.asarray(cam.world_from_camera, np.float64).tobytes(),
+               cam.projection, None if frustum is None else np.round(frustum, 12).tobytes(),
+               float(settings.delta), settings.rule, settings.nodes, settings.compensation)
+        if key in _PREPARED:
+            _PREPARED.move_to_end(key)
+            return _PREPARED[key], True
+    view = to_camera_space(soup, cam)
+    if frustum_culling:
+        drawn, occluders = cull_for_camera(view, cam, settings.delta)
+    else:
+        drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
+    occ_pos, occ_two, occ_obj = occluder_arrays(view, occluders, settings)
+    if settings.compensation == "objects":
+        order = np.argsort(occ_obj, kind="stable")
+        groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
+    else:
+        groups = [np.arange(len(occ_pos))] if len(occ_pos) else []
+    eye_inside = prisms_containing_eye(occ_pos, settings.delta * (1.0 + TOL.prism_margin), cam.projection)
+    prepared = PreparedView(view, drawn, occluders, occ_pos, occ_two, occ_obj, eye_inside, groups)
+    if key is not None:
+        _PREPARED[key] = prepared
+        while len(_PREPARED) > PREPARED_KEEP:
+            _PREPARED.popitem(last=False)
+    return prepared, False
+
+
+def clear_prepared() -> None:
+    """Forget every kept PreparedView (benchmarks time cold passes)."""
+    _PREPARED.clear()
+
+
 class CameraPassRenderer:
     """GL programs and targets for camera passes; reuse one for many bakes of the same size."""
 
-    def __init__(self, ctx=None):
+    def __init__(self, ctx=None, shader_dir: Path | None = None):
+        """shader_dir: load the GLSL from there instead of shaders/ (benchmarks compare kernels)."""
         self.ctx = ctx or create_context()
+        self.shader_dir = shader_dir
         self._programs: dict = {}
         self._box = self.ctx.buffer(BOX_INDICES.tobytes())
         self._empty_vao = None
@@ -139,8 +225,8 @@ class CameraPassRenderer:
         key = (vertex, fragment, tuple(sorted((defines or {}).items())))
         if key not in self._programs:
             self._programs[key] = self.ctx.program(
-                vertex_shader=shader_source.load(vertex, defines),
-                fragment_shader=shader_source.load(fragment, defines))
+                vertex_shader=shader_source.load(vertex, defines, shader_dir=self.shader_dir),
+                fragment_shader=shader_source.load(fragment, defines, shader_dir=self.shader_dir))
         return self._programs[key]
 
     # -- stage 1 ---------------------------------------------------------------------------
@@ -157,22 +243,23 @@ class CameraPassRenderer:
         fbo = ctx.framebuffer(color_attachments=[pos_tex, nrm_tex], depth_attachment=depth)
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        idx = np.nonzero(drawn)[0]
-        if len(idx):
-            n = len(idx)
-            data = np.empty((n, 3, 10), dtype=np.float32)
+        all_idx = np.nonzero(drawn)[0]
+        if len(all_idx):
+            prog = self._program("gbuffer.vert", "gbuffer.frag")
+            prog["projection"].write(projection.T.astype("f4").tobytes())
+            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+            ctx.enable(ctx.DEPTH_TEST)
+            ctx.depth_func = "<"
+        for first in range(0, len(all_idx), GBUFFER_CHUNK):
+            idx = all_idx[first:first + GBUFFER_CHUNK]
+            data = np.empty((len(idx), 3, 10), dtype=np.float32)
             data[:, :, 0:3] = view.positions[idx]
             data[:, :, 3:6] = view.normals[idx]
             data[:, :, 6:9] = view.face_normals[idx][:, None, :]
             data[:, :, 9] = view.receives[idx][:, None]
-            prog = self._program("gbuffer.vert", "gbuffer.frag")
-            prog["projection"].write(projection.T.astype("f4").tobytes())
             vbo = ctx.buffer(data.tobytes())
             vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal",
                                            "in_face_normal", "in_receives")])
-            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
-            ctx.enable(ctx.DEPTH_TEST)
-            ctx.depth_func = "<"
             vao.render(ctx.TRIANGLES)
             vao.release()
             vbo.release()
@@ -242,32 +329,35 @@ class CameraPassRenderer:
                 progress(fraction, text)
 
     def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
-              chunk: int = PRISM_CHUNK, entry_faces: bool = True):
+              chunk: int = PRISM_CHUNK, entry_faces: bool = True, frustum_culling: bool = True,
+              reuse: bool = True):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
         early (cancel) releases every GL object it made and leaves nothing behind.
-        entry_faces=False draws every prism by its exit faces (the slower reference path)."""
+        entry_faces=False draws every prism by its exit faces (the slower reference path);
+        frustum_culling=False draws every triangle and prism (the benchmark's before/after);
+        reuse=False prepares the view even if an identical one is kept (``prepare``)."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
         t0 = time.perf_counter()
-        view = to_camera_space(soup, cam)
-        drawn, occluders = cull_for_camera(view, cam, settings.delta)
+        prepared, reused = prepare(soup, cam, settings, frustum_culling, reuse)
+        view, drawn = prepared.view, prepared.drawn
+        occ_pos, occ_two, groups = prepared.occ_pos, prepared.occ_two, prepared.groups
+        eye_inside = prepared.eye_inside
         projection = camera_model.projection_matrix(cam)
+        stats["prepared_reused"] = reused
         stats["triangles"] = int(len(soup))
         stats["triangles_valid"] = int(soup.valid.sum())
         stats["triangles_drawn"] = int(drawn.sum())
-        occ_pos, occ_two, occ_obj = occluder_arrays(view, occluders, settings)
         stats["prisms"] = int(len(occ_pos))
-        eye_inside = prisms_containing_eye(occ_pos, settings.delta * (1.0 + TOL.prism_margin), cam.projection)
         if not entry_faces:
-            eye_inside[:] = True
-        stats["prisms_around_eye"] = int(eye_inside.sum())
-        if settings.compensation == "objects":
-            order = np.argsort(occ_obj, kind="stable")
-            groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
-        else:
-            groups = [np.arange(len(occ_pos))] if len(occ_pos) else []
+            eye_inside = np.ones(len(occ_pos), dtype=bool)
+        stats["prisms_around_eye"] = int(prepared.eye_inside.sum())
+        # peak GPU memory: the pass's textures, the largest vertex buffer of the G-buffer (120 bytes
+        # a triangle) or of the prisms (40 bytes an instance), and the index buffer
+        stats["gpu_bytes"] = int(w * h * BYTES_PER_PIXEL + max(
+            120 * min(int(drawn.sum()), GBUFFER_CHUNK), 40 * min(len(occ_pos), chunk)))
         stats["groups"] = len(groups)
         t1 = time.perf_counter()
         stats["seconds_prepare"] = t1 - t0
