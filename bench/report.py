@@ -511,18 +511,55 @@ def bakes_section(add, results):
 
 
 def perf_section(add, results):
-    add("## Performance work")
+    add("## Performance work: each optimisation on and off, same run")
     add("")
-    add("Measured on the side, not merged: an exact early-out in "
-        "`prism.frag` (reject receivers farther than δ from the triangle's plane or from a ball that "
-        "holds it, before the normal is fetched) gives bit-identical images and was 4–25 % faster on "
-        "Sibenik and the bunny at 160–320 px wide: small, because on llvmpipe a fragment block pays "
-        "the kernel if any lane needs it. Sparse sampling (`core/upsample.py`) is the optimisation in "
-        "this report (its rows in every table). Not done: buffer reuse between frames, tighter prisms, "
-        "chunking beyond the camera pass's 32,768-prism draws. A rewrite of the kernel's polygon clip "
-        "without run-time array indices (bit-identical) was slower on llvmpipe, so it is not the "
-        "dynamic indexing that makes the kernel slow here: it is the length of its path (a ball "
-        "contour per quadrature node, each with several atan2).")
+    rows = results.get("optimisations") or []
+    if not rows:
+        add("Not measured in this run (phase `optimisations` skipped or failed).")
+        add("")
+        return
+    r0 = rows[0]
+    add(f"{r0['scene'].capitalize()}'s camera pass at {r0['width']}×{r0['height']}, median of "
+        f"{len(r0['seconds_all'])} runs, the variants interleaved run by run (`run_optimisations`); "
+        "every variant is exact (its image against the current default's: *max diff*, float32 "
+        "rounding); the before rows use the kernel kept in `bench/baseline/`.")
+    add("")
+    add("| falloff | variant | seconds | × before | prepare | G-buffer | volumes | readback | prisms | triangles drawn | GPU MB | max diff |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        add(f"| {r['falloff']} | {r['label']} | {f3(r['seconds'])} | {r['speedup_vs_before']:.2f}× | "
+            f"{f3(r['seconds_prepare'])} | {f3(r['seconds_gbuffer'])} | {f3(r['seconds_volumes'])} | "
+            f"{f3(r['seconds_readback'])} | {r['prisms']:,} | {r['triangles_drawn']:,} | "
+            f"{r['gpu_bytes'] / 2**20:.0f} | {r['max_diff_vs_now']:.1e} |")
+    add("")
+    add("What each one is:")
+    add("")
+    add("* **Entry faces** (`camera_pass.prisms_containing_eye`): a prism that does not contain the eye "
+        "is drawn by its front faces with the depth test *face in front of the receiver*, so the "
+        "hardware rejects the receivers in front of it (before: back faces behind the receiver, which "
+        "shades every receiver in front of the prism, e.g. a column hiding it). Prisms around the eye "
+        "keep the back faces; depth clamp keeps faces cut by the near or far plane.")
+    add("* **Closed-form clip, branch-free arcs** (`shaders/aov_kernel.glsl`): the tangent-plane clip "
+        "writes its polygon without run-time array indices, and each edge of the ball contour is one "
+        "chord and two arcs whatever its case (the arcs' vectors summed, one angle each). On llvmpipe a "
+        "store at a run-time index is a per-lane scatter and every branch of a SIMD block runs, so both "
+        "shorten the path every fragment pays; the results are the same within float32 rounding.")
+    add("* **Prepared view reused** (`camera_pass.prepare`): the camera-space triangles, culling, "
+        "occluder arrays and groups are kept by a digest of the soup and the view, so another bake "
+        "or frame of unchanged geometry from the same view (another falloff, the viewport redrawing, a "
+        "sparse pass's fine G-buffer) skips them; every other table of this report is timed cold.")
+    add("* **Frustum culling** (`view.cull_for_camera`, on in every other row): triangles outside the "
+        "view are not rasterized and prisms more than δ outside it are not drawn.")
+    add("* **Bounded memory**: prisms go to the GPU in draws of 8,192 and G-buffer triangles in draws "
+        "of 262,144, so vertex buffers stay under 32 MB at any triangle count; the pass's textures "
+        "take 48 bytes a pixel (*GPU MB*: the peak of both; 8 MP: ~390 MB).")
+    add("* **Early-outs only where exact**: the kernel returns 0 for a triangle farther than δ from the "
+        "receiver's plane, seen from behind when one-sided, entirely below the tangent plane, or with "
+        "its clipped polygon outside the ball: each is a case where the integral is exactly 0.")
+    add("* Measured and not kept: octagons in front of each triangle's bounding ball instead of boxes "
+        "for small triangles (5 % fewer fragments on Sibenik, slower overall), and choosing exit faces "
+        "per prism from the G-buffer (16 % fewer shaded fragments, the same CPU time: on llvmpipe a "
+        "fragment the depth test rejects still costs its rasterization).")
     add("")
 
 

@@ -166,12 +166,15 @@ def inputs(name: str):
 # ----------------------------------------------------------------------------- AOV cells
 
 def time_aov(renderer, soup, cam, settings, sparse: int, runs: int):
-    """(median seconds, all seconds, last result) of the whole camera pass after extraction."""
+    """(median seconds, all seconds, last result) of the whole camera pass after extraction, cold:
+    no prepared view is reused between runs (``optimisation_cells`` measures reuse)."""
+    from aov_addon.core.camera_pass import clear_prepared
     from aov_addon.core.upsample import render_sparse
     small = dataclasses.replace(cam, width=8, height=8)
     render_sparse(renderer, soup, small, settings, 1)  # compiles the programs
     times, result = [], None
     for _ in range(runs):
+        clear_prepared()
         t = time.perf_counter()
         result = render_sparse(renderer, soup, cam, settings, sparse)
         times.append(time.perf_counter() - t)
@@ -413,6 +416,83 @@ def run_pixel_scaling(cfg: Config, renderer, soup, cam, delta, name):
     return dict(scene=name, falloff="step", rows=rows)
 
 
+# ----------------------------------------------------------------------------- optimisations
+
+BASELINE_KERNEL = BENCH / "baseline" / "aov_kernel.glsl"
+
+
+def baseline_shader_dir() -> Path:
+    """shaders/ with the kernel from before the performance work overlaid (bench/baseline/)."""
+    import shutil
+    target = ROOT / "build" / "bench-baseline-shaders"
+    if target.exists():
+        shutil.rmtree(target)
+    shutil.copytree(ROOT / "shaders", target)
+    shutil.copy(BASELINE_KERNEL, target / "aov_kernel.glsl")
+    return target
+
+
+OPTIMISATIONS = (
+    # (label, baseline kernel, entry faces, frustum culling, reuse the prepared view)
+    ("before: exit faces, indexed-array clip", True, False, True, False),
+    ("+ entry faces (depth test rejects receivers in front)", True, True, True, False),
+    ("+ closed-form clip, branch-free arcs (now)", False, True, True, False),
+    ("now, prepared view reused (unchanged scene and view)", False, True, True, True),
+    ("now, without frustum culling", False, True, False, False),
+)
+
+
+def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
+    """Each optimisation of issue 6 on and off in the same run: the camera pass at cfg.hd, median of
+    cfg.hd_runs runs, interleaved (run i of every variant before run i + 1 of any), so that a
+    change of load on the machine hits every variant alike; every image is compared with the
+    current default's (all variants are exact: the differences are float32 rounding)."""
+    from aov_addon.core.camera_pass import CameraPassRenderer, clear_prepared
+    from aov_addon.core.settings import BakeSettings
+    baseline = CameraPassRenderer(renderer.ctx, shader_dir=baseline_shader_dir())
+    c = dataclasses.replace(cam, width=cfg.hd[0], height=cfg.hd[1])
+    out = []
+    for falloff in ("linear", "step"):
+        settings = BakeSettings(delta, falloff)
+        small = dataclasses.replace(c, width=8, height=8)
+        for r in (renderer, baseline):
+            r.render(soup, small, settings)  # compiles
+        times = {v[0]: [] for v in OPTIMISATIONS}
+        results = {}
+        for _ in range(cfg.hd_runs):
+            for label, old_kernel, entry, culling, reuse in OPTIMISATIONS:
+                r = baseline if old_kernel else renderer
+                if reuse:
+                    r.render(soup, c, settings)  # keeps the prepared view
+                else:
+                    clear_prepared()
+                t = time.perf_counter()
+                steps = r.steps(soup, c, settings, entry_faces=entry, frustum_culling=culling, reuse=reuse)
+                while True:
+                    try:
+                        next(steps)
+                    except StopIteration as done:
+                        result = done.value
+                        break
+                times[label].append(time.perf_counter() - t)
+                results[label] = result
+        now = results[OPTIMISATIONS[2][0]].accessibility
+        base = statistics.median(times[OPTIMISATIONS[0][0]])
+        for label, *_ in OPTIMISATIONS:
+            st = results[label].stats
+            median = statistics.median(times[label])
+            out.append(dict(scene=name, falloff=falloff, label=label, width=c.width, height=c.height,
+                            seconds=median, seconds_all=times[label], speedup_vs_before=base / median,
+                            seconds_prepare=st["seconds_prepare"], seconds_gbuffer=st["seconds_gbuffer"],
+                            seconds_volumes=st["seconds_volumes"], seconds_readback=st["seconds_readback"],
+                            prisms=st["prisms"], triangles_drawn=st["triangles_drawn"],
+                            gpu_bytes=st["gpu_bytes"],
+                            max_diff_vs_now=float(np.abs(results[label].accessibility - now).max())))
+            log(f"optimisations {name} {falloff} {label}: {median:.3f}s ({base / median:.2f}x)")
+    clear_prepared()
+    return out
+
+
 def loglog_slope(x, y):
     x, y = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
     if len(x) < 2:
@@ -521,7 +601,7 @@ def main(argv=None) -> int:
                                                 "(default bench/, or build/bench-quick with --quick)")
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--skip", default="", help="comma list of phases to skip: methods,hd,cycles,"
-                                               "cycles_scaling,triangles,pixels,limit,bakes")
+                                               "cycles_scaling,optimisations,triangles,pixels,limit,bakes")
     ap.add_argument("--report-only", action="store_true", help="rewrite the report from results.json")
     args = ap.parse_args(argv)
     out = Path(args.out) if args.out else (ROOT / "build" / "bench-quick" if args.quick else BENCH)
@@ -602,6 +682,8 @@ def main(argv=None) -> int:
             results["cycles_scaling"] = phase("cycles_scaling", run_cycles_scaling, scene, name, delta,
                                               cfg.cycles_scaling[0], cfg.cycles_scaling[1],
                                               cam.width / cam.height)
+            results["optimisations"] = phase("optimisations", run_optimisations, cfg, renderer, soup, cam,
+                                             delta, name)
             results["pixel_scaling"] = phase("pixels", run_pixel_scaling, cfg, renderer, soup, cam, delta, name)
             import kernel_limit
             results["limit"] = phase("limit", kernel_limit.run, renderer, soup,
