@@ -4,7 +4,7 @@ The contract scripts rely on (keep it stable, extend it compatibly):
 
     bake SCENE.blend --target camera [--camera NAME] --delta D --falloff linear|step
          [--width W --height H] --out OUT.exr [--preview OUT.png] [--rule exact|quadrature|paper|split]
-         [--compensation objects|none] [--nodes N]
+         [--compensation objects|none] [--nodes N] [--sparse K]
 
 writes a float32 RGBA OpenEXR (R = G = B = accessibility, A = coverage, rows top to bottom) and
 prints, as its last stdout line, one JSON object with at least ``seconds`` (the bake after the
@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="Gauss–Legendre nodes of the quadrature rule")
     bake.add_argument("--compensation", choices=COMPENSATIONS, default="objects",
                       help="objects: occluding objects combine as independent (1 − Π(1 − AOᵢ)); none: plain sum")
+    bake.add_argument("--sparse", type=int, default=1,
+                      help="camera: compute one pixel in K×K and upsample edge-aware to every pixel "
+                      "(the paper's sparse sampling; default 1: every pixel)")
     bake.add_argument("--width", type=int, help="pixels (default: the scene's render resolution)")
     bake.add_argument("--height", type=int)
     bake.add_argument("--out", help="OpenEXR file to write (camera and texture targets)")
@@ -110,6 +113,11 @@ def bake(args, log=print) -> dict:
         raise BakeError("give both --width and --height, or neither")
     if args.width is not None:
         check_resolution(args.width, args.height)
+    from .core.upsample import check_sparse
+    try:
+        check_sparse(args.sparse, args.width or 1 << 20, args.height or 1 << 20)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
     out = image_io.check_writable(args.out)
     preview = image_io.check_writable(args.preview) if args.preview else None
     if preview is not None and preview.resolve() == out.resolve():
@@ -146,6 +154,10 @@ def bake(args, log=print) -> dict:
         from dataclasses import replace
         cam = replace(cam, width=int(args.width), height=int(args.height))
     check_resolution(cam.width, cam.height)
+    try:
+        check_sparse(args.sparse, cam.width, cam.height)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
     soup = extract_soup(depsgraph)
@@ -153,8 +165,9 @@ def bake(args, log=print) -> dict:
         raise BakeError(f"{scene_path.name} has no visible mesh with faces to bake")
 
     from .core.camera_pass import CameraPassRenderer
+    from .core.upsample import render_sparse
     renderer = CameraPassRenderer()
-    result = renderer.render(soup, cam, settings)
+    result = render_sparse(renderer, soup, cam, settings, args.sparse)
     rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
     image_files.write_exr(out, rgba, {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff})
     if preview is not None:
@@ -173,6 +186,7 @@ def bake(args, log=print) -> dict:
         "falloff": settings.falloff,
         "rule": settings.rule,
         "compensation": settings.compensation,
+        "sparse": int(args.sparse),
         "prisms": result.stats["prisms"],
         "covered_pixels": int(result.coverage.sum()),
         "mean_accessibility": float(covered.mean()) if covered.size else 1.0,

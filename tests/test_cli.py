@@ -70,6 +70,26 @@ def test_bake_camera_contract(tmp_path):
     assert (tmp_path / "p.png").stat().st_size > 0
 
 
+def test_sparse_sampling_is_close_to_every_pixel(tmp_path):
+    """--sparse 2: a quarter of the pixels computed, the EXR at full size, within the upsampling's
+    error of the full pass (measured: RMSE 0.020, mean |diff| 0.0044 on the boxes at 160×90)."""
+    reports, images = {}, {}
+    for k in (1, 2):
+        out = tmp_path / f"s{k}.exr"
+        proc = run_cli("bake", BOXES, "--delta", "1.0", "--falloff", "linear", "--width", "160",
+                       "--height", "90", "--sparse", k, "--out", out)
+        assert proc.returncode == 0, proc.stderr
+        reports[k] = json.loads(proc.stdout.strip().splitlines()[-1])
+        images[k] = read_image(out)
+    assert reports[2]["sparse"] == 2 and reports[1]["sparse"] == 1
+    assert images[2].shape == images[1].shape == (90, 160, 4)
+    assert np.array_equal(images[2][..., 3], images[1][..., 3])
+    covered = images[1][..., 3] == 1
+    diff = images[2][..., 0][covered] - images[1][..., 0][covered]
+    assert np.sqrt(np.mean(diff ** 2)) < 0.03 and np.abs(diff).mean() < 0.01
+    assert np.abs(diff).max() > 0  # it is not the full pass
+
+
 def test_scene_resolution_is_the_default(tmp_path):
     out = tmp_path / "a.exr"
     proc = run_cli("bake", BOXES, "--delta", "0.5", "--falloff", "step", "--out", out)
@@ -86,6 +106,9 @@ def test_scene_resolution_is_the_default(tmp_path):
     (["--delta", "1", "--width", "100000", "--height", "100000"], "resolution"),
     (["--delta", "1", "--width", "10"], "--height"),
     (["--delta", "1", "--falloff", "cubic"], "falloff"),
+    (["--delta", "1", "--sparse", "0"], "sparse"),
+    (["--delta", "1", "--sparse", "17"], "sparse"),
+    (["--delta", "1", "--width", "8", "--height", "2", "--sparse", "5"], "sparse"),
 ])
 def test_bad_arguments(tmp_path, args, needle):
     out = tmp_path / "x.exr"

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from .camera_pass import CameraPassRenderer, CameraResult
+from .camera_pass import CameraPassRenderer, CameraResult, prepare
 from .camera import projection_matrix, view_plane
 from .settings import BakeSettings, check_resolution
 from .soup import CameraParams, TriangleSoup
@@ -123,19 +123,53 @@ def coarse_camera(cam: CameraParams, k: int) -> CameraParams:
     return coarse
 
 
+MAX_SPARSE = 16
+
+
+def check_sparse(k, width: int, height: int) -> int:
+    """k as an int, or ValueError with what to change: 1 ≤ k ≤ MAX_SPARSE and the coarse pass keeps
+    at least one pixel in each axis."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= int(k) <= MAX_SPARSE:
+        raise ValueError(f"sparse sampling takes one pixel in k×k, k an integer from 1 to {MAX_SPARSE}; got {k!r}")
+    if round(width / k) < 1 or round(height / k) < 1:
+        raise ValueError(f"{width}×{height} pixels is too small for sparse sampling 1/{k}²")
+    return int(k)
+
+
 def render_sparse(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams,
                   settings: BakeSettings, k: int) -> CameraResult:
     """The camera pass at 1/k² of the pixels, upsampled to cam's resolution (``k`` = 1: the plain
     pass). Stats: the coarse pass's (prefixed ``coarse_``), ``seconds_gbuffer_full`` (the fine
     G-buffer), ``seconds_upsample`` and ``seconds`` (all of it)."""
+    steps = sparse_steps(renderer, soup, cam, settings, k)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def sparse_steps(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams,
+                 settings: BakeSettings, k: int):
+    """render_sparse as a generator of (fraction, text), like CameraPassRenderer.steps (a modal
+    operator advances it; closing it early leaves nothing behind); returns the CameraResult."""
+    k = check_sparse(k, cam.width, cam.height)
     if k == 1:
-        return renderer.render(soup, cam, settings)
+        return (yield from renderer.steps(soup, cam, settings))
     W, H = check_resolution(cam.width, cam.height)
     t0 = time.perf_counter()
     small = coarse_camera(cam, k)
-    low = renderer.render(soup, small, settings)
+    coarse_steps = renderer.steps(soup, small, settings)
+    while True:
+        try:
+            fraction, text = next(coarse_steps)
+        except StopIteration as done:
+            low = done.value
+            break
+        yield 0.9 * fraction, text
+    yield 0.9, "upsampling"
     t1 = time.perf_counter()
-    position, normal, coverage, receives = full_gbuffer(renderer, soup, cam, settings.delta)
+    position, normal, coverage, receives = full_gbuffer(renderer, soup, cam, settings.delta, settings)
     t2 = time.perf_counter()
     # coarse pixels of non-receiving surfaces (accessibility 1) lie on other surfaces than the
     # receivers around them: the plane and normal weights keep them out like any other surface
@@ -155,12 +189,18 @@ def render_sparse(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraP
     return CameraResult(acc, coverage, position, normal, stats)
 
 
-def full_gbuffer(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams, delta: float):
+def full_gbuffer(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams, delta: float,
+                 settings: BakeSettings | None = None):
     """The fine G-buffer alone: position, normal (H, W, 3) float32, coverage and receives (H, W)
-    bool, rows top to bottom."""
+    bool, rows top to bottom. With the pass's settings, the view the coarse pass prepared is
+    reused (the same frustum: ``camera_pass.prepare``)."""
     W, H = check_resolution(cam.width, cam.height)
-    view = to_camera_space(soup, cam)
-    drawn, _ = cull_for_camera(view, cam, delta)
+    if settings is not None:
+        prepared, _ = prepare(soup, cam, settings)
+        view, drawn = prepared.view, prepared.drawn
+    else:
+        view = to_camera_space(soup, cam)
+        drawn, _ = cull_for_camera(view, cam, delta)
     made = renderer.render_gbuffer(view, drawn, projection_matrix(cam), (W, H))
     try:
         renderer.ctx.finish()
