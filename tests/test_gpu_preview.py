@@ -182,8 +182,7 @@ def emulate(ctx, frame, settings, scale):
 @pytest.mark.parametrize("case", [("linear", "objects", 1, False), ("step", "none", 1, False),
                                   ("linear", "objects", 2, False), ("linear", "objects", 1, "ortho"),
                                   ("linear", "objects", 1, "inside")])
-def test_the_gpu_path_equals_the_camera_pass(case):
-    from aov_addon.core.camera_pass import CameraPassRenderer
+def test_the_gpu_path_equals_the_camera_pass(renderer, case):
     from aov_addon.core.viewport import render_preview
     from tests.geometry import boxes_camera, boxes_soup
     falloff, compensation, scale, view = case
@@ -196,7 +195,6 @@ def test_the_gpu_path_equals_the_camera_pass(case):
     if view == "ortho":
         cam = dataclasses.replace(cam, projection="ORTHO", ortho_scale=12.0, clip_start=-40.0, clip_end=40.0)
     settings = BakeSettings(1.0, falloff, compensation=compensation)
-    renderer = CameraPassRenderer()
     p = camera_model.projection_matrix(cam).astype(np.float32)
     frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, cam.width, cam.height,
                                 settings, clip_end=cam.clip_end)
