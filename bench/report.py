@@ -4,6 +4,8 @@
 """
 from __future__ import annotations
 
+import json
+
 import math
 from pathlib import Path
 
@@ -483,9 +485,35 @@ def limit_section(add, results):
     add("")
 
 
+def sibenik_bakes(add):
+    """Sibenik's every-vertex and 1024² texture bakes beside Cycles (bench/bake_targets.py writes
+    them: a Cycles bake of every vertex at 256 samples takes minutes, so it has its own script)."""
+    path = Path(__file__).resolve().parent / "bake_targets.json"
+    if not path.is_file():
+        return
+    data = json.loads(path.read_text())
+    sib = data.get("sibenik")
+    if not sib or not sib.get("rows"):
+        return
+    add(f"Sibenik (`bench/bake_targets.py`, run {data.get('date', '?')} on this machine, "
+        f"{data.get('gl_renderer', '?')}; its own table and method in `bench/bake_targets.md`): "
+        f"every vertex ({sib.get('vertices', 0):,}) and the floor's {sib.get('size', 1024)}² texture, "
+        f"δ = {sib.get('delta')}, against Cycles at {sib.get('reference_samples', '?')} samples × 2 seeds "
+        "(noise removed), beside Cycles bakes of the same targets:")
+    add("")
+    add("| method | target | seconds | RMSE |")
+    add("| --- | --- | --- | --- |")
+    for r in sib["rows"]:
+        rmse = r.get("rmse")
+        add(f"| {r.get('method')} | {r.get('target')} | {f3(r.get('seconds'))} | "
+            + (f"{rmse:.4f} |" if isinstance(rmse, (int, float)) and rmse == rmse else "– |"))
+    add("")
+
+
 def bakes_section(add, results):
     add("## Vertex and texture bakes")
     add("")
+    sibenik_bakes(add)
     b = results.get("bakes")
     if not b or not b.get("rows"):
         add("TODO: not measured in this run" + (f" ({b['missing']})" if b and b.get("missing") else "") + ".")
