@@ -2,6 +2,11 @@
 at 1280×720 and the preview scales 1, 1/2, 1/4, for the sample scenes and Sibenik.
 
     .venv/bin/python bench/viewport_fps.py [--scenes boxes,room,sibenik] [--out bench/viewport_fps.md]
+    .venv/bin/python bench/viewport_fps.py --gui [--scenes boxes,room,sibenik] [--out bench/viewport_gui.md]
+
+``--gui`` (root: the Blender 4.3 chroot of tests/test_e2e.py, under Xvfb) builds and installs the
+extension and runs bench/viewport_gui_driver.py in a real Blender GUI: both preview paths, the gpu
+module's (in a draw handler) and the moderngl worker's, on the same views in the same run.
 
 Runs in the pip bpy (background), through the same path as the add-on's preview worker: the scene
 camera's view and projection matrices → ``core.viewport.camera_from_matrices`` →
@@ -14,7 +19,11 @@ of up to 3 runs, the camera orbited by 1° between runs.
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shutil
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,15 +33,59 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import bpy  # noqa: E402
-
-from aov_addon.blender.extract import camera_params, extract_soup  # noqa: E402
-from aov_addon.core import camera as camera_model  # noqa: E402
-from aov_addon.core.camera_pass import CameraPassRenderer  # noqa: E402
-from aov_addon.core.settings import BakeSettings  # noqa: E402
-from aov_addon.core.viewport import camera_from_matrices, render_preview  # noqa: E402
-
 W, H = 1280, 720
+
+
+def gui(scenes: str, out: str) -> None:
+    """Both paths in a real Blender 4.3 GUI under Xvfb (see the module docstring)."""
+    work = ROOT / "build" / "bench-gui"
+    home = f"/tmp/aov-bench-gui-home-{os.getpid()}"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    env = {**os.environ, "AOV_HOME": home, "AOV_BIND": str((ROOT.parent / "shared").resolve())}
+    root_cmd = ["bash", str(ROOT / "scripts" / "in_blender_root.sh")]
+    version = subprocess.run(root_cmd + ["python3", "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
+                             env=env, capture_output=True, text=True, check=True).stdout.strip()
+    build = subprocess.run(["bash", str(ROOT / "scripts" / "build_extension.sh"), "--python", version,
+                            "--blender-min", "4.2.0", "--out", str(work)], cwd=ROOT, capture_output=True,
+                           text=True, check=True)
+    zip_path = build.stdout.strip().splitlines()[-1]
+    subprocess.run(root_cmd + ["blender", "-b", "--command", "extension", "install-file", "--enable",
+                               "-r", "user_default", zip_path], env=env, check=True, capture_output=True)
+    read_fd, write_fd = os.pipe()
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1600x900x24",
+                             "-nolisten", "tcp"], pass_fds=(write_fd,), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    os.close(write_fd)
+    with os.fdopen(read_fd) as pipe:
+        display = ":" + pipe.readline().strip()
+    report = work / "report.json"
+    try:
+        proc = subprocess.run(root_cmd + ["blender", "-p", "0", "0", "1600", "900", "--python",
+                                          str(ROOT / "bench" / "viewport_gui_driver.py"), "--", str(report), scenes],
+                              env={**env, "DISPLAY": display}, capture_output=True, text=True, timeout=3600)
+    finally:
+        xvfb.terminate()
+        xvfb.wait(30)
+        subprocess.run(["rm", "-rf", home])
+    (work / "blender.log").write_text(proc.stdout + proc.stderr)
+    data = json.loads(report.read_text())
+    if not data["rows"]:
+        raise SystemExit("\n".join(data["errors"]) or "no results")
+    lines = [f"Blender GPU: {data['gpu_renderer']}; moderngl: {data['rows'][0]['gl_renderer']}", "",
+             "| scene | triangles | scale | gpu module s | updates/s | moderngl s | updates/s | gpu vs moderngl: mean diff | p99 | correlation |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in data["rows"]:
+        scale = f"1/{r['scale']}" if r["scale"] > 1 else "1"
+        lines.append(f"| {r['scene']} | {r['triangles']:,} | {scale} | {r['gpu_s']:.3f} | {1 / r['gpu_s']:.2f} | "
+                     f"{r['moderngl_s']:.3f} | {1 / r['moderngl_s']:.2f} | {r['mean_abs_diff']:.5f} | "
+                     f"{r['p99_abs_diff']:.4f} | {r['correlation']:.4f} |")
+    lines += ["", "Runs per cell (after one warm-up): " + ", ".join(
+        f"{r['scene']} 1/{r['scale']}: {r['runs']}" for r in data["rows"])]
+    Path(out).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    if data["errors"]:
+        raise SystemExit("\n".join(data["errors"]))
 
 
 def load(name):
@@ -67,8 +120,19 @@ def readback_seconds(renderer):
 def main(argv=None):
     parser = argparse.ArgumentParser()
     parser.add_argument("--scenes", default="boxes,room,sibenik")
-    parser.add_argument("--out", default=str(ROOT / "bench" / "viewport_fps.md"))
+    parser.add_argument("--out", default=None)
+    parser.add_argument("--gui", action="store_true", help="both paths in a real Blender GUI (root)")
     args = parser.parse_args(argv)
+    if args.gui:
+        return gui(args.scenes, args.out or str(ROOT / "bench" / "viewport_gui.md"))
+    args.out = args.out or str(ROOT / "bench" / "viewport_fps.md")
+    global bpy, camera_params, extract_soup, camera_model, BakeSettings, camera_from_matrices, render_preview
+    import bpy
+    from aov_addon.blender.extract import camera_params, extract_soup
+    from aov_addon.core import camera as camera_model
+    from aov_addon.core.camera_pass import CameraPassRenderer
+    from aov_addon.core.settings import BakeSettings
+    from aov_addon.core.viewport import camera_from_matrices, render_preview
     renderer = CameraPassRenderer()
     rows = []
     for name in args.scenes.split(","):
