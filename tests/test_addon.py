@@ -173,6 +173,22 @@ def test_bake_camera_image_equals_the_command_line(boxes, tmp_path):
     assert np.array_equal(read_image(tmp_path / "op.exr"), expected)
 
 
+def test_sparse_camera_bake_equals_the_command_line(boxes, tmp_path):
+    scene = boxes
+    scene.aov.sparse = 2
+    assert bpy.ops.aov.bake_camera() == {"FINISHED"}
+    got = pixels(bpy.data.images["AOV"])
+    out = tmp_path / "cli.exr"
+    assert cli.main(["bake", str(BOXES), "--delta", "1.0", "--falloff", "linear", "--width", "64",
+                     "--height", "36", "--sparse", "2", "--out", str(out)]) == 0
+    expected = read_image(out)
+    assert np.array_equal(got, expected)
+    full = tmp_path / "full.exr"
+    assert cli.main(["bake", str(BOXES), "--delta", "1.0", "--falloff", "linear", "--width", "64",
+                     "--height", "36", "--out", str(full)]) == 0
+    assert not np.array_equal(read_image(full), expected)  # it did sample sparsely
+
+
 def test_bake_never_overwrites_unless_asked(boxes):
     scene = boxes
     image = bpy.data.images.new("AOV", 4, 4)

@@ -87,6 +87,7 @@ def _memory_chunk(fixed_bytes: int, limit: int, what: str) -> int:
 
 def prepare_camera(context, memory_limit: int) -> PreparedBake:
     from ..core.camera_pass import CameraPassRenderer
+    from ..core.upsample import check_sparse, sparse_steps
     from .extract import camera_params, extract_soup
 
     scene = context.scene
@@ -104,6 +105,10 @@ def prepare_camera(context, memory_limit: int) -> PreparedBake:
     if not aov.use_scene_resolution:
         cam = replace(cam, width=int(aov.width), height=int(aov.height))
     w, h = check_resolution(cam.width, cam.height)
+    try:
+        sparse = check_sparse(aov.sparse, w, h)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
     soup = extract_soup(context.evaluated_depsgraph_get())
     if len(soup) == 0 or not soup.valid.any():
         raise BakeError("the scene has no visible mesh with faces; show or add the objects to bake")
@@ -112,6 +117,8 @@ def prepare_camera(context, memory_limit: int) -> PreparedBake:
     image_name, overwrite, use_image = aov.image_name, aov.overwrite, aov.use_image
 
     def make_steps(ctx):
+        if sparse > 1:
+            return sparse_steps(CameraPassRenderer(ctx), soup, cam, settings, sparse)
         return CameraPassRenderer(ctx).steps(soup, cam, settings, chunk=chunk)
 
     def apply(result):

@@ -147,6 +147,10 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                        description="Image width in pixels")
     height: IntProperty(name="Height", default=1080, min=1, max=16384, subtype="PIXEL",
                         description="Image height in pixels")
+    sparse: IntProperty(
+        name="Sparse", default=1, min=1, max=16,
+        description="Compute one pixel in N×N and upsample edge-aware (depth and normal aware) to "
+        "every pixel: faster, less exact near fine detail (1: every pixel)")
 
     # texture target
     texture_size: IntProperty(name="Size", default=1024, min=1, max=16384, subtype="PIXEL",

@@ -26,6 +26,7 @@ def draw_scene_settings(layout, context):
             sub = box.column(align=True)
             sub.prop(aov, "width")
             sub.prop(aov, "height")
+        box.prop(aov, "sparse")
     elif aov.target == "VERTEX":
         box.prop(aov, "attribute")
         box.prop(aov, "domain")
