@@ -80,18 +80,33 @@ def test_prepare_packs_each_object_as_one_range():
     frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, 64, 36, settings,
                                 clip_end=cam.clip_end)
     tris, groups = frame.triangles.reshape(-1, 3, 4), frame.groups
-    assert sum(c for _s, c in groups) == frame.prisms and len(groups) > 1
-    assert [s for s, _c in groups] == sorted(s for s, _c in groups)
+    assert sum(a + b for _s, a, b in groups) == frame.prisms and len(groups) > 1
+    assert [s for s, _a, _b in groups] == sorted(s for s, _a, _b in groups)
+    assert all(first + a + b == nxt for (first, a, b), (nxt, _c, _d) in zip(groups, groups[1:]))
     assert np.all(tris[frame.prisms:] == 0)
     assert frame.triangles.shape[1] == 3 * gpu_preview.TRIANGLES_PER_ROW
     none = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, 64, 36,
                                BakeSettings(1.0, compensation="none"), clip_end=cam.clip_end)
-    assert none.groups == [(0, frame.prisms)]
+    assert len(none.groups) == 1 and sum(none.groups[0][1:]) == frame.prisms
 
 
-def emulate(ctx, frame, settings, scale):
+def emulate(renderer, frame, settings, scale):
     """The gpu path's passes in moderngl, as blender/gpu_preview.py draws them with the gpu
-    module: the same programs, textures, blend modes and depth tests."""
+    module: the same programs, textures, blend modes and depth tests; on the shared context, whose
+    state and objects it leaves as it found them."""
+    ctx = renderer.ctx
+    mode = ctx.gc_mode
+    ctx.gc_mode = "context_gc"
+    try:
+        return _emulate(ctx, frame, settings, scale)
+    finally:
+        renderer._idle_fbo.use()
+        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+        ctx.gc()
+        ctx.gc_mode = mode
+
+
+def _emulate(ctx, frame, settings, scale):
     from aov_addon.core import upsample
     kernel = gpu_preview.shader_sources(settings)
     prog = {name: ctx.program(vertex_shader="#version 410 core\n" + v, fragment_shader="#version 410 core\n" + f)
@@ -140,17 +155,19 @@ def emulate(ctx, frame, settings, scale):
     rp = prog["resolve"]
     rp["occlusion_sum"].value = 3
     empty = ctx.vertex_array(rp, [])
-    for first, count in frame.groups:
+    for first, entry, exit_ in frame.groups:
         sum_fbo.use()
         sum_fbo.clear(0, 0, 0, 0)
         pos.use(0)
         nrm.use(1)
         tri_tex.use(2)
-        pp["first"].value = first
         ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
-        ctx.cull_face, ctx.depth_func = "front", ">="
         ctx.blend_func = ctx.ONE, ctx.ONE
-        vao.render(instances=count)
+        for start, count, cull, test in ((first, entry, "back", "<="), (first + entry, exit_, "front", ">=")):
+            if count:
+                pp["first"].value = start
+                ctx.cull_face, ctx.depth_func = cull, test
+                vao.render(instances=count)
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         sums.use(3)
         acc_fbo.use()
@@ -176,7 +193,7 @@ def emulate(ctx, frame, settings, scale):
         up["weight_floor"].value = upsample.WEIGHT_FLOOR
         out_fbo.use()
         ctx.vertex_array(up, []).render(vertices=3)
-    return np.frombuffer(out.read(), dtype="f4").reshape(H, W)[::-1]
+    return np.frombuffer(out.read(), dtype="f4").reshape(H, W)[::-1].copy()
 
 
 @pytest.mark.parametrize("case", [("linear", "objects", 1, False), ("step", "none", 1, False),
@@ -188,7 +205,7 @@ def test_the_gpu_path_equals_the_camera_pass(renderer, case):
     falloff, compensation, scale, view = case
     soup = boxes_soup()
     cam = boxes_camera(96, 54)
-    if view == "inside":   # the eye 0.4 above the floor, within δ of it and of the large box
+    if view == "inside":   # the eye 0.4 above the floor, within δ of it: its prisms by their exit faces
         from tests.geometry import look_at
         cam = dataclasses.replace(cam, world_from_camera=look_at(np.array([1.2, -1.2, 0.4]),
                                                                  np.array([0.0, 0.5, 0.3])), lens=18.0)
@@ -198,11 +215,13 @@ def test_the_gpu_path_equals_the_camera_pass(renderer, case):
     p = camera_model.projection_matrix(cam).astype(np.float32)
     frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, cam.width, cam.height,
                                 settings, clip_end=cam.clip_end)
-    got = emulate(renderer.ctx, frame, settings, scale)
+    got = emulate(renderer, frame, settings, scale)
     want, _stats = render_preview(renderer, soup, frame.camera, settings, scale)
     diff = np.abs(got - want)
     assert diff.mean() < 2e-3 and np.quantile(diff, 0.99) < 0.05, (diff.mean(), diff.max())
     assert (want < 0.9).mean() > 0.02   # something is occluded
+    exits = sum(g[2] for g in frame.groups)
+    assert (exits > 0) == (view == "inside") and exits < frame.prisms
 
 
 def test_rules_the_gpu_path_leaves_to_moderngl():

@@ -11,12 +11,16 @@ push constants, vertex inputs, one stage interface, fragment outputs). Passes, e
    (w = covered), a DEPTH_COMPONENT32F depth; depth test LESS.
 2. Per compensation group (each object, or all for ``none``): its occluders' prisms
    (gpu_prism.vert pulls each instance's triangle from an RGBA32F texture, prism.frag runs
-   aov_kernel.glsl) drawn by their exit faces (culling FRONT, depth test GREATER_EQUAL against the
-   G-buffer's depth, depth writes off) and added (ADDITIVE_PREMULT: one + one) into an RG32F sum
-   (front, back); then resolve.frag multiplies (MULTIPLY) an R32F accessibility cleared to 1 by
-   1 − min(1, sum or max). Exit faces are right for every prism, the eye inside one included;
-   with no depth clamp in the gpu module, the projection's far plane is at infinity (perspective)
-   or widened (orthographic) for both the G-buffer and the prisms, so no exit face is clipped.
+   aov_kernel.glsl) added (ADDITIVE_PREMULT: one + one) into an RG32F sum (front, back), depth
+   writes off, depth tested against the G-buffer's depth; then resolve.frag multiplies (MULTIPLY)
+   an R32F accessibility cleared to 1 by 1 − min(1, sum or max). The gpu module has no depth
+   clamp: a prism that may contain the eye or come nearer to it than the near plane's corners is
+   drawn by its exit faces (culling FRONT, GREATER_EQUAL), right for any prism (its exit faces cut
+   by the near plane only cover points nearer than it, where no receiver is); every other prism by
+   its entry faces (culling BACK, LESS_EQUAL), which the near plane cannot cut, so that receivers in
+   front of it are rejected by the depth test, as the camera pass does. The projection's far plane
+   is at infinity (perspective) or the clip range widened (orthographic) for both the G-buffer and
+   the prisms, so no face is clipped beyond the far plane.
 3. At 1/2 and 1/4: steps 1–2 at the coarse size, a full-size G-buffer, then upsample.frag.
 
 ``render`` must run inside a draw callback (or wherever Blender's GPU context is active); it saves
@@ -148,23 +152,27 @@ class GpuPreviewRenderer:
         prism = self.shader("prism", sources)
         resolve = self.shader("resolve", sources)
         box, full = self._box_batch(prism), self._fullscreen_batch()
-        for first, count in frame.groups:
+        for first, entry, exit_ in frame.groups:
             with sum_fb.bind():
                 gpu.state.viewport_set(0, 0, w, h)
                 sum_fb.clear(color=(0.0, 0.0, 0.0, 0.0))
-                gpu.state.depth_test_set("GREATER_EQUAL")
                 gpu.state.depth_mask_set(False)
-                gpu.state.face_culling_set("FRONT")
                 gpu.state.blend_set("ADDITIVE_PREMULT")
                 prism.bind()
                 prism.uniform_float("projection", Matrix(frame.projection.tolist()))
                 prism.uniform_float("reach", float(settings.delta * (1.0 + TOL.prism_margin)))
                 prism.uniform_float("inv_delta", float(1.0 / settings.delta))
-                prism.uniform_int("first", int(first))
                 prism.uniform_sampler("triangles", tris)
                 prism.uniform_sampler("gbuffer_position", pos)
                 prism.uniform_sampler("gbuffer_normal", nrm)
-                box.draw_instanced(prism, instance_start=0, instance_count=int(count))
+                # entry faces in front of the receiver, then exit faces behind it (module docstring)
+                for start, count, culling, test in ((first, entry, "BACK", "LESS_EQUAL"),
+                                                    (first + entry, exit_, "FRONT", "GREATER_EQUAL")):
+                    if count:
+                        gpu.state.face_culling_set(culling)
+                        gpu.state.depth_test_set(test)
+                        prism.uniform_int("first", int(start))
+                        box.draw_instanced(prism, instance_start=0, instance_count=int(count))
                 gpu.state.face_culling_set("NONE")
             with acc_fb.bind():
                 gpu.state.viewport_set(0, 0, w, h)

@@ -3,7 +3,9 @@
 bpy cannot be imported here. Everything the GPU needs for one view, as plain arrays: the G-buffer's
 vertices (camera space, as the camera pass), the occluder triangles packed for vertex pulling
 (``TRIANGLES_PER_ROW`` triangles of 3 RGBA32F texels per row: a.xyz + two-sided, b.xyz, c.xyz),
-sorted by object so that each compensation group is one range of instances, and the projection:
+sorted by object so that each compensation group is one range of instances (its prisms that may
+contain the eye or reach the near plane last: they are drawn by their exit faces, the others by
+their entry faces, as the camera pass does with depth clamp), and the projection:
 the region's own window matrix with its depth row replaced so that no prism face is lost to the
 far plane (Blender's gpu module has no depth clamp). Perspective: the far plane at infinity
 (depth 1 − near/distance); orthographic: the clip range widened by 3·reach on both sides (an
@@ -20,7 +22,7 @@ import dataclasses
 import numpy as np
 
 from . import shader_source
-from .camera_pass import kernel_defines
+from .camera_pass import kernel_defines, prisms_containing_eye
 from .settings import BakeSettings
 from .soup import CameraParams, TriangleSoup
 from .tolerance import TOL
@@ -44,6 +46,18 @@ def supported(settings: BakeSettings) -> str:
     return ""
 
 
+def near_plane_radius(window_matrix) -> float:
+    """The distance from a perspective eye to the corners of its near-plane rectangle (0 for an
+    orthographic view): a prism farther than that from the eye is not cut by the near plane."""
+    p = np.array(window_matrix, dtype=np.float64).reshape(4, 4)
+    if abs(p[3, 3] - 1.0) < 1e-6 and abs(p[3, 2]) < 1e-6:
+        return 0.0
+    near = p[2, 3] / (p[2, 2] - 1.0)
+    x = near * (1.0 + abs(p[0, 2])) / abs(p[0, 0])
+    y = near * (1.0 + abs(p[1, 2])) / abs(p[1, 1])
+    return float(np.sqrt(x * x + y * y + near * near))
+
+
 def preview_projection(window_matrix, reach: float) -> np.ndarray:
     """(4, 4) float64: ``window_matrix`` (row-major) with the far plane at infinity (perspective)
     or the clip range widened by 3·reach (orthographic); x and y rows untouched."""
@@ -64,8 +78,10 @@ def preview_projection(window_matrix, reach: float) -> np.ndarray:
 @dataclasses.dataclass
 class GpuFrame:
     """One view's arrays. gbuffer_* : (m, 3) float32 per vertex (m = 3 × drawn triangles), receives
-    (m,); triangles : (rows, 3 · TRIANGLES_PER_ROW, 4) float32; groups : [(first, count)] ranges of
-    instances, one per compensation group; projection : (4, 4) float32 row-major."""
+    (m,); triangles : (rows, 3 · TRIANGLES_PER_ROW, 4) float32; groups : [(first, entry, exit)], one
+    per compensation group: instances first … first + entry − 1 are drawn by their entry faces
+    (culling back faces, depth test ≤), the next ``exit`` ones by their exit faces (culling front
+    faces, depth test ≥); projection : (4, 4) float32 row-major."""
 
     width: int
     height: int
@@ -93,20 +109,23 @@ def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: 
     receives = np.repeat(view.receives[d].astype(np.float32), 3)
 
     occ = np.nonzero(occluders)[0]
-    order = occ[np.argsort(view.object_index[occ], kind="stable")] if settings.compensation == "objects" else occ
+    reach = settings.delta * (1.0 + TOL.prism_margin)
+    exit_faces = prisms_containing_eye(view.positions[occ], reach + near_plane_radius(window_matrix),
+                                       cam.projection)
+    objects = view.object_index[occ] if settings.compensation == "objects" else np.zeros(len(occ), np.int64)
+    sort = np.lexsort((exit_faces, objects))
+    order, exit_faces, objects = occ[sort], exit_faces[sort], objects[sort]
     k = len(order)
     rows = max(1, -(-k // TRIANGLES_PER_ROW))
     packed = np.zeros((rows * TRIANGLES_PER_ROW, 3, 4), dtype=np.float32)
     packed[:k, :, :3] = view.positions[order]
     packed[:k, 0, 3] = view.two_sided[order]
-    if settings.compensation == "objects" and k:
-        objects = view.object_index[order]
+    groups = []
+    if k:
         starts = np.concatenate([[0], np.nonzero(np.diff(objects))[0] + 1])
-        counts = np.diff(np.concatenate([starts, [k]]))
-        groups = [(int(s), int(c)) for s, c in zip(starts, counts)]
-    else:
-        groups = [(0, k)] if k else []
-    reach = settings.delta * (1.0 + TOL.prism_margin)
+        for start, end in zip(starts, np.concatenate([starts[1:], [k]])):
+            exits = int(exit_faces[start:end].sum())
+            groups.append((int(start), int(end - start) - exits, exits))
     return GpuFrame(int(width), int(height), np.ascontiguousarray(position, np.float32),
                     np.ascontiguousarray(normal, np.float32), np.ascontiguousarray(face, np.float32),
                     receives, packed.reshape(rows, 3 * TRIANGLES_PER_ROW, 4), groups,
