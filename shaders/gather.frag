@@ -169,8 +169,8 @@ void main() {
                 blocked = blocked || away <= coplanar;
                 contact = contact || away <= AOV_CONTACT;
             }
-            sum += flip ? aov_occlusion(a, c, b, n, false, coplanar)
-                        : aov_occlusion(a, b, c, n, c0.w > 0.5, coplanar);
+            // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes
+            sum += aov_occlusion(a, flip ? c : b, flip ? b : c, n, !flip && c0.w > 0.5, coplanar);
         }
         ++k;
         if (k >= run_end) phase = 0;
