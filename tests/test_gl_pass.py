@@ -221,6 +221,20 @@ def test_prepared_view_is_reused_only_for_unchanged_geometry_and_view(renderer):
     other = dataclasses.replace(cam, clip_start=cam.clip_start * 1.5)
     assert not renderer.render(soup, other, settings).stats["prepared_reused"]
     assert not renderer.render(soup, cam, dataclasses.replace(settings, delta=0.8)).stats["prepared_reused"]
+    assert len(camera_pass._PREPARED) == camera_pass.PREPARED_KEEP
+
+
+def test_prepared_views_stay_within_their_memory(renderer, monkeypatch):
+    from aov_addon.core import camera_pass
+
+    soup, cam = boxes_soup(), boxes_camera(24, 14)
+    camera_pass.clear_prepared()
+    prepared, _ = camera_pass.prepare(soup, cam, BakeSettings(1.0, "linear"))
+    monkeypatch.setattr(camera_pass, "PREPARED_MAX_BYTES", prepared.nbytes - 1)
+    camera_pass.clear_prepared()
+    renderer.render(soup, cam, BakeSettings(1.0, "linear"))
+    assert not renderer.render(soup, cam, BakeSettings(1.0, "linear")).stats["prepared_reused"]
+    assert len(camera_pass._PREPARED) == 0
 
 
 def test_gbuffer_in_chunks_equals_one_draw(renderer, monkeypatch):

@@ -7,6 +7,7 @@ extract (blender/) → ``view.to_camera_space`` → ``render_gbuffer`` → ``acc
 from __future__ import annotations
 
 import hashlib
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -32,8 +33,10 @@ GBUFFER_CHUNK = 262144
 # bytes of GPU memory per pixel: G-buffer position and normal (RGBA32F), depth (32 bit),
 # accessibility (R32F), front/back sums (RG32F)
 BYTES_PER_PIXEL = 16 + 16 + 4 + 4 + 8
-# prepared views kept for unchanged geometry and camera (see ``prepare``)
+# prepared views kept for unchanged geometry and camera (see ``prepare``), and the CPU memory
+# they may hold together
 PREPARED_KEEP = 2
+PREPARED_MAX_BYTES = 512 << 20
 
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
@@ -147,7 +150,16 @@ class PreparedView:
     groups: list
 
 
+    @property
+    def nbytes(self) -> int:
+        arrays = [self.drawn, self.occluders, self.occ_pos, self.occ_two, self.occ_obj, self.eye_inside]
+        arrays += [getattr(self.view, f) for f in ("positions", "normals", "face_normals", "two_sided",
+                                                   "casts", "receives", "object_index", "source_index")]
+        return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
+
+
 _PREPARED: OrderedDict = OrderedDict()
+_PREPARED_LOCK = threading.Lock()  # the viewport's worker thread prepares too
 
 
 def _soup_digest(soup: TriangleSoup) -> bytes:
@@ -175,9 +187,10 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         key = (_soup_digest(soup), np.asarray(cam.world_from_camera, np.float64).tobytes(),
                cam.projection, None if frustum is None else np.round(frustum, 12).tobytes(),
                float(settings.delta), settings.rule, settings.nodes, settings.compensation)
-        if key in _PREPARED:
-            _PREPARED.move_to_end(key)
-            return _PREPARED[key], True
+        with _PREPARED_LOCK:
+            if key in _PREPARED:
+                _PREPARED.move_to_end(key)
+                return _PREPARED[key], True
     view = to_camera_space(soup, cam)
     if frustum_culling:
         drawn, occluders = cull_for_camera(view, cam, settings.delta)
@@ -191,16 +204,19 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         groups = [np.arange(len(occ_pos))] if len(occ_pos) else []
     eye_inside = prisms_containing_eye(occ_pos, settings.delta * (1.0 + TOL.prism_margin), cam.projection)
     prepared = PreparedView(view, drawn, occluders, occ_pos, occ_two, occ_obj, eye_inside, groups)
-    if key is not None:
-        _PREPARED[key] = prepared
-        while len(_PREPARED) > PREPARED_KEEP:
-            _PREPARED.popitem(last=False)
+    if key is not None and prepared.nbytes <= PREPARED_MAX_BYTES:
+        with _PREPARED_LOCK:
+            _PREPARED[key] = prepared
+            while (len(_PREPARED) > PREPARED_KEEP
+                   or sum(v.nbytes for v in _PREPARED.values()) > PREPARED_MAX_BYTES):
+                _PREPARED.popitem(last=False)
     return prepared, False
 
 
 def clear_prepared() -> None:
     """Forget every kept PreparedView (benchmarks time cold passes)."""
-    _PREPARED.clear()
+    with _PREPARED_LOCK:
+        _PREPARED.clear()
 
 
 class CameraPassRenderer:
