@@ -204,6 +204,13 @@ def write(results, out: Path):
     limit_section(add, results)
     bakes_section(add, results)
     perf_section(add, results)
+    add("## On a GPU")
+    add("")
+    add("Not measured: the `device` tool lent no GPU machine to this task (its status: not drawn), so "
+        "there is no GPU table and the issue's absolute target (Sibenik's camera pass at 1280×720 in "
+        "under 10 ms) is untested. Where one is lent, `AOV_GL_BACKEND=egl make bench` on it gives the "
+        "same report with the card in the GL row.")
+    add("")
     if results.get("notes"):
         add("## Notes from this run")
         add("")
