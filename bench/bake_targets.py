@@ -135,7 +135,63 @@ def split_floor():
     return cathedral, floor
 
 
-def sibenik(ctx, samples: list[int], size: int) -> dict:
+class _CyclesCache:
+    """Cycles' Sibenik bakes, kept in ``cache_dir`` (one npz per bake, float32; not committed:
+    ``out/`` is ignored) so that a rerun of our side reuses them. A bake is keyed by samples, seed,
+    δ, size, the vertex/corner/floor counts and Blender's version; its recorded seconds come back
+    with it (``cached`` is set in the rows that reused one). Vertex bakes keep the per-corner
+    values too (``corners_<n>_<seed>``: what Cycles baked at each face corner)."""
+
+    def __init__(self, cache_dir, delta, size, objects):
+        self.dir = Path(cache_dir) if cache_dir else None
+        counts = "-".join(f"{len(o.data.vertices)}.{len(o.data.loops)}" for o in objects)
+        self.key = f"d{delta:g}_s{size}_{counts}_b{bpy.app.version_string.split()[0]}"
+        self.objects = objects
+        self.used = False
+        self.made = []          # when the reused bakes were made (UTC)
+        if self.dir:
+            self.dir.mkdir(parents=True, exist_ok=True)
+
+    def _path(self, kind, n, seed):
+        return self.dir / f"cycles_sibenik_{kind}_{n}_{seed}_{self.key}.npz" if self.dir else None
+
+    def _load(self, path):
+        """The stored bake at ``path`` (None: not stored)."""
+        if path is None or not path.exists():
+            return None
+        self.used = True
+        self.made.append(time.strftime("%Y-%m-%d %H:%M", time.gmtime(path.stat().st_mtime)))
+        return np.load(path)
+
+    def vertices(self, n, seed, bake):
+        path = self._path("vertex", n, seed)
+        d = self._load(path)
+        if d is not None:
+            return d["values"].astype(np.float64), float(d["seconds"])
+        values, seconds = bake()
+        if path is not None:
+            corners = []
+            for ob in self.objects:
+                attr = ob.data.color_attributes["CyclesAO"]
+                rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
+                attr.data.foreach_get("color", rgba)
+                corners.append(rgba.reshape(-1, 4)[:, 0])
+            np.savez(path, values=values.astype(np.float32), seconds=seconds,
+                     corners=np.concatenate(corners))
+        return values, seconds
+
+    def texture(self, n, seed, bake):
+        path = self._path("texture", n, seed)
+        d = self._load(path)
+        if d is not None:
+            return d["values"].astype(np.float64), d["covered"], float(d["seconds"])
+        values, covered, seconds = bake()
+        if path is not None:
+            np.savez(path, values=values.astype(np.float32), covered=covered, seconds=seconds)
+        return values, covered, seconds
+
+
+def sibenik(ctx, samples: list[int], size: int, cache_dir=None, cycles_only: bool = False) -> dict:
     import make_cycles_bake_refs as cyc
     import scenes
 
@@ -153,9 +209,12 @@ def sibenik(ctx, samples: list[int], size: int) -> dict:
     # samples is its noise, measured from the two seeds (RMSE(a − b)/√2); the pair at the highest
     # count is the reference for ours (its noise removed by error_stats)
     pairs_v, pairs_t = {}, {}
+    cache = _CyclesCache(cache_dir, delta, size, objects)
     for n in samples:
-        pairs_v[n] = [cyc.bake_vertices(objects, n, seed, delta) for seed in (1, 2)]
-        pairs_t[n] = [cyc.bake_texture(floor, size, n, seed, delta) for seed in (1, 2)]
+        pairs_v[n] = [cache.vertices(n, seed, lambda n=n, seed=seed: cyc.bake_vertices(objects, n, seed, delta))
+                      for seed in (1, 2)]
+        pairs_t[n] = [cache.texture(n, seed, lambda n=n, seed=seed: cyc.bake_texture(floor, size, n, seed, delta))
+                      for seed in (1, 2)]
         (va, tva), (vb, _) = pairs_v[n]
         (ta, ca, tta), (tb, cb, _) = pairs_t[n]
         for target, seconds, a, b, mask in (("vertex", tva, va, vb, np.ones(len(va), bool)),
@@ -165,6 +224,9 @@ def sibenik(ctx, samples: list[int], size: int) -> dict:
                                 "seconds": round(seconds, 3), "rmse": float(np.sqrt(np.mean(d * d) / 2)),
                                 "values": int(mask.sum())})
         print(out["rows"][-2:], flush=True)
+    out["cycles_cached"] = [min(cache.made), max(cache.made)] if cache.used else None
+    if cycles_only:
+        return out
     top = max(samples)
     ref_v = [(v, t) for v, t in pairs_v[top]]
     ref_t = pairs_t[top]
@@ -218,7 +280,12 @@ def write(report: dict, base: Path):
                   f"({s['floor_triangles']} triangles) at {s['size']}², falloff step. Cycles' RMSE is its "
                   "noise (two seeds); ours is against Cycles at "
                   f"{s['reference_samples']} samples × 2 seeds, their noise removed. Seconds: one bake "
-                  "after the scene is loaded (AOV: extraction, receivers and GPU work).", "",
+                  "after the scene is loaded (AOV: extraction, receivers and GPU work)."
+                  + (f" Cycles' bakes were made by this script on this machine between "
+                     f"{s['cycles_cached'][0]} and {s['cycles_cached'][1]} UTC and reused from its cache "
+                     "(`--cycles-cache`)." if s.get("cycles_cached") else "")
+                  + " Vertex point mode bakes a corner at a crease at the limit from inside its face "
+                  "(as Cycles does); `bench/vertex_referee.md` separates the residual's causes.", "",
                   "| method | target | seconds | RMSE | p99 | max | bias |",
                   "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
         for r in s["rows"]:
@@ -237,6 +304,10 @@ def main(argv=None):
     parser.add_argument("--samples", default="16,64,256")
     parser.add_argument("--size", type=int, default=1024)
     parser.add_argument("--out", default=str(ROOT / "bench" / "bake_targets"))
+    parser.add_argument("--cycles-cache", default=str(ROOT / "out" / "bake_targets_cache"),
+                        help="folder for Cycles' Sibenik bakes, reused on a rerun ('' for none)")
+    parser.add_argument("--cycles-only", action="store_true",
+                        help="only bake (and cache) Cycles' Sibenik targets; writes no report")
     args = parser.parse_args(argv)
     if not (args.accuracy or args.sibenik):
         args.accuracy = args.sibenik = True
@@ -248,8 +319,12 @@ def main(argv=None):
                    "date": time.strftime("%Y-%m-%d")})
     if args.accuracy:
         report["accuracy"] = accuracy(ctx)
+    if args.cycles_only:
+        sibenik(ctx, [int(x) for x in args.samples.split(",")], args.size, args.cycles_cache, True)
+        return
     if args.sibenik:
-        report["sibenik"] = sibenik(ctx, [int(x) for x in args.samples.split(",")], args.size)
+        report["sibenik"] = sibenik(ctx, [int(x) for x in args.samples.split(",")], args.size,
+                                    args.cycles_cache)
     write(report, base)
 
 
