@@ -2,7 +2,8 @@
 timings beside Cycles AO bakes of the same targets, measured in the same run on the same machine.
 
     .venv/bin/python bench/bake_targets.py [--accuracy] [--sibenik] [--samples 16,64,256]
-        [--size 1024] [--out bench/bake_targets]
+        [--size 1024] [--out bench/bake_targets] [--cycles-cache out/bake_targets_cache]
+        [--cycles-only]
 
 Writes bench/bake_targets.md and .json.
 
@@ -17,7 +18,9 @@ objects and a size² texture bake of the floor, falloff ``step`` (Cycles AO at �
 seconds (the bake after the scene is loaded: extraction, receivers, GPU work; Cycles: one bake)
 and RMSE. Cycles at each of ``--samples`` bakes twice (seeds 1, 2): it converges to the truth, so
 its RMSE is its noise, RMSE(a − b)/√2; ours is measured against the pair at the highest count,
-that pair's noise removed (core/metrics.error_stats).
+that pair's noise removed (core/metrics.error_stats). Cycles' Sibenik bakes (values, per-corner
+values, seconds) are kept in ``--cycles-cache`` and reused by later runs (the report says when
+they were made); ``--cycles-only`` fills the cache and writes no report.
 """
 from __future__ import annotations
 
