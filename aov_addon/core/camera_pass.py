@@ -149,7 +149,6 @@ class PreparedView:
     eye_inside: np.ndarray
     groups: list
 
-
     @property
     def nbytes(self) -> int:
         arrays = [self.drawn, self.occluders, self.occ_pos, self.occ_two, self.occ_obj, self.eye_inside]
