@@ -6,7 +6,8 @@ camera frame in screen pixels) and WORKDIR/ready_off, waits for the test's scree
 turns *AOV Preview* on (Device: Blender GPU, the default), waits for its result to be drawn, writes
 ready_on, waits for on.done; does the same with Device: Standalone GL (ready_on_moderngl,
 on_moderngl.done); then, in a user orthographic view, compares the gpu path's accessibility (read
-back from its texture) with the moderngl path's for the same matrices; moves an object and undoes
+back from its texture) with the moderngl path's for the same matrices, and once more with the
+quadrature rule; moves an object and undoes
 it (the preview recomputes, one handler); toggles the preview 100 times and checks that one handler is left (one redraw = one draw call),
 times redraws with the preview off and on, bakes the camera pass of the camera (in this Blender, on
 a worker thread) at the camera frame's size into WORKDIR/bake.npy, writes WORKDIR/report.json and
@@ -223,6 +224,19 @@ def _step():
                 raise RuntimeError(f"the ortho view was not drawn: {preview.stats}")
             return 0.2
         compare_paths("ortho")
+        # the quadrature rule: its Gauss-Legendre nodes as push-constant arrays
+        aov = bpy.context.scene.aov
+        state["rule"] = aov.rule
+        aov.rule = "quadrature"
+        state.update(phase="quadrature", started=time.time())
+        return 0.5
+    if phase == "quadrature":
+        if drawn_state(preview) is None or not drawn_state(preview).accessibility:
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the quadrature rule was not drawn: {preview.stats}")
+            return 0.2
+        compare_paths("quadrature")
+        bpy.context.scene.aov.rule = state["rule"]
         # an edit and its undo: each recomputes the preview, one handler stays
         before = preview.stats["gpu_updates"]
         obj = next(o for o in bpy.context.scene.objects if o.type == "MESH" and o.name != "Floor")

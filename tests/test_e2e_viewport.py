@@ -4,8 +4,8 @@ sample_blends/boxes.blend from the camera's view: screenshots with the preview o
 each device (Blender's gpu module, the default, and the standalone moderngl context); for each, the
 darkening ratio on/off inside the camera frame correlates ≥ 0.9 with the camera pass baked (in the
 same Blender) from the scene's camera at the frame's size and resampled to the screen; in the camera
-view and in a user orthographic view the gpu path's accessibility equals the moderngl path's for the
-same matrices (mean difference ≤ 0.01); an edit and its undo each recompute it; no Python or GPU
+view and in a user orthographic view (there also with the quadrature rule) the gpu path's
+accessibility equals the moderngl path's for the same matrices (mean difference ≤ 0.01); an edit and its undo each recompute it; no Python or GPU
 error is printed and the gpu path never falls back; toggling 100 times leaves one handler (one redraw calls it once) and toggling
 off leaves none; redrawing an unchanged view starts no new computation.
 """
@@ -122,7 +122,7 @@ def test_viewport_preview_matches_the_bake(installed):
     assert lit.mean() > 0.5
     for name, r in correlations.items():
         assert r >= 0.9, f"correlation ({name}) {r:.3f}; report {report}"
-    for name, projection in (("camera", "PERSP"), ("ortho", "ORTHO")):
+    for name, projection in (("camera", "PERSP"), ("ortho", "ORTHO"), ("quadrature", "ORTHO")):
         assert report[f"{name}_projection"] == projection
         assert report[f"{name}_mean_abs_diff"] <= 0.01, {k: v for k, v in report.items() if k.startswith(name)}
         assert report[f"{name}_occluded_fraction"] > 0.02, report

@@ -149,6 +149,8 @@ def _emulate(ctx, frame, settings, scale):
     pp["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
     pp["inv_delta"].value = 1.0 / settings.delta
     pp["triangles"].value, pp["gbuffer_position"].value, pp["gbuffer_normal"].value = 2, 0, 1
+    for name, values in gpu_preview.kernel_arrays(settings).items():
+        pp[name].write(values.astype("f4").tobytes())
     corners = ctx.buffer(np.arange(8, dtype="f4").tobytes())
     index = ctx.buffer(np.array(gpu_preview.BOX_TRIANGLES, dtype="i4").tobytes())
     vao = ctx.vertex_array(pp, [(corners, "1f", "corner")], index_buffer=index, index_element_size=4)
@@ -198,7 +200,8 @@ def _emulate(ctx, frame, settings, scale):
 
 @pytest.mark.parametrize("case", [("linear", "objects", 1, False), ("step", "none", 1, False),
                                   ("linear", "objects", 2, False), ("linear", "objects", 1, "ortho"),
-                                  ("linear", "objects", 1, "inside")])
+                                  ("linear", "objects", 1, "inside"), ("linear", "objects", 1, "quadrature"),
+                                  ("step", "objects", 1, "split")])
 def test_the_gpu_path_equals_the_camera_pass(renderer, case):
     from aov_addon.core.viewport import render_preview
     from tests.geometry import boxes_camera, boxes_soup
@@ -211,7 +214,8 @@ def test_the_gpu_path_equals_the_camera_pass(renderer, case):
                                                                  np.array([0.0, 0.5, 0.3])), lens=18.0)
     if view == "ortho":
         cam = dataclasses.replace(cam, projection="ORTHO", ortho_scale=12.0, clip_start=-40.0, clip_end=40.0)
-    settings = BakeSettings(1.0, falloff, compensation=compensation)
+    rule = view if view in ("quadrature", "split") else "exact"
+    settings = BakeSettings(1.0, falloff, rule=rule, compensation=compensation)
     p = camera_model.projection_matrix(cam).astype(np.float32)
     frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, cam.width, cam.height,
                                 settings, clip_end=cam.clip_end)
@@ -224,8 +228,10 @@ def test_the_gpu_path_equals_the_camera_pass(renderer, case):
     assert (exits > 0) == (view == "inside") and exits < frame.prisms
 
 
-def test_rules_the_gpu_path_leaves_to_moderngl():
-    assert gpu_preview.supported(BakeSettings(1.0, "linear")) == ""
-    assert gpu_preview.supported(BakeSettings(1.0, "step", rule="paper")) == ""
-    assert gpu_preview.supported(BakeSettings(1.0, "linear", rule="quadrature"))
-    assert gpu_preview.supported(BakeSettings(1.0, "linear", rule="split"))
+def test_every_rule_runs_on_the_gpu_path():
+    for rule in ("exact", "paper", "split", "quadrature"):
+        for falloff in ("linear", "step"):
+            assert gpu_preview.supported(BakeSettings(1.0, falloff, rule=rule)) == ""
+    arrays = gpu_preview.kernel_arrays(BakeSettings(1.0, "linear", rule="quadrature", nodes=4))
+    assert sorted(arrays) == ["aov_lin_w", "aov_lin_x", "aov_log_w", "aov_log_x"]
+    assert gpu_preview.kernel_arrays(BakeSettings(1.0, "linear")) == {}

@@ -165,6 +165,10 @@ class GpuPreviewRenderer:
                 prism.uniform_sampler("triangles", tris)
                 prism.uniform_sampler("gbuffer_position", pos)
                 prism.uniform_sampler("gbuffer_normal", nrm)
+                for name, values in core.kernel_arrays(settings).items():
+                    prism.uniform_vector_float(prism.uniform_from_name(name),
+                                               gpu.types.Buffer("FLOAT", len(values), values.tolist()), 1,
+                                               len(values))
                 # entry faces in front of the receiver, then exit faces behind it (module docstring)
                 for start, count, culling, test in ((first, entry, "BACK", "LESS_EQUAL"),
                                                     (first + entry, exit_, "FRONT", "GREATER_EQUAL")):

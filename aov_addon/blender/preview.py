@@ -20,7 +20,7 @@ With *Device* = Blender GPU (the default) a changed key is computed right in the
 instead, through Blender's ``gpu`` module (``gpu_preview.py``: the same G-buffer, prisms with the
 shared kernel, compensation and upsampling shaders, on the viewport's own GPU context; nothing is
 read back but one texel to time it). It falls back to the worker (printing why, once) where that
-path cannot run: the quadrature and split rules, or a shader that fails to build.
+path cannot run (a shader that fails to build on this GPU backend).
 
 Shaders are created on the first draw (never at import, never in background mode, where nothing
 draws). GPU state (blend, depth test, depth mask) is saved and restored around the draw.

@@ -213,8 +213,7 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
     preview_path: EnumProperty(
         name="Device", default="GPU", update=_preview_changed,
         items=[("GPU", "Blender GPU", "Blender's gpu module in the viewport's own GPU context "
-                "(falls back to the standalone context where it cannot run: the quadrature and "
-                "split rules, a shader error)"),
+                "(falls back to the standalone context if its shaders fail to build)"),
                ("MODERNGL", "Standalone GL", "The bake's camera pass on a standalone OpenGL "
                 "context on a worker thread, its result uploaded (the UI never waits)")],
         description="Where the preview's kernel runs")

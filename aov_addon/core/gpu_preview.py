@@ -22,7 +22,8 @@ import dataclasses
 import numpy as np
 
 from . import shader_source
-from .camera_pass import kernel_defines, prisms_containing_eye
+from .camera_pass import kernel_defines, occluder_arrays, prisms_containing_eye
+from .kernel import gauss_legendre_01, split_nodes
 from .settings import BakeSettings
 from .soup import CameraParams, TriangleSoup
 from .tolerance import TOL
@@ -38,12 +39,23 @@ BOX_TRIANGLES = [(0, 2, 1), (1, 2, 3), (4, 5, 6), (5, 7, 6), (0, 1, 4), (1, 5, 4
 
 
 def supported(settings: BakeSettings) -> str:
-    """'' when the gpu path can run these settings, else why not (the moderngl path runs them)."""
-    if settings.rule == "quadrature" and settings.falloff == "linear":
-        return "the quadrature rule needs uniform arrays: computed by the moderngl path"
-    if settings.rule == "split":
-        return "the split rule subdivides occluders: computed by the moderngl path"
+    """'' when the gpu path can run these settings, else why not (the moderngl path runs them).
+    Every rule runs today (split: the occluders are bisected on the CPU, as for the bake;
+    quadrature: its nodes are push-constant arrays, ``kernel_arrays``)."""
     return ""
+
+
+def kernel_arrays(settings: BakeSettings) -> dict:
+    """{uniform name: float32 values} of the kernel's arrays (the quadrature rule's Gauss–Legendre
+    nodes and weights on [0, 1]; camera_pass.set_kernel_uniforms for moderngl); {} for others."""
+    if not (settings.rule == "quadrature" and settings.falloff == "linear"):
+        return {}
+    arrays = {}
+    for part, count in zip(("log", "lin"), split_nodes(settings.nodes)):
+        xs, ws = gauss_legendre_01(count)
+        arrays[f"aov_{part}_x"] = np.asarray(xs, np.float32)
+        arrays[f"aov_{part}_w"] = np.asarray(ws, np.float32)
+    return arrays
 
 
 def near_plane_radius(window_matrix) -> float:
@@ -108,18 +120,18 @@ def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: 
     face = np.repeat(view.face_normals[d], 3, axis=0)
     receives = np.repeat(view.receives[d].astype(np.float32), 3)
 
-    occ = np.nonzero(occluders)[0]
+    positions, two_sided, objects = occluder_arrays(view, occluders, settings)
     reach = settings.delta * (1.0 + TOL.prism_margin)
-    exit_faces = prisms_containing_eye(view.positions[occ], reach + near_plane_radius(window_matrix),
-                                       cam.projection)
-    objects = view.object_index[occ] if settings.compensation == "objects" else np.zeros(len(occ), np.int64)
+    exit_faces = prisms_containing_eye(positions, reach + near_plane_radius(window_matrix), cam.projection)
+    if settings.compensation != "objects":
+        objects = np.zeros(len(positions), np.int64)
     sort = np.lexsort((exit_faces, objects))
-    order, exit_faces, objects = occ[sort], exit_faces[sort], objects[sort]
-    k = len(order)
+    exit_faces, objects = exit_faces[sort], objects[sort]
+    k = len(sort)
     rows = max(1, -(-k // TRIANGLES_PER_ROW))
     packed = np.zeros((rows * TRIANGLES_PER_ROW, 3, 4), dtype=np.float32)
-    packed[:k, :, :3] = view.positions[order]
-    packed[:k, 0, 3] = view.two_sided[order]
+    packed[:k, :, :3] = positions[sort]
+    packed[:k, 0, 3] = two_sided[sort]
     groups = []
     if k:
         starts = np.concatenate([[0], np.nonzero(np.diff(objects))[0] + 1])
