@@ -54,36 +54,34 @@ bool aov_edge_in_ball(vec3 a, vec3 d, float qa, float r2, out float t0, out floa
 }
 
 // The part of the contour of (polygon ∩ ball) along edge (a, b): the chord [enter, leave] of the edge
-// inside the ball and the circle arcs on_a -> arc_mid and arc_mid2 -> on_b that replace the rest (an
-// edge outside the ball: enter = leave = arc_mid = arc_mid2, a point of the circle between on_a and
-// on_b, splitting that arc in two). Branch free: SIMD lanes (llvmpipe) run every path anyway, so
-// each edge costs one chord and two arcs whatever its case.
+// inside the ball (enter = leave = a when the edge misses it) and the angle about m of the circle
+// arcs before and after it: a -> enter and leave -> b seen from the disc's centre where the edge
+// meets the ball (no arc where its end is inside), a -> middle -> b where it misses it. An arc's
+// angle needs only directions from the centre, and the arcs' vectors (end - start) telescope around
+// the closed contour to the chords' (enter - leave). Branch free: SIMD lanes (llvmpipe) run every
+// path anyway, so each edge costs one chord and two arc angles whatever its case.
 struct AovEdge {
-    vec3 enter; vec3 leave; vec3 arc1_start; vec3 arc1_end; vec3 arc2_start; vec3 arc2_end;
+    vec3 enter; vec3 leave; float dphi;
 };
 
-AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, float rho, float r2) {
+float aov_arc_angle(vec3 u, vec3 v, vec3 m) {
+    return atan(dot(m, cross(u, v)), dot(u, v));
+}
+
+AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, vec3 m, float r2) {
     vec3 d = b - a;
     float qa = max(dot(d, d), AOV_CROSS_FLOOR);
     float t0, t1;
     bool inside = aov_edge_in_ball(a, d, qa, r2, t0, t1);
-    vec3 on_a = centre + rho * aov_safe_normalize(a - centre);
-    vec3 on_b = centre + rho * aov_safe_normalize(b - centre);
-    vec3 middle = centre + rho * aov_safe_normalize(0.5 * (a + b) - centre);
     AovEdge edge;
-    edge.enter = inside ? a + d * t0 : middle;
-    edge.leave = inside ? a + d * t1 : middle;
-    edge.arc1_start = on_a;
-    edge.arc1_end = inside && t0 <= 0.0 ? on_a : edge.enter;
-    edge.arc2_start = inside && t1 >= 1.0 ? on_b : edge.leave;
-    edge.arc2_end = on_b;
+    edge.enter = inside ? a + d * t0 : a;
+    edge.leave = inside ? a + d * t1 : a;
+    vec3 middle = 0.5 * (a + b);
+    vec3 arc1_end = inside ? (t0 <= 0.0 ? a : edge.enter) : middle;
+    vec3 arc2_start = inside ? (t1 >= 1.0 ? b : edge.leave) : middle;
+    edge.dphi = aov_arc_angle(a - centre, arc1_end - centre, m)
+              + aov_arc_angle(arc2_start - centre, b - centre, m);
     return edge;
-}
-
-float aov_arc_angle(vec3 start, vec3 end, vec3 centre, vec3 m) {
-    vec3 u = start - centre;
-    vec3 v = end - centre;
-    return atan(dot(m, cross(u, v)), dot(u, v));
 }
 
 // Contour integral of w x dw around (polygon ∩ ball of the given radius): chords' great arcs plus
@@ -91,7 +89,6 @@ float aov_arc_angle(vec3 start, vec3 end, vec3 centre, vec3 m) {
 vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
     float r2 = radius * radius;
     float rho2 = max(r2 - h * h, 0.0);
-    float rho = sqrt(rho2);
     vec3 centre = m * h;
     vec3 total = vec3(0.0);
     vec3 chord = vec3(0.0);
@@ -100,11 +97,10 @@ vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
         vec3 a = poly[i];
         vec3 b = poly[(i + 1) & 3];
         if (dot(b - a, b - a) <= AOV_CROSS_FLOOR) continue;
-        AovEdge edge = aov_edge_parts(a, b, centre, rho, r2);
+        AovEdge edge = aov_edge_parts(a, b, centre, m, r2);
         total += aov_edge_term(edge.enter, edge.leave);
-        chord += (edge.arc1_end - edge.arc1_start) + (edge.arc2_end - edge.arc2_start);
-        dphi += aov_arc_angle(edge.arc1_start, edge.arc1_end, centre, m)
-              + aov_arc_angle(edge.arc2_start, edge.arc2_end, centre, m);
+        chord += edge.enter - edge.leave;
+        dphi += edge.dphi;
     }
     return total + (h / r2) * cross(m, chord) + ((rho2 / r2) * dphi) * m;
 }
@@ -142,7 +138,6 @@ float aov_asinh(float x) {
 // = |n.V|/2 - |h| J with V the contour of aov_ball_contour and J = ∫_Q (n.y)/|y|^3 dA.
 float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
     float rho2 = max(1.0 - h * h, 0.0);
-    float rho = sqrt(rho2);
     float hh = abs(h);
     float sgn = h < 0.0 ? -1.0 : 1.0;
     vec3 centre = m * h;
@@ -157,16 +152,15 @@ float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
         vec3 d = b - a;
         float qa = dot(d, d);
         if (qa <= AOV_CROSS_FLOOR) continue;
-        AovEdge edge = aov_edge_parts(a, b, centre, rho, 1.0);
+        AovEdge edge = aov_edge_parts(a, b, centre, m, 1.0);
         total += aov_edge_term(edge.enter, edge.leave);
         omega += sgn * aov_solid_angle(centre, edge.enter, edge.leave);
         vec3 e_hat = d * inversesqrt(qa);
         float s_in = dot(edge.enter, e_hat), s_out = dot(edge.leave, e_hat);
         float line = sqrt(max(dot(edge.enter, edge.enter) - s_in * s_in, hh * hh));
         boundary -= dot(n, cross(e_hat, m)) * (aov_asinh(s_out / line) - aov_asinh(s_in / line));
-        chord += (edge.arc1_end - edge.arc1_start) + (edge.arc2_end - edge.arc2_start);
-        dphi += aov_arc_angle(edge.arc1_start, edge.arc1_end, centre, m)
-              + aov_arc_angle(edge.arc2_start, edge.arc2_end, centre, m);
+        chord += edge.enter - edge.leave;
+        dphi += edge.dphi;
     }
     total += h * cross(m, chord) + (rho2 * dphi) * m;
     omega += (1.0 - hh) * dphi;
