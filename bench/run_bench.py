@@ -528,8 +528,9 @@ def run_bakes(cfg: Config, renderer_ctx):
                     times.append(time.perf_counter() - t)
                 err = None
                 if ref is not None and f"vertex_{falloff}_a" in ref:
-                    a = ref[f"vertex_{falloff}_a"].astype(np.float64)
-                    b = ref[f"vertex_{falloff}_b"].astype(np.float64)
+                    part = info.reference_slice(json.loads(str(ref["meta"]))["vertex_counts"])
+                    a = ref[f"vertex_{falloff}_a"].astype(np.float64)[part]
+                    b = ref[f"vertex_{falloff}_b"].astype(np.float64)[part]
                     if a.shape == values.shape:
                         err = error_stats(values, a, b, np.ones(values.shape, bool))
                 rows.append(dict(scene=name, target="vertex", falloff=falloff, receivers=len(values),
