@@ -5,9 +5,10 @@ No bpy. Three measurements on one G-buffer of a real scene:
 * microbenchmark: a full-screen pass in which every covered pixel evaluates the same N triangles,
   placed in its own tangent frame within δ (every pair does the kernel's full work, no lane
   diverges): pairs per second of ``aov_occlusion`` alone;
-* count pass: the scene's prisms drawn exactly as the camera pass draws them (same depth test,
-  culling, blending) with a fragment shader that only adds 1: the pairs (fragments) the real pass
-  evaluates, and the time of rasterization and blending alone;
+* count pass: the scene's prisms drawn exactly as the camera pass draws them (entry faces, or exit
+  faces for the prisms around the eye; same depth tests, culling, blending) with a fragment shader
+  that only adds 1: the pairs (fragments) the real pass evaluates, and the time of rasterization
+  and blending alone;
 * the real pass with an occlusion query: how many of those pairs contribute (are not discarded).
 """
 from __future__ import annotations
@@ -137,12 +138,20 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
                            fragment_shader=COUNT_FRAG)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(delta * (1.0 + TOL.prism_margin))
-        inst = np.zeros((len(pos), 10), dtype=np.float32)
-        inst[:, 0:9] = pos.reshape(-1, 9)
-        vbo = ctx.buffer(inst.tobytes())
-        vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 4x/i", "tri_a", "tri_b", "tri_c")],
-                               index_buffer=renderer._box, index_element_size=4)
-        made += [prog, vbo, vao]
+        made.append(prog)
+        eye = cp.prisms_containing_eye(pos, delta * (1.0 + TOL.prism_margin), cam.projection)
+        out["prisms_by_exit_faces"] = int(eye.sum())
+        draws = []
+        for entry, subset in ((True, ~eye), (False, eye)):
+            if not subset.any():
+                continue
+            inst = np.zeros((int(subset.sum()), 10), dtype=np.float32)
+            inst[:, 0:9] = pos[subset].reshape(-1, 9)
+            vbo = ctx.buffer(inst.tobytes())
+            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 4x/i", "tri_a", "tri_b", "tri_c")],
+                                   index_buffer=renderer._box, index_element_size=4)
+            made += [vbo, vao]
+            draws.append((entry, vao, len(inst)))
 
         def state():
             fbo.use()
@@ -150,14 +159,15 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
             ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
             ctx.enable_direct(0x864F)
             ctx.front_face = "ccw"
-            ctx.cull_face = "front"
-            ctx.depth_func = ">="
             ctx.blend_func = ctx.ONE, ctx.ONE
             ctx.blend_equation = ctx.FUNC_ADD
 
         def count_draw():
             state()
-            vao.render(ctx.TRIANGLES, vertices=len(cp.BOX_INDICES), instances=len(pos))
+            for entry, vao, n in draws:
+                ctx.cull_face = "back" if entry else "front"
+                ctx.depth_func = "<=" if entry else ">="
+                vao.render(ctx.TRIANGLES, vertices=len(cp.BOX_INDICES), instances=n)
             ctx.finish()
         out["count_seconds"] = _timed(count_draw)
         counts = np.frombuffer(sum_tex.read(), np.float32).reshape(H, W, 2)[:, :, 0]
@@ -173,12 +183,16 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
 
             def real():
                 state()
-                renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos, two, projection, settings)
+                for entry, subset in ((True, ~eye), (False, eye)):
+                    renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos[subset], two[subset],
+                                                projection, settings, entry)
                 ctx.finish()
             seconds = _timed(real, runs=1, warm=False)
             state()
             with query:
-                renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos, two, projection, settings)
+                for entry, subset in ((True, ~eye), (False, eye)):
+                    renderer.accumulate_volumes(fbo, pos_tex, nrm_tex, pos[subset], two[subset],
+                                                projection, settings, entry)
             ctx.finish()
             out[f"pass_{falloff}"] = dict(seconds=seconds, contributing=int(query.samples),
                                           pairs_per_second=out["pairs"] / seconds)

@@ -382,9 +382,9 @@ def scaling_sections(add, results):
             f"{first['seconds_volumes']:.2f} s to {last['seconds_volumes']:.2f} s and *prepare* (camera space, "
             f"culling, upload: CPU work per triangle) from {first['seconds_prepare']:.2f} s to "
             f"{last['seconds_prepare']:.2f} s. Each copy is smaller on screen, so its prisms cover less, but "
-            "the prism's depth test only rejects receivers *behind* a prism: the rows of bunnies behind the "
-            "first ones put their prisms over the nearer ones' pixels, and that depth complexity grows with "
-            "the grid. The other reading of 'more triangles' (the same surface tessellated finer at the same "
+            "a prism's depth test rejects the receivers on one side of it only (in front, with entry "
+            "faces): the rows of bunnies seen through the nearer rows' prisms are shaded by them too, and "
+            "that depth complexity grows with the grid. The other reading of 'more triangles' (the same surface tessellated finer at the same "
             "δ) costs in proportion: every triangle's prism covers at least the δ-ball around it, so the pairs "
             "per pixel grow as (δ / triangle size)²: compare the pairs per pixel of Sibenik and the bunny "
             "under *The limit*.")
@@ -481,9 +481,9 @@ def limit_section(add, results):
         "much of the kernel's throughput the pass turns into occlusion.")
     add("")
     add("Where the rest goes: the prisms are boxes around each triangle's δ-neighbourhood drawn with "
-        "a depth test that only rejects receivers *behind* them, so most fragments the kernel is run "
-        "on are receivers in front of a prism, in a box corner outside the δ-ball, or with the triangle "
-        "below their tangent plane; they return 0 (*contributing pairs* is the fraction that adds "
+        "a depth test that rejects the receivers on one side of them only (in front: entry faces), so "
+        "most fragments the kernel is run on are receivers seen through a prism (behind it), in a box "
+        "corner outside the δ-ball, or with the triangle below their tangent plane; they return 0 (*contributing pairs* is the fraction that adds "
         "anything). On llvmpipe such fragments are not free: the shader runs as SIMD over blocks of "
         "fragments and a block takes the kernel's longest path if any of its lanes does, so an early "
         "return saves time only where a whole block returns. Rasterization and blending alone "
@@ -576,9 +576,11 @@ def perf_section(add, results):
         "keep the back faces; depth clamp keeps faces cut by the near or far plane.")
     add("* **Closed-form clip, branch-free arcs** (`shaders/aov_kernel.glsl`): the tangent-plane clip "
         "writes its polygon without run-time array indices, and each edge of the ball contour is one "
-        "chord and two arcs whatever its case (the arcs' vectors summed, one angle each). On llvmpipe a "
-        "store at a run-time index is a per-lane scatter and every branch of a SIMD block runs, so both "
-        "shorten the path every fragment pays; the results are the same within float32 rounding.")
+        "chord and two arc angles whatever its case; the arcs' angles are taken from directions (no "
+        "point of the circle is normalized) and their vectors telescope around the closed contour "
+        "into the chords'. On llvmpipe a store at a run-time index is a per-lane scatter and every "
+        "branch of a SIMD block runs, so both shorten the path every fragment pays; the results are "
+        "the same within float32 rounding.")
     add("* **Prepared view reused** (`camera_pass.prepare`): the camera-space triangles, culling, "
         "occluder arrays and groups are kept by a digest of the soup and the view, so another bake "
         "or frame of unchanged geometry from the same view (another falloff, the viewport redrawing, a "
@@ -591,7 +593,13 @@ def perf_section(add, results):
     add("* **Early-outs only where exact**: the kernel returns 0 for a triangle farther than δ from the "
         "receiver's plane, seen from behind when one-sided, entirely below the tangent plane, or with "
         "its clipped polygon outside the ball: each is a case where the integral is exactly 0.")
-    add("* Measured and not kept: octagons in front of each triangle's bounding ball instead of boxes "
+    add("* **Gather**: one kernel call per list entry with the corners swapped by selects (a `?:` "
+        "between two calls ran both on SIMD lanes): the bunny's 128² texture bake 1.3× less CPU, same bits.")
+    add("* Measured and not kept (A/B in one process, CPU time): the triangle's normal computed once "
+        "per instance in the vertex shader (±1 %), `inversesqrt` normalizing (4 %, in the noise), "
+        "the fan's solid angles as the argument of one complex product (slower), dropping the exact "
+        "near-distance early-out (slower: a SIMD block whose lanes all return skips the rest); "
+        "octagons in front of each triangle's bounding ball instead of boxes "
         "for small triangles (5 % fewer fragments on Sibenik, slower overall), and choosing exit faces "
         "per prism from the G-buffer (16 % fewer shaded fragments, the same CPU time: on llvmpipe a "
         "fragment the depth test rejects still costs its rasterization).")
