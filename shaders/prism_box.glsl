@@ -1,0 +1,23 @@
+// The oriented box around a triangle that bounds the points within `reach` of it (the set where its
+// falloff is non-zero): axes along its longest edge, across it in its plane, and its normal; grown
+// by reach plus the float32 rounding of the frame, relative to the triangle's size
+// (TOL.prism_margin_size). Corner id = x + 2y + 4z (0..7). prism.vert and gpu_prism.vert draw it;
+// camera_pass.prisms_containing_eye is its float64 twin.
+#ifndef AOV_PRISM_BOX_GLSL
+#define AOV_PRISM_BOX_GLSL
+
+vec3 aov_prism_corner(vec3 a, vec3 b, vec3 c, float reach, int corner) {
+    vec3 ab = b - a, bc = c - b, ca = a - c;
+    float lab = dot(ab, ab), lbc = dot(bc, bc), lca = dot(ca, ca);
+    vec3 e = normalize(lab >= lbc && lab >= lca ? ab : (lbc >= lca ? bc : ca));
+    vec3 m = normalize(cross(ab, -ca));
+    vec3 w = cross(m, e);
+    float grow = reach + AOV_PRISM_MARGIN_SIZE * sqrt(max(lab, max(lbc, lca)));
+    vec2 pb = vec2(dot(ab, e), dot(ab, w)), pc = vec2(dot(-ca, e), dot(-ca, w));
+    vec2 lo = min(vec2(0.0), min(pb, pc)) - grow;
+    vec2 hi = max(vec2(0.0), max(pb, pc)) + grow;
+    return a + ((corner & 1) != 0 ? hi.x : lo.x) * e + ((corner & 2) != 0 ? hi.y : lo.y) * w
+             + ((corner & 4) != 0 ? grow : -grow) * m;
+}
+
+#endif
