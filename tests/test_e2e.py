@@ -7,7 +7,8 @@ its full UI on Mesa's llvmpipe.
 * `blender -b SCENE.blend -c aov bake …` gives what the pip bpy's `python -m aov_addon bake` gives
   (max difference ≤ 1e-4: the chroot's Mesa is newer), and `blender -c aov --help` documents it;
 * in the GUI each bake operator runs with INVOKE_DEFAULT (modal, progress), one is cancelled with
-  Esc and leaves nothing, no Python error is printed, and the panel's screenshot is docs/panel.png.
+  Esc and leaves nothing, no Python error is printed, and the panel's screenshot is written to the
+  test's artifacts (and to docs/panel.png with AOV_UPDATE_DOCS=1).
 
 Marked ``e2e``: the fast suite runs first (pytest -m "not e2e"), then this one (pytest -m e2e).
 Needs root (debootstrap, chroot, mounts); skipped without it.
@@ -277,6 +278,7 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
     assert rgb.std() > 5, "the screenshot is blank"
     rgba = np.concatenate([rgb.astype(np.float32) / 255, np.ones(rgb.shape[:2] + (1,), np.float32)], axis=-1)
     image_io.write_png(gui_dir / "panel.png", rgba)
-    docs = ROOT / "docs"
-    docs.mkdir(exist_ok=True)
-    shutil.copyfile(gui_dir / "panel.png", docs / "panel.png")
+    if os.environ.get("AOV_UPDATE_DOCS"):  # the README's screenshot, refreshed only when asked
+        docs = ROOT / "docs"
+        docs.mkdir(exist_ok=True)
+        shutil.copyfile(gui_dir / "panel.png", docs / "panel.png")
