@@ -159,6 +159,21 @@ def _edge_in_ball(a: np.ndarray, b: np.ndarray, r2):
     return d, qa, has_edge, inside, t0, t1, a + d * t0[:, None], a + d * t1[:, None]
 
 
+def _circle_arcs(a, b, centre, rho, m, edge):
+    """The circle arcs (start, end, on, dphi) that the edge a→b adds to the contour of
+    (polygon ∩ ball): on the circle of the fan triangle (centre, a, b), from a's direction to the
+    entry (or to b's direction when the edge misses the ball), and from the exit to b's direction;
+    ``edge`` is ``_edge_in_ball``'s result, dphi the signed angle about m."""
+    d, qa, has_edge, inside, t0, t1, enter, leave = edge
+    on_a = centre + rho[:, None] * _safe_normalize(a - centre)
+    on_b = centre + rho[:, None] * _safe_normalize(b - centre)
+    for start, end, on in ((on_a, np.where(inside[:, None], enter, on_b), has_edge & (~inside | (t0 > 0.0))),
+                           (leave, on_b, inside & (t1 < 1.0))):
+        u = start - centre
+        v = end - centre
+        yield start, end, on, np.arctan2(_dot(m, np.cross(u, v)), _dot(u, v))
+
+
 def polygon_contour(poly: np.ndarray) -> np.ndarray:
     """∮ ω × dω around a padded polygon (k, 4, 3): its form factor vector, no ball."""
     total = np.zeros((len(poly), 3))
@@ -184,18 +199,10 @@ def ball_contour(poly: np.ndarray, m: np.ndarray, h: np.ndarray, radius) -> np.n
     for i in range(4):
         a = poly[:, i]
         b = poly[:, (i + 1) % 4]
-        d, qa, has_edge, inside, t0, t1, enter, leave = _edge_in_ball(a, b, r2)
+        edge = _edge_in_ball(a, b, r2)
+        inside, enter, leave = edge[3], edge[6], edge[7]
         total += np.where(inside[:, None], _edge_term(enter, leave), 0.0)
-        # arcs of the circle of the fan triangle (c, a, b): from a's direction to the entry (or
-        # to b's direction when the edge misses the ball), and from the exit to b's direction
-        on_a = centre + rho[:, None] * _safe_normalize(a - centre)
-        on_b = centre + rho[:, None] * _safe_normalize(b - centre)
-        arcs = ((on_a, np.where(inside[:, None], enter, on_b), has_edge & (~inside | (t0 > 0.0))),
-                (leave, on_b, inside & (t1 < 1.0)))
-        for start, end, on in arcs:
-            u = start - centre
-            v = end - centre
-            dphi = np.arctan2(_dot(m, np.cross(u, v)), _dot(u, v))
+        for start, end, on, dphi in _circle_arcs(a, b, centre, rho, m, edge):
             term = (h / r2)[:, None] * np.cross(m, end - start) + ((rho2 / r2) * dphi)[:, None] * m
             total += np.where(on[:, None], term, 0.0)
     return total
@@ -233,7 +240,8 @@ def linear_ball_terms(poly: np.ndarray, m: np.ndarray, h: np.ndarray, n: np.ndar
     for i in range(4):
         a = poly[:, i]
         b = poly[:, (i + 1) % 4]
-        d, qa, has_edge, inside, t0, t1, enter, leave = _edge_in_ball(a, b, 1.0)
+        edge = _edge_in_ball(a, b, 1.0)
+        d, qa, has_edge, inside, t0, t1, enter, leave = edge
         total += np.where(inside[:, None], _edge_term(enter, leave), 0.0)
         omega += np.where(inside, sign * _solid_angle(centre, enter, leave), 0.0)
         e_hat = d / np.sqrt(np.maximum(qa, TOL.cross_floor))[:, None]
@@ -241,14 +249,7 @@ def linear_ball_terms(poly: np.ndarray, m: np.ndarray, h: np.ndarray, n: np.ndar
         line = np.sqrt(np.maximum(_dot(enter, enter) - s_in * s_in, hh * hh))
         ds_over_r = np.arcsinh(s_out / line) - np.arcsinh(s_in / line)
         boundary -= np.where(inside, _dot(n, np.cross(e_hat, m)) * ds_over_r, 0.0)
-        on_a = centre + rho[:, None] * _safe_normalize(a - centre)
-        on_b = centre + rho[:, None] * _safe_normalize(b - centre)
-        arcs = ((on_a, np.where(inside[:, None], enter, on_b), has_edge & (~inside | (t0 > 0.0))),
-                (leave, on_b, inside & (t1 < 1.0)))
-        for start, end, on in arcs:
-            u = start - centre
-            v = end - centre
-            dphi = np.arctan2(_dot(m, np.cross(u, v)), _dot(u, v))
+        for start, end, on, dphi in _circle_arcs(a, b, centre, rho, m, edge):
             term = h[:, None] * np.cross(m, end - start) + (rho2 * dphi)[:, None] * m
             total += np.where(on[:, None], term, 0.0)
             omega += np.where(on, (1.0 - hh) * dphi, 0.0)
