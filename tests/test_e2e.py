@@ -227,16 +227,21 @@ def xwd_to_rgb(data: bytes) -> np.ndarray:
     return np.stack(channels, axis=-1)
 
 
-def test_gui_modal_bakes_cancel_and_screenshot(installed):
-    from aov_addon.core import image_io
-
+def start_xvfb():
+    """(process, display) of an Xvfb 1600×900 screen on a free display number."""
     read_fd, write_fd = os.pipe()
     xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1600x900x24",
                              "-nolisten", "tcp"], pass_fds=(write_fd,),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     os.close(write_fd)
     with os.fdopen(read_fd) as pipe:
-        display = ":" + pipe.readline().strip()
+        return xvfb, ":" + pipe.readline().strip()
+
+
+def test_gui_modal_bakes_cancel_and_screenshot(installed):
+    from aov_addon.core import image_io
+
+    xvfb, display = start_xvfb()
     gui_dir = WORK / "gui"
     shutil.rmtree(gui_dir, ignore_errors=True)
     gui_dir.mkdir(parents=True)

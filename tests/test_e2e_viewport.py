@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pytest
 
-from tests.test_e2e import SAMPLES, ROOT, WORK, blender_root, in_root, installed, python_errors, xwd_to_rgb  # noqa: F401
+from tests.test_e2e import SAMPLES, ROOT, WORK, blender_root, in_root, installed, python_errors, start_xvfb, xwd_to_rgb  # noqa: F401
 
 pytestmark = pytest.mark.e2e
 
@@ -38,13 +38,7 @@ def wait_for(path, blender, deadline):
 def test_viewport_preview_matches_the_bake(installed):
     from aov_addon.core import image_io
 
-    read_fd, write_fd = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1600x900x24",
-                             "-nolisten", "tcp"], pass_fds=(write_fd,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write_fd)
-    with os.fdopen(read_fd) as pipe:
-        display = ":" + pipe.readline().strip()
+    xvfb, display = start_xvfb()
     work = WORK / "viewport"
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
