@@ -433,13 +433,15 @@ def baseline_shader_dir() -> Path:
 
 
 OPTIMISATIONS = (
-    # (label, baseline kernel, entry faces, frustum culling, reuse the prepared view)
-    ("before: exit faces, indexed-array clip", True, False, True, False),
-    ("+ entry faces (depth test rejects receivers in front)", True, True, True, False),
-    ("+ closed-form clip, branch-free arcs (now)", False, True, True, False),
-    ("now, prepared view reused (unchanged scene and view)", False, True, True, True),
-    ("now, without frustum culling", False, True, False, False),
+    # (label, baseline kernel, entry faces, frustum culling, reuse the prepared view, quad prisms)
+    ("before: exit faces, indexed-array clip", True, False, True, False, False),
+    ("+ entry faces (depth test rejects receivers in front)", True, True, True, False, False),
+    ("+ closed-form clip, branch-free arcs", False, True, True, False, False),
+    ("+ coplanar pairs as quad prisms (now)", False, True, True, False, True),
+    ("now, prepared view reused (unchanged scene and view)", False, True, True, True, True),
+    ("now, without frustum culling", False, True, False, False, True),
 )
+NOW = 3  # the row of the current default
 
 
 def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
@@ -460,14 +462,15 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
         times = {v[0]: [] for v in OPTIMISATIONS}
         results = {}
         for _ in range(cfg.hd_runs):
-            for label, old_kernel, entry, culling, reuse in OPTIMISATIONS:
+            for label, old_kernel, entry, culling, reuse, quad_pairs in OPTIMISATIONS:
                 r = baseline if old_kernel else renderer
                 if reuse:
                     r.render(soup, c, settings)  # keeps the prepared view
                 else:
                     clear_prepared()
                 t = time.perf_counter()
-                steps = r.steps(soup, c, settings, entry_faces=entry, frustum_culling=culling, reuse=reuse)
+                steps = r.steps(soup, c, settings, entry_faces=entry, frustum_culling=culling, reuse=reuse,
+                                quad_pairs=quad_pairs)
                 while True:
                     try:
                         next(steps)
@@ -476,7 +479,7 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
                         break
                 times[label].append(time.perf_counter() - t)
                 results[label] = result
-        now = results[OPTIMISATIONS[2][0]].accessibility
+        now = results[OPTIMISATIONS[NOW][0]].accessibility
         base = statistics.median(times[OPTIMISATIONS[0][0]])
         for label, *_ in OPTIMISATIONS:
             st = results[label].stats
@@ -485,7 +488,8 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
                             seconds=median, seconds_all=times[label], speedup_vs_before=base / median,
                             seconds_prepare=st["seconds_prepare"], seconds_gbuffer=st["seconds_gbuffer"],
                             seconds_volumes=st["seconds_volumes"], seconds_readback=st["seconds_readback"],
-                            prisms=st["prisms"], triangles_drawn=st["triangles_drawn"],
+                            prisms=st["prisms"], quad_prisms=st.get("quad_prisms", 0),
+                            triangles_drawn=st["triangles_drawn"],
                             gpu_bytes=st["gpu_bytes"],
                             max_diff_vs_now=float(np.abs(results[label].accessibility - now).max())))
             log(f"optimisations {name} {falloff} {label}: {median:.3f}s ({base / median:.2f}x)")

@@ -13,6 +13,15 @@
 
 #define AOV_PI 3.14159265358979
 
+// corners of the clipped polygon: a triangle cut by the tangent plane has at most 4, a convex quad
+// (AOV_QUAD: two coplanar triangles drawn as one prism) at most 5; shorter polygons repeat corners
+#ifdef AOV_QUAD
+#define AOV_POLY_N 5
+#else
+#define AOV_POLY_N 4
+#endif
+#define AOV_NEXT(i) ((i) + 1 < AOV_POLY_N ? (i) + 1 : 0)
+
 #if defined(AOV_FALLOFF_LINEAR) && defined(AOV_RULE_QUADRATURE)
 uniform float aov_log_x[AOV_NODES_LOG];
 uniform float aov_log_w[AOV_NODES_LOG];
@@ -86,16 +95,16 @@ AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, vec3 m, float r2) {
 
 // Contour integral of w x dw around (polygon ∩ ball of the given radius): chords' great arcs plus
 // circle arcs, each arc (h/r2) m x (end - start) + (rho2/r2) dphi m, summed as one chord and one angle.
-vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
+vec3 aov_ball_contour(vec3 poly[AOV_POLY_N], vec3 m, float h, float radius) {
     float r2 = radius * radius;
     float rho2 = max(r2 - h * h, 0.0);
     vec3 centre = m * h;
     vec3 total = vec3(0.0);
     vec3 chord = vec3(0.0);
     float dphi = 0.0;
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < AOV_POLY_N; ++i) {
         vec3 a = poly[i];
-        vec3 b = poly[(i + 1) & 3];
+        vec3 b = poly[AOV_NEXT(i)];
         if (dot(b - a, b - a) <= AOV_CROSS_FLOOR) continue;
         AovEdge edge = aov_edge_parts(a, b, centre, m, r2);
         total += aov_edge_term(edge.enter, edge.leave);
@@ -106,13 +115,13 @@ vec3 aov_ball_contour(vec3 poly[4], vec3 m, float h, float radius) {
 }
 
 // Distance from the origin to the convex polygon (its plane: unit normal m, offset h).
-float aov_polygon_near(vec3 poly[4], vec3 m, float h) {
+float aov_polygon_near(vec3 poly[AOV_POLY_N], vec3 m, float h) {
     vec3 centre = m * h;
     float near2 = 1e30;
     bool inside = true;
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < AOV_POLY_N; ++i) {
         vec3 a = poly[i];
-        vec3 d = poly[(i + 1) & 3] - a;
+        vec3 d = poly[AOV_NEXT(i)] - a;
         float t = clamp(-dot(a, d) / max(dot(d, d), AOV_CROSS_FLOOR), 0.0, 1.0);
         vec3 q = a + d * t;
         near2 = min(near2, dot(q, q));
@@ -136,7 +145,7 @@ float aov_asinh(float x) {
 
 // kernel.linear_ball_terms: pi * (linear occlusion) over Q = polygon ∩ unit ball,
 // = |n.V|/2 - |h| J with V the contour of aov_ball_contour and J = ∫_Q (n.y)/|y|^3 dA.
-float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
+float aov_linear_ball(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n) {
     float rho2 = max(1.0 - h * h, 0.0);
     float hh = abs(h);
     float sgn = h < 0.0 ? -1.0 : 1.0;
@@ -146,9 +155,9 @@ float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
     float dphi = 0.0;
     float omega = 0.0;
     float boundary = 0.0;
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < AOV_POLY_N; ++i) {
         vec3 a = poly[i];
-        vec3 b = poly[(i + 1) & 3];
+        vec3 b = poly[AOV_NEXT(i)];
         vec3 d = b - a;
         float qa = dot(d, d);
         if (qa <= AOV_CROSS_FLOOR) continue;
@@ -169,12 +178,55 @@ float aov_linear_ball(vec3 poly[4], vec3 m, float h, vec3 n) {
     return abs(0.5 * dot(n, total)) - hh * j;
 }
 
-vec3 aov_polygon_contour(vec3 poly[4]) {
+vec3 aov_polygon_contour(vec3 poly[AOV_POLY_N]) {
     vec3 total = vec3(0.0);
-    for (int i = 0; i < 4; ++i) total += aov_edge_term(poly[i], poly[(i + 1) & 3]);
+    for (int i = 0; i < AOV_POLY_N; ++i) total += aov_edge_term(poly[i], poly[AOV_NEXT(i)]);
     return total;
 }
 
+// The occlusion of the clipped polygon (plane: unit normal m, offset h), by the compiled rule.
+// near_whole: the distance to the unclipped polygon (only the paper rule reads it).
+float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float near_whole) {
+    // nearest point and farthest corner of the clipped polygon
+    float near = aov_polygon_near(poly, m, h);
+    if (near >= 1.0) return 0.0;
+    float far2 = 0.0;
+    for (int i = 0; i < AOV_POLY_N; ++i) far2 = max(far2, dot(poly[i], poly[i]));
+    float far = sqrt(far2);
+
+    float value;
+#if defined(AOV_RULE_PAPER)
+    // g from the distance to the whole polygon, as the paper computes it before clipping
+    near = near_whole;
+    float full = abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI;
+  #if defined(AOV_FALLOFF_LINEAR)
+    value = max(1.0 - near, 0.0) * full;
+  #else
+    value = full;
+  #endif
+#elif defined(AOV_FALLOFF_STEP)
+    value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
+#elif defined(AOV_RULE_EXACT)
+    value = aov_linear_ball(poly, m, h, n) / AOV_PI;
+#else
+    // see kernel.linear_nodes: log-spaced on [near, mid], linear on [mid, upper]
+    float upper = min(far, 1.0);
+    float mid = min(upper, AOV_LOG_SPAN * near);
+    float log_span = log(mid / near);
+    value = far < 1.0 ? (1.0 - far) * abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI : 0.0;
+    for (int k = 0; k < AOV_NODES_LOG; ++k) {
+        float s = near * exp(aov_log_x[k] * log_span);
+        value += aov_log_w[k] * s * log_span * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
+    }
+    for (int k = 0; k < AOV_NODES_LIN; ++k) {
+        float s = mid + aov_lin_x[k] * (upper - mid);
+        value += aov_lin_w[k] * (upper - mid) * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
+    }
+#endif
+    return clamp(value, 0.0, 1.0);
+}
+
+#ifndef AOV_QUAD
 // Occlusion of a receiver at the origin with unit normal n by the triangle (p0, p1, p2), in [0, 1].
 // coplanar: the plane distance under which the triangle is seen edge-on (see coplanar_threshold).
 float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float coplanar) {
@@ -209,47 +261,66 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
     vec3 cut01 = (g0 * q1 - g1 * q0) / (count == 1 ? g0 - g1 : 1.0);
     vec3 cut12 = (g1 * q2 - g2 * q1) / (count == 2 ? g1 - g2 : 1.0);
     vec3 cut20 = (g2 * q0 - g0 * q2) / (count < 3 ? g2 - g0 : 1.0);
-    vec3 poly[4];
+    vec3 poly[AOV_POLY_N];
     poly[0] = q0;
     poly[1] = count == 1 ? cut01 : q1;
     poly[2] = count == 1 ? cut20 : (count == 2 ? cut12 : q2);
     poly[3] = count == 3 ? q2 : cut20;
-    // nearest point and farthest corner of the clipped polygon
-    float near = aov_polygon_near(poly, m, h);
-    if (near >= 1.0) return 0.0;
-    float far = sqrt(max(max(dot(poly[0], poly[0]), dot(poly[1], poly[1])),
-                         max(dot(poly[2], poly[2]), dot(poly[3], poly[3]))));
-
-    float value;
+    float near_whole = 0.0;
 #if defined(AOV_RULE_PAPER)
-    // g from the distance to the whole triangle, as the paper computes it before clipping
-    near = aov_polygon_near(vec3[4](p0, p1, p2, p2), m, h);
-    float full = abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI;
-  #if defined(AOV_FALLOFF_LINEAR)
-    value = max(1.0 - near, 0.0) * full;
-  #else
-    value = full;
-  #endif
-#elif defined(AOV_FALLOFF_STEP)
-    value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
-#elif defined(AOV_RULE_EXACT)
-    value = aov_linear_ball(poly, m, h, n) / AOV_PI;
-#else
-    // see kernel.linear_nodes: log-spaced on [near, mid], linear on [mid, upper]
-    float upper = min(far, 1.0);
-    float mid = min(upper, AOV_LOG_SPAN * near);
-    float log_span = log(mid / near);
-    value = far < 1.0 ? (1.0 - far) * abs(0.5 * dot(n, aov_polygon_contour(poly))) / AOV_PI : 0.0;
-    for (int k = 0; k < AOV_NODES_LOG; ++k) {
-        float s = near * exp(aov_log_x[k] * log_span);
-        value += aov_log_w[k] * s * log_span * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
-    }
-    for (int k = 0; k < AOV_NODES_LIN; ++k) {
-        float s = mid + aov_lin_x[k] * (upper - mid);
-        value += aov_lin_w[k] * (upper - mid) * abs(0.5 * dot(n, aov_ball_contour(poly, m, h, s))) / AOV_PI;
-    }
+    near_whole = aov_polygon_near(vec3[4](p0, p1, p2, p2), m, h);
 #endif
-    return clamp(value, 0.0, 1.0);
+    return aov_clipped_value(poly, m, h, n, near_whole);
 }
+#else
+// Occlusion by the convex planar quad (p0, p1, p2, p3) (two coplanar triangles sharing the
+// diagonal p0-p2 or p1-p3): exactly the sum of the two triangles' occlusions, as each term is an
+// integral over the polygon, with one prism, one prologue and 5 contour edges instead of 2 x 4.
+float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_sided, float coplanar) {
+    vec3 c = cross(p2 - p0, p3 - p1);
+    float area2 = length(c);
+    vec3 e0 = p1 - p0, e1 = p2 - p1, e2 = p3 - p2, e3 = p0 - p3;
+    float longest2 = max(max(dot(e0, e0), dot(e1, e1)), max(dot(e2, e2), dot(e3, e3)));
+    if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
+    vec3 m = c / max(area2, AOV_CROSS_FLOOR);
+    float h = dot(m, p0);
+    if (abs(h) <= coplanar || abs(h) >= 1.0) return 0.0;
+    if (!two_sided && h >= 0.0) return 0.0;
+
+    // the triangle's closed-form clip with four corners: the kept corners of a convex polygon are
+    // one run; q0 its first, then q0 .. q(count-1), the crossing leaving the run and the one
+    // entering it
+    float d0 = dot(p0, n), d1 = dot(p1, n), d2 = dot(p2, n), d3 = dot(p3, n);
+    bool k0 = d0 >= 0.0, k1 = d1 >= 0.0, k2 = d2 >= 0.0, k3 = d3 >= 0.0;
+    int count = int(k0) + int(k1) + int(k2) + int(k3);
+    if (count == 0) return 0.0;
+    int first = (k0 && !k3) ? 0 : ((k1 && !k0) ? 1 : ((k2 && !k1) ? 2 : ((k3 && !k2) ? 3 : 0)));
+    vec3 q0 = first == 0 ? p0 : (first == 1 ? p1 : (first == 2 ? p2 : p3));
+    vec3 q1 = first == 0 ? p1 : (first == 1 ? p2 : (first == 2 ? p3 : p0));
+    vec3 q2 = first == 0 ? p2 : (first == 1 ? p3 : (first == 2 ? p0 : p1));
+    vec3 q3 = first == 0 ? p3 : (first == 1 ? p0 : (first == 2 ? p1 : p2));
+    float g0 = first == 0 ? d0 : (first == 1 ? d1 : (first == 2 ? d2 : d3));
+    float g1 = first == 0 ? d1 : (first == 1 ? d2 : (first == 2 ? d3 : d0));
+    float g2 = first == 0 ? d2 : (first == 1 ? d3 : (first == 2 ? d0 : d1));
+    float g3 = first == 0 ? d3 : (first == 1 ? d0 : (first == 2 ? d1 : d2));
+    // leaving the run on q(count-1) -> q(count), entering it on q3 -> q0
+    vec3 cut01 = (g0 * q1 - g1 * q0) / (count == 1 ? g0 - g1 : 1.0);
+    vec3 cut12 = (g1 * q2 - g2 * q1) / (count == 2 ? g1 - g2 : 1.0);
+    vec3 cut23 = (g2 * q3 - g3 * q2) / (count == 3 ? g2 - g3 : 1.0);
+    vec3 cut30 = (g3 * q0 - g0 * q3) / (count < 4 ? g3 - g0 : 1.0);
+    vec3 leave = count == 1 ? cut01 : (count == 2 ? cut12 : cut23);
+    vec3 poly[AOV_POLY_N];
+    poly[0] = q0;
+    poly[1] = count == 1 ? leave : q1;
+    poly[2] = count == 1 ? cut30 : (count == 2 ? leave : q2);
+    poly[3] = count <= 2 ? cut30 : (count == 3 ? leave : q3);
+    poly[4] = count == 4 ? q3 : cut30;
+    float near_whole = 0.0;
+#if defined(AOV_RULE_PAPER)
+    near_whole = aov_polygon_near(vec3[5](p0, p1, p2, p3, p3), m, h);
+#endif
+    return aov_clipped_value(poly, m, h, n, near_whole);
+}
+#endif
 
 #endif

@@ -1,13 +1,17 @@
 #version 410 core
-// One instance per occluder triangle: the oriented box of prism_box.glsl. Drawn with an index buffer
-// of 36 corner ids (0..7), so gl_VertexID is the box corner; no geometry shader (Blender's gpu
-// module has none).
+// One instance per occluder triangle (per convex quad with AOV_QUAD): the oriented box of
+// prism_box.glsl. Drawn with an index buffer of 36 corner ids (0..7), so gl_VertexID is the box
+// corner; no geometry shader (Blender's gpu module has none).
 #include "prism_box.glsl"
 uniform mat4 projection;
 uniform float reach;   // delta, inflated by the prism margin
 in vec3 tri_a;
 in vec3 tri_b;
 in vec3 tri_c;
+#ifdef AOV_QUAD
+in vec3 tri_d;
+flat out vec3 f_d;
+#endif
 in float tri_two_sided;
 flat out vec3 f_a;
 flat out vec3 f_b;
@@ -18,5 +22,11 @@ void main() {
     f_b = tri_b;
     f_c = tri_c;
     f_two_sided = tri_two_sided;
-    gl_Position = projection * vec4(aov_prism_corner(tri_a, tri_b, tri_c, reach, gl_VertexID), 1.0);
+#ifdef AOV_QUAD
+    f_d = tri_d;
+    vec3 corner = aov_prism_corner_quad(tri_a, tri_b, tri_c, tri_d, reach, gl_VertexID);
+#else
+    vec3 corner = aov_prism_corner(tri_a, tri_b, tri_c, reach, gl_VertexID);
+#endif
+    gl_Position = projection * vec4(corner, 1.0);
 }

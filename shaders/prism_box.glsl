@@ -20,4 +20,22 @@ vec3 aov_prism_corner(vec3 a, vec3 b, vec3 c, float reach, int corner) {
              + ((corner & 4) != 0 ? grow : -grow) * m;
 }
 
+// The same box around the convex planar quad (a, b, c, d): axes along its longest side, across it
+// in its plane, and its normal (from the diagonals).
+vec3 aov_prism_corner_quad(vec3 a, vec3 b, vec3 c, vec3 d, float reach, int corner) {
+    vec3 ab = b - a, bc = c - b, cd = d - c, da = a - d;
+    float lab = dot(ab, ab), lbc = dot(bc, bc), lcd = dot(cd, cd), lda = dot(da, da);
+    vec3 e = normalize(lab >= lbc && lab >= lcd && lab >= lda ? ab
+                       : (lbc >= lcd && lbc >= lda ? bc : (lcd >= lda ? cd : da)));
+    vec3 m = normalize(cross(c - a, d - b));
+    vec3 w = cross(m, e);
+    float grow = reach + AOV_PRISM_MARGIN_SIZE * sqrt(max(max(lab, lbc), max(lcd, lda)));
+    vec2 pb = vec2(dot(ab, e), dot(ab, w)), pc = vec2(dot(c - a, e), dot(c - a, w));
+    vec2 pd = vec2(dot(-da, e), dot(-da, w));
+    vec2 lo = min(min(vec2(0.0), pb), min(pc, pd)) - grow;
+    vec2 hi = max(max(vec2(0.0), pb), max(pc, pd)) + grow;
+    return a + ((corner & 1) != 0 ? hi.x : lo.x) * e + ((corner & 2) != 0 ? hi.y : lo.y) * w
+             + ((corner & 4) != 0 ? grow : -grow) * m;
+}
+
 #endif

@@ -170,8 +170,13 @@ def test_view_culling_drops_far_triangles(renderer):
     soup = boxes_soup()
     far = TriangleSoup.from_positions(np.array([[[500, 500, 0], [501, 500, 0], [500, 501, 0]]], float),
                                       names=["far"])
-    result = renderer.render(TriangleSoup.concatenate([soup, far]), boxes_camera(16, 9), BakeSettings(1.0))
-    assert result.stats["prisms"] == result.stats["triangles"] - 1 - _outside_count(soup)
+    both = TriangleSoup.concatenate([soup, far])
+    for quads in (False, True):
+        result = renderer.render(both, boxes_camera(16, 9), BakeSettings(1.0), quad_pairs=quads)
+        # a quad prism stands for two triangles
+        drawn = result.stats["prisms"] + result.stats["quad_prisms"]
+        assert drawn == result.stats["triangles"] - 1 - _outside_count(soup)
+        assert (result.stats["quad_prisms"] > 0) == quads
 
 
 def _outside_count(soup):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import camera as camera_model
-from . import shader_source
+from . import quads, shader_source
 from .gl_context import check_errors, create_context, renderer_string
 from .kernel import LOG_SPAN, gauss_legendre_01, split_nodes
 from .settings import SPLIT_EDGE, BakeSettings, check_resolution
@@ -101,44 +101,48 @@ def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSet
 
 
 def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str) -> np.ndarray:
-    """(k,) bool: the prisms (oriented boxes of prism.vert around triangles (k, 3, 3) camera space)
-    that may contain a perspective camera's eye, in float64 with a margin for the shader's float32
-    box. Those are drawn by their exit faces; every other prism by its entry faces, so that the
-    depth test rejects the receivers in front of it (the eye outside, each view ray enters the box
-    through a face that faces the camera; depth clamp keeps faces cut by the near plane). An
-    orthographic eye is at infinity: no prism contains it."""
+    """(k,) bool: the prisms (oriented boxes of prism_box.glsl around triangles (k, 3, 3) or convex
+    quads (k, 4, 3), camera space) that may contain a perspective camera's eye, in float64 with a
+    margin for the shader's float32 box. Those are drawn by their exit faces; every other prism by
+    its entry faces, so that the depth test rejects the receivers in front of it (the eye outside,
+    each view ray enters the box through a face that faces the camera; depth clamp keeps faces cut
+    by the near plane). An orthographic eye is at infinity: no prism contains it."""
     if projection == "ORTHO" or len(positions) == 0:
         return np.zeros(len(positions), dtype=bool)
     p = positions.astype(np.float64)
-    a, b, c = p[:, 0], p[:, 1], p[:, 2]
-    edges = np.stack([b - a, c - b, a - c], axis=1)
+    a = p[:, 0]
+    # sides in the shader's order (a→b, b→c, ...); its frame: the longest side (first of equals)
+    edges = np.roll(p, -1, axis=1) - p
     lengths2 = np.einsum("kij,kij->ki", edges, edges)
     longest = np.argmax(lengths2, axis=1)
     along = edges[np.arange(len(p)), longest]
     size = np.sqrt(lengths2.max(axis=1))
     e = along / np.maximum(size, 1e-300)[:, None]
-    m = np.cross(b - a, c - a)
+    if p.shape[1] == 4:
+        m = np.cross(p[:, 2] - a, p[:, 3] - p[:, 1])
+    else:
+        m = np.cross(p[:, 1] - a, p[:, 2] - a)
     m /= np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
     w = np.cross(m, e)
     grow = reach + TOL.prism_margin_size * size
     # the float32 box may be larger than the float64 one by rounding relative to its size
     slack = grow * 1e-3 + 1e-5 * (size + np.linalg.norm(a, axis=1))
-    coords = []
+    inside = np.abs(np.einsum("ki,ki->k", -a, m)) <= grow + slack
+    relative = p - a[:, None, :]
     for axis in (e, w):
-        corners = np.stack([np.zeros(len(p)), np.einsum("ki,ki->k", b - a, axis),
-                            np.einsum("ki,ki->k", c - a, axis)], axis=1)
+        corners = np.einsum("kvi,ki->kv", relative, axis)  # corner a gives 0
         eye = np.einsum("ki,ki->k", -a, axis)
-        coords.append((eye >= corners.min(axis=1) - grow - slack) & (eye <= corners.max(axis=1) + grow + slack))
-    height = np.abs(np.einsum("ki,ki->k", -a, m)) <= grow + slack
-    return coords[0] & coords[1] & height
+        inside &= (eye >= corners.min(axis=1) - grow - slack) & (eye <= corners.max(axis=1) + grow + slack)
+    return inside
 
 
 @dataclass
 class PreparedView:
     """What a camera pass needs before the GPU, for one soup, camera and δ: the camera-space view,
-    the masks of the triangles drawn into the G-buffer and of the occluders, the occluders' arrays
-    (positions (k, 3, 3) float32, two_sided (k,), object index (k,)), which boxes contain the
-    eye, and the occluder groups of the per-object compensation."""
+    the masks of the triangles drawn into the G-buffer and of the occluders, the prisms' arrays
+    (positions (k, 4, 3) float32: a quad's corners, or a triangle's with its last corner repeated;
+    is_quad (k,) bool; two_sided (k,); object index (k,)), which boxes contain the eye, and the
+    prism groups of the per-object compensation."""
 
     view: ViewGeometry
     drawn: np.ndarray
@@ -148,10 +152,16 @@ class PreparedView:
     occ_obj: np.ndarray
     eye_inside: np.ndarray
     groups: list
+    occ_quad: np.ndarray = None
+
+    def __post_init__(self):
+        if self.occ_quad is None:
+            self.occ_quad = np.zeros(len(self.occ_pos), dtype=bool)
 
     @property
     def nbytes(self) -> int:
-        arrays = [self.drawn, self.occluders, self.occ_pos, self.occ_two, self.occ_obj, self.eye_inside]
+        arrays = [self.drawn, self.occluders, self.occ_pos, self.occ_two, self.occ_obj, self.eye_inside,
+                  self.occ_quad]
         arrays += [getattr(self.view, f) for f in ("positions", "normals", "face_normals", "two_sided",
                                                    "casts", "receives", "object_index", "source_index")]
         return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
@@ -173,19 +183,41 @@ def _soup_digest(soup: TriangleSoup) -> bytes:
     return h.digest()
 
 
+def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, digest: bytes):
+    """The soup's coplanar pairs (``quads.soup_pairs``) with a triangle among the occluders, as
+    quads of the view: (corners (q, 4, 3) float32, view rows (q,) of their first triangles, mask
+    (n,) of the view rows they cover)."""
+    pairs = quads.soup_pairs(soup, digest)
+    row_of = np.full(len(soup), -1, np.int64)
+    row_of[view.source_index] = np.arange(len(view.source_index))
+    first, second = row_of[pairs.first], row_of[pairs.second]
+    use = (first >= 0) & (second >= 0)
+    use[use] = occluders[first[use]] | occluders[second[use]]
+    used = quads.QuadPairs(pairs.first[use], pairs.second[use], pairs.edge[use], pairs.apex[use])
+    corners = quads.quad_corners(view.positions, used, first[use], second[use])
+    covered = np.zeros(len(view.positions), dtype=bool)
+    covered[first[use]] = True
+    covered[second[use]] = True
+    return corners.astype(np.float32), first[use], covered
+
+
 def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
-            frustum_culling: bool = True, reuse: bool = True) -> tuple[PreparedView, bool]:
+            frustum_culling: bool = True, reuse: bool = True,
+            quad_pairs: bool = True) -> tuple[PreparedView, bool]:
     """The CPU side of a camera pass, and whether it was reused: the last PREPARED_KEEP results
     are kept by the soup's digest, the camera (its matrix, projection and frustum, not its pixel
     count, so a sparse pass's coarse and fine cameras share one) and δ, rule and compensation, so
     that bakes and frames of unchanged geometry from the same view skip it (the paper's "precompute
-    volumes for static geometry")."""
+    volumes for static geometry"). quad_pairs: draw coplanar triangle pairs as one quad prism
+    (``quads``; the exact rule only, the others are studies of the paper's triangles)."""
     key = None
+    quad_pairs = quad_pairs and settings.rule == "exact"
+    digest = _soup_digest(soup) if (reuse or quad_pairs) else None
     if reuse:
         frustum = camera_model.frustum_planes(cam) if frustum_culling else None
-        key = (_soup_digest(soup), np.asarray(cam.world_from_camera, np.float64).tobytes(),
+        key = (digest, np.asarray(cam.world_from_camera, np.float64).tobytes(),
                cam.projection, None if frustum is None else np.round(frustum, 12).tobytes(),
-               float(settings.delta), settings.rule, settings.nodes, settings.compensation)
+               float(settings.delta), settings.rule, settings.nodes, settings.compensation, quad_pairs)
         with _PREPARED_LOCK:
             if key in _PREPARED:
                 _PREPARED.move_to_end(key)
@@ -195,14 +227,25 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         drawn, occluders = cull_for_camera(view, cam, settings.delta)
     else:
         drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
-    occ_pos, occ_two, occ_obj = occluder_arrays(view, occluders, settings)
+    reach = settings.delta * (1.0 + TOL.prism_margin)
+    if quad_pairs:
+        quad_pos, quad_rows, covered = quad_prisms(soup, view, occluders, digest)
+    else:
+        quad_pos, quad_rows, covered = np.zeros((0, 4, 3), np.float32), np.zeros(0, np.int64), None
+    tri_pos, tri_two, tri_obj = occluder_arrays(
+        view, occluders if covered is None else occluders & ~covered, settings)
+    occ_pos = np.concatenate([tri_pos[:, [0, 1, 2, 2]], quad_pos]).astype(np.float32)
+    occ_two = np.concatenate([tri_two, view.two_sided[quad_rows]])
+    occ_obj = np.concatenate([tri_obj, view.object_index[quad_rows]])
+    occ_quad = np.arange(len(occ_pos)) >= len(tri_pos)
+    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reach, cam.projection),
+                                 prisms_containing_eye(quad_pos, reach, cam.projection)])
     if settings.compensation == "objects":
         order = np.argsort(occ_obj, kind="stable")
         groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
     else:
         groups = [np.arange(len(occ_pos))] if len(occ_pos) else []
-    eye_inside = prisms_containing_eye(occ_pos, settings.delta * (1.0 + TOL.prism_margin), cam.projection)
-    prepared = PreparedView(view, drawn, occluders, occ_pos, occ_two, occ_obj, eye_inside, groups)
+    prepared = PreparedView(view, drawn, occluders, occ_pos, occ_two, occ_obj, eye_inside, groups, occ_quad)
     if key is not None and prepared.nbytes <= PREPARED_MAX_BYTES:
         with _PREPARED_LOCK:
             _PREPARED[key] = prepared
@@ -213,9 +256,10 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
 
 
 def clear_prepared() -> None:
-    """Forget every kept PreparedView (benchmarks time cold passes)."""
+    """Forget every kept PreparedView and the soups' quad pairs (benchmarks time cold passes)."""
     with _PREPARED_LOCK:
         _PREPARED.clear()
+    quads.clear_pairs()
 
 
 class CameraPassRenderer:
@@ -284,8 +328,9 @@ class CameraPassRenderer:
     def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
                            entry: bool = False) -> int:
-        """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space, two_sided
-        (k,) bool) into target_fbo's first attachment. entry=False: the back faces of each prism
+        """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
+        planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
+        attachment. entry=False: the back faces of each prism
         that lie behind the receiver (depth ≥), right for any prism, the eye inside it included;
         entry=True: the front faces in front of the receiver (depth ≤), which also rejects the
         receivers in front of the prism, for prisms that do not contain the eye
@@ -293,7 +338,8 @@ class CameraPassRenderer:
         if len(positions) == 0:
             return 0
         ctx = self.ctx
-        defines = kernel_defines(settings)
+        corners = positions.shape[1]
+        defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4}
         prog = self._program("prism.vert", "prism.frag", defines)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
@@ -301,11 +347,12 @@ class CameraPassRenderer:
         prog["gbuffer_position"].value = 0
         prog["gbuffer_normal"].value = 1
         set_kernel_uniforms(prog, settings)
-        inst = np.empty((len(positions), 10), dtype=np.float32)
-        inst[:, 0:9] = positions.reshape(-1, 9)
-        inst[:, 9] = two_sided
+        inst = np.empty((len(positions), 3 * corners + 1), dtype=np.float32)
+        inst[:, :-1] = positions.reshape(len(positions), -1)
+        inst[:, -1] = two_sided
         vbo = ctx.buffer(inst.tobytes())
-        vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f/i", "tri_a", "tri_b", "tri_c", "tri_two_sided")],
+        names = ("tri_a", "tri_b", "tri_c", "tri_d")[:corners]
+        vao = ctx.vertex_array(prog, [(vbo, "3f " * corners + "1f/i", *names, "tri_two_sided")],
                                index_buffer=self._box, index_element_size=4)
         pos_tex.use(0)
         nrm_tex.use(1)
@@ -332,9 +379,10 @@ class CameraPassRenderer:
         self._empty_vao.render(self.ctx.TRIANGLES, vertices=3)
 
     def render(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
-               progress=None) -> CameraResult:
-        """The whole camera pass, blocking; ``progress(fraction, text)`` is called between steps."""
-        steps = self.steps(soup, cam, settings)
+               progress=None, **options) -> CameraResult:
+        """The whole camera pass, blocking; ``progress(fraction, text)`` is called between steps;
+        options go to ``steps``."""
+        steps = self.steps(soup, cam, settings, **options)
         while True:
             try:
                 fraction, text = next(steps)
@@ -345,34 +393,36 @@ class CameraPassRenderer:
 
     def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
               chunk: int = PRISM_CHUNK, entry_faces: bool = True, frustum_culling: bool = True,
-              reuse: bool = True):
+              reuse: bool = True, quad_pairs: bool = True):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
         early (cancel) releases every GL object it made and leaves nothing behind.
         entry_faces=False draws every prism by its exit faces (the slower reference path);
         frustum_culling=False draws every triangle and prism (the benchmark's before/after);
-        reuse=False prepares the view even if an identical one is kept (``prepare``)."""
+        reuse=False prepares the view even if an identical one is kept (``prepare``);
+        quad_pairs=False draws every triangle as its own prism."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
         t0 = time.perf_counter()
-        prepared, reused = prepare(soup, cam, settings, frustum_culling, reuse)
+        prepared, reused = prepare(soup, cam, settings, frustum_culling, reuse, quad_pairs)
         view, drawn = prepared.view, prepared.drawn
         occ_pos, occ_two, groups = prepared.occ_pos, prepared.occ_two, prepared.groups
-        eye_inside = prepared.eye_inside
+        eye_inside, occ_quad = prepared.eye_inside, prepared.occ_quad
         projection = camera_model.projection_matrix(cam)
         stats["prepared_reused"] = reused
         stats["triangles"] = int(len(soup))
         stats["triangles_valid"] = int(soup.valid.sum())
         stats["triangles_drawn"] = int(drawn.sum())
         stats["prisms"] = int(len(occ_pos))
+        stats["quad_prisms"] = int(occ_quad.sum())
         if not entry_faces:
             eye_inside = np.ones(len(occ_pos), dtype=bool)
         stats["prisms_around_eye"] = int(prepared.eye_inside.sum())
         # peak GPU memory: the pass's textures, the largest vertex buffer of the G-buffer (120 bytes
-        # a triangle) or of the prisms (40 bytes an instance), and the index buffer
+        # a triangle) or of the prisms (40 bytes a triangle instance, 52 a quad), and the index buffer
         stats["gpu_bytes"] = int(w * h * BYTES_PER_PIXEL + max(
-            120 * min(int(drawn.sum()), GBUFFER_CHUNK), 40 * min(len(occ_pos), chunk)))
+            120 * min(int(drawn.sum()), GBUFFER_CHUNK), 52 * min(len(occ_pos), chunk)))
         stats["groups"] = len(groups)
         t1 = time.perf_counter()
         stats["seconds_prepare"] = t1 - t0
@@ -405,9 +455,11 @@ class CameraPassRenderer:
                 for first in range(0, len(group), chunk):
                     part = group[first:first + chunk]
                     for entry in (True, False):
-                        drawn_part = part[eye_inside[part] != entry]
-                        self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, occ_pos[drawn_part],
-                                                occ_two[drawn_part], projection, settings, entry)
+                        for quad in (False, True):
+                            drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
+                            corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
+                            self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
+                                                    occ_two[drawn_part], projection, settings, entry)
                     done += len(part)
                     if len(group) > chunk:
                         # finish here, not at the readback, so that a cancel between steps is

@@ -31,6 +31,11 @@ right-hand rule); a two-sided one occludes from both sides. A receiver within ``
 the triangle's plane sees it edge-on: 0 (the threshold grows with the receiver's distance to the
 camera, as float32 positions do: ``coplanar_threshold``).
 
+Quads: a convex planar quad (two coplanar triangles, ``quads``) is drawn as one prism; its kernel
+(``aov_occlusion_quad`` in the GLSL) clips and integrates the quad as one polygon, and its float64
+twin here is the sum over its two triangles (``quad_occlusion``): every term is additive over the
+polygon, so the two agree to rounding.
+
 Arrays: ``p`` is (k, 3, 3) float (k receiver–triangle pairs), ``n`` is (k, 3) float, ``two_sided``
 is (k,) bool. Results are (k,) float64 in [0, 1].
 """
@@ -340,3 +345,15 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
             value += w_k * step_at(s_k)
     out[idx] = np.clip(value, 0.0, 1.0)
     return out
+
+
+def quad_occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",
+                   nodes: int = DEFAULT_NODES, coplanar=TOL.coplanar) -> np.ndarray:
+    """Occlusion by convex planar quads ``p`` (k, 4, 3) (``quads.quad_corners``), the twin of the
+    GLSL ``aov_occlusion_quad``: the sum over the triangles (p0, p1, p2) and (p0, p2, p3), which
+    is exact because every term of the kernel is an integral over the polygon (the GLSL clips the
+    quad as one polygon instead). Same arguments as ``occlusion``; (k,) float64 in [0, 1]."""
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 4, 3)
+    total = (occlusion(p[:, [0, 1, 2]], n, two_sided, falloff, rule, nodes, coplanar)
+             + occlusion(p[:, [0, 2, 3]], n, two_sided, falloff, rule, nodes, coplanar))
+    return np.minimum(total, 1.0)

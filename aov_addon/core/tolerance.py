@@ -32,6 +32,13 @@ class Tolerances:
     # ... plus this fraction of the triangle's longest edge: float32 rounding of the prism's frame
     # (its edge direction and normal) is relative to the triangle's size.
     prism_margin_size: float = 1e-5
+    # Two coplanar triangles are drawn as one quad prism (core/quads.py) only where every corner
+    # lies within this fraction of the quad's longest side of its plane: the quad kernel then
+    # differs from the two triangle kernels by float32 rounding (corners carry ~6e-8 relative).
+    quad_planarity: float = 1e-6
+    # ... and where each corner turns by more than this (|side × next side| over the squared
+    # longest side): strictly convex, so that the tangent plane keeps one run of corners.
+    quad_convexity: float = 1e-6
     # The GL pass must match the float64 numpy kernel to this absolute accessibility.
     gl_vs_numpy: float = 1e-4
     # The scene-invariance tests (translation, scale) allow this absolute accessibility change.
