@@ -172,6 +172,7 @@ def time_aov(renderer, soup, cam, settings, sparse: int, runs: int):
     from aov_addon.core.upsample import render_sparse
     small = dataclasses.replace(cam, width=8, height=8)
     render_sparse(renderer, soup, small, settings, 1)  # compiles the programs
+    renderer.compile(settings)
     times, result = [], None
     for _ in range(runs):
         clear_prepared()
@@ -433,15 +434,19 @@ def baseline_shader_dir() -> Path:
 
 
 OPTIMISATIONS = (
-    # (label, baseline kernel, entry faces, frustum culling, reuse the prepared view, quad prisms)
-    ("before: exit faces, indexed-array clip", True, False, True, False, False),
-    ("+ entry faces (depth test rejects receivers in front)", True, True, True, False, False),
-    ("+ closed-form clip, branch-free arcs", False, True, True, False, False),
-    ("+ coplanar pairs as quad prisms (now)", False, True, True, False, True),
-    ("now, prepared view reused (unchanged scene and view)", False, True, True, True, True),
-    ("now, without frustum culling", False, True, False, False, True),
+    # (label, baseline kernel, options of CameraPassRenderer.steps)
+    ("before: exit faces, indexed-array clip", True,
+     dict(entry_faces=False, quad_pairs=False, back_face_culling=False)),
+    ("+ entry faces (depth test rejects receivers in front)", True,
+     dict(quad_pairs=False, back_face_culling=False)),
+    ("+ closed-form clip, branch-free arcs", False, dict(quad_pairs=False, back_face_culling=False)),
+    ("+ coplanar pairs as quad prisms", False, dict(back_face_culling=False)),
+    ("+ one-sided boxes stop behind their plane (now)", False, dict()),
+    ("now, prepared view and GPU buffers reused (unchanged scene and view)", False, dict(reuse=True)),
+    ("now, prepared view reused, buffers uploaded", False, dict(reuse=True, keep_buffers=False)),
+    ("now, without frustum culling", False, dict(frustum_culling=False)),
 )
-NOW = 3  # the row of the current default
+NOW = 4  # the row of the current default
 
 
 def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
@@ -459,18 +464,21 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
         small = dataclasses.replace(c, width=8, height=8)
         for r in (renderer, baseline):
             r.render(soup, small, settings)  # compiles
+        renderer.compile(settings)
         times = {v[0]: [] for v in OPTIMISATIONS}
         results = {}
         for _ in range(cfg.hd_runs):
-            for label, old_kernel, entry, culling, reuse, quad_pairs in OPTIMISATIONS:
+            for label, old_kernel, options in OPTIMISATIONS:
                 r = baseline if old_kernel else renderer
-                if reuse:
-                    r.render(soup, c, settings)  # keeps the prepared view
+                options = {"reuse": False, **options}
+                options.setdefault("keep_buffers", options["reuse"])  # cold rows upload everything
+                if options["reuse"]:
+                    r.render(soup, c, settings)  # keeps the prepared view and its GPU buffers
                 else:
                     clear_prepared()
+                    r.release_kept()
                 t = time.perf_counter()
-                steps = r.steps(soup, c, settings, entry_faces=entry, frustum_culling=culling, reuse=reuse,
-                                quad_pairs=quad_pairs)
+                steps = r.steps(soup, c, settings, **options)
                 while True:
                     try:
                         next(steps)

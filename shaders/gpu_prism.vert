@@ -22,7 +22,7 @@ void main() {
     vec3 tri_a = ta.xyz;
     vec3 tri_b = texelFetch(triangles, ivec2(column + 1, row), 0).xyz;
     vec3 tri_c = texelFetch(triangles, ivec2(column + 2, row), 0).xyz;
-    vec3 position = aov_prism_corner(tri_a, tri_b, tri_c, reach, int(corner + 0.5));
+    vec3 position = aov_prism_corner(tri_a, tri_b, tri_c, reach, ta.w > 0.5, int(corner + 0.5));
     f_a = tri_a;
     f_b = tri_b;
     f_c = tri_c;

@@ -24,9 +24,10 @@ void main() {
     f_two_sided = tri_two_sided;
 #ifdef AOV_QUAD
     f_d = tri_d;
-    vec3 corner = aov_prism_corner_quad(tri_a, tri_b, tri_c, tri_d, reach, gl_VertexID);
+    vec3 corner = aov_prism_corner_quad(tri_a, tri_b, tri_c, tri_d, reach, tri_two_sided > 0.5,
+                                         gl_VertexID);
 #else
-    vec3 corner = aov_prism_corner(tri_a, tri_b, tri_c, reach, gl_VertexID);
+    vec3 corner = aov_prism_corner(tri_a, tri_b, tri_c, reach, tri_two_sided > 0.5, gl_VertexID);
 #endif
     gl_Position = projection * vec4(corner, 1.0);
 }

@@ -75,9 +75,11 @@ def test_entry_faces_equal_exit_faces(renderer, eye):
         except StopIteration as done:
             slow = done.value
             break
+    full_boxes = renderer.render(soup, cam, settings, back_face_culling=False)
     assert fast.coverage.sum() > 100
     assert (slow.accessibility < 0.95).sum() > 10
     assert np.abs(fast.accessibility - slow.accessibility).max() <= 1e-6
+    assert np.abs(fast.accessibility - full_boxes.accessibility).max() <= 1e-6
     assert fast.stats["prisms_around_eye"] < fast.stats["prisms"]
 
 
@@ -254,3 +256,54 @@ def test_gbuffer_in_chunks_equals_one_draw(renderer, monkeypatch):
     assert np.array_equal(whole.accessibility, chunked.accessibility)
     assert np.array_equal(whole.position, chunked.position)
     assert whole.stats["gpu_bytes"] >= 32 * 18 * camera_pass.BYTES_PER_PIXEL
+
+
+def test_one_sided_prisms_stop_behind_their_plane():
+    """The back-facing cull: a one-sided triangle's box ends just behind its plane (the kernel is 0
+    there), a two-sided one's reaches δ on both sides; the float64 twin of the box says so."""
+    from aov_addon.core.camera_pass import prisms_containing_eye
+    tri = np.array([[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]])  # faces +z
+    for z, one, two in [(0.5, True, True), (-0.5, False, True), (-1e-4, True, True), (1.5, False, False)]:
+        moved = tri - [0.0, 0.0, z]  # the eye at height z above the triangle
+        assert prisms_containing_eye(moved, 1.0, "PERSP", np.array([False]))[0] == one, z
+        assert prisms_containing_eye(moved, 1.0, "PERSP", np.array([True]))[0] == two, z
+
+
+def test_gpu_buffers_kept_only_for_the_same_view(renderer, monkeypatch):
+    """A bake that reuses the prepared view draws from the vertex buffers kept on the GPU (nothing
+    uploaded) and gives the same bits as one that uploads; other geometry from the same camera
+    never draws a kept buffer of the first; the kept memory stays within its bound."""
+    import dataclasses
+
+    from aov_addon.core import camera_pass
+
+    soup, cam = boxes_soup(), boxes_camera(24, 14)
+    settings = BakeSettings(1.0, "linear")
+    camera_pass.clear_prepared()
+    renderer.release_kept()
+    uploads = []
+    real_buffer = renderer.ctx.buffer
+    monkeypatch.setattr(renderer.ctx, "buffer", lambda *a, **k: uploads.append(1) or real_buffer(*a, **k),
+                        raising=False)
+    first = renderer.render(soup, cam, settings)
+    made = len(uploads)
+    again = renderer.render(soup, cam, settings)
+    assert again.stats["prepared_reused"] and len(uploads) == made and made > 0
+    assert again.stats["gpu_bytes_kept"] > 0
+    fresh = renderer.render(soup, cam, settings, keep_buffers=False, reuse=False)
+    assert first.accessibility.tobytes() == again.accessibility.tobytes() == fresh.accessibility.tobytes()
+
+    moved = dataclasses.replace(soup, positions=soup.positions + np.array([0.3, 0.0, 0.0]))
+    kept = renderer.render(moved, cam, settings)
+    uploaded = renderer.render(moved, cam, settings, keep_buffers=False, reuse=False)
+    assert kept.accessibility.tobytes() == uploaded.accessibility.tobytes()
+    assert np.abs(kept.accessibility - first.accessibility).max() > 0.05
+
+    monkeypatch.setattr(camera_pass, "KEPT_GPU_MAX_BYTES", 2000)
+    camera_pass.clear_prepared()
+    renderer.release_kept()
+    bounded = renderer.render(soup, cam, settings)
+    assert 0 < renderer.kept_bytes <= 2000
+    assert bounded.accessibility.tobytes() == first.accessibility.tobytes()
+    renderer.release_kept()
+    assert renderer.kept_bytes == 0

@@ -37,6 +37,9 @@ BYTES_PER_PIXEL = 16 + 16 + 4 + 4 + 8
 # they may hold together
 PREPARED_KEEP = 2
 PREPARED_MAX_BYTES = 512 << 20
+# GPU memory the renderer may keep in vertex buffers for the view it drew last (G-buffer triangle
+# chunks, prism instances): a bake or frame that reuses the prepared view uploads nothing
+KEPT_GPU_MAX_BYTES = 256 << 20
 
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
@@ -74,6 +77,7 @@ def kernel_defines(settings: BakeSettings) -> dict:
         "AOV_COPLANAR_PER_DISTANCE": float(TOL.coplanar_per_distance),
         "AOV_CROSS_FLOOR": float(TOL.cross_floor),
         "AOV_PRISM_MARGIN_SIZE": float(TOL.prism_margin_size),
+        "AOV_PRISM_MARGIN": float(TOL.prism_margin),
         "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
     }
 
@@ -100,10 +104,12 @@ def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSet
     return positions, view.two_sided[idx], view.object_index[idx]
 
 
-def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str) -> np.ndarray:
+def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str,
+                          two_sided: np.ndarray | None = None, widen: float = 0.0) -> np.ndarray:
     """(k,) bool: the prisms (oriented boxes of prism_box.glsl around triangles (k, 3, 3) or convex
-    quads (k, 4, 3), camera space) that may contain a perspective camera's eye, in float64 with a
-    margin for the shader's float32 box. Those are drawn by their exit faces; every other prism by
+    quads (k, 4, 3), camera space; two_sided (k,) bool, None: all, one-sided boxes stop behind the
+    plane), grown by ``widen`` on every side, that may contain a perspective camera's eye, in
+    float64 with a margin for the shader's float32 box. Those are drawn by their exit faces; every other prism by
     its entry faces, so that the depth test rejects the receivers in front of it (the eye outside,
     each view ray enters the box through a face that faces the camera; depth clamp keeps faces cut
     by the near plane). An orthographic eye is at infinity: no prism contains it."""
@@ -127,12 +133,15 @@ def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str) 
     grow = reach + TOL.prism_margin_size * size
     # the float32 box may be larger than the float64 one by rounding relative to its size
     slack = grow * 1e-3 + 1e-5 * (size + np.linalg.norm(a, axis=1))
-    inside = np.abs(np.einsum("ki,ki->k", -a, m)) <= grow + slack
+    back = grow if two_sided is None else np.where(two_sided, grow, (grow - reach) + TOL.prism_margin * reach)
+    height = np.einsum("ki,ki->k", -a, m)
+    inside = (height <= grow + widen + slack) & (height >= -back - widen - slack)
     relative = p - a[:, None, :]
     for axis in (e, w):
         corners = np.einsum("kvi,ki->kv", relative, axis)  # corner a gives 0
         eye = np.einsum("ki,ki->k", -a, axis)
-        inside &= (eye >= corners.min(axis=1) - grow - slack) & (eye <= corners.max(axis=1) + grow + slack)
+        side = grow + widen + slack
+        inside &= (eye >= corners.min(axis=1) - side) & (eye <= corners.max(axis=1) + side)
     return inside
 
 
@@ -238,8 +247,9 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
     occ_two = np.concatenate([tri_two, view.two_sided[quad_rows]])
     occ_obj = np.concatenate([tri_obj, view.object_index[quad_rows]])
     occ_quad = np.arange(len(occ_pos)) >= len(tri_pos)
-    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reach, cam.projection),
-                                 prisms_containing_eye(quad_pos, reach, cam.projection)])
+    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reach, cam.projection, tri_two),
+                                 prisms_containing_eye(quad_pos, reach, cam.projection,
+                                                       view.two_sided[quad_rows])])
     if settings.compensation == "objects":
         order = np.argsort(occ_obj, kind="stable")
         groups = np.split(order, np.nonzero(np.diff(occ_obj[order]))[0] + 1) if len(order) else []
@@ -271,6 +281,9 @@ class CameraPassRenderer:
         self.shader_dir = shader_dir
         self._programs: dict = {}
         self._box = self.ctx.buffer(BOX_INDICES.tobytes())
+        self._kept_for = None  # the ViewGeometry whose buffers are kept
+        self._kept: dict = {}
+        self._kept_bytes = 0
         self._empty_vao = None
         # a framebuffer that outlives every pass: bound before a pass's own ones are released, as
         # moderngl rebinds the last used framebuffer and a deleted one is a GL error
@@ -280,6 +293,37 @@ class CameraPassRenderer:
     def renderer(self) -> str:
         return renderer_string(self.ctx)
 
+    @property
+    def kept_bytes(self) -> int:
+        return self._kept_bytes
+
+    def release_kept(self) -> None:
+        """Release the vertex buffers kept for the last view."""
+        for buffer in self._kept.values():
+            buffer.release()
+        self._kept.clear()
+        self._kept_bytes = 0
+        self._kept_for = None
+
+    def _vertex_buffer(self, view: ViewGeometry, key, make):
+        """(buffer, kept): the vertex buffer ``make()`` (bytes) for this view, kept between passes
+        while the same view (the same object: ``prepare`` returns the kept one for unchanged
+        geometry and camera) is drawn and KEPT_GPU_MAX_BYTES allows; a buffer that is not kept is
+        the caller's to release."""
+        if view is not self._kept_for:
+            self.release_kept()
+            self._kept_for = view
+        buffer = self._kept.get(key)
+        if buffer is not None:
+            return buffer, True
+        data = make()
+        buffer = self.ctx.buffer(data)
+        if self._kept_bytes + len(data) > KEPT_GPU_MAX_BYTES:
+            return buffer, False
+        self._kept[key] = buffer
+        self._kept_bytes += len(data)
+        return buffer, True
+
     def _program(self, vertex: str, fragment: str, defines: dict | None = None):
         key = (vertex, fragment, tuple(sorted((defines or {}).items())))
         if key not in self._programs:
@@ -288,10 +332,21 @@ class CameraPassRenderer:
                 fragment_shader=shader_source.load(fragment, defines, shader_dir=self.shader_dir))
         return self._programs[key]
 
+    def compile(self, settings: BakeSettings) -> None:
+        """Build every program a camera pass with these settings may use (benchmarks time passes
+        without shader compilation)."""
+        self._program("gbuffer.vert", "gbuffer.frag")
+        for quad in (False, True):
+            for full in (False, True):
+                self._program("prism.vert", "prism.frag", {**kernel_defines(settings), "AOV_QUAD": quad,
+                                                           "AOV_FULL_BOXES": full})
+        self._program("fullscreen.vert", "resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"})
+
     # -- stage 1 ---------------------------------------------------------------------------
     def render_gbuffer(self, view: ViewGeometry, drawn: np.ndarray, projection: np.ndarray,
-                       size: tuple[int, int]):
-        """Rasterize the drawn triangles; returns (fbo, position tex, normal tex, depth tex)."""
+                       size: tuple[int, int], keep: bool = True):
+        """Rasterize the drawn triangles; returns (fbo, position tex, normal tex, depth tex).
+        keep: leave their vertex buffers on the GPU with the view's (``_vertex_buffer``)."""
         ctx = self.ctx
         w, h = size
         pos_tex = ctx.texture((w, h), 4, dtype="f4")
@@ -309,37 +364,51 @@ class CameraPassRenderer:
             ctx.disable(ctx.CULL_FACE | ctx.BLEND)
             ctx.enable(ctx.DEPTH_TEST)
             ctx.depth_func = "<"
+        drawn_digest = hashlib.blake2b(np.packbits(drawn).tobytes(), digest_size=16).digest()
         for first in range(0, len(all_idx), GBUFFER_CHUNK):
             idx = all_idx[first:first + GBUFFER_CHUNK]
-            data = np.empty((len(idx), 3, 10), dtype=np.float32)
-            data[:, :, 0:3] = view.positions[idx]
-            data[:, :, 3:6] = view.normals[idx]
-            data[:, :, 6:9] = view.face_normals[idx][:, None, :]
-            data[:, :, 9] = view.receives[idx][:, None]
-            vbo = ctx.buffer(data.tobytes())
+
+            def chunk_data():
+                data = np.empty((len(idx), 3, 10), dtype=np.float32)
+                data[:, :, 0:3] = view.positions[idx]
+                data[:, :, 3:6] = view.normals[idx]
+                data[:, :, 6:9] = view.face_normals[idx][:, None, :]
+                data[:, :, 9] = view.receives[idx][:, None]
+                return data.tobytes()
+
+            if keep:
+                vbo, kept = self._vertex_buffer(view, ("gbuffer", drawn_digest, GBUFFER_CHUNK, first), chunk_data)
+            else:
+                vbo, kept = ctx.buffer(chunk_data()), False
             vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal",
                                            "in_face_normal", "in_receives")])
             vao.render(ctx.TRIANGLES)
             vao.release()
-            vbo.release()
+            if not kept:
+                vbo.release()
         return fbo, pos_tex, nrm_tex, depth
 
     # -- stage 2 ---------------------------------------------------------------------------
     def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
-                           entry: bool = False) -> int:
+                           entry: bool = False, keep: tuple | None = None,
+                           back_face_culling: bool = True) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
         planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
         attachment. entry=False: the back faces of each prism
         that lie behind the receiver (depth ≥), right for any prism, the eye inside it included;
         entry=True: the front faces in front of the receiver (depth ≤), which also rejects the
         receivers in front of the prism, for prisms that do not contain the eye
-        (``prisms_containing_eye``). Either way the kernel is exact outside the prism (it is 0)."""
+        (``prisms_containing_eye``). Either way the kernel is exact outside the prism (it is 0).
+        keep: (view, key) to keep the instance buffer with that view's (``_vertex_buffer``);
+        back_face_culling=False: one-sided triangles' boxes reach behind them too (the benchmark's
+        before)."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
         corners = positions.shape[1]
-        defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4}
+        defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
+                   "AOV_FULL_BOXES": not back_face_culling}
         prog = self._program("prism.vert", "prism.frag", defines)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
@@ -347,10 +416,16 @@ class CameraPassRenderer:
         prog["gbuffer_position"].value = 0
         prog["gbuffer_normal"].value = 1
         set_kernel_uniforms(prog, settings)
-        inst = np.empty((len(positions), 3 * corners + 1), dtype=np.float32)
-        inst[:, :-1] = positions.reshape(len(positions), -1)
-        inst[:, -1] = two_sided
-        vbo = ctx.buffer(inst.tobytes())
+        def instances():
+            inst = np.empty((len(positions), 3 * corners + 1), dtype=np.float32)
+            inst[:, :-1] = positions.reshape(len(positions), -1)
+            inst[:, -1] = two_sided
+            return inst.tobytes()
+
+        if keep is None:
+            vbo, kept = ctx.buffer(instances()), False
+        else:
+            vbo, kept = self._vertex_buffer(keep[0], keep[1], instances)
         names = ("tri_a", "tri_b", "tri_c", "tri_d")[:corners]
         vao = ctx.vertex_array(prog, [(vbo, "3f " * corners + "1f/i", *names, "tri_two_sided")],
                                index_buffer=self._box, index_element_size=4)
@@ -368,7 +443,8 @@ class CameraPassRenderer:
         ctx.disable_direct(0x864F)
         ctx.disable(ctx.CULL_FACE | ctx.BLEND)
         vao.release()
-        vbo.release()
+        if not kept:
+            vbo.release()
         return len(positions)
 
     # -- stage 3 ---------------------------------------------------------------------------
@@ -393,14 +469,18 @@ class CameraPassRenderer:
 
     def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
               chunk: int = PRISM_CHUNK, entry_faces: bool = True, frustum_culling: bool = True,
-              reuse: bool = True, quad_pairs: bool = True):
+              reuse: bool = True, quad_pairs: bool = True, keep_buffers: bool = True,
+              back_face_culling: bool = True):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
         early (cancel) releases every GL object it made and leaves nothing behind.
         entry_faces=False draws every prism by its exit faces (the slower reference path);
         frustum_culling=False draws every triangle and prism (the benchmark's before/after);
         reuse=False prepares the view even if an identical one is kept (``prepare``);
-        quad_pairs=False draws every triangle as its own prism."""
+        quad_pairs=False draws every triangle as its own prism; keep_buffers=False uploads the
+        prisms' instances for this pass only (else they stay on the GPU with the view's, see
+        ``_vertex_buffer``; a cancel keeps only complete ones); back_face_culling=False draws
+        one-sided triangles' boxes on both sides of their plane."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
@@ -418,6 +498,10 @@ class CameraPassRenderer:
         stats["quad_prisms"] = int(occ_quad.sum())
         if not entry_faces:
             eye_inside = np.ones(len(occ_pos), dtype=bool)
+        elif not back_face_culling:
+            reach = settings.delta * (1.0 + TOL.prism_margin)
+            eye_inside = np.where(occ_quad, prisms_containing_eye(occ_pos, reach, cam.projection),
+                                  prisms_containing_eye(occ_pos[:, :3], reach, cam.projection))
         stats["prisms_around_eye"] = int(prepared.eye_inside.sum())
         # peak GPU memory: the pass's textures, the largest vertex buffer of the G-buffer (120 bytes
         # a triangle) or of the prisms (40 bytes a triangle instance, 52 a quad), and the index buffer
@@ -430,7 +514,8 @@ class CameraPassRenderer:
 
         made = []
         try:
-            gfbo, pos_tex, nrm_tex, depth = self.render_gbuffer(view, drawn, projection, (w, h))
+            gfbo, pos_tex, nrm_tex, depth = self.render_gbuffer(view, drawn, projection, (w, h),
+                                                                keep=keep_buffers)
             made += [gfbo, pos_tex, nrm_tex, depth]
             ctx.finish()
             t2 = time.perf_counter()
@@ -449,7 +534,7 @@ class CameraPassRenderer:
             total = max(1, len(occ_pos))
             done = 0
             yield 0.05, "occlusion volumes"
-            for group in groups:
+            for group_number, group in enumerate(groups):
                 sum_fbo.use()
                 sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
                 for first in range(0, len(group), chunk):
@@ -458,8 +543,12 @@ class CameraPassRenderer:
                         for quad in (False, True):
                             drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
                             corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
+                            key = ("prisms", chunk, entry_faces, back_face_culling, group_number,
+                                   first, entry, quad)
                             self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
-                                                    occ_two[drawn_part], projection, settings, entry)
+                                                    occ_two[drawn_part], projection, settings, entry,
+                                                    keep=(view, key) if keep_buffers else None,
+                                                    back_face_culling=back_face_culling)
                     done += len(part)
                     if len(group) > chunk:
                         # finish here, not at the readback, so that a cancel between steps is
@@ -488,6 +577,7 @@ class CameraPassRenderer:
         coverage = nrm[:, :, 3] > 0.5
         accessibility = np.where(coverage, np.nan_to_num(acc, nan=1.0), 1.0).clip(0.0, 1.0).astype(np.float32)
         stats["seconds_readback"] = time.perf_counter() - t3
+        stats["gpu_bytes_kept"] = self._kept_bytes
         stats["pixels"] = w * h
         return CameraResult(accessibility, coverage, np.ascontiguousarray(pos[:, :, :3]),
                             np.ascontiguousarray(nrm[:, :, :3]), stats)

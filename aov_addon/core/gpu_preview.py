@@ -122,7 +122,8 @@ def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: 
 
     positions, two_sided, objects = occluder_arrays(view, occluders, settings)
     reach = settings.delta * (1.0 + TOL.prism_margin)
-    exit_faces = prisms_containing_eye(positions, reach + near_plane_radius(window_matrix), cam.projection)
+    exit_faces = prisms_containing_eye(positions, reach, cam.projection, two_sided,
+                                        widen=near_plane_radius(window_matrix))
     if settings.compensation != "objects":
         objects = np.zeros(len(positions), np.int64)
     sort = np.lexsort((exit_faces, objects))
