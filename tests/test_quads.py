@@ -45,17 +45,20 @@ def random_quads(rng, count, spread=3.0):
 def test_triangulated_quads_pair_up_in_quad_order():
     rng = np.random.default_rng(3)
     q, tris = random_quads(rng, 20)
-    order = rng.permutation(len(tris))  # pairs are found whatever the order of the soup
-    pairs = pairs_of(tris[order])
+    # a polygon's triangles are consecutive (Blender's loop triangles): interleave the two halves
+    soup = np.empty_like(tris)
+    soup[0::2], soup[1::2] = tris[:20], tris[20:]
+    pairs = pairs_of(soup)
     assert len(pairs) == 20
-    corners = quads.quad_corners(tris[order], pairs)
-    # each quad is one of the input quads, in its orientation (the same cyclic order)
-    for c in corners:
-        found = [i for i in range(len(q)) for shift in range(4)
-                 if np.array_equal(np.roll(q[i], -shift, axis=0), c)]
-        assert len(found) == 1, c
-    used = np.concatenate([pairs.first, pairs.second])
-    assert len(np.unique(used)) == len(used)
+    corners = quads.quad_corners(soup, pairs)
+    # each quad is its input quad, in its orientation (the same cyclic order)
+    for i, c in enumerate(corners):
+        assert any(np.array_equal(np.roll(q[i], -shift, axis=0), c) for shift in range(4)), (i, c)
+    # the second triangle first: the same quad
+    swapped = soup.reshape(20, 2, 3, 3)[:, ::-1].reshape(-1, 3, 3)
+    assert len(pairs_of(swapped)) == 20
+    # only neighbours are tried: triangles of a quad that are apart stay triangles
+    assert len(pairs_of(tris)) == 0
 
 
 def test_pairs_only_where_exact():
@@ -74,17 +77,20 @@ def test_pairs_only_where_exact():
     assert len(pairs_of(flipped)) == 0
     assert len(pairs_of(square, objects=[0, 1])) == 0
     assert len(pairs_of(square, two_sided=[True, False])) == 0
-    fan = np.array([square[0], square[1], [square[0, 2], square[0, 0], [0, 0, 1.0]]])  # 3 on a c
-    assert len(pairs_of(fan)) == 0
+    # a third triangle on the diagonal (non-manifold): the quad is still exactly the first two
+    fan = np.array([square[0], square[1], [square[0, 2], square[0, 0], [0, 0, 1.0]]])
+    fan_pairs = pairs_of(fan)
+    assert (fan_pairs.first.tolist(), fan_pairs.second.tolist()) == ([0], [1])
 
 
-def test_longest_shared_edge_wins():
-    """A strip of two squares, each split on its diagonal: the diagonals pair (two squares), not
-    the short edge between the squares."""
-    left = quad_triangles((0, 0, 0), 1, 1)
-    right = quad_triangles((2, 0, 0), 1, 1)
-    pairs = pairs_of(np.concatenate([left, right]))
-    assert len(pairs) == 2
+def test_a_strip_pairs_every_other_from_its_start():
+    """Four coplanar triangles in a strip (each shares an edge with the next): pairs (0, 1) and
+    (2, 3), never one triangle twice."""
+    top = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
+    bottom = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    strip = np.array([[bottom[0], bottom[1], top[0]], [top[0], bottom[1], top[1]],
+                      [top[1], bottom[1], bottom[2]], [top[1], bottom[2], top[2]]])
+    pairs = pairs_of(strip)
     assert sorted(zip(pairs.first.tolist(), pairs.second.tolist())) == [(0, 1), (2, 3)]
 
 
@@ -119,6 +125,7 @@ def test_gl_quad_kernel_matches_numpy_triangles(renderer, falloff):
     the quads with 1, 2 and 3 of their corners kept at occluded pixels."""
     rng = np.random.default_rng(11)
     q, tris = random_quads(rng, 24, spread=2.0)
+    tris = np.stack([tris[:24], tris[24:]], axis=1).reshape(-1, 3, 3)  # each quad's two together
     floor = quad_triangles((0, 0, 0), 4, 4)
     soup = TriangleSoup.concatenate([TriangleSoup.from_positions(floor, names=["floor"]),
                                      TriangleSoup.from_positions(tris, names=["quads"])])
@@ -151,6 +158,7 @@ def test_gl_quad_kernel_matches_numpy_triangles(renderer, falloff):
 def test_quads_on_and_off_agree(renderer):
     rng = np.random.default_rng(2)
     _, tris = random_quads(rng, 16, spread=2.0)
+    tris = np.stack([tris[:16], tris[16:]], axis=1).reshape(-1, 3, 3)
     floor = quad_triangles((0, 0, 0), 4, 4)
     soup = TriangleSoup.concatenate([TriangleSoup.from_positions(floor, names=["floor"]),
                                      TriangleSoup.from_positions(tris, two_sided=False, names=["quads"])])

@@ -3,8 +3,9 @@
 bpy cannot be imported here. A convex planar quad's occlusion is exactly the sum of its two
 triangles' (each kernel term is an integral over the polygon), so the camera pass draws such a pair
 as one prism with one kernel call of 5 contour edges instead of two of 4 (shaders/aov_kernel.glsl
-``aov_occlusion_quad``). Pairs are found once per soup from shared corner positions and cached by
-the soup's digest; a pair is only made where the result stays exact to float32 rounding: same
+``aov_occlusion_quad``). Pairs are found once per soup among consecutive triangles sharing an edge
+and cached by the soup's digest; a pair is only made where the result stays exact to float32
+rounding: same
 object, same sidedness, both casting, opposite traversal of the shared edge (one orientation), the
 fourth corner within ``TOL.quad_planarity`` of the first triangle's plane, and a strictly convex
 quad (the kernel's closed-form clip needs the kept corners to be one run).
@@ -48,18 +49,6 @@ def _mix64(x: np.ndarray) -> np.ndarray:
     return x ^ (x >> np.uint64(31))
 
 
-def _corner_ids(positions: np.ndarray) -> np.ndarray:
-    """(n, 3) int64: the same id for bitwise equal corners (and, rarely, for a hash collision:
-    ``find_pairs`` checks the shared corners' positions)."""
-    flat = np.ascontiguousarray(positions.reshape(-1, 3), dtype=np.float64) + 0.0  # -0.0 is 0.0
-    words = flat.view(np.uint64)
-    key = np.zeros(len(flat), np.uint64)
-    for column in range(3):
-        key = _mix64(key ^ words[:, column])
-    _, ids = np.unique(key, return_inverse=True)
-    return ids.reshape(len(positions), 3).astype(np.int64)
-
-
 def quad_corners(positions: np.ndarray, pairs: QuadPairs, first_rows: np.ndarray | None = None,
                  second_rows: np.ndarray | None = None) -> np.ndarray:
     """(q, 4, 3) corners of each pair's quad, taken from ``positions`` (n, 3, 3) (any dtype) at the
@@ -73,89 +62,63 @@ def quad_corners(positions: np.ndarray, pairs: QuadPairs, first_rows: np.ndarray
 
 def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.ndarray,
                two_sided: np.ndarray) -> QuadPairs:
-    """Disjoint pairs of eligible triangles (positions (n, 3, 3) float64, eligible (n,) bool) that
-    make exact convex quads; a triangle with several candidates pairs along its longest shared edge
-    (the diagonal of a triangulated quad), mutual choices first."""
+    """Disjoint pairs of consecutive eligible triangles (positions (n, 3, 3) float64, eligible
+    (n,) bool) that make exact convex quads. Only neighbours in the soup are tried: a polygon's
+    triangles are consecutive in Blender's loop triangles (and in most exporters'), which finds
+    89 % of Sibenik's coplanar pairs in O(n) with no sort (all pairs by shared edges: 0.16 s
+    there, 3 s at 2M triangles). In a run of consecutive candidates (a strip) every other pair is
+    taken from the run's start."""
     n = len(positions)
     empty = QuadPairs(*(np.zeros(0, np.int64),) * 2, *(np.zeros(0, np.int8),) * 2)
-    rows = np.nonzero(eligible)[0]
-    if len(rows) < 2:
+    if n < 2:
         return empty
-    pos = np.asarray(positions[rows], dtype=np.float64)
-    ids = _corner_ids(pos)
-    start, end = ids, np.roll(ids, -1, axis=1)
-    lo, hi = np.minimum(start, end).ravel(), np.maximum(start, end).ravel()
-    key = lo * (int(ids.max()) + 1) + hi
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    same = sorted_key[1:] == sorted_key[:-1]
-    # an edge shared by exactly two triangles (not a fan of three or more around one edge)
-    single = same.copy()
-    single[1:] &= ~same[:-1]
-    single[:-1] &= ~same[1:]
-    i, j = order[:-1][single], order[1:][single]  # corner-edge ids: triangle * 3 + corner
-    ti, tj = i // 3, j // 3
-    ok = (ti != tj) & (object_index[rows][ti] == object_index[rows][tj])
-    ok &= two_sided[rows][ti] == two_sided[rows][tj]
-    i, j, ti, tj = i[ok], j[ok], ti[ok], tj[ok]
-    # corner ids of triangle t's corner k + s, as flat rows t * 3 + (k + s) % 3
-    def after(corner_edge, t, step):
-        return t * 3 + (corner_edge - t * 3 + step) % 3
-    flat_ids, flat_pos = ids.ravel(), pos.reshape(-1, 3)
-    # one orientation: the second triangle runs the shared edge the other way (the positions
-    # themselves are compared: corner ids come from a hash)
-    ok = flat_ids[i] == flat_ids[after(j, tj, 1)]
-    i, j, ti, tj = i[ok], j[ok], ti[ok], tj[ok]
-    ok = (flat_pos[i] == flat_pos[after(j, tj, 1)]).all(axis=1)
-    ok &= (flat_pos[after(i, ti, 1)] == flat_pos[j]).all(axis=1)
-    i, j, ti, tj = i[ok], j[ok], ti[ok], tj[ok]
-    if not len(ti):
+    p = np.asarray(positions, dtype=np.float64)
+    a, b = p[:-1], p[1:]
+    candidate = eligible[:-1] & eligible[1:] & (object_index[:-1] == object_index[1:])
+    candidate &= two_sided[:-1] == two_sided[1:]
+    # corners compared by a 64-bit hash of their coordinates' bits (one comparison instead of 3;
+    # the positions of the shared corners are compared below)
+    words = (p + 0.0).view(np.uint64)  # + 0.0: -0.0 hashes as 0.0
+    key = _mix64(_mix64(_mix64(words[:, :, 0]) ^ words[:, :, 1]) ^ words[:, :, 2])
+    same = key[:-1, :, None] == key[1:, None, :]  # (n - 1, 3, 3): corner k of a is corner j of b
+    rows = np.nonzero(candidate & same.any(axis=(1, 2)))[0]
+    a, b, same = a[rows], b[rows], same[rows]
+    # the shared edge a[k] -> a[k+1] is b[j+1] -> b[j] (one orientation)
+    edge = np.full(len(rows), -1, np.int64)
+    apex = np.zeros(len(rows), np.int64)
+    for k in range(3):
+        for j in range(3):
+            hit = same[:, k, (j + 1) % 3] & same[:, (k + 1) % 3, j] & (edge < 0)
+            edge[hit] = k
+            apex[hit] = (j + 2) % 3
+    keep = edge >= 0
+    rows, a, b, edge, apex = rows[keep], a[keep], b[keep], edge[keep], apex[keep]
+    at = np.arange(len(rows))
+    keep = (a[at, edge] == b[at, (apex + 2) % 3]).all(axis=1)
+    keep &= (a[at, (edge + 1) % 3] == b[at, (apex + 1) % 3]).all(axis=1)
+    rows, a, b, edge, apex = rows[keep], a[keep], b[keep], edge[keep], apex[keep]
+    if not len(rows):
         return empty
-    ei, apex = i - ti * 3, (j - tj * 3 + 2) % 3
-    quad = np.stack([flat_pos[i], flat_pos[tj * 3 + apex], flat_pos[after(i, ti, 1)],
-                     flat_pos[after(i, ti, 2)]], axis=1)
+    at = np.arange(len(rows))
+    quad = np.stack([a[at, edge], b[at, apex], a[at, (edge + 1) % 3], a[at, (edge + 2) % 3]], axis=1)
     sides = np.roll(quad, -1, axis=1) - quad
     size2 = np.einsum("kij,kij->ki", sides, sides).max(axis=1)
     normal = np.cross(quad[:, 2] - quad[:, 0], quad[:, 3] - quad[:, 1])
     normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
-    planar = np.ones(len(ti), bool)
+    ok = np.ones(len(rows), bool)
     for corner in range(4):
         off = np.einsum("ki,ki->k", normal, quad[:, corner] - quad[:, 0])
-        planar &= np.abs(off) <= TOL.quad_planarity * np.sqrt(size2)
-    convex = np.ones(len(ti), bool)
-    for corner in range(4):
+        ok &= np.abs(off) <= TOL.quad_planarity * np.sqrt(size2)
         turn = np.einsum("ki,ki->k", np.cross(sides[:, corner], sides[:, (corner + 1) % 4]), normal)
-        convex &= turn > TOL.quad_convexity * size2
-    ok = planar & convex
-    ti, ei, tj, apex = ti[ok], ei[ok], tj[ok], apex[ok]
-    shared = np.linalg.norm(quad[ok, 2] - quad[ok, 0], axis=1)
-
-    # greedy mutual matching: each round, every free triangle picks its longest free candidate
-    # edge (ties by candidate order); a candidate both ends pick is taken
-    partner = np.full(len(rows), -1, np.int64)
-    chosen = []
-    candidates = np.arange(len(ti))
-    rank = np.lexsort((candidates, -shared))  # best first
-    position_in_rank = np.empty(len(ti), np.int64)
-    position_in_rank[rank] = np.arange(len(ti))
-    for _ in range(8):
-        candidates = candidates[(partner[ti[candidates]] < 0) & (partner[tj[candidates]] < 0)]
-        if not len(candidates):
-            break
-        best = np.full(len(rows), np.iinfo(np.int64).max)
-        np.minimum.at(best, ti[candidates], position_in_rank[candidates])
-        np.minimum.at(best, tj[candidates], position_in_rank[candidates])
-        mine = position_in_rank[candidates]
-        won = candidates[(best[ti[candidates]] == mine) & (best[tj[candidates]] == mine)]
-        if not len(won):
-            break
-        partner[ti[won]] = tj[won]
-        partner[tj[won]] = ti[won]
-        chosen.append(won)
-    if not chosen:
-        return empty
-    won = np.sort(np.concatenate(chosen))
-    return QuadPairs(rows[ti[won]], rows[tj[won]], ei[won].astype(np.int8), apex[won].astype(np.int8))
+        ok &= turn > TOL.quad_convexity * size2
+    rows, edge, apex = rows[ok], edge[ok], apex[ok]
+    # strips: candidates i and i + 1 share triangle i + 1; take every other from each run's start
+    run_start = np.ones(len(rows), bool)
+    run_start[1:] = rows[1:] != rows[:-1] + 1
+    start_of = np.maximum.accumulate(np.where(run_start, np.arange(len(rows)), 0))
+    take = (np.arange(len(rows)) - start_of) % 2 == 0
+    rows, edge, apex = rows[take], edge[take], apex[take]
+    return QuadPairs(rows.astype(np.int64), rows.astype(np.int64) + 1, edge.astype(np.int8), apex.astype(np.int8))
 
 
 _PAIRS: OrderedDict = OrderedDict()
