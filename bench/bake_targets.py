@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT / "tests" / "references"))
 import bpy  # noqa: E402
 
 import bake_scenes  # noqa: E402
+from aov_addon.core.gather import clear_plans  # noqa: E402
 from aov_addon.core.gl_context import create_context, renderer_string  # noqa: E402
 from aov_addon.core.metrics import error_stats  # noqa: E402
 from aov_addon.core.settings import BakeSettings  # noqa: E402
@@ -64,6 +65,7 @@ def accuracy(ctx) -> list[dict]:
         info = bake_scenes.prepare(name)
         for falloff in ("step", "linear"):
             settings = BakeSettings(info.delta, falloff)
+            clear_plans()  # cold: each bake bins its grid
             t0 = time.perf_counter()
             values, stats = bake_scenes.aov_vertex_values(info, settings, ctx)
             seconds = time.perf_counter() - t0
@@ -76,6 +78,7 @@ def accuracy(ctx) -> list[dict]:
                          "values": len(values), "seconds": round(seconds, 4), **_round(err)})
             print(rows[-1], flush=True)
             for supersample in (1, 2):
+                clear_plans()
                 t0 = time.perf_counter()
                 tex, covered, stats = bake_scenes.aov_texture_values(info, settings, ctx, supersample)
                 seconds = time.perf_counter() - t0
@@ -238,9 +241,11 @@ def sibenik(ctx, samples: list[int], size: int, cache_dir=None, cycles_only: boo
     # ours (the scene has Cycles' bake attributes and material now; they change nothing here)
     for falloff in ("step", "linear"):
         s = BakeSettings(delta, falloff)
+        clear_plans()
         t0 = time.perf_counter()
         v, stats_v = bake_scenes.aov_vertex_values(info, s, ctx)
         tv = time.perf_counter() - t0
+        clear_plans()
         t0 = time.perf_counter()
         t, cov, stats_t = bake_scenes.aov_texture_values(info, s, ctx)
         tt = time.perf_counter() - t0

@@ -562,9 +562,13 @@ def perf_section(add, results):
     add("| falloff | variant | seconds | × before | prepare | G-buffer | volumes | readback | prisms | triangles drawn | GPU MB | max diff |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        add(f"| {r['falloff']} | {r['label']} | {f3(r['seconds'])} | {r['speedup_vs_before']:.2f}× | "
+        label = r["label"] + (" **(default)**" if r.get("default") else "")
+        add(f"| {r['falloff']} | {label} | {f3(r['seconds'])} | {r['speedup_vs_before']:.2f}× | "
             f"{f3(r['seconds_prepare'])} | {f3(r['seconds_gbuffer'])} | {f3(r['seconds_volumes'])} | "
-            f"{f3(r['seconds_readback'])} | {r['prisms']:,} | {r['triangles_drawn']:,} | "
+            f"{f3(r['seconds_readback'])} | {r['prisms']:,}"
+            + (f" ({r['quad_prisms']:,} quads)" if r.get("quad_prisms") else "")
+            + (f", {r['prisms_reaching']:,} drawn" if r.get("prisms_reaching", r["prisms"]) < r["prisms"] else "")
+            + f" | {r['triangles_drawn']:,} | "
             f"{r['gpu_bytes'] / 2**20:.0f} | {r['max_diff_vs_now']:.1e} |")
     add("")
     add("What each one is:")
@@ -581,10 +585,36 @@ def perf_section(add, results):
         "into the chords'. On llvmpipe a store at a run-time index is a per-lane scatter and every "
         "branch of a SIMD block runs, so both shorten the path every fragment pays; the results are "
         "the same within float32 rounding.")
-    add("* **Prepared view reused** (`camera_pass.prepare`): the camera-space triangles, culling, "
-        "occluder arrays and groups are kept by a digest of the soup and the view, so another bake "
-        "or frame of unchanged geometry from the same view (another falloff, the viewport redrawing, a "
-        "sparse pass's fine G-buffer) skips them; every other table of this report is timed cold.")
+    add("* **Coplanar pairs as quad prisms** (`core/quads.py`, `aov_occlusion_quad` in "
+        "`shaders/aov_kernel.glsl`): two consecutive triangles of the soup that share an edge and make "
+        "a planar (to 1e-6 of their size) convex quad are drawn as one prism, whose kernel clips the "
+        "quad as one polygon (up to 5 corners) and integrates its 5 contour edges instead of twice 4. "
+        "Exact, as every term of the kernel is an integral over the polygon (the float64 twin is the "
+        "sum over the two triangles, `kernel.quad_occlusion`); one prologue, one rasterization and "
+        "fewer edges per covered pixel. Only neighbours are tried (a polygon's loop triangles are "
+        "consecutive): O(n), no sort, the pairs cached by the soup's digest and timed in *prepare*.")
+    add("* **One-sided boxes stop behind their plane** (the back-facing cull, `prism_box.glsl`): a "
+        "one-sided triangle (closed meshes) occludes only receivers in front of it, so its box ends "
+        "just behind its plane (by the frame's rounding) instead of δ behind it; the receivers behind "
+        "are never rasterized. Same bits (the kernel returned 0 there). Sibenik is 98 % two-sided, so "
+        "this shows on the sample scenes (boxes, room: 15–18 % less volume time).")
+    add("* **Receiver bounds cull** (`camera_pass.prisms_reaching_receivers`): after the G-buffer, "
+        "the bounding box of the receiving pixels (camera space, grown by δ) bounds where an occluder "
+        "can matter; a triangle outside it is 0 at every receiver and its prism is not drawn. The "
+        "δ-expanded frustum bounds the same from the camera's side (on in every row); this bounds it "
+        "from the scene's (the wall closing the view, the floor under it). The G-buffer's positions "
+        "are read back before the volumes instead of after, so it costs one min/max over the pixels. "
+        "Off by default (`camera_pass.RECEIVER_CULLING`, the `receiver_culling` option): on these "
+        "scenes it culls under 1 % of the prisms the frustum keeps (its row's *drawn* count), as the "
+        "nave's far wall and floor are in the frustum anyway, and it costs more than that saves.")
+    add("* **Prepared view and GPU buffers reused** (`camera_pass.prepare`, "
+        "`CameraPassRenderer._vertex_buffer`): the camera-space triangles, culling, quad pairs, "
+        "occluder arrays and groups are kept by a digest of the soup and the view, and the renderer "
+        "keeps the view's vertex buffers (G-buffer triangle chunks, prism instances; at most 256 MB), "
+        "so another bake or frame of unchanged geometry from the same view (another falloff, the "
+        "viewport redrawing, a sparse pass's fine G-buffer) skips both; the row after it uploads the "
+        "buffers again (on llvmpipe an upload is a memory copy: tens of ms). Every other table of "
+        "this report is timed cold.")
     add("* **Frustum culling** (`view.cull_for_camera`, on in every other row): triangles outside the "
         "view are not rasterized and prisms more than δ outside it are not drawn.")
     add("* **Bounded memory**: prisms go to the GPU in draws of 8,192 and G-buffer triangles in draws "

@@ -436,17 +436,31 @@ def baseline_shader_dir() -> Path:
 OPTIMISATIONS = (
     # (label, baseline kernel, options of CameraPassRenderer.steps)
     ("before: exit faces, indexed-array clip", True,
-     dict(entry_faces=False, quad_pairs=False, back_face_culling=False)),
+     dict(entry_faces=False, quad_pairs=False, back_face_culling=False, receiver_culling=False)),
     ("+ entry faces (depth test rejects receivers in front)", True,
-     dict(quad_pairs=False, back_face_culling=False)),
-    ("+ closed-form clip, branch-free arcs", False, dict(quad_pairs=False, back_face_culling=False)),
-    ("+ coplanar pairs as quad prisms", False, dict(back_face_culling=False)),
-    ("+ one-sided boxes stop behind their plane (now)", False, dict()),
-    ("now, prepared view and GPU buffers reused (unchanged scene and view)", False, dict(reuse=True)),
-    ("now, prepared view reused, buffers uploaded", False, dict(reuse=True, keep_buffers=False)),
-    ("now, without frustum culling", False, dict(frustum_culling=False)),
+     dict(quad_pairs=False, back_face_culling=False, receiver_culling=False)),
+    ("+ closed-form clip, branch-free arcs", False,
+     dict(quad_pairs=False, back_face_culling=False, receiver_culling=False)),
+    ("+ coplanar pairs as quad prisms", False, dict(back_face_culling=False, receiver_culling=False)),
+    ("+ one-sided boxes stop behind their plane", False, dict(receiver_culling=False)),
+    ("+ receiver bounds cull (optional)", False, dict(receiver_culling=True)),
+    ("defaults, prepared view and GPU buffers reused (unchanged scene and view)", False, dict(reuse=True)),
+    ("defaults, prepared view reused, buffers uploaded", False, dict(reuse=True, keep_buffers=False)),
+    ("defaults, without frustum culling", False, dict(frustum_culling=False)),
 )
-NOW = 4  # the row of the current default
+
+
+def _default_row() -> int:
+    """The row of OPTIMISATIONS whose options are the pass's defaults (the current default)."""
+    import inspect
+
+    from aov_addon.core.camera_pass import CameraPassRenderer
+    defaults = {k: p.default for k, p in inspect.signature(CameraPassRenderer.steps).parameters.items()
+                if p.default is not inspect.Parameter.empty}
+    for i, (_, old_kernel, options) in enumerate(OPTIMISATIONS):
+        if not old_kernel and "reuse" not in options and all(defaults[k] == v for k, v in options.items()):
+            return i
+    raise RuntimeError("no row of OPTIMISATIONS has the pass's defaults")
 
 
 def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
@@ -462,8 +476,8 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
     for falloff in ("linear", "step"):
         settings = BakeSettings(delta, falloff)
         small = dataclasses.replace(c, width=8, height=8)
-        for r in (renderer, baseline):
-            r.render(soup, small, settings)  # compiles
+        renderer.render(soup, small, settings)  # compiles
+        baseline.render(soup, small, settings, quad_pairs=False)  # the old kernel has no quads
         renderer.compile(settings)
         times = {v[0]: [] for v in OPTIMISATIONS}
         results = {}
@@ -487,16 +501,19 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
                         break
                 times[label].append(time.perf_counter() - t)
                 results[label] = result
-        now = results[OPTIMISATIONS[NOW][0]].accessibility
+        now_row = _default_row()
+        now = results[OPTIMISATIONS[now_row][0]].accessibility
         base = statistics.median(times[OPTIMISATIONS[0][0]])
         for label, *_ in OPTIMISATIONS:
             st = results[label].stats
             median = statistics.median(times[label])
             out.append(dict(scene=name, falloff=falloff, label=label, width=c.width, height=c.height,
                             seconds=median, seconds_all=times[label], speedup_vs_before=base / median,
+                            default=label == OPTIMISATIONS[now_row][0],
                             seconds_prepare=st["seconds_prepare"], seconds_gbuffer=st["seconds_gbuffer"],
                             seconds_volumes=st["seconds_volumes"], seconds_readback=st["seconds_readback"],
                             prisms=st["prisms"], quad_prisms=st.get("quad_prisms", 0),
+                            prisms_reaching=st.get("prisms_reaching_receivers", st["prisms"]),
                             triangles_drawn=st["triangles_drawn"],
                             gpu_bytes=st["gpu_bytes"],
                             max_diff_vs_now=float(np.abs(results[label].accessibility - now).max())))
@@ -520,6 +537,7 @@ def run_bakes(cfg: Config, renderer_ctx):
     rows = []
     try:
         import bake_scenes
+        from aov_addon.core.gather import clear_plans
         from aov_addon.core.metrics import error_stats
         from aov_addon.core.settings import BakeSettings
     except Exception as exc:  # the bake layer is missing
@@ -535,9 +553,13 @@ def run_bakes(cfg: Config, renderer_ctx):
                 settings = BakeSettings(info.delta, falloff)
                 times = []
                 for _ in range(cfg.bake_runs):
+                    clear_plans()  # cold: the grid is binned again
                     t = time.perf_counter()
                     values, stats = bake_scenes.aov_vertex_values(info, settings, ctx=renderer_ctx)
                     times.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                bake_scenes.aov_vertex_values(info, settings, ctx=renderer_ctx)  # the grid kept
+                warm = time.perf_counter() - t
                 err = None
                 if ref is not None and f"vertex_{falloff}_a" in ref:
                     part = info.reference_slice(json.loads(str(ref["meta"]))["vertex_counts"])
@@ -548,6 +570,9 @@ def run_bakes(cfg: Config, renderer_ctx):
                 rows.append(dict(scene=name, target="vertex", falloff=falloff, receivers=len(values),
                                  seconds=statistics.median(times), seconds_all=times, error=err,
                                  reference=refp.name if ref is not None else None))
+                rows.append(dict(scene=name, target="vertex, grid kept", falloff=falloff,
+                                 receivers=len(values), seconds=warm, seconds_all=[warm], error=err,
+                                 reference=refp.name if ref is not None else None))
                 log(f"vertex bake {name} {falloff} {len(values)} vertices {statistics.median(times):.3f}s"
                     + (f" rmse {err['rmse']:.4f}" if err else " (no reference)"))
                 for size in sorted({cfg.texture_eval_size, cfg.texture_size}):
@@ -556,6 +581,7 @@ def run_bakes(cfg: Config, renderer_ctx):
                     runs = cfg.bake_runs if size <= cfg.texture_eval_size else max(1, min(cfg.bake_runs, 1))
                     times = []
                     for _ in range(runs):
+                        clear_plans()
                         t = time.perf_counter()
                         acc, cov, st = bake_scenes.aov_texture_values(info, settings, ctx=renderer_ctx,
                                                                       size=size)

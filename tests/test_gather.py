@@ -363,3 +363,30 @@ def test_long_cell_lists_are_walked_to_the_end(g):
     want = gather_numpy(pos, nrm, occ, settings)
     assert np.abs(res.accessibility - want).max() <= TOL.gl_vs_numpy
     assert 0.05 < want.min() and want[:3].max() < 0.95   # partial: neither empty nor saturated
+
+
+def test_grid_kept_for_unchanged_receivers_and_geometry(g, monkeypatch):
+    """A second bake of the same receivers and occluders reuses the binned grid (same bits, also for
+    the other falloff); moved geometry or receivers bin again; a grid over the budget is not kept."""
+    from aov_addon.core import gather as gather_module
+    soup = boxes_soup()
+    settings = BakeSettings(1.0, "linear")
+    occ = Occluders.from_soup(soup, settings)
+    pos, nrm = boxes_receivers(200, seed=5)
+    gather_module.clear_plans()
+    first = g.run(pos, nrm, occ, settings)
+    again = g.run(pos, nrm, occ, settings)
+    assert not first.stats["plan_reused"] and again.stats["plan_reused"]
+    assert first.accessibility.tobytes() == again.accessibility.tobytes()
+    step = g.run(pos, nrm, occ, BakeSettings(1.0, "step"))
+    assert step.stats["plan_reused"]
+    cold_step = g.run(pos, nrm, occ, BakeSettings(1.0, "step"), max_refs=gather_module.MAX_CHUNK_REFS - 1)
+    assert not cold_step.stats["plan_reused"]
+    assert step.accessibility.tobytes() == cold_step.accessibility.tobytes()
+    moved = Occluders(occ.positions + [0.0, 0.0, 0.1], occ.two_sided, occ.object_index, occ.surface)
+    assert not g.run(pos, nrm, moved, settings).stats["plan_reused"]
+    assert not g.run(pos + [0.01, 0.0, 0.0], nrm, occ, settings).stats["plan_reused"]
+    monkeypatch.setattr(gather_module, "PLANS_MAX_BYTES", 100)
+    gather_module.clear_plans()
+    g.run(pos, nrm, occ, settings)
+    assert not g.run(pos, nrm, occ, settings).stats["plan_reused"]

@@ -307,3 +307,26 @@ def test_gpu_buffers_kept_only_for_the_same_view(renderer, monkeypatch):
     assert bounded.accessibility.tobytes() == first.accessibility.tobytes()
     renderer.release_kept()
     assert renderer.kept_bytes == 0
+
+
+def test_receiver_bounds_cull_prisms_that_reach_no_receiver(renderer):
+    """A wall facing the camera hides a crate 3 δ behind it: the crate's prisms are within the
+    δ-expanded frustum but beyond δ of every visible receiver, so they are not drawn; the image
+    is the same bits as with every prism drawn."""
+    from geometry import box_triangles
+    wall = TriangleSoup.from_positions(np.array([[[-3.0, 0.0, -2.0], [3.0, 0.0, -2.0], [3.0, 0.0, 2.0]],
+                                                 [[-3.0, 0.0, -2.0], [3.0, 0.0, 2.0], [-3.0, 0.0, 2.0]]]),
+                                       names=["wall"])
+    ledge = TriangleSoup.from_positions(
+        np.array([[[-1.0, 0.0, -0.5], [1.0, -0.6, -0.5], [1.0, 0.0, -0.5]]]), names=["ledge"])
+    crate = TriangleSoup.from_positions(box_triangles((0.0, 4.0, 0.0), (1, 1, 1)), two_sided=False,
+                                        names=["crate"])
+    soup = TriangleSoup.concatenate([wall, ledge, crate])
+    cam = CameraParams(look_at((0.0, -6.0, 0.0), (0.0, 0.0, 0.0)), width=32, height=24, clip_start=0.1)
+    settings = BakeSettings(1.0, "linear")
+    culled = renderer.render(soup, cam, settings, receiver_culling=True)
+    every = renderer.render(soup, cam, settings, receiver_culling=False)
+    assert every.stats["prisms_reaching_receivers"] == every.stats["prisms"] == 8  # quads: 1 + 1 + 6
+    assert culled.stats["prisms_reaching_receivers"] == 2  # the wall and the ledge
+    assert (culled.accessibility < 0.95).sum() > 10  # the ledge shades the wall
+    assert culled.accessibility.tobytes() == every.accessibility.tobytes()

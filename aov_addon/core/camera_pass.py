@@ -40,6 +40,10 @@ PREPARED_MAX_BYTES = 512 << 20
 # GPU memory the renderer may keep in vertex buffers for the view it drew last (G-buffer triangle
 # chunks, prism instances): a bake or frame that reuses the prepared view uploads nothing
 KEPT_GPU_MAX_BYTES = 256 << 20
+# draw only the prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``):
+# off by default, as on the benchmark's scenes it culls under 1 % of the prisms beyond the
+# δ-expanded frustum and its readback and min/max cost more than that saves (bench/REPORT.md)
+RECEIVER_CULLING = False
 
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
@@ -143,6 +147,26 @@ def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str,
         side = grow + widen + slack
         inside &= (eye >= corners.min(axis=1) - side) & (eye <= corners.max(axis=1) + side)
     return inside
+
+
+def prisms_reaching_receivers(occ_pos: np.ndarray, gbuffer_position: np.ndarray, settings: BakeSettings):
+    """((k,) bool, bounds bytes): the prisms (occ_pos (k, 4, 3) camera space) whose triangle comes
+    within δ (with the prism margin) of the bounding box of the receiving pixels of the G-buffer
+    (gbuffer_position (H, W, 4), w = receives); the others are exactly 0 at every receiver. The
+    δ-expanded frustum bounds the same from the camera's side; this bounds it from the scene's
+    (the wall at the end of the view, the floor under it)."""
+    receivers = gbuffer_position[..., 3] > 0.5
+    if not receivers.any():
+        return np.zeros(len(occ_pos), dtype=bool), b""
+    xyz = gbuffer_position[..., :3][receivers]
+    reach = settings.delta * (1.0 + TOL.prism_margin)
+    lo = xyz.min(axis=0).astype(np.float64) - reach
+    hi = xyz.max(axis=0).astype(np.float64) + reach
+    # float32 corners and receivers: a margin relative to their distance from the camera
+    slack = 1e-5 * (np.abs(lo).max() + np.abs(hi).max())
+    tri_lo, tri_hi = occ_pos.min(axis=1), occ_pos.max(axis=1)
+    reaches = ((tri_hi >= lo - slack) & (tri_lo <= hi + slack)).all(axis=1)
+    return reaches, np.concatenate([lo, hi]).tobytes()
 
 
 @dataclass
@@ -470,7 +494,7 @@ class CameraPassRenderer:
     def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
               chunk: int = PRISM_CHUNK, entry_faces: bool = True, frustum_culling: bool = True,
               reuse: bool = True, quad_pairs: bool = True, keep_buffers: bool = True,
-              back_face_culling: bool = True):
+              back_face_culling: bool = True, receiver_culling: bool = RECEIVER_CULLING):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
         early (cancel) releases every GL object it made and leaves nothing behind.
@@ -480,7 +504,8 @@ class CameraPassRenderer:
         quad_pairs=False draws every triangle as its own prism; keep_buffers=False uploads the
         prisms' instances for this pass only (else they stay on the GPU with the view's, see
         ``_vertex_buffer``; a cancel keeps only complete ones); back_face_culling=False draws
-        one-sided triangles' boxes on both sides of their plane."""
+        one-sided triangles' boxes on both sides of their plane; receiver_culling draws only the
+        prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``)."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
@@ -518,6 +543,14 @@ class CameraPassRenderer:
                                                                 keep=keep_buffers)
             made += [gfbo, pos_tex, nrm_tex, depth]
             ctx.finish()
+            pos = None
+            reaches = np.ones(len(occ_pos), dtype=bool)
+            bounds = None
+            if receiver_culling:
+                # the G-buffer's positions are read here instead of after the volumes
+                pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+                reaches, bounds = prisms_reaching_receivers(occ_pos, pos, settings)
+            stats["prisms_reaching_receivers"] = int(reaches.sum())
             t2 = time.perf_counter()
             stats["seconds_gbuffer"] = t2 - t1
             # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
@@ -539,17 +572,18 @@ class CameraPassRenderer:
                 sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
                 for first in range(0, len(group), chunk):
                     part = group[first:first + chunk]
+                    done += len(part)
+                    part = part[reaches[part]]
                     for entry in (True, False):
                         for quad in (False, True):
                             drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
                             corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
-                            key = ("prisms", chunk, entry_faces, back_face_culling, group_number,
-                                   first, entry, quad)
+                            key = ("prisms", chunk, entry_faces, back_face_culling, bounds,
+                                   group_number, first, entry, quad)
                             self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
                                                     occ_two[drawn_part], projection, settings, entry,
                                                     keep=(view, key) if keep_buffers else None,
                                                     back_face_culling=back_face_culling)
-                    done += len(part)
                     if len(group) > chunk:
                         # finish here, not at the readback, so that a cancel between steps is
                         # noticed within one chunk's GPU time
@@ -567,7 +601,8 @@ class CameraPassRenderer:
             t3 = time.perf_counter()
             stats["seconds_volumes"] = t3 - t2
             acc = np.frombuffer(acc_tex.read(), dtype=np.float32).reshape(h, w)[::-1]
-            pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+            if pos is None:
+                pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
             nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
         finally:
             self._idle_fbo.use()

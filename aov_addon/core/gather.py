@@ -27,7 +27,10 @@ hold the GL pass to (TOL.gl_vs_numpy).
 """
 from __future__ import annotations
 
+import hashlib
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +53,8 @@ MAX_DRAW_WORK = 1 << 23        # receiver-triangle pairs per draw call (time bet
 MAX_CHUNK_BYTES = 128 << 20    # GPU memory of one upload's textures (GatherChunk.gpu_bytes)
 CONTACT = 2 * TOL.corner_inset  # units of δ: closer to another object's face is "in contact"
 TILE_CELLS = 64                # a chunk's receivers lie in one tile of TILE_CELLS³ cells (32 δ)
+PLANS_KEEP = 2                 # grids (chunk plans) kept for unchanged receivers and geometry
+PLANS_MAX_BYTES = 512 << 20    # ... and the CPU memory they may hold together
 _ENUMERATE_BATCH = 1 << 22     # candidate (triangle, cell) pairs tested at once on the CPU
 
 
@@ -130,6 +135,64 @@ def _sort_rank(occ: Occluders) -> np.ndarray:
     rank = np.empty(len(occ), dtype=np.int64)
     rank[order] = np.arange(len(occ))
     return rank
+
+
+_PLANS: OrderedDict = OrderedDict()
+_PLANS_LOCK = threading.Lock()
+
+
+def _chunk_bytes(chunk: GatherChunk) -> int:
+    return sum(a.nbytes for a in (chunk.receivers, chunk.receiver_cell, chunk.cell_start, chunk.cell_count,
+                                  chunk.refs, chunk.triangles, chunk.origin)
+               if a is not None) + (0 if chunk.run_end is None else chunk.run_end.nbytes)
+
+
+def _plan_key(receiver_positions, occ: Occluders, settings: BakeSettings, *limits) -> bytes:
+    """A digest of everything ``plan_chunks`` reads."""
+    h = hashlib.blake2b(digest_size=20)
+    for array in (receiver_positions, occ.positions, occ.two_sided, occ.object_index, occ.surface):
+        a = np.ascontiguousarray(array)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.data)
+    h.update(repr((float(settings.delta), limits)).encode())
+    return h.digest()
+
+
+def kept_plan_chunks(receiver_positions, occ: Occluders, settings: BakeSettings, *limits):
+    """(chunks, reused): ``plan_chunks`` of these receivers and occluders, kept (the last
+    PLANS_KEEP grids, PLANS_MAX_BYTES together) so that another bake of unchanged geometry and
+    receivers (the other falloff, a re-bake) skips the binning; a plan over the budget is made
+    lazily and not kept."""
+    key = _plan_key(receiver_positions, occ, settings, *limits)
+    with _PLANS_LOCK:
+        if key in _PLANS:
+            _PLANS.move_to_end(key)
+            return iter(_PLANS[key]), True
+
+    def recording():
+        kept, size = [], 0
+        for chunk in plan_chunks(receiver_positions, occ, settings, *limits):
+            if kept is not None:
+                size += _chunk_bytes(chunk)
+                if size <= PLANS_MAX_BYTES:
+                    kept.append(chunk)
+                else:
+                    kept = None
+            yield chunk
+        if kept is not None:
+            with _PLANS_LOCK:
+                _PLANS[key] = kept
+                while (len(_PLANS) > PLANS_KEEP
+                       or sum(_chunk_bytes(c) for v in _PLANS.values() for c in v) > PLANS_MAX_BYTES):
+                    _PLANS.popitem(last=False)
+
+    return recording(), False
+
+
+def clear_plans() -> None:
+    """Forget every kept grid (benchmarks time cold bakes)."""
+    with _PLANS_LOCK:
+        _PLANS.clear()
 
 
 def limits_for_memory(limit_bytes: int | None) -> dict:
@@ -463,8 +526,9 @@ class GatherRenderer:
         used = np.zeros(len(occluders), dtype=bool)
         done = 0
         yield 0.0, "gather: binning occluders"
-        for chunk in plan_chunks(pos[live], occluders, settings, max_receivers, max_refs, cell_factor,
-                                 max_bytes):
+        chunks, stats["plan_reused"] = kept_plan_chunks(pos[live], occluders, settings, max_receivers,
+                                                         max_refs, cell_factor, max_bytes)
+        for chunk in chunks:
             rows_idx = live[chunk.receivers]
             r = len(rows_idx)
             stats["chunks"] += 1
