@@ -5,8 +5,9 @@ No bpy. Three measurements on one G-buffer of a real scene:
 * microbenchmark: a full-screen pass in which every covered pixel evaluates the same N triangles,
   placed in its own tangent frame within δ (every pair does the kernel's full work, no lane
   diverges): pairs per second of ``aov_occlusion`` alone;
-* count pass: the scene's prisms drawn exactly as the camera pass draws them (entry faces, or exit
-  faces for the prisms around the eye; same depth tests, culling, blending) with a fragment shader
+* count pass: the scene's triangle prisms drawn as the camera pass draws them with quad pairs off
+  (entry faces, or exit faces for the prisms around the eye; one-sided boxes; same depth tests,
+  culling, blending: the kernel measured is the triangle's) with a fragment shader
   that only adds 1: the pairs (fragments) the real pass evaluates, and the time of rasterization
   and blending alone;
 * the real pass with an occlusion query: how many of those pairs contribute (are not discarded).
@@ -139,7 +140,7 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(delta * (1.0 + TOL.prism_margin))
         made.append(prog)
-        eye = cp.prisms_containing_eye(pos, delta * (1.0 + TOL.prism_margin), cam.projection)
+        eye = cp.prisms_containing_eye(pos, delta * (1.0 + TOL.prism_margin), cam.projection, two)
         out["prisms_by_exit_faces"] = int(eye.sum())
         draws = []
         for entry, subset in ((True, ~eye), (False, eye)):
@@ -147,8 +148,9 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
                 continue
             inst = np.zeros((int(subset.sum()), 10), dtype=np.float32)
             inst[:, 0:9] = pos[subset].reshape(-1, 9)
+            inst[:, 9] = two[subset]  # one-sided boxes stop behind their plane (prism_box.glsl)
             vbo = ctx.buffer(inst.tobytes())
-            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 4x/i", "tri_a", "tri_b", "tri_c")],
+            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f/i", "tri_a", "tri_b", "tri_c", "tri_two_sided")],
                                    index_buffer=renderer._box, index_element_size=4)
             made += [vbo, vao]
             draws.append((entry, vao, len(inst)))

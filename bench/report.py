@@ -455,6 +455,9 @@ def limit_section(add, results):
                 f"{mk['triangles_per_pixel']} triangles within δ (the full kernel path, no divergence): "
                 f"**{mk['pairs_per_second'] / 1e6:.2f} M pairs/s**.")
     add("")
+    add("The table measures the triangle kernel: the scenes' triangles each as its own prism (quad pairs "
+        "off; the default pass draws coplanar pairs as one quad prism, *Performance work*).")
+    add("")
     add("| scene | pixels | prisms | pairs (fragments on covered pixels) | per pixel | raster+blend only | "
         "falloff | pass (volumes) | pairs/s | of the bare kernel | contributing pairs | contributing pairs/s "
         "| of the bare kernel |")
@@ -632,7 +635,12 @@ def perf_section(add, results):
         "octagons in front of each triangle's bounding ball instead of boxes "
         "for small triangles (5 % fewer fragments on Sibenik, slower overall), and choosing exit faces "
         "per prism from the G-buffer (16 % fewer shaded fragments, the same CPU time: on llvmpipe a "
-        "fragment the depth test rejects still costs its rasterization).")
+        "fragment the depth test rejects still costs its rasterization); a fast path for polygons whose "
+        "corners are all inside the δ-ball (no roots, no arcs; an early return): Sibenik 1280×720 "
+        "linear volumes 2.32 → 2.84 s, slower; the distance to the unclipped polygon tested before the "
+        "clip: 2.68 → 3.89 s, slower (llvmpipe pays for every path a SIMD block may take); 8,192, "
+        "65,536 or 1,048,576 prisms per draw: the same time (2.56 / 2.64 / 2.57 s), so the finish "
+        "between draws that keeps a cancel responsive costs nothing measurable.")
     add("")
 
 

@@ -330,3 +330,19 @@ def test_receiver_bounds_cull_prisms_that_reach_no_receiver(renderer):
     assert culled.stats["prisms_reaching_receivers"] == 2  # the wall and the ledge
     assert (culled.accessibility < 0.95).sum() > 10  # the ledge shades the wall
     assert culled.accessibility.tobytes() == every.accessibility.tobytes()
+
+
+def test_eye_test_prefilter_changes_nothing():
+    """prisms_containing_eye tests only boxes whose bounding ball holds the eye: the same answer as
+    the exact test on every box, for triangles and quads of all sizes near and far."""
+    from aov_addon.core.camera_pass import _eye_in_boxes, prisms_containing_eye
+    rng = np.random.default_rng(8)
+    centres = rng.normal(size=(4000, 1, 3)) * rng.choice([0.5, 2.0, 20.0], size=(4000, 1, 1))
+    for corners in (3, 4):
+        shapes = rng.normal(size=(4000, corners, 3)) * rng.choice([0.01, 0.3, 3.0], size=(4000, 1, 1))
+        pos = (centres + shapes).astype(np.float32)
+        two = rng.random(4000) < 0.5
+        fast = prisms_containing_eye(pos, 1.0, "PERSP", two, widen=0.2)
+        exact = _eye_in_boxes(pos, 1.0, two, 0.2)
+        assert 100 < fast.sum() < 3900
+        assert np.array_equal(fast, exact)

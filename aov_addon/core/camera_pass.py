@@ -113,12 +113,29 @@ def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str,
     """(k,) bool: the prisms (oriented boxes of prism_box.glsl around triangles (k, 3, 3) or convex
     quads (k, 4, 3), camera space; two_sided (k,) bool, None: all, one-sided boxes stop behind the
     plane), grown by ``widen`` on every side, that may contain a perspective camera's eye, in
-    float64 with a margin for the shader's float32 box. Those are drawn by their exit faces; every other prism by
-    its entry faces, so that the depth test rejects the receivers in front of it (the eye outside,
-    each view ray enters the box through a face that faces the camera; depth clamp keeps faces cut
-    by the near plane). An orthographic eye is at infinity: no prism contains it."""
+    float64 with a margin for the shader's float32 box. Those are drawn by their exit faces; every
+    other prism by its entry faces, so that the depth test rejects the receivers in front of it (the
+    eye outside, each view ray enters the box through a face that faces the camera; depth clamp
+    keeps faces cut by the near plane). An orthographic eye is at infinity: no prism contains it."""
+    inside = np.zeros(len(positions), dtype=bool)
     if projection == "ORTHO" or len(positions) == 0:
-        return np.zeros(len(positions), dtype=bool)
+        return inside
+    # only boxes whose bounding ball about their first corner holds the eye need the exact test:
+    # the box reaches at most √3 (corner spread + grow) from that corner (1 % margin for float32)
+    first = positions[:, :1].astype(np.float32)
+    spread = np.sqrt(((positions - first) ** 2).sum(axis=2).max(axis=1))
+    bound = 1.01 * np.sqrt(3.0) * (spread * (1.0 + 2 * TOL.prism_margin_size) + reach + widen)
+    bound += 1e-4 * np.sqrt((first[:, 0] ** 2).sum(axis=1)) + 1e-6
+    near = np.nonzero((first[:, 0] ** 2).sum(axis=1) <= bound ** 2)[0]
+    if len(near) == 0:
+        return inside
+    inside[near] = _eye_in_boxes(positions[near], reach, None if two_sided is None else two_sided[near],
+                                 widen)
+    return inside
+
+
+def _eye_in_boxes(positions: np.ndarray, reach: float, two_sided, widen: float) -> np.ndarray:
+    """The exact float64 test of ``prisms_containing_eye``."""
     p = positions.astype(np.float64)
     a = p[:, 0]
     # sides in the shader's order (a→b, b→c, ...); its frame: the longest side (first of equals)
@@ -207,13 +224,13 @@ _PREPARED_LOCK = threading.Lock()  # the viewport's worker thread prepares too
 def _soup_digest(soup: TriangleSoup) -> bytes:
     """A digest of everything in the soup the camera pass reads: a re-extracted, unchanged scene
     gives the same digest (hashing is ~100× cheaper than preparing)."""
-    h = hashlib.blake2b(digest_size=20)
+    h = hashlib.sha256()  # SHA extensions make it about twice as fast as blake2b here
     for array in (soup.positions, soup.normals, soup.valid, soup.casts, soup.receives,
                   soup.two_sided, soup.object_index):
         a = np.ascontiguousarray(array)
         h.update(str((a.dtype, a.shape)).encode())
         h.update(a.data)
-    return h.digest()
+    return h.digest()[:20]
 
 
 def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, digest: bytes):

@@ -149,13 +149,13 @@ def _chunk_bytes(chunk: GatherChunk) -> int:
 
 def _plan_key(receiver_positions, occ: Occluders, settings: BakeSettings, *limits) -> bytes:
     """A digest of everything ``plan_chunks`` reads."""
-    h = hashlib.blake2b(digest_size=20)
+    h = hashlib.sha256()  # SHA extensions make it about twice as fast as blake2b here
     for array in (receiver_positions, occ.positions, occ.two_sided, occ.object_index, occ.surface):
         a = np.ascontiguousarray(array)
         h.update(str((a.dtype, a.shape)).encode())
         h.update(a.data)
     h.update(repr((float(settings.delta), limits)).encode())
-    return h.digest()
+    return h.digest()[:20]
 
 
 def kept_plan_chunks(receiver_positions, occ: Occluders, settings: BakeSettings, *limits):

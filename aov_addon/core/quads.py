@@ -5,10 +5,9 @@ triangles' (each kernel term is an integral over the polygon), so the camera pas
 as one prism with one kernel call of 5 contour edges instead of two of 4 (shaders/aov_kernel.glsl
 ``aov_occlusion_quad``). Pairs are found once per soup among consecutive triangles sharing an edge
 and cached by the soup's digest; a pair is only made where the result stays exact to float32
-rounding: same
-object, same sidedness, both casting, opposite traversal of the shared edge (one orientation), the
-fourth corner within ``TOL.quad_planarity`` of the first triangle's plane, and a strictly convex
-quad (the kernel's closed-form clip needs the kept corners to be one run).
+rounding: same object, same sidedness, both casting, opposite traversal of the shared edge (one
+orientation), every corner within ``TOL.quad_planarity`` of the quad's plane, and a strictly
+convex quad (the kernel's closed-form clip needs the kept corners to be one run).
 """
 from __future__ import annotations
 
@@ -38,15 +37,6 @@ class QuadPairs:
 
     def __len__(self) -> int:
         return len(self.first)
-
-
-def _mix64(x: np.ndarray) -> np.ndarray:
-    """splitmix64's finalizer: every input bit reaches every output bit."""
-    x = x ^ (x >> np.uint64(30))
-    x = x * np.uint64(0xBF58476D1CE4E5B9)
-    x = x ^ (x >> np.uint64(27))
-    x = x * np.uint64(0x94D049BB133111EB)
-    return x ^ (x >> np.uint64(31))
 
 
 def quad_corners(positions: np.ndarray, pairs: QuadPairs, first_rows: np.ndarray | None = None,
@@ -79,7 +69,10 @@ def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.nda
     # corners compared by a 64-bit hash of their coordinates' bits (one comparison instead of 3;
     # the positions of the shared corners are compared below)
     words = (p + 0.0).view(np.uint64)  # + 0.0: -0.0 hashes as 0.0
-    key = _mix64(_mix64(_mix64(words[:, :, 0]) ^ words[:, :, 1]) ^ words[:, :, 2])
+    # odd multipliers are bijections: equal corners give equal keys, and a collision only costs a
+    # pair (the exact comparison below rejects it)
+    key = (words[:, :, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (words[:, :, 1] * np.uint64(0xBF58476D1CE4E5B9))
+    key ^= words[:, :, 2] * np.uint64(0x94D049BB133111EB)
     same = key[:-1, :, None] == key[1:, None, :]  # (n - 1, 3, 3): corner k of a is corner j of b
     rows = np.nonzero(candidate & same.any(axis=(1, 2)))[0]
     a, b, same = a[rows], b[rows], same[rows]
@@ -88,14 +81,12 @@ def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.nda
     apex = np.zeros(len(rows), np.int64)
     for k in range(3):
         for j in range(3):
-            hit = same[:, k, (j + 1) % 3] & same[:, (k + 1) % 3, j] & (edge < 0)
-            edge[hit] = k
-            apex[hit] = (j + 2) % 3
+            hit = np.nonzero(same[:, k, (j + 1) % 3] & same[:, (k + 1) % 3, j] & (edge < 0))[0]
+            exact = ((a[hit, k] == b[hit, (j + 1) % 3]).all(axis=1)
+                     & (a[hit, (k + 1) % 3] == b[hit, j]).all(axis=1))
+            edge[hit[exact]] = k
+            apex[hit[exact]] = (j + 2) % 3
     keep = edge >= 0
-    rows, a, b, edge, apex = rows[keep], a[keep], b[keep], edge[keep], apex[keep]
-    at = np.arange(len(rows))
-    keep = (a[at, edge] == b[at, (apex + 2) % 3]).all(axis=1)
-    keep &= (a[at, (edge + 1) % 3] == b[at, (apex + 1) % 3]).all(axis=1)
     rows, a, b, edge, apex = rows[keep], a[keep], b[keep], edge[keep], apex[keep]
     if not len(rows):
         return empty

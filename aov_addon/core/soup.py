@@ -101,8 +101,12 @@ def face_normals(positions: np.ndarray) -> np.ndarray:
     returns   : (n, 3) float64
     """
     p = np.asarray(positions, dtype=np.float64)
-    c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    length = np.linalg.norm(c, axis=1)
+    u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    c = np.empty_like(u)  # u × v, written out (np.cross is several times slower on (n, 3))
+    c[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    c[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    c[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    length = np.sqrt(np.einsum("ij,ij->i", c, c))
     out = np.zeros_like(c)
     out[:, 2] = 1.0
     ok = length > 0

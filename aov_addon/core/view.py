@@ -40,11 +40,13 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     idx = np.nonzero(mask)[0]
     m = camera_model.camera_from_world(cam)
     rot = m[:3, :3]
-    pos = soup.positions[idx] @ rot.T + m[:3, 3]
-    nrm = soup.normals[idx].astype(np.float64) @ rot.T
-    length = np.linalg.norm(nrm, axis=2, keepdims=True)
+    # one (3n, 3) × (3, 3) product each (a stack of n 3×3 products is a slow loop)
+    pos = (soup.positions[idx].reshape(-1, 3) @ rot.T).reshape(-1, 3, 3) + m[:3, 3]
+    # shading normals are float32 unit vectors: rotated and renormalized in float32
+    nrm = (soup.normals[idx].reshape(-1, 3) @ rot.T.astype(np.float32)).reshape(-1, 3, 3)
+    length = np.sqrt(np.einsum("nci,nci->nc", nrm, nrm))[..., None]
     fn = face_normals(pos)
-    nrm = np.where(length > 1e-12, nrm / np.maximum(length, 1e-300), fn[:, None, :])
+    nrm = np.where(length > 1e-12, nrm / np.maximum(length, np.float32(1e-30)), fn[:, None, :])
     return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
                         soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
                         soup.object_index[idx], idx)
@@ -62,8 +64,16 @@ def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) ->
 
 
 def cull_for_camera(view: ViewGeometry, cam: CameraParams, delta: float):
-    """Masks of the triangles to rasterize into the G-buffer and to extrude into prisms."""
+    """Masks of the triangles to rasterize into the G-buffer and to extrude into prisms
+    (``outside_frustum`` with margins 0 and δ, the corners' plane distances computed once)."""
     planes = camera_model.frustum_planes(cam)
-    drawn = ~outside_frustum(view.positions, planes, 0.0)
-    occluders = view.casts & ~outside_frustum(view.positions, planes, delta)
+    n = len(view.positions)
+    # per triangle and plane, the signed distance of its corner farthest inside: (n, 6), in float32
+    # (one (3n, 3) × (3, 6) product), so a triangle is culled only beyond its rounding
+    distances = view.positions.reshape(-1, 3) @ planes[:, :3].T.astype(np.float32)
+    inside = distances.reshape(n, 3, 6).max(axis=1) + planes[:, 3].astype(np.float32)
+    scale = (float(np.abs(view.positions).max()) if n else 0.0) + float(np.abs(planes[:, 3]).max())
+    slack = 1e-6 * scale
+    drawn = ~(inside < -slack).any(axis=1)
+    occluders = view.casts & ~(inside < -(delta + slack)).any(axis=1)
     return drawn, occluders
