@@ -623,7 +623,9 @@ def perf_section(add, results):
     add("* **Bounded memory**: prisms go to the GPU in draws of 8,192 and G-buffer triangles in draws "
         "of 262,144, so vertex buffers stay under 32 MB at any triangle count; the pass's textures "
         "take 48 bytes a pixel (*GPU MB*: the peak of both; 8 MP: ~390 MB).")
-    add("* **Early-outs only where exact**: the kernel returns 0 for a triangle farther than δ from the "
+    add("* **Early-outs only where exact**: the kernel returns 0 for a triangle whose bounding ball "
+        "(about its centroid) lies outside the δ-ball (the corners of its box; 2–6 % less CPU in three "
+        "interleaved A/B runs, same bits), farther than δ from the "
         "receiver's plane, seen from behind when one-sided, entirely below the tangent plane, or with "
         "its clipped polygon outside the ball: each is a case where the integral is exactly 0.")
     add("* **Gather**: one kernel call per list entry with the corners swapped by selects (a `?:` "
