@@ -190,7 +190,10 @@ def write(results, out: Path):
         t = target[0]
         verdict = "met" if (t["relation"] != "<=" and t["ratio"] >= 50) else "NOT met"
         add(f"Target ≥ 50× on Sibenik at 1280×720 (linear, full resolution): **{verdict}** "
-            f"({ratio_text(t['ratio'], t['relation'], results['config']['ladder'][-1])}). " + sparse_sentence(heads))
+            f"({ratio_text(t['ratio'], t['relation'], results['config']['ladder'][-1])}) in this run. "
+            "On a shared 2-core machine AOV's and Cycles' times each move by about ±20 % between runs, "
+            "so one run's ratio carries that uncertainty (the README lists the runs of the day). "
+            + sparse_sentence(heads))
         add("")
     add("![speed against error](speed_vs_error.png)")
     add("")
