@@ -188,6 +188,7 @@ def bake(args, log=print) -> dict:
         "compensation": settings.compensation,
         "sparse": int(args.sparse),
         "prisms": result.stats["prisms"],
+        "quad_prisms": result.stats.get("quad_prisms", result.stats.get("coarse_quad_prisms", 0)),
         "covered_pixels": int(result.coverage.sum()),
         "mean_accessibility": float(covered.mean()) if covered.size else 1.0,
         "out": str(out),

@@ -56,6 +56,8 @@ def test_bake_camera_contract(tmp_path):
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     for key in ("seconds", "triangles", "pixels", "gl_renderer"):
         assert key in report
+    # the boxes and the floor are triangulated quads: each pair is one prism
+    assert 0 < report["quad_prisms"] <= report["prisms"] < report["triangles"]
     assert report["pixels"] == 64 * 36 and report["triangles"] == 74
     img = read_image(out)
     assert img.shape == (36, 64, 4)
