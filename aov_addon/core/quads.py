@@ -57,7 +57,7 @@ def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.nda
     triangles are consecutive in Blender's loop triangles (and in most exporters'), which finds
     26,492 pairs on Sibenik, 96 % of what a matching over all shared edges finds, in O(n) with no
     sort (that matching: 0.16 s there, seconds at 2M triangles). In a run of consecutive
-    candidates (a strip) every other pair is taken from the run's start.
+    candidates (a strip) every other pair is taken from the run's start."""
     n = len(positions)
     empty = QuadPairs(*(np.zeros(0, np.int64),) * 2, *(np.zeros(0, np.int8),) * 2)
     if n < 2:
