@@ -184,6 +184,20 @@ vec3 aov_polygon_contour(vec3 poly[AOV_POLY_N]) {
     return total;
 }
 
+// The polygon's bounding ball about its centroid lies outside the unit ball (with a margin for
+// rounding): every point of it is farther than delta, so its occlusion is exactly 0.
+bool aov_beyond(vec3 a, vec3 b, vec3 c) {
+    vec3 g = (a + b + c) * (1.0 / 3.0);
+    float r = sqrt(max(dot(a - g, a - g), max(dot(b - g, b - g), dot(c - g, c - g))));
+    return length(g) - r > 1.0 + 1e-4;
+}
+
+bool aov_beyond(vec3 a, vec3 b, vec3 c, vec3 d) {
+    vec3 g = (a + b + c + d) * 0.25;
+    float r = sqrt(max(max(dot(a - g, a - g), dot(b - g, b - g)), max(dot(c - g, c - g), dot(d - g, d - g))));
+    return length(g) - r > 1.0 + 1e-4;
+}
+
 // The occlusion of the clipped polygon (plane: unit normal m, offset h), by the compiled rule.
 // near_whole: the distance to the unclipped polygon (only the paper rule reads it).
 float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float near_whole) {
@@ -230,12 +244,7 @@ float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float ne
 // Occlusion of a receiver at the origin with unit normal n by the triangle (p0, p1, p2), in [0, 1].
 // coplanar: the plane distance under which the triangle is seen edge-on (see coplanar_threshold).
 float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float coplanar) {
-    // the triangle's bounding ball about its centroid entirely outside the unit ball: 0 (the
-    // corners of its prism, which is a box)
-    vec3 g = (p0 + p1 + p2) * (1.0 / 3.0);
-    float r2 = max(dot(p0 - g, p0 - g), max(dot(p1 - g, p1 - g), dot(p2 - g, p2 - g)));
-    float reach_g = 1.0 + sqrt(r2);
-    if (dot(g, g) >= reach_g * reach_g) return 0.0;
+    if (aov_beyond(p0, p1, p2)) return 0.0;  // e.g. the corners of its box
     vec3 c = cross(p1 - p0, p2 - p0);
     float area2 = length(c);
     vec3 e0 = p1 - p0, e1 = p2 - p1, e2 = p0 - p2;
@@ -283,10 +292,7 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
 // diagonal p0-p2 or p1-p3): exactly the sum of the two triangles' occlusions, as each term is an
 // integral over the polygon, with one prism, one prologue and 5 contour edges instead of 2 x 4.
 float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_sided, float coplanar) {
-    vec3 g = (p0 + p1 + p2 + p3) * 0.25;
-    float r2 = max(max(dot(p0 - g, p0 - g), dot(p1 - g, p1 - g)), max(dot(p2 - g, p2 - g), dot(p3 - g, p3 - g)));
-    float reach_g = 1.0 + sqrt(r2);
-    if (dot(g, g) >= reach_g * reach_g) return 0.0;
+    if (aov_beyond(p0, p1, p2, p3)) return 0.0;
     vec3 c = cross(p2 - p0, p3 - p1);
     float area2 = length(c);
     vec3 e0 = p1 - p0, e1 = p2 - p1, e2 = p3 - p2, e3 = p0 - p3;

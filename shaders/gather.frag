@@ -46,14 +46,6 @@ ivec2 aov_at(int i) {
     return ivec2(i % AOV_GATHER_WIDTH, i / AOV_GATHER_WIDTH);
 }
 
-// The triangle (relative to the receiver, units of δ) lies wholly beyond δ: its bounding sphere
-// about the centroid misses the unit ball, so every term of it is exactly 0 (skip the kernel).
-bool aov_beyond(vec3 a, vec3 b, vec3 c) {
-    vec3 g = (a + b + c) * (1.0 / 3.0);
-    float r = sqrt(max(dot(a - g, a - g), max(dot(b - g, b - g), dot(c - g, c - g))));
-    return length(g) - r > 1.0 + 1e-4;
-}
-
 // How far the receiver (origin) is from lying on the triangle: the larger of its distance to the
 // plane and of how far its foot is outside the extent (0 inside). A receiver on another object's
 // face (a floor under a crate's coincident bottom) is fully occluded by that object, as Cycles'
