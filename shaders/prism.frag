@@ -1,6 +1,15 @@
 #version 410 core
-// Adds one triangle's (AOV_QUAD: one quad's) occlusion to the receiver under this pixel (additive blending).
+// Adds one triangle's (AOV_QUAD: one quad's) occlusion to the receiver under this pixel (additive
+// blending). AOV_UNION (GL 4.2 image atomics): also ORs the rays it blocks into the receiver's ray
+// mask (aov_mask.glsl) and adds their count; resolve.frag combines the sums and the mask.
 #include "aov_kernel.glsl"
+#ifdef AOV_UNION
+// the depth test before the shader: a rejected fragment must not write the mask
+layout(early_fragment_tests) in;
+#include "aov_mask.glsl"
+layout(r32ui) uniform coherent uimage2DArray union_masks;
+uniform ivec2 mask_origin;   // the pixel of the mask's texel (0, 0): the band being drawn
+#endif
 uniform sampler2D gbuffer_position;
 uniform sampler2D gbuffer_normal;
 uniform float inv_delta;
@@ -19,19 +28,33 @@ void main() {
     if (normal.w == 0.0 || position.w == 0.0) discard;
     vec3 x = position.xyz;
     float coplanar = aov_coplanar_threshold(length(x), inv_delta);
+    vec3 pa = (f_a - x) * inv_delta, pb = (f_b - x) * inv_delta, pc = (f_c - x) * inv_delta;
 #ifdef AOV_QUAD
-    float occlusion = aov_occlusion_quad((f_a - x) * inv_delta, (f_b - x) * inv_delta,
-                                         (f_c - x) * inv_delta, (f_d - x) * inv_delta, normal.xyz,
-                                         f_two_sided > 0.5, coplanar);
+    vec3 pd = (f_d - x) * inv_delta;
+    float occlusion = aov_occlusion_quad(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5, coplanar);
     vec3 face = cross(f_c - f_a, f_d - f_b);
 #else
-    float occlusion = aov_occlusion((f_a - x) * inv_delta, (f_b - x) * inv_delta,
-                                    (f_c - x) * inv_delta, normal.xyz, f_two_sided > 0.5, coplanar);
+    float occlusion = aov_occlusion(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar);
     vec3 face = cross(f_b - f_a, f_c - f_a);
 #endif
     if (occlusion <= 0.0) discard;
+#ifdef AOV_UNION
+    uint bits[AOV_MASK_WORDS];
+#ifdef AOV_QUAD
+    aov_mask(vec3[4](pa, pb, pc, pd), normal.xyz, bits);
+#else
+    aov_mask(vec3[3](pa, pb, pc), normal.xyz, bits);
+#endif
+    ivec2 at = texel - mask_origin;
+    for (int w = 0; w < AOV_MASK_WORDS; ++w) {
+        if (bits[w] != 0u) imageAtomicOr(union_masks, ivec3(at, w), bits[w]);
+    }
+    // every direction counts once, whichever side of the occluder the receiver is on
+    out_occlusion = vec4(occlusion, float(aov_mask_count(bits)), 0.0, 0.0);
+#else
     // front (the receiver on the side the triangle's normal points to) and back contributions
     // go to separate channels: the compensation decides how the two sides combine
     bool front = dot(face, f_a - x) < 0.0;
     out_occlusion = front ? vec4(occlusion, 0.0, 0.0, 0.0) : vec4(0.0, occlusion, 0.0, 0.0);
+#endif
 }

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import camera as camera_model
-from . import quads, shader_source
+from . import quads, raymask, shader_source
 from .gl_context import check_errors, create_context, renderer_string
 from .kernel import LOG_SPAN, gauss_legendre_01, split_nodes
 from .settings import SPLIT_EDGE, BakeSettings, check_resolution
@@ -44,6 +44,12 @@ KEPT_GPU_MAX_BYTES = 256 << 20
 # off by default, as on the benchmark's scenes it culls under 1 % of the prisms beyond the
 # δ-expanded frustum and its readback and min/max cost more than that saves (bench/REPORT.md)
 RECEIVER_CULLING = False
+# the union rule's ray masks (raymask.WORDS words of 4 bytes a pixel) are drawn in bands of rows
+# that hold at most this many bytes: its GPU memory stays bounded at any resolution
+UNION_MASK_MAX_BYTES = 128 << 20
+# GL version of the image atomics the union rule's camera pass ORs its masks with (GL 4.2); below
+# it (macOS's 4.1) the union camera pass runs its G-buffer's receivers through the gather
+UNION_ATOMICS_GL = 420
 
 # the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
 BOX_INDICES = np.array([
@@ -69,8 +75,15 @@ class CameraResult:
     stats: dict = field(default_factory=dict)
 
 
+def union_bands(width: int, height: int, max_bytes: int = UNION_MASK_MAX_BYTES) -> list:
+    """[(y0, y1)] bands of rows (GL order) whose ray masks fit in max_bytes each."""
+    rows = max(1, min(height, max_bytes // (4 * raymask.WORDS * width)))
+    return [(y, min(height, y + rows)) for y in range(0, height, rows)]
+
+
 def kernel_defines(settings: BakeSettings) -> dict:
-    return {
+    union = {"AOV_EDGE_RES": raymask.EDGE_RES} if settings.compensation == "union" else {}
+    return {**union,
         "AOV_FALLOFF_LINEAR" if settings.falloff == "linear" else "AOV_FALLOFF_STEP": True,
         {"exact": "AOV_RULE_EXACT", "quadrature": "AOV_RULE_QUADRATURE"}.get(
             settings.rule, "AOV_RULE_PAPER"): True,  # split: paper
@@ -326,6 +339,7 @@ class CameraPassRenderer:
         self._kept: dict = {}
         self._kept_bytes = 0
         self._empty_vao = None
+        self._edge_table = None
         # a framebuffer that outlives every pass: bound before a pass's own ones are released, as
         # moderngl rebinds the last used framebuffer and a deleted one is a GL error
         self._idle_fbo = self.ctx.framebuffer(color_attachments=[self.ctx.renderbuffer((1, 1))])
@@ -368,9 +382,11 @@ class CameraPassRenderer:
     def _program(self, vertex: str, fragment: str, defines: dict | None = None):
         key = (vertex, fragment, tuple(sorted((defines or {}).items())))
         if key not in self._programs:
+            # the union rule's prisms OR their masks with image atomics (GL 4.2)
+            version = "#version 420 core" if (defines or {}).get("AOV_UNION") else "#version 410 core"
             self._programs[key] = self.ctx.program(
-                vertex_shader=shader_source.load(vertex, defines, shader_dir=self.shader_dir),
-                fragment_shader=shader_source.load(fragment, defines, shader_dir=self.shader_dir))
+                vertex_shader=shader_source.load(vertex, defines, version, shader_dir=self.shader_dir),
+                fragment_shader=shader_source.load(fragment, defines, version, shader_dir=self.shader_dir))
         return self._programs[key]
 
     def compile(self, settings: BakeSettings) -> None:
@@ -380,8 +396,27 @@ class CameraPassRenderer:
         for quad in (False, True):
             for full in (False, True):
                 self._program("prism.vert", "prism.frag", {**kernel_defines(settings), "AOV_QUAD": quad,
-                                                           "AOV_FULL_BOXES": full})
-        self._program("fullscreen.vert", "resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"})
+                                                           "AOV_FULL_BOXES": full,
+                                                           "AOV_UNION": settings.compensation == "union"})
+        self._resolve_program(settings)
+
+    def _resolve_program(self, settings: BakeSettings):
+        if settings.compensation == "union":
+            return self._program("fullscreen.vert", "resolve.frag", {**kernel_defines(settings), "AOV_UNION": True})
+        return self._program("fullscreen.vert", "resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"})
+
+    def edge_table(self):
+        """The union rule's edge table (``raymask.edge_table``), made once per renderer."""
+        if self._edge_table is None:
+            table = raymask.edge_table()
+            self._edge_table = self.ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(), dtype="u4")
+            self._edge_table.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+        return self._edge_table
+
+    @property
+    def image_atomics(self) -> bool:
+        """Whether this context has the image atomics of the union rule's camera pass."""
+        return self.ctx.version_code >= UNION_ATOMICS_GL
 
     # -- stage 1 ---------------------------------------------------------------------------
     def render_gbuffer(self, view: ViewGeometry, drawn: np.ndarray, projection: np.ndarray,
@@ -433,7 +468,7 @@ class CameraPassRenderer:
     def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
                            entry: bool = False, keep: tuple | None = None,
-                           back_face_culling: bool = True) -> int:
+                           back_face_culling: bool = True, masks=None) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
         planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
         attachment. entry=False: the back faces of each prism
@@ -443,14 +478,21 @@ class CameraPassRenderer:
         (``prisms_containing_eye``). Either way the kernel is exact outside the prism (it is 0).
         keep: (view, key) to keep the instance buffer with that view's (``_vertex_buffer``);
         back_face_culling=False: one-sided triangles' boxes reach behind them too (the benchmark's
-        before)."""
+        before); masks: (texture array, y0) of the union rule, the ray masks of the band of rows
+        from y0 (the sums' channels are then S and the masks' ray count B)."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
         corners = positions.shape[1]
         defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
-                   "AOV_FULL_BOXES": not back_face_culling}
+                   "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None}
         prog = self._program("prism.vert", "prism.frag", defines)
+        if masks is not None:
+            self.edge_table().use(4)
+            prog["aov_edge_table"].value = 4
+            masks[0].bind_to_image(0, read=True, write=True)
+            prog["union_masks"].value = 0
+            prog["mask_origin"].value = (0, int(masks[1]))
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -578,42 +620,65 @@ class CameraPassRenderer:
             made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
             sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
             acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
-            resolve = self._program("fullscreen.vert", "resolve.frag",
-                                    {"AOV_SIDES_MAX": settings.compensation == "objects"})
+            resolve = self._resolve_program(settings)
             resolve["occlusion_sum"].value = 2
-            total = max(1, len(occ_pos))
+            union = settings.compensation == "union"
+            masks = None
+            bands = union_bands(w, h) if union else [(0, h)]
+            if union:
+                band_rows = bands[0][1] - bands[0][0]
+                masks = ctx.texture_array((w, band_rows, raymask.WORDS), 1, dtype="u4")
+                masks.filter = (ctx.NEAREST, ctx.NEAREST)
+                made.append(masks)
+                resolve["union_masks"].value = 3
+                stats["union_bands"] = len(bands)
+                stats["union_mask_bytes"] = w * band_rows * raymask.WORDS * 4
+                stats["gpu_bytes"] += stats["union_mask_bytes"]
+            total = max(1, len(occ_pos)) * len(bands)
             done = 0
             yield 0.05, "occlusion volumes"
-            for group_number, group in enumerate(groups):
-                sum_fbo.use()
-                sum_fbo.clear(0.0, 0.0, 0.0, 0.0)
-                for first in range(0, len(group), chunk):
-                    part = group[first:first + chunk]
-                    done += len(part)
-                    part = part[reaches[part]]
-                    for entry in (True, False):
-                        for quad in (False, True):
-                            drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
-                            corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
-                            key = ("prisms", chunk, entry_faces, back_face_culling, bounds,
-                                   group_number, first, entry, quad)
-                            self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
-                                                    occ_two[drawn_part], projection, settings, entry,
-                                                    keep=(view, key) if keep_buffers else None,
-                                                    back_face_culling=back_face_culling)
-                    if len(group) > chunk:
-                        # finish here, not at the readback, so that a cancel between steps is
-                        # noticed within one chunk's GPU time
-                        ctx.finish()
+            for y0, y1 in bands:
+                scissor = (0, y0, w, y1 - y0) if union else None
+                sum_fbo.scissor = acc_fbo.scissor = scissor
+                if union:
+                    masks.write(bytes(w * (y1 - y0) * raymask.WORDS * 4), viewport=(0, 0, 0, w, y1 - y0,
+                                                                                    raymask.WORDS))
+                    resolve["mask_origin"].value = (0, y0)
+                for group_number, group in enumerate(groups):
+                    sum_fbo.use()
+                    sum_fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=scissor)
+                    for first in range(0, len(group), chunk):
+                        part = group[first:first + chunk]
+                        done += len(part)
+                        part = part[reaches[part]]
+                        for entry in (True, False):
+                            for quad in (False, True):
+                                drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
+                                corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
+                                key = ("prisms", chunk, entry_faces, back_face_culling, bounds,
+                                       group_number, first, entry, quad)
+                                self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
+                                                        occ_two[drawn_part], projection, settings, entry,
+                                                        keep=(view, key) if keep_buffers else None,
+                                                        back_face_culling=back_face_culling,
+                                                        masks=None if masks is None else (masks, y0))
+                        if len(group) > chunk:
+                            # finish here, not at the readback, so that a cancel between steps is
+                            # noticed within one chunk's GPU time
+                            ctx.finish()
+                            yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+                    if union:
+                        ctx.memory_barrier()  # the masks' atomics before the resolve reads them
+                        masks.use(3)
+                    sum_tex.use(2)
+                    ctx.disable(ctx.DEPTH_TEST)
+                    ctx.enable(ctx.BLEND)
+                    ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
+                    self._fullscreen(resolve, acc_fbo)
+                    ctx.disable(ctx.BLEND)
+                    if len(group) <= chunk:
                         yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
-                sum_tex.use(2)
-                ctx.disable(ctx.DEPTH_TEST)
-                ctx.enable(ctx.BLEND)
-                ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
-                self._fullscreen(resolve, acc_fbo)
-                ctx.disable(ctx.BLEND)
-                if len(group) <= chunk:
-                    yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+            sum_fbo.scissor = acc_fbo.scissor = None
             ctx.finish()
             t3 = time.perf_counter()
             stats["seconds_volumes"] = t3 - t2

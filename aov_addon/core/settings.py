@@ -13,7 +13,9 @@ from .kernel import DEFAULT_NODES, FALLOFFS, MIN_NODES
 RULES = ("exact", "quadrature", "paper", "split")
 SPLIT_EDGE = 0.5  # in units of δ
 
-COMPENSATIONS = ("none", "objects")
+# none: one clamped sum; objects: per-object sums (front or back side, the larger) combined as
+# independent occluders; union: every direction counted once (core/raymask.py)
+COMPENSATIONS = ("none", "objects", "union")
 MAX_PIXELS = 16384 * 16384
 
 

@@ -1,0 +1,269 @@
+"""Ray masks: which of a receiver's fixed hemisphere rays each occluder blocks, and the union.
+
+bpy cannot be imported here. ``shaders/aov_mask.glsl`` is the same algorithm (its ray set is
+``shaders/aov_rays.glsl``, written from ``ray_set`` by ``write_glsl``); tests hold the two together.
+
+AOV sums every occluder whose volume holds the receiver; a ray sees only the nearest. The union
+rule ("union" compensation) keeps the analytic sum where occluders do not overlap in direction and
+counts each direction once where they do:
+
+    occlusion = S · U / B
+
+S: the analytic per-occluder sum (``kernel``); B: Σ over occluders of the rays each one blocks;
+U: the rays blocked by any (the popcount of the OR of the masks). Where no two occluders share a ray
+U = B exactly (integers) and the result is S, bit for bit: one tessellated wall gives what one big
+quad gives, as long as the masks of triangles that share an edge are disjoint (below). Where
+occluders overlap, U/B is the share of their blocked directions that is not counted twice.
+
+The rays (``ray_set``): RAYS directions in the receiver's tangent frame (``tangent_frame``),
+cosine-distributed (a Fibonacci spiral on the unit disc lifted to the hemisphere, Malley's method),
+so each ray stands for 1/RAYS of the cosine-weighted hemisphere; each has a length ℓ ∈ (0, 1]
+(units of δ). A ray is blocked where it meets the occluder closer than δ (step) or closer than its
+ℓ (linear): with ℓ spread uniformly (a radical-inverse order decorrelated from the spiral), the
+chance that a hit at distance t counts is 1 − t, the linear falloff (Laine & Karras 2010).
+
+Watertight masks: a ray belongs to a convex polygon seen from the origin when it lies on the inner
+side of every edge plane (through the origin and the edge). The edge plane's normal is the cross
+product of the edge's corners taken in a canonical order (lexicographically smaller first), so two
+polygons that share an edge compute the same vector, bit for bit; it is turned towards the polygon's
+side by the sign of the polygon's plane offset h (its winding as seen from the origin). Two
+neighbours on opposite sides of the edge plane get opposite normals: a ray is inside one or the
+other, and one on the plane itself (s = 0) goes to the one whose normal is lexicographically
+positive. A neighbour on the same side (a silhouette seen from the receiver) overlaps, as it should.
+
+The edge table (``edge_table``) makes the GLSL fast without changing a bit: per direction u of a
+hemisphere map it holds the rays surely inside the plane with normal u and those maybe inside, by a
+margin that covers every direction of the texel (``edge_margin``). The GLSL ANDs the maybe-sets
+of a polygon's edges (the complement of -u's sure set for a lower-hemisphere normal) and runs the
+exact ray test only on those rays; every other ray surely fails it. ``polygon_masks`` is the exact
+test on every ray.
+
+Arrays: corners ``p`` (k, c, 3) relative to the receiver in units of δ (c = 3 triangles, 4 convex
+quads), ``n`` (k, 3) unit normals; masks (k, WORDS) uint32, bit b of word w is ray 32 w + b.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+WORDS = 8                # 32-bit words per mask
+RAYS = 32 * WORDS        # rays per receiver
+EDGE_RES = 128           # texels a side of the edge table's hemisphere map
+GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
+GLSL_PATH = Path(__file__).resolve().parents[2] / "shaders" / "aov_rays.glsl"
+
+
+def _radical_inverse(j: np.ndarray, bits: int) -> np.ndarray:
+    """Bit-reversal of j over ``bits`` bits, divided by 2^bits: a permutation of k / 2^bits."""
+    out = np.zeros_like(j)
+    for b in range(bits):
+        out |= ((j >> b) & 1) << (bits - 1 - b)
+    return out / float(1 << bits)
+
+
+def ray_set(count: int = RAYS) -> tuple[np.ndarray, np.ndarray]:
+    """(directions (count, 3), lengths (count,)) in the tangent frame (z along the normal), both
+    float32 values held in float64 (the GLSL's constants are these floats): directions are unit
+    and cosine-distributed, lengths ℓ_j = radical inverse of j + ½/count, in (0, 1)."""
+    if count & (count - 1):
+        raise ValueError("the ray count must be a power of two")
+    j = np.arange(count)
+    r = np.sqrt((j + 0.5) / count)
+    phi = j * GOLDEN_ANGLE
+    z = np.sqrt(np.maximum(1.0 - r * r, 0.0))
+    d = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    lengths = _radical_inverse(j, int(count).bit_length() - 1) + 0.5 / count
+    return d.astype(np.float32).astype(np.float64), lengths.astype(np.float32).astype(np.float64)
+
+
+def tangent_frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, b) (k, 3) completing unit normals n (k, 3) to a right-handed frame, without branches
+    (Duff et al. 2017); the GLSL's aov_tangent_frame."""
+    n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
+    sign = np.where(n[:, 2] >= 0.0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    t = np.stack([1.0 + sign * n[:, 0] * n[:, 0] * a, sign * b, -sign * n[:, 0]], axis=1)
+    bt = np.stack([b, sign + n[:, 1] * n[:, 1] * a, -n[:, 1]], axis=1)
+    return t, bt
+
+
+def _lexicographic_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) a < b comparing x, then y, then z."""
+    return (a[:, 0] < b[:, 0]) | ((a[:, 0] == b[:, 0]) & (
+        (a[:, 1] < b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] < b[:, 2]))))
+
+
+def _positive(e: np.ndarray) -> np.ndarray:
+    """(k,) the vector is lexicographically positive (the tie rule of a ray on an edge plane)."""
+    return _lexicographic_less(np.zeros_like(e), e)
+
+
+def edge_normals(p: np.ndarray) -> np.ndarray:
+    """(k, c, 3): the normals of the planes through the origin and each edge p_i → p_(i+1) of the
+    polygons p (k, c, 3), from the corners in canonical order (the same vector for both polygons
+    sharing the edge, up to its sign)."""
+    a = p
+    b = np.roll(p, -1, axis=1)
+    k, c = p.shape[:2]
+    a2, b2 = a.reshape(-1, 3), b.reshape(-1, 3)
+    swap = ~_lexicographic_less(a2, b2)
+    lo = np.where(swap[:, None], b2, a2)
+    hi = np.where(swap[:, None], a2, b2)
+    e = np.cross(lo, hi)
+    e = np.where(swap[:, None], -e, e)
+    return e.reshape(k, c, 3)
+
+
+def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS) -> np.ndarray:
+    """(k, count / 32) uint32: the rays of the receiver at the origin with unit normal n (k, 3) that
+    meet the convex planar polygon p (k, c, 3) (units of δ) within their length (step: within 1).
+    Degenerate polygons (no plane) block nothing."""
+    p = np.asarray(p, dtype=np.float64)
+    n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
+    k, c = p.shape[:2]
+    dirs, lengths = ray_set(count)
+    if falloff == "step":
+        lengths = np.ones_like(lengths)
+    # plane from the diagonals (a triangle: its two edges at p0), offset h, and its sign
+    if c == 4:
+        m = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+    else:
+        m = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    m = m / np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
+    h = np.einsum("ki,ki->k", m, p[:, 0])
+    side = np.where(h < 0.0, -1.0, 1.0)
+    t, bt = tangent_frame(n)
+    frame = np.stack([t, bt, n], axis=1)                      # (k, 3, 3): rows t, b, n
+    e = edge_normals(p) * side[:, None, None]                 # (k, c, 3), towards the inside
+    e_t = np.einsum("kij,kcj->kci", frame, e)                 # in the tangent frame
+    m_t = np.einsum("kij,kj->ki", frame, m)
+    s = np.einsum("kci,ri->kcr", e_t, dirs)                   # (k, c, rays)
+    tie = _positive(e.reshape(-1, 3)).reshape(k, c)
+    inside = np.all((s > 0.0) | ((s == 0.0) & tie[:, :, None]), axis=1)
+    md = np.einsum("ki,ri->kr", m_t, dirs)
+    near = np.abs(h)[:, None] < lengths[None, :] * np.abs(md)
+    hit = inside & near & (np.abs(h) > 0.0)[:, None]
+    return pack(hit)
+
+
+def hemi_texel(u: np.ndarray, res: int = EDGE_RES) -> np.ndarray:
+    """(k, 2) int texel (x, y) of upper-hemisphere directions u (k, 3) (any length) in the
+    hemi-octahedral map: the diamond |x| + |y| ≤ 1 of the L1-normalised direction, turned by 45°
+    to the square [−1, 1]² (the GLSL's aov_hemi_texel)."""
+    u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
+    p = u[:, :2] / np.maximum(np.abs(u).sum(axis=1), 1e-30)[:, None]
+    sq = np.stack([p[:, 0] + p[:, 1], p[:, 0] - p[:, 1]], axis=1)
+    return np.clip(np.floor((sq * 0.5 + 0.5) * res).astype(np.int64), 0, res - 1)
+
+
+def hemi_direction(square: np.ndarray) -> np.ndarray:
+    """(..., 3) unit directions of points (..., 2) of the map's square [−1, 1]²."""
+    sq = np.asarray(square, dtype=np.float64)
+    p = np.stack([(sq[..., 0] + sq[..., 1]) / 2, (sq[..., 0] - sq[..., 1]) / 2], axis=-1)
+    u = np.concatenate([p, (1.0 - np.abs(p).sum(axis=-1))[..., None]], axis=-1)
+    return u / np.linalg.norm(u, axis=-1, keepdims=True)
+
+
+def _texel_centres(res: int) -> np.ndarray:
+    """(res, res, 3) the directions of the texel centres, [y, x]."""
+    c = (np.arange(res) + 0.5) / res * 2.0 - 1.0
+    return hemi_direction(np.stack(np.meshgrid(c, c, indexing="xy"), axis=-1))
+
+
+@lru_cache(maxsize=4)
+def edge_margin(res: int = EDGE_RES) -> float:
+    """The largest distance |u − centre| between a direction u and the centre of its texel (the
+    maximum lies on the texel's outline, sampled 16 times a side), with 5 % and float32 slack: a
+    ray d with d·centre > margin has d·u > 0 for every u of the texel."""
+    steps = np.arange(16) / 16.0
+    outline = np.concatenate([np.stack([steps, np.zeros(16)], 1), np.stack([np.ones(16), steps], 1),
+                              np.stack([1 - steps, np.ones(16)], 1), np.stack([np.zeros(16), 1 - steps], 1)])
+    corner = np.arange(res) / res * 2.0 - 1.0
+    gx, gy = np.meshgrid(corner, corner, indexing="xy")
+    points = np.stack([gx, gy], -1)[:, :, None, :] + outline[None, None] * (2.0 / res)
+    distance = np.linalg.norm(hemi_direction(points) - _texel_centres(res)[:, :, None, :], axis=-1)
+    return float(distance.max() * 1.05 + 1e-5)
+
+
+@lru_cache(maxsize=4)
+def edge_table(res: int = EDGE_RES, count: int = RAYS) -> np.ndarray:
+    """(res, 4 res, 4) uint32, the RGBA32UI texture of the GLSL's aov_edge_table: texel
+    (4 x + c, y) of map texel (x, y) holds, for c = 0, 1, the rays surely inside the plane of the
+    texel's directions (d·centre > margin; words 0-3, 4-7) and for c = 2, 3 the rays maybe inside
+    (d·centre ≥ −margin)."""
+    dirs, _ = ray_set(count)
+    margin = edge_margin(res)
+    dots = _texel_centres(res).reshape(-1, 3) @ dirs.T          # (res², rays)
+    table = np.concatenate([pack(dots > margin), pack(dots >= -margin)], axis=1)
+    return np.ascontiguousarray(table.reshape(res, res * 4, 4))
+
+
+def candidate_masks(e: np.ndarray, res: int = EDGE_RES) -> np.ndarray:
+    """(k, WORDS) the table's superset of the rays inside each edge plane of inward normals e
+    (k, c, 3) (tangent frame), ANDed over the c edges: the GLSL's aov_edge_candidates."""
+    table = edge_table(res).reshape(res, res, 2, WORDS)
+    k, c = e.shape[:2]
+    flat = e.reshape(-1, 3)
+    upper = (flat[:, 2] > 0) | ((flat[:, 2] == 0) & ((flat[:, 0] > 0) | ((flat[:, 0] == 0) & (flat[:, 1] > 0))))
+    t = hemi_texel(np.where(upper[:, None], flat, -flat), res)
+    sure, maybe = table[t[:, 1], t[:, 0], 0], table[t[:, 1], t[:, 0], 1]
+    cand = np.where(upper[:, None], maybe, ~sure).reshape(k, c, WORDS)
+    return np.bitwise_and.reduce(cand, axis=1)
+
+
+def pack(bits: np.ndarray) -> np.ndarray:
+    """(k, rays) bool → (k, rays / 32) uint32, bit b of word w = ray 32 w + b."""
+    packed = np.packbits(np.asarray(bits, dtype=bool), axis=1, bitorder="little")
+    return np.ascontiguousarray(packed).view("<u4")
+
+
+def popcount(masks: np.ndarray) -> np.ndarray:
+    """(...,) the set bits of masks (..., words) uint32."""
+    m = np.ascontiguousarray(masks, dtype="<u4")
+    return np.unpackbits(m.view(np.uint8), axis=-1).reshape(m.shape[:-1] + (-1,)).sum(axis=-1)
+
+
+def combine(total, blocked, union):
+    """Occlusion S·U/B from the analytic sum S, the sum of the masks' ray counts B and the ray
+    count of their union U (arrays of one shape); S where no ray is blocked (B = 0). The GLSL's
+    aov_union."""
+    total = np.asarray(total, dtype=np.float64)
+    blocked = np.asarray(blocked, dtype=np.float64)
+    ratio = np.asarray(union, dtype=np.float64) / np.maximum(blocked, 1.0)
+    return np.where(blocked > 0.0, total * ratio, total)
+
+
+def union_occlusion(values: np.ndarray, masks: np.ndarray) -> float:
+    """The union rule at one receiver: values (k,) analytic occlusions, masks (k, words) their ray
+    masks (only occluders with a value > 0 take part, as in the GLSL)."""
+    live = np.asarray(values) > 0.0
+    if not live.any():
+        return 0.0
+    m = masks[live]
+    union = popcount(np.bitwise_or.reduce(m, axis=0)[None])[0]
+    return float(combine(values[live].sum(), popcount(m).sum(), union))
+
+
+def glsl_source(count: int = RAYS) -> str:
+    """shaders/aov_rays.glsl: the ray set as GLSL constants (xyz direction, w linear length)."""
+    dirs, lengths = ray_set(count)
+    lines = ["// The receiver's rays in its tangent frame (xyz, cosine-distributed) and their lengths for",
+             "// the linear falloff (w): written by aov_addon/core/raymask.py (write_glsl); do not edit.",
+             "#ifndef AOV_RAYS_GLSL", "#define AOV_RAYS_GLSL",
+             f"#define AOV_MASK_WORDS {count // 32}",
+             f"const vec4 AOV_RAYS[{count}] = vec4[{count}]("]
+    rows = ["    vec4(" + ", ".join(repr(float(v)) for v in (*d, w)) + ")" for d, w in zip(dirs, lengths)]
+    lines.append(",\n".join(rows) + ");")
+    lines.append("#endif")
+    return "\n".join(lines) + "\n"
+
+
+def write_glsl(path: Path = GLSL_PATH) -> None:
+    Path(path).write_text(glsl_source())
+
+
+if __name__ == "__main__":
+    write_glsl()
