@@ -4,7 +4,7 @@ The contract scripts rely on (keep it stable, extend it compatibly):
 
     bake SCENE.blend --target camera [--camera NAME] --delta D --falloff linear|step
          [--width W --height H] --out OUT.exr [--preview OUT.png] [--rule exact|quadrature|paper|split]
-         [--compensation objects|none] [--nodes N] [--sparse K]
+         [--compensation union|objects|none] [--nodes N] [--sparse K]
 
 writes a float32 RGBA OpenEXR (R = G = B = accessibility, A = coverage, rows top to bottom) and
 prints, as its last stdout line, one JSON object with at least ``seconds`` (the bake after the
@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from .core.kernel import DEFAULT_NODES, FALLOFFS
-from .core.settings import COMPENSATIONS, RULES, BakeSettings, SettingsError, check_resolution
+from .core.settings import COMPENSATIONS, DEFAULT_COMPENSATION, RULES, BakeSettings, SettingsError, check_resolution
 
 TARGETS = ("camera", "vertex", "texture")
 
@@ -58,8 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
                       "split: paper on triangles bisected to edges ≤ δ/2")
     bake.add_argument("--nodes", type=int, default=DEFAULT_NODES,
                       help="Gauss–Legendre nodes of the quadrature rule")
-    bake.add_argument("--compensation", choices=COMPENSATIONS, default="objects",
-                      help="objects: occluding objects combine as independent (1 − Π(1 − AOᵢ)); none: plain sum")
+    bake.add_argument("--compensation", choices=COMPENSATIONS, default=DEFAULT_COMPENSATION,
+                      help="union: every direction counts once, as a ray sees the nearest surface "
+                      "(the default); objects: occluding objects combine as independent "
+                      "(1 − Π(1 − AOᵢ)); none: plain sum")
     bake.add_argument("--sparse", type=int, default=1,
                       help="camera: compute one pixel in K×K and upsample edge-aware to every pixel "
                       "(the paper's sparse sampling; default 1: every pixel)")

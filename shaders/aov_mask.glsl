@@ -12,13 +12,14 @@
 #define AOV_MASK_EDGES 3
 #endif
 
-// raymask.tangent_frame (Duff et al. 2017)
-void aov_tangent_frame(vec3 n, out vec3 t, out vec3 b) {
-    float sign = n.z >= 0.0 ? 1.0 : -1.0;
-    float a = -1.0 / (sign + n.z);
-    float c = n.x * n.y * a;
-    t = vec3(1.0 + sign * n.x * n.x * a, sign * c, -sign * n.x);
-    b = vec3(c, sign + n.y * n.y * a, -n.y);
+// raymask.tangent_frame: Frisvad's frame of q = to_frame n, rotated back (to_frame is a rotation:
+// its inverse is its transpose, v * M = transpose(M) v)
+void aov_tangent_frame(vec3 n, mat3 to_frame, out vec3 t, out vec3 b) {
+    vec3 q = to_frame * n;
+    float a = 1.0 / max(1.0 + q.z, 1e-30);
+    float c = -q.x * q.y * a;
+    t = vec3(1.0 - q.x * q.x * a, c, -q.x) * to_frame;
+    b = vec3(c, 1.0 - q.y * q.y * a, -q.y) * to_frame;
 }
 
 bool aov_lex_less(vec3 a, vec3 b) {
@@ -81,8 +82,10 @@ void aov_edge_candidates(vec3 e, inout uvec4 lo, inout uvec4 hi) {
 // The rays (aov_rays.glsl) of the receiver at the origin with unit normal n that meet the convex
 // polygon p within their length (step: within 1): bit i of word w is ray 32 w + i. Each ray is
 // decided by the exact test (aov_ray_blocked); the edge table only skips rays that surely fail it
-// (AOV_MASK_DIRECT: test every ray), so both give the same bits.
-void aov_mask(vec3 p[AOV_MASK_EDGES], vec3 n, out uint bits[AOV_MASK_WORDS]) {
+// (AOV_MASK_DIRECT: test every ray), so both give the same bits. to_frame = AOV_FRAME_ROTATION times
+// the rotation from the inputs' frame (camera space) to the world's (raymask.frame_matrix): the
+// rays' frame follows the world normal, so a receiver gets the same rays in every view and the gather.
+void aov_mask(vec3 p[AOV_MASK_EDGES], vec3 n, mat3 to_frame, out uint bits[AOV_MASK_WORDS]) {
 #ifdef AOV_QUAD
     vec3 m = cross(p[2] - p[0], p[3] - p[1]);
 #else
@@ -93,7 +96,7 @@ void aov_mask(vec3 p[AOV_MASK_EDGES], vec3 n, out uint bits[AOV_MASK_WORDS]) {
     float ah = abs(h);
     float side = h < 0.0 ? -1.0 : 1.0;
     vec3 t, b;
-    aov_tangent_frame(n, t, b);
+    aov_tangent_frame(n, to_frame, t, b);
     vec3 e[AOV_MASK_EDGES];
     bool tie[AOV_MASK_EDGES];
     uvec4 lo = uvec4(0xffffffffu), hi = uvec4(0xffffffffu);
@@ -126,8 +129,11 @@ int aov_mask_count(uint bits[AOV_MASK_WORDS]) {
 }
 
 // raymask.combine: S·U/B from the analytic sum S, the masks' summed ray count B and the ray count
-// of their union U; S where no ray is blocked
+// of their union U; S where no ray is blocked; with the step falloff 1 where every ray is blocked
 float aov_union(float total, float blocked, float united) {
+#ifdef AOV_FALLOFF_STEP
+    if (united >= float(32 * AOV_MASK_WORDS)) return 1.0;
+#endif
     return blocked > 0.0 ? total * (united / blocked) : total;
 }
 

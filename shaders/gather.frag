@@ -22,12 +22,22 @@
 //   state1 = (solid angle of the current run, its first entry, flags, contact)
 //   flags = phase + 4·blocked + 8·flip; phase 0: at a run's head, 1: summing the solid angle of a
 //   one-sided run (inside test), 2: summing occlusion, 3: done (state0.x is the result).
+// AOV_UNION (compensation "union"): no per-object products; state0.x holds the rays the entries
+// block counted with repeats (B) until the walk ends, two RGBA32UI targets the OR of their ray masks
+// (mask0: words 0-3, mask1: 4-7), and the result is 1 − min(1, S·U/B) (aov_mask.glsl).
 // Defines: the kernel's (camera_pass.kernel_defines), AOV_GATHER_WIDTH, AOV_GATHER_STEPS,
-// AOV_COMPENSATION_OBJECTS, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD
+// AOV_COMPENSATION_OBJECTS, AOV_UNION, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD
 // (aov_addon/core/enclosure.py), AOV_CONTACT (units of δ: a receiver this close to another object's
 // face is in contact with it).
 #include "aov_kernel.glsl"
 #include "aov_inside.glsl"
+#ifdef AOV_UNION
+#include "aov_mask.glsl"
+uniform usampler2D mask0_in;
+uniform usampler2D mask1_in;
+layout(location = 2) out uvec4 mask0_out;
+layout(location = 3) out uvec4 mask1_out;
+#endif
 
 uniform sampler2D receiver_position;
 uniform sampler2D receiver_normal;
@@ -70,6 +80,10 @@ void main() {
     if (id >= receiver_count || normal.w == 0.0) {
         state0_out = vec4(1.0, 0.0, -1.0, 0.0);
         state1_out = vec4(0.0, 0.0, 3.0, 0.0);
+#ifdef AOV_UNION
+        mask0_out = uvec4(0u);
+        mask1_out = uvec4(0u);
+#endif
         return;
     }
     vec4 position = texelFetch(receiver_position, texel, 0);
@@ -83,12 +97,23 @@ void main() {
     int end = cell.x + cell.y;
 
     vec4 s0, s1;
+#ifdef AOV_UNION
+    uvec4 mask0 = uvec4(0u), mask1 = uvec4(0u);
+#endif
     if (first_draw != 0) {
+#ifdef AOV_UNION
+        s0 = vec4(0.0, 0.0, -1.0, float(cell.x));
+#else
         s0 = vec4(1.0, 0.0, -1.0, float(cell.x));
+#endif
         s1 = vec4(0.0, float(cell.x), 0.0, 0.0);
     } else {
         s0 = texelFetch(state0_in, texel, 0);
         s1 = texelFetch(state1_in, texel, 0);
+#ifdef AOV_UNION
+        mask0 = texelFetch(mask0_in, texel, 0);
+        mask1 = texelFetch(mask1_in, texel, 0);
+#endif
     }
     float accessibility = s0.x;
     float sum = s0.y;
@@ -106,7 +131,13 @@ void main() {
     for (int step = 0; step < AOV_GATHER_STEPS && phase != 3; ++step) {
         if (phase == 0) {
             if (k >= end) {                        // the list is done: close the last object
+#ifdef AOV_UNION
+                int united = 0;
+                for (int w = 0; w < 4; ++w) united += bitCount(mask0[w]) + bitCount(mask1[w]);
+                accessibility = blocked ? 0.0 : 1.0 - min(1.0, aov_union(sum, accessibility, float(united)));
+#else
                 accessibility *= blocked ? 0.0 : 1.0 - min(1.0, sum);
+#endif
                 phase = 3;
                 break;
             }
@@ -162,7 +193,18 @@ void main() {
                 contact = contact || away <= AOV_CONTACT;
             }
             // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes
-            sum += aov_occlusion(a, flip ? c : b, flip ? b : c, n, !flip && c0.w > 0.5, coplanar);
+            vec3 second = flip ? c : b, third = flip ? b : c;
+            float value = aov_occlusion(a, second, third, n, !flip && c0.w > 0.5, coplanar);
+            sum += value;
+#ifdef AOV_UNION
+            if (value > 0.0) {
+                uint bits[AOV_MASK_WORDS];
+                aov_mask(vec3[3](a, second, third), n, AOV_FRAME_ROTATION, bits);
+                mask0 |= uvec4(bits[0], bits[1], bits[2], bits[3]);
+                mask1 |= uvec4(bits[4], bits[5], bits[6], bits[7]);
+                accessibility += float(aov_mask_count(bits));   // B, until the walk ends
+            }
+#endif
         }
         ++k;
         if (k >= run_end) phase = 0;
@@ -171,4 +213,8 @@ void main() {
     state0_out = vec4(accessibility, sum, object, float(k));
     state1_out = vec4(omega, float(run_start), float(phase + (blocked ? 4 : 0) + (flip ? 8 : 0)),
                       contact ? 1.0 : 0.0);
+#ifdef AOV_UNION
+    mask0_out = mask0;
+    mask1_out = mask1;
+#endif
 }

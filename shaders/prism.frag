@@ -9,6 +9,7 @@ layout(early_fragment_tests) in;
 #include "aov_mask.glsl"
 layout(r32ui) uniform coherent uimage2DArray union_masks;
 uniform ivec2 mask_origin;   // the pixel of the mask's texel (0, 0): the band being drawn
+uniform mat3 view_to_frame;  // raymask.frame_matrix of the camera's rotation to world space
 #endif
 uniform sampler2D gbuffer_position;
 uniform sampler2D gbuffer_normal;
@@ -41,9 +42,9 @@ void main() {
 #ifdef AOV_UNION
     uint bits[AOV_MASK_WORDS];
 #ifdef AOV_QUAD
-    aov_mask(vec3[4](pa, pb, pc, pd), normal.xyz, bits);
+    aov_mask(vec3[4](pa, pb, pc, pd), normal.xyz, view_to_frame, bits);
 #else
-    aov_mask(vec3[3](pa, pb, pc), normal.xyz, bits);
+    aov_mask(vec3[3](pa, pb, pc), normal.xyz, view_to_frame, bits);
 #endif
     ivec2 at = texel - mask_origin;
     for (int w = 0; w < AOV_MASK_WORDS; ++w) {

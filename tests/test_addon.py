@@ -149,7 +149,7 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     assert object_settings(obj) == (True, False, True)
     from aov_addon.blender.properties import settings_from_scene
     s = settings_from_scene(scene)
-    assert (s.delta, s.falloff, s.rule, s.compensation) == (0.25, "linear", "exact", "objects")
+    assert (s.delta, s.falloff, s.rule, s.compensation) == (0.25, "linear", "exact", "union")
 
 
 # -- the camera operator -----------------------------------------------------------------------

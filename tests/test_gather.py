@@ -49,7 +49,8 @@ def boxes_receivers(n=160, seed=3):
 
 @pytest.mark.parametrize("falloff,rule,compensation", [
     ("linear", "exact", "objects"), ("step", "exact", "objects"), ("linear", "exact", "none"),
-    ("linear", "paper", "objects"), ("step", "split", "none"), ("linear", "quadrature", "objects")])
+    ("linear", "paper", "objects"), ("step", "split", "none"), ("linear", "quadrature", "objects"),
+    ("linear", "exact", "union"), ("step", "exact", "union")])
 def test_gl_gather_matches_numpy(g, falloff, rule, compensation):
     soup = boxes_soup()
     settings = BakeSettings(1.0, falloff, rule, compensation=compensation)

@@ -75,7 +75,7 @@ def test_preview_projection_keeps_x_y_and_loses_no_depth(ortho):
 def test_prepare_packs_each_object_as_one_range():
     from tests.geometry import boxes_camera, boxes_soup
     soup, cam = boxes_soup(), boxes_camera(64, 36)
-    settings = BakeSettings(1.0)
+    settings = BakeSettings(1.0, compensation="objects")
     p = camera_model.projection_matrix(cam)
     frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, 64, 36, settings,
                                 clip_end=cam.clip_end)
@@ -231,7 +231,10 @@ def test_the_gpu_path_equals_the_camera_pass(renderer, case):
 def test_every_rule_runs_on_the_gpu_path():
     for rule in ("exact", "paper", "split", "quadrature"):
         for falloff in ("linear", "step"):
-            assert gpu_preview.supported(BakeSettings(1.0, falloff, rule=rule)) == ""
+            for compensation in ("objects", "none"):
+                assert gpu_preview.supported(BakeSettings(1.0, falloff, rule=rule, compensation=compensation)) == ""
+            # the union rule's image atomics: the standalone GL worker previews it
+            assert "standalone GL" in gpu_preview.supported(BakeSettings(1.0, falloff, rule=rule))
     arrays = gpu_preview.kernel_arrays(BakeSettings(1.0, "linear", rule="quadrature", nodes=4))
     assert sorted(arrays) == ["aov_lin_w", "aov_lin_x", "aov_log_w", "aov_log_x"]
     assert gpu_preview.kernel_arrays(BakeSettings(1.0, "linear")) == {}

@@ -33,7 +33,8 @@ def run(steps):
             return done.value
 
 
-@pytest.mark.parametrize("falloff,compensation", [("linear", "objects"), ("step", "none")])
+@pytest.mark.parametrize("falloff,compensation", [("linear", "objects"), ("step", "none"),
+                                                  ("linear", "union"), ("step", "union")])
 def test_gather_at_camera_receivers_equals_camera_pass(renderer, gather, falloff, compensation):
     """The vertex path at a receiver equals the camera pass at the pixel that sees it: take the
     camera pass's G-buffer (position and normal per pixel), move it to world space, gather."""

@@ -14,7 +14,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, P
                        StringProperty)
 
 from ..core.kernel import DEFAULT_NODES, MIN_NODES
-from ..core.settings import BakeSettings
+from ..core.settings import DEFAULT_COMPENSATION, BakeSettings
 
 DEFAULT_DELTA = 1.0
 SIDEDNESS = ("AUTO", "ONE", "TWO")
@@ -124,11 +124,13 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
         default=DEFAULT_NODES, min=MIN_NODES, max=16)
     compensation: EnumProperty(
         name="Overlap",
-        description="How occlusion from several objects combines",
-        items=[("objects", "Per object", "Objects occlude independently: accessibility is the "
-                "product over objects of (1 − their occlusion); avoids counting overlaps twice"),
+        description="How occlusion from overlapping occluders combines",
+        items=[("union", "Union", "Every direction counts once, as a ray sees only the nearest "
+                "surface: layered detail of one mesh and of several objects alike (ray masks)"),
+               ("objects", "Per object", "Objects occlude independently: accessibility is the "
+                "product over objects of (1 − their occlusion); within one object a sum"),
                ("none", "Sum", "The plain sum over all triangles, clamped")],
-        default="objects")
+        default=DEFAULT_COMPENSATION)
     target: EnumProperty(
         name="Target", description="What the Bake button bakes",
         items=[("CAMERA", "Camera", "The camera's view, one value per pixel, into an image"),

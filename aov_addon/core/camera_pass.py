@@ -81,6 +81,14 @@ def union_bands(width: int, height: int, max_bytes: int = UNION_MASK_MAX_BYTES) 
     return [(y, min(height, y + rows)) for y in range(0, height, rows)]
 
 
+def edge_table_texture(ctx):
+    """``raymask.edge_table`` as the RGBA32UI texture the union rule's shaders read."""
+    table = raymask.edge_table()
+    tex = ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(), dtype="u4")
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex
+
+
 def kernel_defines(settings: BakeSettings) -> dict:
     union = {"AOV_EDGE_RES": raymask.EDGE_RES} if settings.compensation == "union" else {}
     return {**union,
@@ -406,11 +414,9 @@ class CameraPassRenderer:
         return self._program("fullscreen.vert", "resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"})
 
     def edge_table(self):
-        """The union rule's edge table (``raymask.edge_table``), made once per renderer."""
+        """The union rule's edge table, made once per renderer."""
         if self._edge_table is None:
-            table = raymask.edge_table()
-            self._edge_table = self.ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(), dtype="u4")
-            self._edge_table.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+            self._edge_table = edge_table_texture(self.ctx)
         return self._edge_table
 
     @property
@@ -478,8 +484,9 @@ class CameraPassRenderer:
         (``prisms_containing_eye``). Either way the kernel is exact outside the prism (it is 0).
         keep: (view, key) to keep the instance buffer with that view's (``_vertex_buffer``);
         back_face_culling=False: one-sided triangles' boxes reach behind them too (the benchmark's
-        before); masks: (texture array, y0) of the union rule, the ray masks of the band of rows
-        from y0 (the sums' channels are then S and the masks' ray count B)."""
+        before); masks: (texture array, y0, view_to_world) of the union rule: the ray masks of the
+        band of rows from y0, and the camera's (3, 3) rotation to world space, whose normal frames
+        the rays (the sums' channels are then S and the masks' ray count B)."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
@@ -493,6 +500,7 @@ class CameraPassRenderer:
             masks[0].bind_to_image(0, read=True, write=True)
             prog["union_masks"].value = 0
             prog["mask_origin"].value = (0, int(masks[1]))
+            prog["view_to_frame"].write(raymask.frame_matrix(masks[2]).T.astype("f4").tobytes())
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -624,6 +632,7 @@ class CameraPassRenderer:
             resolve["occlusion_sum"].value = 2
             union = settings.compensation == "union"
             masks = None
+            to_world = camera_model.normalized_world_from_camera(cam)[:3, :3]
             bands = union_bands(w, h) if union else [(0, h)]
             if union:
                 band_rows = bands[0][1] - bands[0][0]
@@ -661,7 +670,7 @@ class CameraPassRenderer:
                                                         occ_two[drawn_part], projection, settings, entry,
                                                         keep=(view, key) if keep_buffers else None,
                                                         back_face_culling=back_face_culling,
-                                                        masks=None if masks is None else (masks, y0))
+                                                        masks=None if masks is None else (masks, y0, to_world))
                         if len(group) > chunk:
                             # finish here, not at the readback, so that a cancel between steps is
                             # noticed within one chunk's GPU time

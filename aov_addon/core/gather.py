@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel as kernel_np
-from . import shader_source
-from .camera_pass import kernel_defines, set_kernel_uniforms
+from . import raymask, shader_source
+from .camera_pass import edge_table_texture, kernel_defines, set_kernel_uniforms
 from .enclosure import ball_solid_angle, surface_labels
 from .gl_context import check_errors, create_context, renderer_string
 from .settings import SPLIT_EDGE, BakeSettings
@@ -388,6 +388,8 @@ def walk_steps_per_draw(settings: BakeSettings) -> int:
     clip, nearest point, 4 edges with up to 2 arcs each) or 15 + 5 per Gauss node (quadrature),
     so a draw stays under half of that budget. It also bounds a draw's time on any GPU."""
     per_call = 30 + (5 * int(settings.nodes) if settings.rule == "quadrature" else 0)
+    if settings.compensation == "union":
+        per_call += raymask.RAYS + 2 * raymask.WORDS  # the mask: at most every ray tested
     return int(max(64, 32768 // per_call))
 
 
@@ -452,6 +454,7 @@ class GatherRenderer:
         self.ctx = ctx or create_context()
         self._programs: dict = {}
         self._vaos: dict = {}
+        self._edge_table = None
         self._idle_fbo = self.ctx.framebuffer(color_attachments=[self.ctx.renderbuffer((1, 1))])
 
     @property
@@ -465,6 +468,7 @@ class GatherRenderer:
         defines["AOV_CONTACT"] = float(CONTACT)
         defines["AOV_GATHER_STEPS"] = walk_steps_per_draw(settings)
         defines["AOV_COMPENSATION_OBJECTS"] = settings.compensation == "objects"
+        defines["AOV_UNION"] = settings.compensation == "union"
         defines["AOV_INSIDE_TEST"] = bool(inside_test)
         defines["AOV_INSIDE_OFFSET"] = float(TOL.inside_offset)
         defines["AOV_INSIDE_THRESHOLD"] = float(TOL.inside_threshold)
@@ -519,8 +523,13 @@ class GatherRenderer:
         prog, vao = self._program(settings, inside_test)
         set_kernel_uniforms(prog, settings)
         prog["inv_delta"].value = float(1.0 / settings.delta)
-        for name, unit in (("receiver_position", 0), ("receiver_normal", 1), ("triangles", 2),
-                           ("cells", 3), ("refs", 4), ("state0_in", 5), ("state1_in", 6)):
+        union = settings.compensation == "union"
+        units = [("receiver_position", 0), ("receiver_normal", 1), ("triangles", 2), ("cells", 3),
+                 ("refs", 4), ("state0_in", 5), ("state1_in", 6)]
+        if union:
+            units += [("mask0_in", 7), ("mask1_in", 8), ("aov_edge_table", 9)]
+            self._edge_table = self._edge_table or edge_table_texture(ctx)
+        for name, unit in units:
             prog[name].value = unit
         steps_per_draw = walk_steps_per_draw(settings)
         used = np.zeros(len(occluders), dtype=bool)
@@ -567,13 +576,19 @@ class GatherRenderer:
                             _table(ctx, np.stack([chunk.refs, chunk.run_end], axis=1), 2, "i4")]
                 made += textures
                 rows = textures[0].size[1]
-                # two sets of state targets (state0, state1), ping-pong between draws
+                # two sets of state targets (state0, state1; the union rule's mask0, mask1), ping-pong
+                # between draws
                 states = [[ctx.texture((GATHER_WIDTH, rows), 4, dtype="f4") for _ in range(2)]
+                          + [ctx.texture((GATHER_WIDTH, rows), 4, dtype="u4") for _ in range(2 * union)]
                           for _ in range(2)]
+                for tex in (t for pair in states for t in pair):
+                    tex.filter = (ctx.NEAREST, ctx.NEAREST)
                 fbos = [ctx.framebuffer(color_attachments=pair) for pair in states]
                 made += fbos + [t for pair in states for t in pair]
                 for unit, tex in enumerate(textures):
                     tex.use(unit)
+                if union:
+                    self._edge_table.use(9)
                 prog["receiver_count"].value = r
                 ctx.disable(ctx.DEPTH_TEST | ctx.BLEND | ctx.CULL_FACE)
                 # steps each receiver's walk takes (a head per run, its entries, again for the
@@ -595,8 +610,8 @@ class GatherRenderer:
                     draws = max(1, -(-int(row_steps[y0:y1].max()) // steps_per_draw))
                     for d in range(draws):
                         src, dst = d % 2, (d + 1) % 2
-                        states[src][0].use(5)
-                        states[src][1].use(6)
+                        for unit, tex in zip((5, 6, 7, 8), states[src]):
+                            tex.use(unit)
                         prog["first_draw"].value = 1 if d == 0 else 0
                         fbos[dst].use()
                         fbos[dst].viewport = (0, 0, GATHER_WIDTH, rows)
@@ -656,7 +671,8 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     reference of the GL gather (tiny inputs only). Same rules: per-object sums combined as
     1 − min(1, Σ) products (compensation 'objects') or one clamped sum ('none'); one-sided
     triangles of a closed surface occlude from behind for a receiver inside it; a receiver on a
-    face of another object than ``receiver_object`` (when given) is fully occluded by it.
+    face of another object than ``receiver_object`` (when given) is fully occluded by it;
+    'union' combines every occluder by ``raymask.union_occlusion``.
     ``return_contact``: also the (r,) bool contact flags of GatherResult."""
     pos, nrm, ok = _valid_receivers(positions, normals, active)
     own = (None if receiver_object is None
@@ -687,7 +703,11 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
             away = np.where(occluders.object_index != own[i], _face_distance(p), np.inf)
             on = away <= TOL.coplanar
             contact[i] = bool((away <= CONTACT).any())
-        if settings.compensation == "objects":
+        if settings.compensation == "union":
+            live = occ > 0.0
+            masks = raymask.polygon_masks(q[live], np.broadcast_to(n, (int(live.sum()), 3)), settings.falloff)
+            acc = 0.0 if on.any() else 1.0 - min(1.0, raymask.union_occlusion(occ[live], masks, settings.falloff))
+        elif settings.compensation == "objects":
             acc = 1.0
             for o in objects:
                 member = occluders.object_index == o

@@ -40,8 +40,13 @@ BOX_TRIANGLES = [(0, 2, 1), (1, 2, 3), (4, 5, 6), (5, 7, 6), (0, 1, 4), (1, 5, 4
 
 def supported(settings: BakeSettings) -> str:
     """'' when the gpu path can run these settings, else why not (the moderngl path runs them).
-    Every rule runs today (split: the occluders are bisected on the CPU, as for the bake;
-    quadrature: its nodes are push-constant arrays, ``kernel_arrays``)."""
+    Every rule runs (split: the occluders are bisected on the CPU, as for the bake; quadrature: its
+    nodes are push-constant arrays, ``kernel_arrays``). The union compensation ORs ray masks with
+    image atomics, and Blender's Python gpu module has no memory barrier between draws (nor early
+    fragment tests) to make them safe: its previews run on the standalone GL worker."""
+    if settings.compensation == "union":
+        return ("the Union overlap needs image atomics with memory barriers, which Blender's gpu "
+                "module does not offer to add-ons; previewing on the standalone GL context")
     return ""
 
 

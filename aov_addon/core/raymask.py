@@ -78,16 +78,40 @@ def ray_set(count: int = RAYS) -> tuple[np.ndarray, np.ndarray]:
     return d.astype(np.float32).astype(np.float64), lengths.astype(np.float32).astype(np.float64)
 
 
-def tangent_frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(t, b) (k, 3) completing unit normals n (k, 3) to a right-handed frame, without branches
-    (Duff et al. 2017); the GLSL's aov_tangent_frame."""
+def _frame_rotation() -> np.ndarray:
+    """(3, 3) float32 values: the fixed rotation Q that takes world directions to the frame's own.
+    ``tangent_frame`` is singular only at −z in that frame, i.e. at the world direction Qᵀ(−z),
+    far from the axes and their diagonals, which real scenes' normals crowd around."""
+    axis = np.array([0.36, -0.8, 0.48])
+    axis /= np.linalg.norm(axis)
+    angle = 2.1
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    q = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+    return q.astype(np.float32).astype(np.float64)
+
+
+FRAME_ROTATION = _frame_rotation()
+
+
+def tangent_frame(n: np.ndarray, to_world=None) -> tuple[np.ndarray, np.ndarray]:
+    """(t, b) (k, 3) completing unit normals n (k, 3) to a right-handed frame, the GLSL's
+    aov_tangent_frame. The frame depends on the world direction of n only (``to_world``: the
+    inputs' frame to the world's, None: world), so a receiver gets the same rays in every view:
+    Frisvad's frame of n' = Q·to_world·n, continuous except at n' = −z (``_frame_rotation``),
+    rotated back."""
     n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
-    sign = np.where(n[:, 2] >= 0.0, 1.0, -1.0)
-    a = -1.0 / (sign + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + sign * n[:, 0] * n[:, 0] * a, sign * b, -sign * n[:, 0]], axis=1)
-    bt = np.stack([b, sign + n[:, 1] * n[:, 1] * a, -n[:, 1]], axis=1)
-    return t, bt
+    m = FRAME_ROTATION @ (np.eye(3) if to_world is None else np.asarray(to_world, dtype=np.float64))
+    q = n @ m.T
+    a = 1.0 / np.maximum(1.0 + q[:, 2], 1e-30)
+    c = -q[:, 0] * q[:, 1] * a
+    t = np.stack([1.0 - q[:, 0] * q[:, 0] * a, c, -q[:, 0]], axis=1)
+    bt = np.stack([c, 1.0 - q[:, 1] * q[:, 1] * a, -q[:, 1]], axis=1)
+    return t @ m, bt @ m
+
+
+def frame_matrix(to_world=None) -> np.ndarray:
+    """(3, 3) Q·to_world: the GLSL aov_mask's ``to_frame``."""
+    return FRAME_ROTATION @ (np.eye(3) if to_world is None else np.asarray(to_world, dtype=np.float64))
 
 
 def _lexicographic_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -117,10 +141,11 @@ def edge_normals(p: np.ndarray) -> np.ndarray:
     return e.reshape(k, c, 3)
 
 
-def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS) -> np.ndarray:
+def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS, to_world=None) -> np.ndarray:
     """(k, count / 32) uint32: the rays of the receiver at the origin with unit normal n (k, 3) that
     meet the convex planar polygon p (k, c, 3) (units of δ) within their length (step: within 1).
-    Degenerate polygons (no plane) block nothing."""
+    to_world: the (3, 3) rotation from the inputs' frame (camera space) to the world's, whose normal
+    frames the rays (None: the inputs are in world space). Degenerate polygons block nothing."""
     p = np.asarray(p, dtype=np.float64)
     n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
     k, c = p.shape[:2]
@@ -135,7 +160,7 @@ def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS) -> np.ndarra
     m = m / np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
     h = np.einsum("ki,ki->k", m, p[:, 0])
     side = np.where(h < 0.0, -1.0, 1.0)
-    t, bt = tangent_frame(n)
+    t, bt = tangent_frame(n, to_world)
     frame = np.stack([t, bt, n], axis=1)                      # (k, 3, 3): rows t, b, n
     e = edge_normals(p) * side[:, None, None]                 # (k, c, 3), towards the inside
     e_t = np.einsum("kij,kcj->kci", frame, e)                 # in the tangent frame
@@ -226,17 +251,21 @@ def popcount(masks: np.ndarray) -> np.ndarray:
     return np.unpackbits(m.view(np.uint8), axis=-1).reshape(m.shape[:-1] + (-1,)).sum(axis=-1)
 
 
-def combine(total, blocked, union):
+def combine(total, blocked, union, falloff: str = "linear", count: int = RAYS):
     """Occlusion S·U/B from the analytic sum S, the sum of the masks' ray counts B and the ray
-    count of their union U (arrays of one shape); S where no ray is blocked (B = 0). The GLSL's
-    aov_union."""
+    count of their union U (arrays of one shape); S where no ray is blocked (B = 0). With the step
+    falloff, 1 where every ray is blocked: the union is then the whole hemisphere, and the ratio
+    would only add the error of the other occluders' ray counts (a receiver inside a closed box
+    with more occluders beyond its walls). The GLSL's aov_union."""
     total = np.asarray(total, dtype=np.float64)
     blocked = np.asarray(blocked, dtype=np.float64)
-    ratio = np.asarray(union, dtype=np.float64) / np.maximum(blocked, 1.0)
-    return np.where(blocked > 0.0, total * ratio, total)
+    union = np.asarray(union, dtype=np.float64)
+    ratio = union / np.maximum(blocked, 1.0)
+    out = np.where(blocked > 0.0, total * ratio, total)
+    return np.where(union >= count, 1.0, out) if falloff == "step" else out
 
 
-def union_occlusion(values: np.ndarray, masks: np.ndarray) -> float:
+def union_occlusion(values: np.ndarray, masks: np.ndarray, falloff: str = "linear") -> float:
     """The union rule at one receiver: values (k,) analytic occlusions, masks (k, words) their ray
     masks (only occluders with a value > 0 take part, as in the GLSL)."""
     live = np.asarray(values) > 0.0
@@ -244,7 +273,7 @@ def union_occlusion(values: np.ndarray, masks: np.ndarray) -> float:
         return 0.0
     m = masks[live]
     union = popcount(np.bitwise_or.reduce(m, axis=0)[None])[0]
-    return float(combine(values[live].sum(), popcount(m).sum(), union))
+    return float(combine(values[live].sum(), popcount(m).sum(), union, falloff, 32 * m.shape[1]))
 
 
 def glsl_source(count: int = RAYS) -> str:
@@ -254,6 +283,8 @@ def glsl_source(count: int = RAYS) -> str:
              "// the linear falloff (w): written by aov_addon/core/raymask.py (write_glsl); do not edit.",
              "#ifndef AOV_RAYS_GLSL", "#define AOV_RAYS_GLSL",
              f"#define AOV_MASK_WORDS {count // 32}",
+             "// raymask.FRAME_ROTATION (column-major): world directions to the rays' frame",
+             "const mat3 AOV_FRAME_ROTATION = mat3(" + ", ".join(repr(float(v)) for v in FRAME_ROTATION.T.ravel()) + ");",
              f"const vec4 AOV_RAYS[{count}] = vec4[{count}]("]
     rows = ["    vec4(" + ", ".join(repr(float(v)) for v in (*d, w)) + ")" for d, w in zip(dirs, lengths)]
     lines.append(",\n".join(rows) + ");")

@@ -16,6 +16,7 @@ SPLIT_EDGE = 0.5  # in units of δ
 # none: one clamped sum; objects: per-object sums (front or back side, the larger) combined as
 # independent occluders; union: every direction counted once (core/raymask.py)
 COMPENSATIONS = ("none", "objects", "union")
+DEFAULT_COMPENSATION = "union"
 MAX_PIXELS = 16384 * 16384
 
 
@@ -29,7 +30,7 @@ class BakeSettings:
     falloff: str = "linear"
     rule: str = "exact"
     nodes: int = DEFAULT_NODES
-    compensation: str = "objects"
+    compensation: str = DEFAULT_COMPENSATION
 
     def __post_init__(self):
         try:
