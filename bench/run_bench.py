@@ -109,7 +109,7 @@ def load_scene(name: str):
     import bpy
 
     import scenes
-    if name in ("boxes", "room"):
+    if name in ("boxes", "room", "layers"):
         bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"), load_ui=False)
         return bpy.context.scene
     return {"sibenik": scenes.load_sibenik, "bunny": scenes.load_bunny_on_floor,
@@ -118,7 +118,7 @@ def load_scene(name: str):
 
 def scene_available(name: str) -> bool:
     import scenes
-    return name in ("boxes", "room") or scenes.scene_available(
+    return name in ("boxes", "room", "layers") or scenes.scene_available(
         {"curtains": "sponza_curtains"}.get(name, name))
 
 

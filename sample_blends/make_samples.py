@@ -2,6 +2,8 @@
 
 boxes.blend : the "boxes correctness" scene (floor quad and six closed boxes), aov_delta = 1.0.
 room.blend  : a room interior of open single-sided planes with furniture, aov_delta = 0.5.
+layers.blend: layered detail in ONE joined mesh (a tessellated wall with a moulding and a shelf in
+              front of it, stacked tiles over a tessellated floor), aov_delta = 0.5.
 
 Everything is built from explicit numbers (no operators that depend on preferences), so running it
 again gives the same scenes. Object locations and box sizes are exact binary fractions so that the
@@ -142,6 +144,55 @@ def room_scene():
     return scene
 
 
+def grid(x_range, y_range, nx, ny, to_world):
+    """(verts, quads) of an nx × ny grid over x_range × y_range, mapped by to_world(u, v)."""
+    us = np.linspace(x_range[0], x_range[1], nx + 1)
+    vs = np.linspace(y_range[0], y_range[1], ny + 1)
+    verts = [to_world(u, v) for v in vs for u in us]
+    quads = [(j * (nx + 1) + i, j * (nx + 1) + i + 1, (j + 1) * (nx + 1) + i + 1, (j + 1) * (nx + 1) + i)
+             for j in range(ny) for i in range(nx)]
+    return verts, quads
+
+
+def box_part(lo, hi):
+    """(verts, faces) of a closed axis-aligned box from corner lo to corner hi, wound outward."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    verts = [(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0),
+             (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]
+    faces = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    return verts, faces
+
+
+def layers_scene():
+    """Layered detail as real assets have it: every part below is one island of ONE mesh, so no
+    per-object rule can tell the layers apart. A back wall (y = 1.5, facing -y) tessellated 8 × 5
+    with a moulding 2 cm in front of it and a shelf board, a floor tessellated 8 × 6, and five thin
+    tiles stacked over the floor like roof tiles (each 3/32 m above the last, overlapping by half).
+    Open parts are two-sided under AUTO, the closed moulding and shelf one-sided."""
+    scene = reset()
+    scene.name = "Layers"
+    parts = [grid((-2.0, 2.0), (-1.5, 1.5), 8, 6, lambda u, v: (u, v, 0.0)),
+             grid((-2.0, 2.0), (0.0, 2.5), 8, 5, lambda u, v: (u, 1.5, v)),
+             box_part((-2.0, 1.375, 0.875), (2.0, 1.46875, 1.0)),          # moulding
+             box_part((0.25, 1.0625, 1.5), (1.5, 1.46875, 1.5625))]        # shelf board
+    tilt = math.radians(20.0)
+    for k in range(5):
+        y0, z0 = -1.0 + 0.25 * k, 0.25 + 0.09375 * k
+        parts.append(grid((-1.75, -0.75), (0.0, 0.5), 2, 1,
+                          lambda u, v, y0=y0, z0=z0: (u, y0 + v * math.cos(tilt), z0 + v * math.sin(tilt))))
+    verts, faces = [], []
+    for part_verts, part_faces in parts:
+        base = len(verts)
+        verts += [tuple(map(float, v)) for v in part_verts]
+        faces += [tuple(base + i for i in f) for f in part_faces]
+    mesh_object("Asset", verts, faces)
+    camera((1.5, -2.25, 1.375), (-0.625, 0.75, 0.5), lens=18.0)
+    world(0.5)
+    scene["aov_delta"] = 0.5
+    bpy.context.view_layer.update()
+    return scene
+
+
 def preview(scene, path):
     """A quick Workbench render, to look at the framing."""
     scene.render.engine = "BLENDER_WORKBENCH"
@@ -197,7 +248,7 @@ def existing_fingerprint(path: Path) -> str | None:
 def main(argv):
     preview_dir = Path(argv[argv.index("--preview") + 1]) if "--preview" in argv else None
     force = "--force" in argv
-    for name, build in (("boxes", boxes_scene), ("room", room_scene)):
+    for name, build in (("boxes", boxes_scene), ("room", room_scene), ("layers", layers_scene)):
         path = HERE / f"{name}.blend"
         wanted = fingerprint(build())
         if not force and existing_fingerprint(path) == wanted:

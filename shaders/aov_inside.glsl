@@ -8,7 +8,7 @@
 float aov_sector(vec3 start, vec3 end, vec3 centre, vec3 m, float ah) {
     vec3 u = start - centre;
     vec3 v = end - centre;
-    return (1.0 - ah) * atan(dot(m, cross(u, v)), dot(u, v));
+    return (1.0 - ah) * aov_atan2(dot(m, cross(u, v)), dot(u, v));
 }
 
 float aov_ball_solid_angle(vec3 p0, vec3 p1, vec3 p2) {
@@ -49,7 +49,7 @@ float aov_ball_solid_angle(vec3 p0, vec3 p1, vec3 p2) {
             vec3 leave = a + d * t1;
             float o = dot(m, cross(enter - centre, leave - centre));
             float le = length(enter), ll = length(leave);
-            total += 2.0 * atan(o, le * ll + ah * (le + ll) + dot(enter, leave));
+            total += 2.0 * aov_atan2(o, le * ll + ah * (le + ll) + dot(enter, leave));
             if (t0 > 0.0) total += aov_sector(on_a, enter, centre, m, ah);
             if (t1 < 1.0) total += aov_sector(leave, on_b, centre, m, ah);
         } else {

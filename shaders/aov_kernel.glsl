@@ -29,11 +29,17 @@ uniform float aov_lin_x[AOV_NODES_LIN];
 uniform float aov_lin_w[AOV_NODES_LIN];
 #endif
 
+// numpy's arctan2: 0 where both arguments are 0 (GLSL leaves atan(0, 0) undefined, and llvmpipe
+// does not give 0: a receiver exactly under a corner puts that corner at the disc's centre)
+float aov_atan2(float y, float x) {
+    return (y == 0.0 && x == 0.0) ? 0.0 : atan(y, x);
+}
+
 // theta (a x b)/|a x b| with theta = atan2(|a x b|, a.b): the great arc from a to b.
 vec3 aov_edge_term(vec3 a, vec3 b) {
     vec3 c = cross(a, b);
     float s = length(c);
-    float theta = atan(s, dot(a, b));
+    float theta = aov_atan2(s, dot(a, b));
     return c * (theta / max(s, AOV_CROSS_FLOOR));
 }
 
@@ -74,7 +80,7 @@ struct AovEdge {
 };
 
 float aov_arc_angle(vec3 u, vec3 v, vec3 m) {
-    return atan(dot(m, cross(u, v)), dot(u, v));
+    return aov_atan2(dot(m, cross(u, v)), dot(u, v));
 }
 
 AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, vec3 m, float r2) {
@@ -114,7 +120,12 @@ vec3 aov_ball_contour(vec3 poly[AOV_POLY_N], vec3 m, float h, float radius) {
     return total + (h / r2) * cross(m, chord) + ((rho2 / r2) * dphi) * m;
 }
 
-// Distance from the origin to the convex polygon (its plane: unit normal m, offset h).
+// Distance from the origin to the convex polygon (its plane: unit normal m, offset h). The foot
+// c = m h counts as inside unless an edge's side test says outside by more than 1e-5 of the squared
+// distance from the edge's start (kernel.polygon_distance_range): a clipped polygon can have an edge
+// of float32 rounding length (a corner a hair off the tangent plane) whose direction, and so its
+// side test, is noise. Near the outline both answers are the same distance, and the distance only
+// decides an early-out: leaning to inside (|h|, the smaller) never drops a polygon that occludes.
 float aov_polygon_near(vec3 poly[AOV_POLY_N], vec3 m, float h) {
     vec3 centre = m * h;
     float near2 = 1e30;
@@ -125,7 +136,7 @@ float aov_polygon_near(vec3 poly[AOV_POLY_N], vec3 m, float h) {
         float t = clamp(-dot(a, d) / max(dot(d, d), AOV_CROSS_FLOOR), 0.0, 1.0);
         vec3 q = a + d * t;
         near2 = min(near2, dot(q, q));
-        inside = inside && dot(m, cross(d, centre - a)) >= 0.0;
+        inside = inside && dot(m, cross(d, centre - a)) >= -1e-5 * dot(centre - a, centre - a);
     }
     return inside ? abs(h) : sqrt(near2);
 }
@@ -135,7 +146,7 @@ float aov_solid_angle(vec3 a, vec3 b, vec3 c) {
     float la = length(a), lb = length(b), lc = length(c);
     float num = dot(a, cross(b, c));
     float den = la * lb * lc + dot(a, b) * lc + dot(a, c) * lb + dot(b, c) * la;
-    return 2.0 * atan(num, den);
+    return 2.0 * aov_atan2(num, den);
 }
 
 float aov_asinh(float x) {

@@ -13,19 +13,20 @@ from scenes import skip_unless
 REFS = Path(__file__).resolve().parent / "references"
 ROOT = Path(__file__).resolve().parents[1]
 
-# scene -> falloff -> (RMSE, |bias|) limits for the defaults (exact rule, object compensation)
-# scene -> falloff -> (RMSE, |bias|) limits for the defaults (exact rule, object compensation) over
-# every covered pixel; measured (README table) plus ~15% headroom
+# scene -> falloff -> (RMSE, |bias|) limits for the defaults (exact rule, union compensation) over
+# every covered pixel; measured (README table) plus ~15% headroom (bias: plus 0.001)
 LIMITS = {
-    "boxes": {"linear": (0.0035, 0.001), "step": (0.009, 0.002)},
-    "room": {"linear": (0.0105, 0.002), "step": (0.024, 0.004)},
-    "sibenik": {"linear": (0.036, 0.003), "step": (0.040, 0.002)},
+    "boxes": {"linear": (0.0013, 0.001), "step": (0.0016, 0.001)},
+    "room": {"linear": (0.0058, 0.0011), "step": (0.0056, 0.001)},
+    "layers": {"linear": (0.0025, 0.001), "step": (0.0026, 0.001)},
+    "sibenik": {"linear": (0.0365, 0.0023), "step": (0.0390, 0.0018)},
 }
 # RMSE limits over the pixels where Cycles is not contradicted by the BVH referee
 LIMITS_TRUSTED = {
-    "boxes": {"linear": 0.0035, "step": 0.009},
-    "room": {"linear": 0.0100, "step": 0.024},
-    "sibenik": {"linear": 0.0105, "step": 0.016},
+    "boxes": {"linear": 0.0013, "step": 0.0016},
+    "room": {"linear": 0.0055, "step": 0.0053},
+    "layers": {"linear": 0.0025, "step": 0.0026},
+    "sibenik": {"linear": 0.0074, "step": 0.0079},
 }
 
 
@@ -36,7 +37,7 @@ def load(name):
     if name == "sibenik":
         import scenes
         scene = scenes.load_sibenik()
-    else:
+    else:  # boxes, room, layers
         bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"), load_ui=False)
         scene = bpy.context.scene
     soup = extract_soup(bpy.context.evaluated_depsgraph_get())
@@ -79,7 +80,7 @@ def bake_and_compare(renderer, scene_cache, name, falloff, trusted_only=False, *
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])
-@pytest.mark.parametrize("name", ["boxes", "room", pytest.param("sibenik", marks=skip_unless("sibenik"))])
+@pytest.mark.parametrize("name", ["boxes", "room", "layers", pytest.param("sibenik", marks=skip_unless("sibenik"))])
 def test_matches_cycles(renderer, scene_cache, name, falloff):
     """Every covered pixel, and (the limits in LIMITS_TRUSTED) the pixels where Cycles is not
     contradicted by the BVH referee."""
@@ -107,3 +108,14 @@ def test_compensation_reduces_error(renderer, scene_cache):
     on = bake_and_compare(renderer, scene_cache, "boxes", "linear", compensation="objects")
     off = bake_and_compare(renderer, scene_cache, "boxes", "linear", compensation="none")
     assert on["rmse"] < off["rmse"]
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_union_counts_layers_of_one_mesh_once(renderer, scene_cache, falloff):
+    """Layered detail in one joined mesh (sample_blends/layers.blend: a wall with a moulding and a
+    shelf, stacked tiles): the union rule against Cycles, and measurably better than the per-object
+    rule, which cannot tell the layers of one object apart (step: 8×, measured)."""
+    union = bake_and_compare(renderer, scene_cache, "layers", falloff)
+    objects = bake_and_compare(renderer, scene_cache, "layers", falloff, compensation="objects")
+    assert union["rmse"] <= LIMITS["layers"][falloff][0]
+    assert objects["rmse"] > (1.3 if falloff == "linear" else 5.0) * union["rmse"]

@@ -75,9 +75,11 @@ class CameraResult:
     stats: dict = field(default_factory=dict)
 
 
-def union_bands(width: int, height: int, max_bytes: int = UNION_MASK_MAX_BYTES) -> list:
-    """[(y0, y1)] bands of rows (GL order) whose ray masks fit in max_bytes each."""
-    rows = max(1, min(height, max_bytes // (4 * raymask.WORDS * width)))
+def union_bands(width: int, height: int, max_bytes: int | None = None) -> list:
+    """[(y0, y1)] bands of rows (GL order) whose ray masks fit in max_bytes each (default
+    UNION_MASK_MAX_BYTES)."""
+    budget = UNION_MASK_MAX_BYTES if max_bytes is None else max_bytes
+    rows = max(1, min(height, budget // (4 * raymask.WORDS * width)))
     return [(y, min(height, y + rows)) for y in range(0, height, rows)]
 
 

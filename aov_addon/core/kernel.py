@@ -272,7 +272,11 @@ def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
-    """Nearest distance d (k,) from the origin to the padded polygon, and its farthest corner D."""
+    """Nearest distance d (k,) from the origin to the padded polygon, and its farthest corner D.
+    The foot of the origin counts as inside unless an edge's side test says outside by more than
+    1e-5 of the squared distance from the edge's start: an edge of rounding length (a clipped corner
+    a hair off the tangent plane) has a direction of noise, and near the outline both answers are
+    the same distance."""
     centre = m * h[:, None]
     far = np.sqrt(np.max(_dot(poly, poly), axis=1))
     near2 = np.full(len(poly), np.inf)
@@ -284,7 +288,7 @@ def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
         t = np.clip(-_dot(a, d) / np.maximum(dd, TOL.cross_floor), 0.0, 1.0)
         q = a + d * t[:, None]
         near2 = np.minimum(near2, _dot(q, q))
-        inside &= _dot(m, np.cross(d, centre - a)) >= 0.0
+        inside &= _dot(m, np.cross(d, centre - a)) >= -1e-5 * _dot(centre - a, centre - a)
     near = np.where(inside, np.abs(h), np.sqrt(near2))
     return near, far
 

@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/references/make_cycles_refs.py [--only NAME] [--quick] [--out DIR]
 
-Scenes: ``boxes`` (sample_blends/boxes.blend), ``room`` (sample_blends/room.blend) and ``sibenik``
+Scenes: ``boxes``, ``room`` and ``layers`` (sample_blends/<name>.blend) and ``sibenik``
 (``tests/scenes.py: load_sibenik()``). δ is each scene's custom property ``aov_delta``; the
 resolution is the scene's own.
 
@@ -40,7 +40,7 @@ import bpy  # noqa: E402
 
 import cycles_reference as cr  # noqa: E402
 
-SCENES = ("boxes", "room", "sibenik")
+SCENES = ("boxes", "room", "sibenik", "layers")
 SEEDS = (1, 2)
 K_DISTANCES = 16
 NOISE_TARGET = 0.006
@@ -57,7 +57,7 @@ def _load_module(path, name):
 
 def load_scene(name: str):
     """Open the scene and return (bpy scene, description of its source)."""
-    if name in ("boxes", "room"):
+    if name in ("boxes", "room", "layers"):
         path = os.path.join(ROOT, "sample_blends", f"{name}.blend")
         if not os.path.exists(path):
             raise FileNotFoundError(path)
