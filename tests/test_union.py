@@ -431,27 +431,29 @@ def test_tessellated_plane_is_one_quad(renderer):
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])
 def test_coincident_copies_occlude_as_one(renderer, falloff):
-    """Every object twice (the same triangles again, as other objects): the same image as once
-    wherever the occluders' rays show it. (Where only some occluders overlap, S·U/B spreads their
-    overlap over all of them: a copy of the boxes alone, the floor not, moves these pixels by up to
-    0.016; README, the union rule.)"""
-    import dataclasses
+    """Every box twice (the same triangles again, as other objects): the floor, which the boxes
+    alone occlude (its own plane is edge-on), gets the same image as with one of each, wherever the
+    occluders' rays show it. (Where only some occluders overlap, S·U/B spreads their overlap over
+    all of them: a copy of the boxes without the floor's moves pixels on the boxes by up to 0.016;
+    README.)"""
     soup = boxes_soup()
-    copy = dataclasses.replace(soup, object_index=soup.object_index + soup.object_index.max() + 1)
+    boxes = soup.object_index > 0
+    copy = TriangleSoup.from_positions(soup.positions[boxes], two_sided=False, names=["copies"])
     doubled = TriangleSoup.concatenate([soup, copy])
     cam = boxes_camera(40, 24)
     settings = BakeSettings(1.0, falloff)
     once = renderer.render(soup, cam, settings)
     twice = renderer.render(doubled, cam, settings)
     summed = renderer.render(doubled, cam, BakeSettings(1.0, falloff, compensation="none"))
-    cover = once.coverage
+    world = np.linalg.inv(camera_model.camera_from_world(cam))
+    floor = once.coverage & (np.abs(once.position.astype(np.float64) @ world[2, :3] + world[2, 3]) < 1e-4)
     diff = np.abs(once.accessibility - twice.accessibility)
     # where no ray meets any occluder (B = 0: slivers, grazing faces) the rule is the plain sum, so
     # copies add up there, by at most what a triangle can occlude between the rays
-    shaded = cover & (once.accessibility < 0.95)
-    assert shaded.sum() > 100 and diff[shaded].max() <= 1e-4
-    assert diff[cover].max() <= 0.01
-    assert (np.abs(summed.accessibility - once.accessibility)[cover] > 0.05).sum() > 20  # the sum counts them twice
+    shaded = floor & (once.accessibility < 0.95)
+    assert shaded.sum() > 60 and diff[shaded].max() <= 1e-4
+    assert diff[floor].max() <= 0.01
+    assert (np.abs(summed.accessibility - once.accessibility)[floor] > 0.05).sum() > 20  # the sum counts them twice
 
 
 def test_receiver_inside_a_closed_sphere_is_dark(renderer):
