@@ -14,7 +14,9 @@ import numpy as np
 import plot
 
 SCENE_TITLES = {"boxes": "Boxes", "room": "Room", "sibenik": "Sibenik", "bunny": "Bunny on a floor",
-                "curtains": "Sponza curtains"}
+                "curtains": "Sponza curtains", "layers": "Layers (one mesh)"}
+DEFAULT = "union"        # the default compensation (aov_addon.core.settings.DEFAULT_COMPENSATION)
+BEFORE = "objects"       # ... and the one it replaced
 
 
 # ----------------------------------------------------------------------------- Cycles time model
@@ -118,12 +120,12 @@ def ratio_text(ratio, rel, top=None):
     return f"{ratio:.2f}×" if ratio < 10 else f"{ratio:.0f}×"
 
 
-def headline_rows(results):
+def headline_rows(results, compensation=DEFAULT):
     out = []
     for name, entry in results["scenes"].items():
         model = scene_model(results, name)
         for r in entry["rows"]:
-            if r["kind"] != "aov" or r["rule"] != "exact" or r["compensation"] != "objects":
+            if r["kind"] != "aov" or r["rule"] != "exact" or r["compensation"] != compensation:
                 continue
             if r["sparse"] != 1 and r["resolution"] != "hd":
                 continue
@@ -165,7 +167,7 @@ def write(results, out: Path):
     heads = headline_rows(results)
     add("## Headline: Cycles' time to reach AOV's error, divided by AOV's time")
     add("")
-    add("Per scene and falloff, the default AOV (exact rule, per-object compensation) against Cycles AO "
+    add("Per scene and falloff, the default AOV (exact rule, union compensation) against Cycles AO "
         "of the same falloff. *Cycles s* is the time Cycles needs for AOV's RMSE, interpolated in log-log "
         "between the two ladder rungs that bracket it (never extrapolated; beyond the top rung it says *not "
         "reached* and the ratio is a lower bound), at the same pixel count as AOV (see *How* for the "
@@ -195,6 +197,7 @@ def write(results, out: Path):
             "so one run's ratio carries that uncertainty (the README lists the runs of the day). "
             + sparse_sentence(heads))
         add("")
+    union_section(add, results, heads)
     add("![speed against error](speed_vs_error.png)")
     add("")
     add("`speed_vs_error.png`: seconds against RMSE, log-log, per scene at its table resolution and "
@@ -498,6 +501,37 @@ def limit_section(add, results):
     add("")
 
 
+def union_section(add, results, heads):
+    """The union rule against the per-object rule it replaced: error, time, and speed-up against
+    Cycles, from the same run's rows."""
+    before = {(h["scene"], h["row"]["resolution"], h["row"]["falloff"]): h
+              for h in headline_rows(results, BEFORE) if h["row"]["sparse"] == 1}
+    pairs = [(h, before.get((h["scene"], h["row"]["resolution"], h["row"]["falloff"]))) for h in heads
+             if h["row"]["sparse"] == 1]
+    pairs = [(a, b) for a, b in pairs if b is not None]
+    if not pairs:
+        return
+    add("### The union rule against the per-object rule it replaced")
+    add("")
+    add("Same run, same cells: *per object* is the default before the union rule (per-object sums, "
+        "front or back, combined as independent occluders); *union* counts each direction once "
+        "(`core/raymask.py`). Its cost is the time ratio; its gain the error's and the speed-up's.")
+    add("")
+    add("| scene | pixels | falloff | per object s | union s | cost | per object RMSE | union RMSE | "
+        "per object speed-up | union speed-up |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for a, b in sorted(pairs, key=lambda p: (list(results["scenes"]).index(p[0]["scene"]),
+                                             p[0]["row"]["resolution"], p[0]["row"]["falloff"])):
+        ra, rb = a["row"], b["row"]
+        t = "ᵗ" if a["trusted"] else ""
+        add(f"| {SCENE_TITLES.get(a['scene'], a['scene'])} | {ra['width']}×{ra['height']} | {ra['falloff']} | "
+            f"{f3(rb['seconds'])} | {f3(ra['seconds'])} | {ra['seconds'] / rb['seconds']:.2f}× | "
+            f"{b['rmse']:.4f}{t} | {a['rmse']:.4f}{t} | "
+            f"{ratio_text(b['ratio'], b['relation'], results['config']['ladder'][-1])} | "
+            f"**{ratio_text(a['ratio'], a['relation'], results['config']['ladder'][-1])}** |")
+    add("")
+
+
 def sibenik_bakes(add):
     """Sibenik's every-vertex and 1024² texture bakes beside Cycles (bench/bake_targets.py writes
     them: a Cycles bake of every vertex at 256 samples takes minutes, so it has its own script)."""
@@ -562,8 +596,10 @@ def perf_section(add, results):
     r0 = rows[0]
     add(f"{r0['scene'].capitalize()}'s camera pass at {r0['width']}×{r0['height']}, median of "
         f"{len(r0['seconds_all'])} runs, the variants interleaved run by run (`run_optimisations`); "
-        "every variant is exact (its image against the current default's: *max diff*, float32 "
-        "rounding); the before rows use the kernel kept in `bench/baseline/`.")
+        "every variant is exact (its image against its rule's default's: *max diff*, float32 "
+        "rounding; the per-object rows against the per-object default, the union rows against the "
+        "union default); the before rows use the kernel kept in `bench/baseline/`. The union rows "
+        "show the union rule's cost against the per-object default in the same interleaved run.")
     add("")
     add("| falloff | variant | seconds | × before | prepare | G-buffer | volumes | readback | prisms | triangles drawn | GPU MB | max diff |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -579,6 +615,12 @@ def perf_section(add, results):
     add("")
     add("What each one is:")
     add("")
+    add("* **Union rule, masks by the edge table** (`core/raymask.py`, `shaders/aov_mask.glsl`): each "
+        "contributing fragment also finds which of the receiver's 256 fixed rays its polygon blocks and "
+        "ORs them into the pixel's mask with image atomics; the resolve takes S·U/B. The edge table "
+        "(per direction of a hemisphere map, the rays surely and maybe inside a plane of that normal) "
+        "leaves only the rays that may pass all of a polygon's edges to the exact test: the same bits "
+        "as testing every ray (*every ray tested*), several times faster on llvmpipe.")
     add("* **Entry faces** (`camera_pass.prisms_containing_eye`): a prism that does not contain the eye "
         "is drawn by its front faces with the depth test *face in front of the receiver*, so the "
         "hardware rejects the receivers in front of it (before: back faces behind the receiver, which "
@@ -669,12 +711,14 @@ def write_plot(results, path):
                                               [model_seconds(model, w * h, r["renders"], r["samples"]) for r in curve],
                                               [score(e, r) for r in curve], colours[f"Cycles {falloff}"], "o"))
             sparse = sorted((r for r in aov if r["falloff"] == "linear" and r["rule"] == "exact"
-                             and r["compensation"] == "objects"), key=lambda r: r["sparse"])
+                             and r["compensation"] == DEFAULT), key=lambda r: r["sparse"])
             if len(sparse) > 1:
                 series.append(plot.Series("AOV LINEAR SPARSE 1,2,3,5", [r["seconds"] for r in sparse],
                                           [score(e, r) for r in sparse], "green", "+"))
-            marks = {("linear", "exact", "objects"): ("AOV LINEAR", "red", "x"),
-                     ("step", "exact", "objects"): ("AOV STEP", "orange", "x"),
+            marks = {("linear", "exact", "union"): ("AOV LINEAR", "red", "x"),
+                     ("step", "exact", "union"): ("AOV STEP", "orange", "x"),
+                     ("linear", "exact", "objects"): ("LINEAR, PER OBJECT", "darkred", "o"),
+                     ("step", "exact", "objects"): ("STEP, PER OBJECT", "olive", "o"),
                      ("linear", "exact", "none"): ("LINEAR, NO COMPENSATION", "purple", "o"),
                      ("step", "exact", "none"): ("STEP, NO COMPENSATION", "pink", "o"),
                      ("linear", "paper", "objects"): ("PAPER RULE LINEAR", "brown", "+"),

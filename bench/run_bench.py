@@ -49,7 +49,7 @@ sys.path.insert(0, str(BENCH))
 from align import align, aligned_camera  # noqa: E402
 
 REF_DIRS = [ROOT / "tests" / "references", BENCH / "references"]
-SCENES = ("boxes", "room", "sibenik", "bunny", "curtains")
+SCENES = ("boxes", "room", "layers", "sibenik", "bunny", "curtains")
 LADDER = (1, 4, 16, 64, 256, 1024)
 K_LINEAR = 16
 HD = (1280, 720)
@@ -91,8 +91,8 @@ def make_config(quick: bool, scenes) -> Config:
         return Config(True, scenes, 1, {s: 80 for s in SCENES}, 80, 80, 16, (1, 4, 16), 1, ("sibenik",),
                       (320, 180), 1, (2, 3, 5), ((80, 160), (1, 4)), (1, 2, 3), 10000, 80, 1,
                       (0.01, 0.02, 0.04), 1, (80, 45, 16), ("boxes",), 64, 64, 1)
-    return Config(False, scenes, 3, {"boxes": 320, "room": 320, "sibenik": 320, "curtains": 320,
-                                     "bunny": 160}, 160, 80, 256, LADDER, 3,
+    return Config(False, scenes, 3, {"boxes": 320, "room": 320, "layers": 320, "sibenik": 320,
+                                     "curtains": 320, "bunny": 160}, 160, 80, 256, LADDER, 3,
                   ("boxes", "room", "sibenik", "curtains"), HD, 3, (2, 3, 5),
                   ((160, 320, 640, 1280), (4, 16)), (1, 2, 3, 5, 7, 10, 14), 10000, 320, 3,
                   (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), 1, (320, 180, 64), ("boxes", "room", "bunny"),
@@ -216,15 +216,24 @@ def aov_error(result, alignment, ref, falloff):
 
 
 def aov_methods(single_object: bool, sparse: tuple):
-    """(label, falloff, rule, compensation, sparse k)"""
-    # compensation matters for one object too: within an object it takes max(front, back)
-    out = [("AOV linear", "linear", "exact", "objects", 1), ("AOV step", "step", "exact", "objects", 1),
+    """(label, falloff, rule, compensation, sparse k): the default (union) and the rules it replaced
+    (per object: the default before it; no compensation: the plain sum), the paper's rule, sparse."""
+    out = [("AOV linear", "linear", "exact", "union", 1), ("AOV step", "step", "exact", "union", 1),
+           ("AOV linear, per object", "linear", "exact", "objects", 1),
+           ("AOV step, per object", "step", "exact", "objects", 1),
            ("AOV linear, no compensation", "linear", "exact", "none", 1),
            ("AOV step, no compensation", "step", "exact", "none", 1)]
     out += [("paper rule linear", "linear", "paper", "objects", 1),
             ("paper rule step", "step", "paper", "objects", 1)]
-    out += [(f"AOV linear sparse 1/{k}²", "linear", "exact", "objects", k) for k in sparse]
+    out += [(f"AOV linear sparse 1/{k}²", "linear", "exact", "union", k) for k in sparse]
     return out
+
+
+def hd_methods(sparse: tuple):
+    return ([("AOV linear", "linear", "exact", "union", 1), ("AOV step", "step", "exact", "union", 1),
+             ("AOV linear, per object", "linear", "exact", "objects", 1),
+             ("AOV step, per object", "step", "exact", "objects", 1)]
+            + [(f"AOV linear sparse 1/{k}²", "linear", "exact", "union", k) for k in sparse])
 
 
 def run_aov_cells(renderer, name, soup, cam_ref, delta, ref, width, runs, methods, resolution_tag):
@@ -434,19 +443,23 @@ def baseline_shader_dir() -> Path:
 
 
 OPTIMISATIONS = (
-    # (label, baseline kernel, options of CameraPassRenderer.steps)
+    # (label, baseline kernel, options of CameraPassRenderer.steps, compensation)
     ("before: exit faces, indexed-array clip", True,
-     dict(entry_faces=False, quad_pairs=False, back_face_culling=False, receiver_culling=False)),
+     dict(entry_faces=False, quad_pairs=False, back_face_culling=False, receiver_culling=False), "objects"),
     ("+ entry faces (depth test rejects receivers in front)", True,
-     dict(quad_pairs=False, back_face_culling=False, receiver_culling=False)),
+     dict(quad_pairs=False, back_face_culling=False, receiver_culling=False), "objects"),
     ("+ closed-form clip, branch-free arcs", False,
-     dict(quad_pairs=False, back_face_culling=False, receiver_culling=False)),
-    ("+ coplanar pairs as quad prisms", False, dict(back_face_culling=False, receiver_culling=False)),
-    ("+ one-sided boxes stop behind their plane", False, dict(receiver_culling=False)),
-    ("+ receiver bounds cull (optional)", False, dict(receiver_culling=True)),
-    ("defaults, prepared view and GPU buffers reused (unchanged scene and view)", False, dict(reuse=True)),
-    ("defaults, prepared view reused, buffers uploaded", False, dict(reuse=True, keep_buffers=False)),
-    ("defaults, without frustum culling", False, dict(frustum_culling=False)),
+     dict(quad_pairs=False, back_face_culling=False, receiver_culling=False), "objects"),
+    ("+ coplanar pairs as quad prisms", False, dict(back_face_culling=False, receiver_culling=False), "objects"),
+    ("+ one-sided boxes stop behind their plane (per object: the default before the union)", False,
+     dict(receiver_culling=False), "objects"),
+    ("+ receiver bounds cull (optional)", False, dict(receiver_culling=True), "objects"),
+    ("+ union rule, masks by the edge table", False, dict(receiver_culling=False), "union"),
+    ("+ union rule, every ray tested (no edge table)", False, dict(receiver_culling=False, mask_direct=True),
+     "union"),
+    ("defaults, prepared view and GPU buffers reused (unchanged scene and view)", False, dict(reuse=True), "union"),
+    ("defaults, prepared view reused, buffers uploaded", False, dict(reuse=True, keep_buffers=False), "union"),
+    ("defaults, without frustum culling", False, dict(frustum_culling=False), "union"),
 )
 
 
@@ -455,12 +468,19 @@ def _default_row() -> int:
     import inspect
 
     from aov_addon.core.camera_pass import CameraPassRenderer
+    from aov_addon.core.settings import DEFAULT_COMPENSATION
     defaults = {k: p.default for k, p in inspect.signature(CameraPassRenderer.steps).parameters.items()
                 if p.default is not inspect.Parameter.empty}
-    for i, (_, old_kernel, options) in enumerate(OPTIMISATIONS):
-        if not old_kernel and "reuse" not in options and all(defaults[k] == v for k, v in options.items()):
+    for i, (_, old_kernel, options, compensation) in enumerate(OPTIMISATIONS):
+        if (not old_kernel and "reuse" not in options and compensation == DEFAULT_COMPENSATION
+                and all(defaults[k] == v for k, v in options.items())):
             return i
     raise RuntimeError("no row of OPTIMISATIONS has the pass's defaults")
+
+
+def _before_union_row() -> int:
+    """The row of the per-object default the union replaced (the images the rows before it match)."""
+    return next(i for i, row in enumerate(OPTIMISATIONS) if "default before the union" in row[0])
 
 
 def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
@@ -474,15 +494,19 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
     c = dataclasses.replace(cam, width=cfg.hd[0], height=cfg.hd[1])
     out = []
     for falloff in ("linear", "step"):
-        settings = BakeSettings(delta, falloff)
+        per_object = BakeSettings(delta, falloff, compensation="objects")
         small = dataclasses.replace(c, width=8, height=8)
-        renderer.render(soup, small, settings)  # compiles
-        baseline.render(soup, small, settings, quad_pairs=False)  # the old kernel has no quads
-        renderer.compile(settings)
+        for compensation in ("objects", "union"):
+            settings = BakeSettings(delta, falloff, compensation=compensation)
+            renderer.render(soup, small, settings)  # compiles
+            renderer.render(soup, small, settings, mask_direct=compensation == "union")
+            renderer.compile(settings)
+        baseline.render(soup, small, per_object, quad_pairs=False)  # the old kernel has no quads
         times = {v[0]: [] for v in OPTIMISATIONS}
         results = {}
         for _ in range(cfg.hd_runs):
-            for label, old_kernel, options in OPTIMISATIONS:
+            for label, old_kernel, options, compensation in OPTIMISATIONS:
+                settings = BakeSettings(delta, falloff, compensation=compensation)
                 r = baseline if old_kernel else renderer
                 options = {"reuse": False, **options}
                 options.setdefault("keep_buffers", options["reuse"])  # cold rows upload everything
@@ -503,8 +527,9 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
                 results[label] = result
         now_row = _default_row()
         now = results[OPTIMISATIONS[now_row][0]].accessibility
+        before = results[OPTIMISATIONS[_before_union_row()][0]].accessibility
         base = statistics.median(times[OPTIMISATIONS[0][0]])
-        for label, *_ in OPTIMISATIONS:
+        for label, _old, _options, compensation in OPTIMISATIONS:
             st = results[label].stats
             median = statistics.median(times[label])
             out.append(dict(scene=name, falloff=falloff, label=label, width=c.width, height=c.height,
@@ -515,8 +540,10 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
                             prisms=st["prisms"], quad_prisms=st.get("quad_prisms", 0),
                             prisms_reaching=st.get("prisms_reaching_receivers", st["prisms"]),
                             triangles_drawn=st["triangles_drawn"],
-                            gpu_bytes=st["gpu_bytes"],
-                            max_diff_vs_now=float(np.abs(results[label].accessibility - now).max())))
+                            gpu_bytes=st["gpu_bytes"], compensation=compensation,
+                            # each rule's variants against that rule's default image
+                            max_diff_vs_now=float(np.abs(results[label].accessibility
+                                                         - (now if compensation == "union" else before)).max())))
             log(f"optimisations {name} {falloff} {label}: {median:.3f}s ({base / median:.2f}x)")
     clear_prepared()
     return out
@@ -707,11 +734,8 @@ def main(argv=None) -> int:
                      aov_methods(single, cfg.sparse), "eval")
         entry["rows"] += rows or []
         if name in cfg.hd_scenes:
-            hd_methods = [("AOV linear", "linear", "exact", "objects", 1),
-                          ("AOV step", "step", "exact", "objects", 1)]
-            hd_methods += [(f"AOV linear sparse 1/{k}²", "linear", "exact", "objects", k) for k in cfg.sparse]
             rows = phase("hd", run_aov_cells, renderer, name, soup, cam, delta, ref, cfg.hd[0],
-                         cfg.hd_runs, hd_methods, "hd")
+                         cfg.hd_runs, hd_methods(cfg.sparse), "hd")
             entry["rows"] += rows or []
         rows = phase("cycles", run_cycles_ladder, scene, name, cam, delta, ref, min(cfg.cycles_width, cam.width),
                      cfg.ladder, cfg.cycles_runs, min(cfg.cycles_width_high, cam.width), cfg.high_from)

@@ -549,3 +549,14 @@ def test_joined_objects_give_the_separate_result(renderer, falloff):
             assert diff.max() <= limit
         else:
             assert diff.max() > 0.01   # the per-object rule changes: the test can tell
+
+
+def test_edge_table_changes_no_bit_of_the_pass(renderer):
+    """The camera pass with the edge table and with every ray tested: the same image, bit for bit."""
+    soup, cam = boxes_soup(), boxes_camera(40, 24)
+    for falloff in ("linear", "step"):
+        settings = BakeSettings(1.0, falloff)
+        fast = renderer.render(soup, cam, settings)
+        direct = renderer.render(soup, cam, settings, mask_direct=True)
+        assert fast.accessibility.tobytes() == direct.accessibility.tobytes()
+        assert (fast.accessibility[fast.coverage] < 0.8).sum() > 20

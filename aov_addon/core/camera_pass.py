@@ -476,7 +476,7 @@ class CameraPassRenderer:
     def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
                            entry: bool = False, keep: tuple | None = None,
-                           back_face_culling: bool = True, masks=None) -> int:
+                           back_face_culling: bool = True, masks=None, mask_direct: bool = False) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
         planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
         attachment. entry=False: the back faces of each prism
@@ -488,17 +488,20 @@ class CameraPassRenderer:
         back_face_culling=False: one-sided triangles' boxes reach behind them too (the benchmark's
         before); masks: (texture array, y0, view_to_world) of the union rule: the ray masks of the
         band of rows from y0, and the camera's (3, 3) rotation to world space, whose normal frames
-        the rays (the sums' channels are then S and the masks' ray count B)."""
+        the rays (the sums' channels are then S and the masks' ray count B); mask_direct: test
+        every ray for the masks instead of the edge table's candidates (the benchmark's before)."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
         corners = positions.shape[1]
         defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
-                   "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None}
+                   "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None,
+                   "AOV_MASK_DIRECT": masks is not None and mask_direct}
         prog = self._program("prism.vert", "prism.frag", defines)
-        if masks is not None:
+        if masks is not None and not mask_direct:
             self.edge_table().use(4)
             prog["aov_edge_table"].value = 4
+        if masks is not None:
             masks[0].bind_to_image(0, read=True, write=True)
             prog["union_masks"].value = 0
             prog["mask_origin"].value = (0, int(masks[1]))
@@ -563,7 +566,8 @@ class CameraPassRenderer:
     def steps(self, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
               chunk: int = PRISM_CHUNK, entry_faces: bool = True, frustum_culling: bool = True,
               reuse: bool = True, quad_pairs: bool = True, keep_buffers: bool = True,
-              back_face_culling: bool = True, receiver_culling: bool = RECEIVER_CULLING):
+              back_face_culling: bool = True, receiver_culling: bool = RECEIVER_CULLING,
+              mask_direct: bool = False):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
         early (cancel) releases every GL object it made and leaves nothing behind.
@@ -574,7 +578,8 @@ class CameraPassRenderer:
         prisms' instances for this pass only (else they stay on the GPU with the view's, see
         ``_vertex_buffer``; a cancel keeps only complete ones); back_face_culling=False draws
         one-sided triangles' boxes on both sides of their plane; receiver_culling draws only the
-        prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``)."""
+        prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``);
+        mask_direct: the union rule tests every ray (no edge table; the same bits, slower)."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
@@ -672,7 +677,8 @@ class CameraPassRenderer:
                                                         occ_two[drawn_part], projection, settings, entry,
                                                         keep=(view, key) if keep_buffers else None,
                                                         back_face_culling=back_face_culling,
-                                                        masks=None if masks is None else (masks, y0, to_world))
+                                                        masks=None if masks is None else (masks, y0, to_world),
+                                                        mask_direct=mask_direct)
                         if len(group) > chunk:
                             # finish here, not at the readback, so that a cancel between steps is
                             # noticed within one chunk's GPU time
