@@ -196,6 +196,11 @@ def bake(args, log=print) -> dict:
         "out": str(out),
         "timings": {k: round(v, 6) for k, v in result.stats.items() if k.startswith("seconds_")},
     }
+    stats = {k.removeprefix("coarse_"): v for k, v in result.stats.items()}  # a sparse pass's coarse pass
+    report["gpu_bytes"] = int(stats.get("gpu_bytes", 0))
+    if settings.compensation == "union":
+        from .core.raymask import json_report
+        report["union"] = json_report(stats)
     if preview is not None:
         report["preview"] = str(preview)
     return report

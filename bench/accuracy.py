@@ -29,6 +29,7 @@ from test_cycles_camera import cycles_artifacts  # noqa: E402
 
 CONFIGS = [
     # (falloff, rule, nodes, compensation)
+    ("linear", "exact", 4, "union"),
     ("linear", "exact", 4, "objects"),
     ("linear", "exact", 4, "none"),
     ("linear", "quadrature", 2, "objects"),
@@ -37,6 +38,7 @@ CONFIGS = [
     ("linear", "paper", 4, "objects"),
     ("linear", "paper", 4, "none"),
     ("linear", "split", 4, "objects"),
+    ("step", "exact", 4, "union"),
     ("step", "exact", 4, "objects"),
     ("step", "exact", 4, "none"),
     ("step", "paper", 4, "objects"),
@@ -47,7 +49,7 @@ CONFIGS = [
 def load_scene(name: str):
     import bpy
 
-    if name in ("boxes", "room"):
+    if name in ("boxes", "room", "layers"):
         bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"), load_ui=False)
         return bpy.context.scene
     import scenes
@@ -65,7 +67,7 @@ def scene_inputs(name: str):
 
 def main() -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--scenes", default="boxes,room,sibenik")
+    parser.add_argument("--scenes", default="boxes,room,layers,sibenik")
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--out", default=str(ROOT / "bench" / "accuracy"))
     args = parser.parse_args()

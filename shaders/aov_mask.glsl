@@ -6,11 +6,6 @@
 #define AOV_MASK_GLSL
 #include "aov_rays.glsl"
 
-#ifdef AOV_QUAD
-#define AOV_MASK_EDGES 4
-#else
-#define AOV_MASK_EDGES 3
-#endif
 
 // raymask.tangent_frame: Frisvad's frame of q = to_frame n, rotated back (to_frame is a rotation:
 // its inverse is its transpose, v * M = transpose(M) v)
@@ -39,18 +34,45 @@ vec3 aov_edge_normal(vec3 a, vec3 b) {
     return swap ? -e : e;
 }
 
-// Whether the ray (xyz direction, w linear length) meets the polygon with inward edge normals e,
-// their tie rules, plane normal mt (all in the tangent frame) and plane distance ah within its length
-bool aov_ray_blocked(vec4 ray, vec3 e[AOV_MASK_EDGES], bool tie[AOV_MASK_EDGES], vec3 mt, float ah) {
-    bool inside = true;
-    for (int k = 0; k < AOV_MASK_EDGES; ++k) {
-        float s = dot(ray.xyz, e[k]);
-        inside = inside && (s > 0.0 || (s == 0.0 && tie[k]));
-    }
+// An edge plane of the polygon in the tangent frame: its inward normal and the tie rule of a ray in
+// the plane (raymask: the lexicographically positive normal takes it)
+struct AovEdgePlane { vec3 e; bool tie; };
+
+AovEdgePlane aov_edge_plane(vec3 a, vec3 b, float side, vec3 t, vec3 bt, vec3 n) {
+    vec3 ew = side * aov_edge_normal(a, b);
+    AovEdgePlane plane;
+    plane.e = vec3(dot(t, ew), dot(bt, ew), dot(n, ew));
+    plane.tie = aov_lex_less(vec3(0.0), plane.e);
+    return plane;
+}
+
+bool aov_inside_plane(vec3 d, AovEdgePlane plane) {
+    float s = dot(d, plane.e);
+    return s > 0.0 || (s == 0.0 && plane.tie);
+}
+
+// The polygon's edge planes, its plane's normal in the tangent frame and its distance: everything
+// the exact ray test reads. Separate fields, no arrays: on SIMD software GL a run-time index into a
+// local array is a per-lane scatter or gather.
+struct AovMaskShape {
+    AovEdgePlane e0; AovEdgePlane e1; AovEdgePlane e2;
+#ifdef AOV_QUAD
+    AovEdgePlane e3;
+#endif
+    vec3 mt; float ah;
+};
+
+// Whether the ray (xyz direction, w linear length) meets the polygon within its length (step: 1)
+bool aov_ray_blocked(vec4 ray, AovMaskShape shape) {
+    bool inside = aov_inside_plane(ray.xyz, shape.e0) && aov_inside_plane(ray.xyz, shape.e1)
+                  && aov_inside_plane(ray.xyz, shape.e2);
+#ifdef AOV_QUAD
+    inside = inside && aov_inside_plane(ray.xyz, shape.e3);
+#endif
 #ifdef AOV_FALLOFF_LINEAR
-    return inside && ah < ray.w * abs(dot(ray.xyz, mt));
+    return inside && shape.ah < ray.w * abs(dot(ray.xyz, shape.mt));
 #else
-    return inside && ah < abs(dot(ray.xyz, mt));
+    return inside && shape.ah < abs(dot(ray.xyz, shape.mt));
 #endif
 }
 
@@ -79,53 +101,78 @@ void aov_edge_candidates(vec3 e, inout uvec4 lo, inout uvec4 hi) {
 }
 #endif
 
+// The exact test on each candidate ray of word `word` (rays 32 word + i for the set bits i).
+uint aov_test_word(uint candidates, int word, AovMaskShape shape) {
+    uint bits = 0u;
+    while (candidates != 0u) {
+        int i = findLSB(candidates);
+        candidates &= candidates - 1u;
+        if (aov_ray_blocked(AOV_RAYS[32 * word + i], shape)) bits |= 1u << uint(i);
+    }
+    return bits;
+}
+
 // The rays (aov_rays.glsl) of the receiver at the origin with unit normal n that meet the convex
-// polygon p within their length (step: within 1): bit i of word w is ray 32 w + i. Each ray is
-// decided by the exact test (aov_ray_blocked); the edge table only skips rays that surely fail it
-// (AOV_MASK_DIRECT: test every ray), so both give the same bits. to_frame = AOV_FRAME_ROTATION times
-// the rotation from the inputs' frame (camera space) to the world's (raymask.frame_matrix): the
-// rays' frame follows the world normal, so a receiver gets the same rays in every view and the gather.
-void aov_mask(vec3 p[AOV_MASK_EDGES], vec3 n, mat3 to_frame, out uint bits[AOV_MASK_WORDS]) {
+// polygon (p0, p1, p2[, p3]) within their length (step: within 1): words 0-3 in lo, 4-7 in hi, bit i
+// of word w is ray 32 w + i. Each ray is decided by the exact test (aov_ray_blocked); the edge table
+// only skips rays that surely fail it (AOV_MASK_DIRECT: test every ray), so both give the same
+// bits. to_frame = AOV_FRAME_ROTATION times the rotation from the inputs' frame (camera space) to
+// the world's (raymask.frame_matrix): the rays' frame follows the world normal, so a receiver gets
+// the same rays in every view and in the gather.
 #ifdef AOV_QUAD
-    vec3 m = cross(p[2] - p[0], p[3] - p[1]);
+void aov_mask(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, mat3 to_frame, out uvec4 lo, out uvec4 hi) {
+    vec3 m = cross(p2 - p0, p3 - p1);
 #else
-    vec3 m = cross(p[1] - p[0], p[2] - p[0]);
+void aov_mask(vec3 p0, vec3 p1, vec3 p2, vec3 n, mat3 to_frame, out uvec4 lo, out uvec4 hi) {
+    vec3 m = cross(p1 - p0, p2 - p0);
 #endif
     m = m / max(length(m), AOV_CROSS_FLOOR);
-    float h = dot(m, p[0]);
-    float ah = abs(h);
+    float h = dot(m, p0);
     float side = h < 0.0 ? -1.0 : 1.0;
     vec3 t, b;
     aov_tangent_frame(n, to_frame, t, b);
-    vec3 e[AOV_MASK_EDGES];
-    bool tie[AOV_MASK_EDGES];
-    uvec4 lo = uvec4(0xffffffffu), hi = uvec4(0xffffffffu);
-    for (int k = 0; k < AOV_MASK_EDGES; ++k) {
-        vec3 ew = side * aov_edge_normal(p[k], p[k + 1 < AOV_MASK_EDGES ? k + 1 : 0]);
-        e[k] = vec3(dot(t, ew), dot(b, ew), dot(n, ew));
-        tie[k] = aov_lex_less(vec3(0.0), e[k]);
-#ifndef AOV_MASK_DIRECT
-        aov_edge_candidates(e[k], lo, hi);
+    AovMaskShape shape;
+    shape.ah = abs(h);
+    shape.mt = vec3(dot(t, m), dot(b, m), dot(n, m));
+    shape.e0 = aov_edge_plane(p0, p1, side, t, b, n);
+    shape.e1 = aov_edge_plane(p1, p2, side, t, b, n);
+#ifdef AOV_QUAD
+    shape.e2 = aov_edge_plane(p2, p3, side, t, b, n);
+    shape.e3 = aov_edge_plane(p3, p0, side, t, b, n);
+#else
+    shape.e2 = aov_edge_plane(p2, p0, side, t, b, n);
 #endif
-    }
-    vec3 mt = vec3(dot(t, m), dot(b, m), dot(n, m));
-    if (!(ah > 0.0)) { lo = uvec4(0u); hi = uvec4(0u); }
-    for (int w = 0; w < AOV_MASK_WORDS; ++w) {
-        uint candidates = w < 4 ? lo[w & 3] : hi[w & 3];
-        uint word = 0u;
-        while (candidates != 0u) {
-            int i = findLSB(candidates);
-            candidates &= candidates - 1u;
-            if (aov_ray_blocked(AOV_RAYS[32 * w + i], e, tie, mt, ah)) word |= 1u << uint(i);
+    uvec4 clo = uvec4(shape.ah > 0.0 ? 0xffffffffu : 0u), chi = clo;
+#ifndef AOV_MASK_DIRECT
+    aov_edge_candidates(shape.e0.e, clo, chi);
+    aov_edge_candidates(shape.e1.e, clo, chi);
+    aov_edge_candidates(shape.e2.e, clo, chi);
+#ifdef AOV_QUAD
+    aov_edge_candidates(shape.e3.e, clo, chi);
+#endif
+#endif
+    // one loop over every candidate ray (the first set bit of the first nonzero word each time):
+    // on SIMD software GL a loop costs its longest lane, so one loop over all candidates beats a
+    // loop per word
+    lo = uvec4(0u);
+    hi = uvec4(0u);
+    while (any(notEqual(clo | chi, uvec4(0u)))) {
+        bool in_lo = any(notEqual(clo, uvec4(0u)));
+        uvec4 words = in_lo ? clo : chi;
+        int k = words.x != 0u ? 0 : (words.y != 0u ? 1 : (words.z != 0u ? 2 : 3));
+        uint c = words[k];
+        int i = findLSB(c);
+        uvec4 bit = uvec4(equal(ivec4(0, 1, 2, 3), ivec4(k))) * (1u << uint(i));
+        if (in_lo) clo &= ~bit; else chi &= ~bit;
+        if (aov_ray_blocked(AOV_RAYS[32 * (k + (in_lo ? 0 : 4)) + i], shape)) {
+            if (in_lo) lo |= bit; else hi |= bit;
         }
-        bits[w] = word;
     }
 }
 
-int aov_mask_count(uint bits[AOV_MASK_WORDS]) {
-    int count = 0;
-    for (int w = 0; w < AOV_MASK_WORDS; ++w) count += bitCount(bits[w]);
-    return count;
+int aov_mask_count(uvec4 lo, uvec4 hi) {
+    uvec4 c = uvec4(bitCount(lo)) + uvec4(bitCount(hi));
+    return int(c.x + c.y + c.z + c.w);
 }
 
 // raymask.combine: S·U/B from the analytic sum S, the masks' summed ray count B and the ray count

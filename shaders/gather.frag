@@ -198,11 +198,11 @@ void main() {
             sum += value;
 #ifdef AOV_UNION
             if (value > 0.0) {
-                uint bits[AOV_MASK_WORDS];
-                aov_mask(vec3[3](a, second, third), n, AOV_FRAME_ROTATION, bits);
-                mask0 |= uvec4(bits[0], bits[1], bits[2], bits[3]);
-                mask1 |= uvec4(bits[4], bits[5], bits[6], bits[7]);
-                accessibility += float(aov_mask_count(bits));   // B, until the walk ends
+                uvec4 lo, hi;
+                aov_mask(a, second, third, n, AOV_FRAME_ROTATION, lo, hi);
+                mask0 |= lo;
+                mask1 |= hi;
+                accessibility += float(aov_mask_count(lo, hi));   // B, until the walk ends
             }
 #endif
         }

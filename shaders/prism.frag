@@ -40,18 +40,25 @@ void main() {
 #endif
     if (occlusion <= 0.0) discard;
 #ifdef AOV_UNION
-    uint bits[AOV_MASK_WORDS];
+    uvec4 lo, hi;
 #ifdef AOV_QUAD
-    aov_mask(vec3[4](pa, pb, pc, pd), normal.xyz, view_to_frame, bits);
+    aov_mask(pa, pb, pc, pd, normal.xyz, view_to_frame, lo, hi);
 #else
-    aov_mask(vec3[3](pa, pb, pc), normal.xyz, view_to_frame, bits);
+    aov_mask(pa, pb, pc, normal.xyz, view_to_frame, lo, hi);
 #endif
     ivec2 at = texel - mask_origin;
-    for (int w = 0; w < AOV_MASK_WORDS; ++w) {
-        if (bits[w] != 0u) imageAtomicOr(union_masks, ivec3(at, w), bits[w]);
+    if (any(notEqual(lo | hi, uvec4(0u)))) {
+        if (lo.x != 0u) imageAtomicOr(union_masks, ivec3(at, 0), lo.x);
+        if (lo.y != 0u) imageAtomicOr(union_masks, ivec3(at, 1), lo.y);
+        if (lo.z != 0u) imageAtomicOr(union_masks, ivec3(at, 2), lo.z);
+        if (lo.w != 0u) imageAtomicOr(union_masks, ivec3(at, 3), lo.w);
+        if (hi.x != 0u) imageAtomicOr(union_masks, ivec3(at, 4), hi.x);
+        if (hi.y != 0u) imageAtomicOr(union_masks, ivec3(at, 5), hi.y);
+        if (hi.z != 0u) imageAtomicOr(union_masks, ivec3(at, 6), hi.z);
+        if (hi.w != 0u) imageAtomicOr(union_masks, ivec3(at, 7), hi.w);
     }
     // every direction counts once, whichever side of the occluder the receiver is on
-    out_occlusion = vec4(occlusion, float(aov_mask_count(bits)), 0.0, 0.0);
+    out_occlusion = vec4(occlusion, float(aov_mask_count(lo, hi)), 0.0, 0.0);
 #else
     // front (the receiver on the side the triangle's normal points to) and back contributions
     // go to separate channels: the compensation decides how the two sides combine

@@ -119,3 +119,38 @@ def test_union_counts_layers_of_one_mesh_once(renderer, scene_cache, falloff):
     objects = bake_and_compare(renderer, scene_cache, "layers", falloff, compensation="objects")
     assert union["rmse"] <= LIMITS["layers"][falloff][0]
     assert objects["rmse"] > (1.3 if falloff == "linear" else 5.0) * union["rmse"]
+
+
+@pytest.mark.parametrize("name", ["boxes", "room"])
+def test_joined_objects_bake_as_the_separate_ones(renderer, name):
+    """Every mesh of the sample joined into one object (Blender's Join, as an artist would): the
+    union default gives the separate objects' image (RMSE ≤ 0.005, measured ~1e-7) and meets the
+    same limits against Cycles; the per-object rule it replaced changes (its compensation needs
+    the objects)."""
+    import bpy
+
+    from aov_addon.blender.extract import camera_params, extract_soup
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"), load_ui=False)
+    scene = bpy.context.scene
+    cam, delta = camera_params(scene), float(scene["aov_delta"])
+    separate = extract_soup(bpy.context.evaluated_depsgraph_get())
+    meshes = [o for o in scene.objects if o.type == "MESH"]
+    with bpy.context.temp_override(active_object=meshes[0], selected_objects=meshes,
+                                   selected_editable_objects=meshes):
+        bpy.ops.object.join()
+    joined = extract_soup(bpy.context.evaluated_depsgraph_get())
+    assert len(separate.object_names) > 5 and len(joined.object_names) == 1
+    ref = np.load(REFS / f"cycles_{name}.npz")
+    for falloff in ("linear", "step"):
+        for compensation in ("union", "objects"):
+            settings = BakeSettings(delta, falloff, compensation=compensation)
+            a, b = renderer.render(separate, cam, settings), renderer.render(joined, cam, settings)
+            cover = a.coverage & b.coverage
+            rmse = float(np.sqrt(np.mean((a.accessibility - b.accessibility)[cover].astype(np.float64) ** 2)))
+            if compensation == "union":
+                assert rmse <= 0.005, rmse
+                stats = error_stats(b.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"],
+                                    b.coverage & (ref["coverage"] > 0.5))
+                assert stats["rmse"] <= LIMITS[name][falloff][0], stats
+            else:
+                assert rmse > 0.002, rmse   # the test can tell: joining changes the per-object rule

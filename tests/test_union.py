@@ -560,3 +560,24 @@ def test_edge_table_changes_no_bit_of_the_pass(renderer):
         direct = renderer.render(soup, cam, settings, mask_direct=True)
         assert fast.accessibility.tobytes() == direct.accessibility.tobytes()
         assert (fast.accessibility[fast.coverage] < 0.8).sum() > 20
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+@pytest.mark.parametrize("scene", ["boxes", "under"])
+def test_union_without_image_atomics_runs_through_the_gather(renderer, scene, falloff):
+    """On a context without image atomics (GL 4.1: macOS) the union camera pass sends its
+    G-buffer's receivers through the gather; here both paths run on one context and agree."""
+    if scene == "boxes":
+        soup, cam = boxes_soup(), boxes_camera(40, 24)
+    else:
+        soup = folded_sheet()
+        eye, target = SHEET_VIEWS[scene]
+        cam = CameraParams(look_at(eye, target), width=36, height=24, clip_start=0.02)
+    settings = BakeSettings(1.0, falloff)
+    atomics = renderer.render(soup, cam, settings, union_path="atomics")
+    gather = renderer.render(soup, cam, settings, union_path="gather")
+    assert atomics.stats["union_path"] == "atomics" and gather.stats["union_path"] == "gather"
+    assert gather.stats["union_gather"]["pairs"] > 0
+    assert (atomics.accessibility[atomics.coverage] < 0.9).sum() > 20
+    assert np.abs(atomics.accessibility - gather.accessibility).max() <= TOL.gather_vs_camera
+    assert renderer.image_atomics   # llvmpipe (GL 4.5): the default path is the atomics

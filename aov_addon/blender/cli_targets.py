@@ -167,6 +167,9 @@ def bake_target(args, scene_path: Path, scene_delta, error) -> dict:
         "not_receiving": stats.get("not_receiving", []),
         "timings": {k: round(float(v), 6) for k, v in stats.get("timings", {}).items()},
     }
+    if settings.compensation == "union":
+        from ..core.raymask import json_report
+        report["union"] = json_report({})
     if args.target == "vertex":
         report.update({"attribute": args.attribute or "AOV", "domain": args.domain or "POINT",
                        "vertex_mode": args.vertex_mode or "point",

@@ -350,6 +350,7 @@ class CameraPassRenderer:
         self._kept_bytes = 0
         self._empty_vao = None
         self._edge_table = None
+        self._gather = None
         # a framebuffer that outlives every pass: bound before a pass's own ones are released, as
         # moderngl rebinds the last used framebuffer and a deleted one is a GL error
         self._idle_fbo = self.ctx.framebuffer(color_attachments=[self.ctx.renderbuffer((1, 1))])
@@ -420,6 +421,33 @@ class CameraPassRenderer:
         if self._edge_table is None:
             self._edge_table = edge_table_texture(self.ctx)
         return self._edge_table
+
+    def _union_by_gather(self, soup, cam, settings, pos, nrm, stats):
+        """The union rule's pass without image atomics, a generator like ``steps``: every covered,
+        receiving pixel of the G-buffer (pos, nrm (H, W, 4), rows top to bottom, camera space) is a
+        receiver of the gather (world space, as the vertex and texture bakes' are), with the camera
+        pass's rules (no inside test, no contact rule). Returns (H, W) accessibility."""
+        from .gather import GatherRenderer, Occluders  # gather imports this module
+        if self._gather is None:
+            self._gather = GatherRenderer(self.ctx)
+        live = (nrm[..., 3] > 0.5) & (pos[..., 3] > 0.5)
+        world = camera_model.normalized_world_from_camera(cam)
+        rot, eye = world[:3, :3], world[:3, 3]
+        receivers = pos[live][:, :3].astype(np.float64) @ rot.T + eye
+        normals = nrm[live][:, :3].astype(np.float64) @ rot.T
+        steps = self._gather.steps(receivers, normals, Occluders.from_soup(soup, settings), settings,
+                                   inside_test=False)
+        while True:
+            try:
+                fraction, text = next(steps)
+            except StopIteration as done:
+                result = done.value
+                break
+            yield 0.05 + 0.9 * fraction, text
+        stats["union_gather"] = {k: result.stats[k] for k in ("chunks", "draws", "pairs", "gpu_bytes_peak")}
+        acc = np.ones(pos.shape[:2], dtype=np.float32)
+        acc[live] = result.accessibility
+        return acc
 
     @property
     def image_atomics(self) -> bool:
@@ -498,7 +526,7 @@ class CameraPassRenderer:
                    "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None,
                    "AOV_MASK_DIRECT": masks is not None and mask_direct}
         prog = self._program("prism.vert", "prism.frag", defines)
-        if masks is not None and not mask_direct:
+        if masks is not None and prog.get("aov_edge_table", None) is not None:
             self.edge_table().use(4)
             prog["aov_edge_table"].value = 4
         if masks is not None:
@@ -567,7 +595,7 @@ class CameraPassRenderer:
               chunk: int = PRISM_CHUNK, entry_faces: bool = True, frustum_culling: bool = True,
               reuse: bool = True, quad_pairs: bool = True, keep_buffers: bool = True,
               back_face_culling: bool = True, receiver_culling: bool = RECEIVER_CULLING,
-              mask_direct: bool = False):
+              mask_direct: bool = False, union_path: str | None = None):
         """The camera pass as a generator: yields (fraction, text) after each bounded piece of GPU
         work, returns the CameraResult. A modal operator advances it from a timer; closing it
         early (cancel) releases every GL object it made and leaves nothing behind.
@@ -579,7 +607,10 @@ class CameraPassRenderer:
         ``_vertex_buffer``; a cancel keeps only complete ones); back_face_culling=False draws
         one-sided triangles' boxes on both sides of their plane; receiver_culling draws only the
         prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``);
-        mask_direct: the union rule tests every ray (no edge table; the same bits, slower)."""
+        mask_direct: the union rule tests every ray (no edge table; the same bits, slower);
+        union_path: how the union rule runs, 'atomics' (the masks ORed by image atomics, GL 4.2) or
+        'gather' (the G-buffer's receivers through the gather); None: atomics where the context
+        has them (``image_atomics``)."""
         w, h = check_resolution(cam.width, cam.height)
         ctx = self.ctx
         stats: dict = {}
@@ -627,82 +658,96 @@ class CameraPassRenderer:
             stats["prisms_reaching_receivers"] = int(reaches.sum())
             t2 = time.perf_counter()
             stats["seconds_gbuffer"] = t2 - t1
-            # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
-            acc_tex = ctx.texture((w, h), 1, dtype="f4")
-            acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
-            sum_tex = ctx.texture((w, h), 2, dtype="f4")
-            sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
-            made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
-            sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
-            acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
-            resolve = self._resolve_program(settings)
-            resolve["occlusion_sum"].value = 2
             union = settings.compensation == "union"
-            masks = None
-            to_world = camera_model.normalized_world_from_camera(cam)[:3, :3]
-            bands = union_bands(w, h) if union else [(0, h)]
+            path = union_path or ("atomics" if self.image_atomics else "gather")
             if union:
-                band_rows = bands[0][1] - bands[0][0]
-                masks = ctx.texture_array((w, band_rows, raymask.WORDS), 1, dtype="u4")
-                masks.filter = (ctx.NEAREST, ctx.NEAREST)
-                made.append(masks)
-                resolve["union_masks"].value = 3
-                stats["union_bands"] = len(bands)
-                stats["union_mask_bytes"] = w * band_rows * raymask.WORDS * 4
-                stats["gpu_bytes"] += stats["union_mask_bytes"]
-            total = max(1, len(occ_pos)) * len(bands)
-            done = 0
-            yield 0.05, "occlusion volumes"
-            for y0, y1 in bands:
-                scissor = (0, y0, w, y1 - y0) if union else None
-                sum_fbo.scissor = acc_fbo.scissor = scissor
+                stats["union_path"] = path
+            if union and path == "gather":
+                # no image atomics (GL 4.1, macOS): the G-buffer's receivers go through the gather,
+                # which ORs each receiver's masks in its own registers
+                if pos is None:
+                    pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+                nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+                acc = yield from self._union_by_gather(soup, cam, settings, pos, nrm, stats)
+                t3 = time.perf_counter()
+                stats["seconds_volumes"] = t3 - t2
+            else:
+                # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
+                acc_tex = ctx.texture((w, h), 1, dtype="f4")
+                acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
+                sum_tex = ctx.texture((w, h), 2, dtype="f4")
+                sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
+                made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
+                sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
+                acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
+                resolve = self._resolve_program(settings)
+                resolve["occlusion_sum"].value = 2
+                union = settings.compensation == "union"
+                masks = None
+                to_world = camera_model.normalized_world_from_camera(cam)[:3, :3]
+                bands = union_bands(w, h) if union else [(0, h)]
                 if union:
-                    masks.write(bytes(w * (y1 - y0) * raymask.WORDS * 4), viewport=(0, 0, 0, w, y1 - y0,
-                                                                                    raymask.WORDS))
-                    resolve["mask_origin"].value = (0, y0)
-                for group_number, group in enumerate(groups):
-                    sum_fbo.use()
-                    sum_fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=scissor)
-                    for first in range(0, len(group), chunk):
-                        part = group[first:first + chunk]
-                        done += len(part)
-                        part = part[reaches[part]]
-                        for entry in (True, False):
-                            for quad in (False, True):
-                                drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
-                                corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
-                                key = ("prisms", chunk, entry_faces, back_face_culling, bounds,
-                                       group_number, first, entry, quad)
-                                self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
-                                                        occ_two[drawn_part], projection, settings, entry,
-                                                        keep=(view, key) if keep_buffers else None,
-                                                        back_face_culling=back_face_culling,
-                                                        masks=None if masks is None else (masks, y0, to_world),
-                                                        mask_direct=mask_direct)
-                        if len(group) > chunk:
-                            # finish here, not at the readback, so that a cancel between steps is
-                            # noticed within one chunk's GPU time
-                            ctx.finish()
-                            yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+                    band_rows = bands[0][1] - bands[0][0]
+                    masks = ctx.texture_array((w, band_rows, raymask.WORDS), 1, dtype="u4")
+                    masks.filter = (ctx.NEAREST, ctx.NEAREST)
+                    made.append(masks)
+                    resolve["union_masks"].value = 3
+                    stats["union_bands"] = len(bands)
+                    stats["union_mask_bytes"] = w * band_rows * raymask.WORDS * 4
+                    stats["gpu_bytes"] += stats["union_mask_bytes"]
+                total = max(1, len(occ_pos)) * len(bands)
+                done = 0
+                yield 0.05, "occlusion volumes"
+                for y0, y1 in bands:
+                    scissor = (0, y0, w, y1 - y0) if union else None
+                    sum_fbo.scissor = acc_fbo.scissor = scissor
                     if union:
-                        ctx.memory_barrier()  # the masks' atomics before the resolve reads them
-                        masks.use(3)
-                    sum_tex.use(2)
-                    ctx.disable(ctx.DEPTH_TEST)
-                    ctx.enable(ctx.BLEND)
-                    ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
-                    self._fullscreen(resolve, acc_fbo)
-                    ctx.disable(ctx.BLEND)
-                    if len(group) <= chunk:
-                        yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
-            sum_fbo.scissor = acc_fbo.scissor = None
-            ctx.finish()
-            t3 = time.perf_counter()
-            stats["seconds_volumes"] = t3 - t2
-            acc = np.frombuffer(acc_tex.read(), dtype=np.float32).reshape(h, w)[::-1]
-            if pos is None:
-                pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
-            nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+                        masks.write(bytes(w * (y1 - y0) * raymask.WORDS * 4), viewport=(0, 0, 0, w, y1 - y0,
+                                                                                        raymask.WORDS))
+                        resolve["mask_origin"].value = (0, y0)
+                    for group_number, group in enumerate(groups):
+                        sum_fbo.use()
+                        sum_fbo.clear(0.0, 0.0, 0.0, 0.0, viewport=scissor)
+                        for first in range(0, len(group), chunk):
+                            part = group[first:first + chunk]
+                            done += len(part)
+                            part = part[reaches[part]]
+                            for entry in (True, False):
+                                for quad in (False, True):
+                                    drawn_part = part[(eye_inside[part] != entry) & (occ_quad[part] == quad)]
+                                    corners = occ_pos[drawn_part] if quad else occ_pos[drawn_part, :3]
+                                    key = ("prisms", chunk, entry_faces, back_face_culling, bounds,
+                                           group_number, first, entry, quad)
+                                    self.accumulate_volumes(sum_fbo, pos_tex, nrm_tex, corners,
+                                                            occ_two[drawn_part], projection, settings, entry,
+                                                            keep=(view, key) if keep_buffers else None,
+                                                            back_face_culling=back_face_culling,
+                                                            masks=None if masks is None else (masks, y0, to_world),
+                                                            mask_direct=mask_direct)
+                            if len(group) > chunk:
+                                # finish here, not at the readback, so that a cancel between steps is
+                                # noticed within one chunk's GPU time
+                                ctx.finish()
+                                yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+                        if union:
+                            ctx.memory_barrier()  # the masks' atomics before the resolve reads them
+                            masks.use(3)
+                        sum_tex.use(2)
+                        ctx.disable(ctx.DEPTH_TEST)
+                        ctx.enable(ctx.BLEND)
+                        ctx.blend_func = ctx.ZERO, ctx.SRC_COLOR
+                        self._fullscreen(resolve, acc_fbo)
+                        ctx.disable(ctx.BLEND)
+                        if len(group) <= chunk:
+                            yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
+                sum_fbo.scissor = acc_fbo.scissor = None
+                ctx.finish()
+                t3 = time.perf_counter()
+                stats["seconds_volumes"] = t3 - t2
+                acc = np.frombuffer(acc_tex.read(), dtype=np.float32).reshape(h, w)[::-1]
+                if pos is None:
+                    pos = np.frombuffer(pos_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
+                nrm = np.frombuffer(nrm_tex.read(), dtype=np.float32).reshape(h, w, 4)[::-1]
         finally:
             self._idle_fbo.use()
             for obj in made:

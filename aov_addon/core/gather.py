@@ -576,6 +576,8 @@ class GatherRenderer:
                             _table(ctx, np.stack([chunk.refs, chunk.run_end], axis=1), 2, "i4")]
                 made += textures
                 rows = textures[0].size[1]
+                if union:  # the masks' state: two sets of two RGBA32UI targets
+                    stats["gpu_bytes_peak"] = max(stats["gpu_bytes_peak"], chunk.gpu_bytes + rows * GATHER_WIDTH * 64)
                 # two sets of state targets (state0, state1; the union rule's mask0, mask1), ping-pong
                 # between draws
                 states = [[ctx.texture((GATHER_WIDTH, rows), 4, dtype="f4") for _ in range(2)]

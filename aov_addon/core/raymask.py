@@ -276,6 +276,18 @@ def union_occlusion(values: np.ndarray, masks: np.ndarray, falloff: str = "linea
     return float(combine(values[live].sum(), popcount(m).sum(), union, falloff, 32 * m.shape[1]))
 
 
+def json_report(stats: dict) -> dict:
+    """The union rule's part of a bake's JSON line, from a pass's stats: its rays, how its masks
+    were combined ('atomics': image atomics in the camera pass; 'gather': in each receiver's own
+    registers, the vertex and texture bakes and camera passes without image atomics), and for the
+    camera pass the masks' GPU memory (bands of rows drawn at a time, each within
+    camera_pass.UNION_MASK_MAX_BYTES)."""
+    out = {"rays": RAYS, "path": stats.get("union_path", "gather")}
+    if "union_mask_bytes" in stats:
+        out.update(mask_bytes=int(stats["union_mask_bytes"]), bands=int(stats["union_bands"]))
+    return out
+
+
 def glsl_source(count: int = RAYS) -> str:
     """shaders/aov_rays.glsl: the ray set as GLSL constants (xyz direction, w linear length)."""
     dirs, lengths = ray_set(count)
