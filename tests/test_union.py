@@ -362,15 +362,18 @@ SHEET_VIEWS = {"above": ((2.5, -2.0, 2.2), (0.0, 0.0, 0.4)),
                "under": ((2.4, -0.3, 0.25), (-0.5, 0.2, 0.45))}
 
 
+def view_of(scene):
+    """(soup, camera): the boxes, or the folded sheet from above or from under it."""
+    if scene == "boxes":
+        return boxes_soup(), boxes_camera(40, 24)
+    eye, target = SHEET_VIEWS[scene]
+    return folded_sheet(), CameraParams(look_at(eye, target), width=36, height=24, clip_start=0.02)
+
+
 @pytest.mark.parametrize("falloff", ["linear", "step"])
 @pytest.mark.parametrize("scene", ["boxes", "above", "under"])
 def test_union_camera_pass_matches_float64_emulation(renderer, scene, falloff):
-    if scene == "boxes":
-        soup, cam = boxes_soup(), boxes_camera(40, 24)
-    else:
-        soup = folded_sheet()
-        eye, target = SHEET_VIEWS[scene]
-        cam = CameraParams(look_at(eye, target), width=36, height=24, clip_start=0.02)
+    soup, cam = view_of(scene)
     settings = BakeSettings(1.0, falloff)
     result = renderer.render(soup, cam, settings)
     want = union_emulation(result, soup, cam, settings)
@@ -567,12 +570,7 @@ def test_edge_table_changes_no_bit_of_the_pass(renderer):
 def test_union_without_image_atomics_runs_through_the_gather(renderer, scene, falloff):
     """On a context without image atomics (GL 4.1: macOS) the union camera pass sends its
     G-buffer's receivers through the gather; here both paths run on one context and agree."""
-    if scene == "boxes":
-        soup, cam = boxes_soup(), boxes_camera(40, 24)
-    else:
-        soup = folded_sheet()
-        eye, target = SHEET_VIEWS[scene]
-        cam = CameraParams(look_at(eye, target), width=36, height=24, clip_start=0.02)
+    soup, cam = view_of(scene)
     settings = BakeSettings(1.0, falloff)
     atomics = renderer.render(soup, cam, settings, union_path="atomics")
     gather = renderer.render(soup, cam, settings, union_path="gather")
