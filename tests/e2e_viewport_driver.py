@@ -64,6 +64,9 @@ def setup_view():
         bpy.ops.view3d.view_center_camera()
     aov = bpy.context.scene.aov
     aov.falloff, aov.preview_scale, aov.preview_intensity = "linear", "2", 1.0
+    # the gpu path's checks run the per-object overlap; the union's preview falls back to the
+    # standalone worker (phase "union")
+    aov.compensation = "objects"
 
 
 def frame_rect():
@@ -265,7 +268,18 @@ def _step():
         report["undo_location_z"] = bpy.context.scene.objects[state["obj"]].location.z
         report["handlers_after_undo"] = preview.handler_count()
         report["gpu_fallback"] = preview.stats["gpu_fallback"]
+        bpy.context.scene.aov.compensation = "union"
+        state.update(phase="union", started=time.time(), before=preview.stats["jobs"])
+        return 0.5
+    if phase == "union":
+        if preview.stats["jobs"] == state["before"] or drawn_state(preview) is None:
+            if time.time() - state["started"] > 300:
+                raise RuntimeError(f"the union overlap was not previewed: {preview.stats}")
+            return 0.2
+        report["union_fallback"] = preview.stats["gpu_fallback"]
+        report["union_last_path"] = preview.stats["last_stats"].get("path")
         aov = bpy.context.scene.aov
+        aov.compensation = "objects"
         most = 0
         for i in range(100):
             aov.preview = not aov.preview

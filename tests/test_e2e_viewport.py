@@ -79,6 +79,8 @@ def test_viewport_preview_matches_the_bake(installed):
         stats = report[f"preview{suffix}_stats"]
         assert stats["jobs"] + stats["gpu_updates"] == report[f"updates_after_redraws{suffix}"]
     assert report["gpu_fallback"] == ""
+    # the union overlap (image atomics) previews on the standalone worker, saying so once
+    assert "standalone GL" in report["union_fallback"] and report["union_last_path"] != "gpu"
     assert abs(report["undo_location_z"] - report["undo_original_z"]) < 1e-6
     assert report["handlers_after_undo"] == 1
 

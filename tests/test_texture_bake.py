@@ -403,11 +403,11 @@ print(im.packed_file is not None, float(px.reshape(48, 48, 4)[..., 0].min()))
 REFS = ROOT / "tests" / "references"
 # RMSE (Cycles' noise removed) per (scene, falloff) over the texels both baked: the values measured
 # by bench/bake_targets.py (README "Vertex and texture bakes") with headroom
-# measured at supersample 1 (Cycles bakes texel centres: 2 is closer on boxes, farther in the room):
-# boxes 0.0095 / 0.0085, room 0.0222 / 0.0109 (step / linear)
-TEXTURE_RMSE = {("boxes", "step"): 0.012, ("boxes", "linear"): 0.011,
-                ("room", "step"): 0.027, ("room", "linear"): 0.014,
-                ("bunny", "step"): 0.021, ("bunny", "linear"): 0.017}  # measured 0.0181 / 0.0146
+# (~20 %), at supersample 1 (Cycles bakes texel centres), the union rule (default): boxes 0.0082 /
+# 0.0083, room 0.0041 / 0.0049, bunny 0.0027 / 0.0030 (step / linear)
+TEXTURE_RMSE = {("boxes", "step"): 0.0097, ("boxes", "linear"): 0.0098,
+                ("room", "step"): 0.0050, ("room", "linear"): 0.0058,
+                ("bunny", "step"): 0.0033, ("bunny", "linear"): 0.0036}
 SUPERSAMPLE = 1
 
 

@@ -461,12 +461,13 @@ print(a.domain, len(a.data), float(v.reshape(-1, 4)[:, 0].min()))
 # -- against Cycles AO bakes ---------------------------------------------------------------------
 
 REFS = ROOT / "tests" / "references"
-# RMSE (Cycles' noise removed) per (scene, falloff): the values measured by bench/bake_targets.py
-# (README "Vertex and texture bakes") with headroom; issue 3's targets are 0.02 (linear), 0.04 (step)
-# measured: boxes 0.0044 / 0.0019, room 0.0287 / 0.0162 (step / linear)
-VERTEX_RMSE = {("boxes", "step"): 0.006, ("boxes", "linear"): 0.003,
-               ("room", "step"): 0.034, ("room", "linear"): 0.019,
-               ("bunny", "step"): 0.018, ("bunny", "linear"): 0.015}  # measured 0.0152 / 0.0128
+# RMSE (Cycles' noise removed) per (scene, falloff) of the defaults (union rule): the values measured
+# by bench/bake_targets.py (README "Vertex and texture bakes") with ~20 % headroom; issue 3's targets
+# are 0.02 (linear), 0.04 (step). Measured: boxes 0.0004 / 0.0011, room 0.0014 / 0.0019, bunny
+# 0.0011 / 0.0022 (step / linear)
+VERTEX_RMSE = {("boxes", "step"): 0.0008, ("boxes", "linear"): 0.0014,
+               ("room", "step"): 0.0018, ("room", "linear"): 0.0024,
+               ("bunny", "step"): 0.0015, ("bunny", "linear"): 0.0027}
 
 
 @pytest.mark.parametrize("name,falloff", sorted(VERTEX_RMSE))
