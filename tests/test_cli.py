@@ -59,6 +59,10 @@ def test_bake_camera_contract(tmp_path):
     # the boxes and the floor are triangulated quads: each pair is one prism
     assert 0 < report["quad_prisms"] <= report["prisms"] < report["triangles"]
     assert report["pixels"] == 64 * 36 and report["triangles"] == 74
+    # the union rule (default): its rays, how the masks were combined, and their GPU memory
+    assert report["compensation"] == "union"
+    assert report["union"] == {"rays": 256, "path": "atomics", "mask_bytes": 64 * 36 * 32, "bands": 1}
+    assert report["gpu_bytes"] >= report["union"]["mask_bytes"] + 64 * 36 * 48
     img = read_image(out)
     assert img.shape == (36, 64, 4)
     assert np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 0], img[..., 2])
