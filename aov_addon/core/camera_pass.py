@@ -531,9 +531,12 @@ class CameraPassRenderer:
             prog["aov_edge_table"].value = 4
         if masks is not None:
             masks[0].bind_to_image(0, read=True, write=True)
-            prog["union_masks"].value = 0
-            prog["mask_origin"].value = (0, int(masks[1]))
-            prog["view_to_frame"].write(raymask.frame_matrix(masks[2]).T.astype("f4").tobytes())
+            # a shader variant may leave some unused (and the compiler drops them)
+            for name, value in (("union_masks", 0), ("mask_origin", (0, int(masks[1])))):
+                if prog.get(name, None) is not None:
+                    prog[name].value = value
+            if prog.get("view_to_frame", None) is not None:
+                prog["view_to_frame"].write(raymask.frame_matrix(masks[2]).T.astype("f4").tobytes())
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
         prog["inv_delta"].value = float(1.0 / settings.delta)
