@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import camera as camera_model
-from . import quads, raymask, shader_source
+from . import precision, quads, raymask, shader_source
 from .gl_context import check_errors, create_context, renderer_string
 from .kernel import LOG_SPAN, gauss_legendre_01, split_nodes
 from .settings import SPLIT_EDGE, BakeSettings, check_resolution
@@ -295,6 +295,10 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
             if key in _PREPARED:
                 _PREPARED.move_to_end(key)
                 return _PREPARED[key], True
+    # triangles hundreds of δ across, cut so that float32 holds them near the receivers (precision)
+    cut = precision.cut_soup(soup, settings.delta, precision.from_camera(cam, settings.delta))
+    if cut is not soup:
+        soup, digest = cut, _soup_digest(cut)
     view = to_camera_space(soup, cam)
     if frustum_culling:
         drawn, occluders = cull_for_camera(view, cam, settings.delta)

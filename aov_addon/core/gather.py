@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel as kernel_np
-from . import raymask, shader_source
+from . import precision, raymask, shader_source
 from .camera_pass import edge_table_texture, kernel_defines, set_kernel_uniforms
 from .enclosure import ball_solid_angle, surface_labels
 from .gl_context import check_errors, create_context, renderer_string
@@ -86,6 +86,19 @@ class Occluders:
             two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
                    np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64))
+
+    def cut_near(self, receivers: np.ndarray, delta: float) -> "Occluders":
+        """These occluders with the triangles over precision.SIZE·δ across cut into pieces that
+        float32 holds near the receivers (r, 3) (``precision``); themselves where none is."""
+        if not precision.needs_split(self.positions, delta):
+            return self
+        pieces, parent, _ = precision.split_far_triangles(self.positions, delta, precision.from_box(receivers, delta))
+        keep = np.ones(len(self), dtype=bool)
+        keep[parent] = False
+        return Occluders(np.concatenate([self.positions[keep], pieces]),
+                         np.concatenate([self.two_sided[keep], self.two_sided[parent]]),
+                         np.concatenate([self.object_index[keep], self.object_index[parent]]),
+                         np.concatenate([self.surface[keep], self.surface[parent]]))
 
 
 def reach(settings: BakeSettings) -> float:
@@ -520,6 +533,7 @@ class GatherRenderer:
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact)
+        occluders = occluders.cut_near(pos[live], settings.delta)
         prog, vao = self._program(settings, inside_test)
         set_kernel_uniforms(prog, settings)
         prog["inv_delta"].value = float(1.0 / settings.delta)

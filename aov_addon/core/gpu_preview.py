@@ -21,7 +21,7 @@ import dataclasses
 
 import numpy as np
 
-from . import shader_source
+from . import precision, shader_source
 from .camera_pass import kernel_defines, occluder_arrays, prisms_containing_eye
 from .kernel import gauss_legendre_01, split_nodes
 from .settings import BakeSettings
@@ -117,7 +117,7 @@ def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: 
             settings: BakeSettings, clip_end: float | None = None) -> GpuFrame:
     """The arrays of the view with these matrices (row-major 4×4) at width × height pixels."""
     cam = camera_from_matrices(view_matrix, window_matrix, width, height, clip_end=clip_end)
-    view = to_camera_space(soup, cam)
+    view = to_camera_space(precision.cut_soup(soup, settings.delta, precision.from_camera(cam, settings.delta)), cam)
     drawn, occluders = cull_for_camera(view, cam, settings.delta)
     d = np.nonzero(drawn)[0]
     position = view.positions[d].reshape(-1, 3)

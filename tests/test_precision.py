@@ -1,0 +1,91 @@
+"""Huge triangles (core/precision.py): a triangle gives the same occlusion whatever lies outside
+the δ-ball, however far its corners are (float32 holds the pieces near each receiver)."""
+import numpy as np
+import pytest
+
+from aov_addon.core import precision
+from aov_addon.core.gather import GatherRenderer, Occluders
+from aov_addon.core.settings import BakeSettings
+from aov_addon.core.soup import CameraParams, TriangleSoup
+from geometry import box_triangles, look_at, quad_triangles
+
+CUBE = box_triangles((0, 0, 0.5), (1, 1, 1))
+CAMERA = CameraParams(look_at((3.0, -4.0, 3.0), (0.0, 0.0, 0.3)), width=64, height=36, clip_start=0.05,
+                      clip_end=1e5)
+
+
+def cube_on_floor(half: float) -> TriangleSoup:
+    return TriangleSoup.concatenate([
+        TriangleSoup.from_positions(quad_triangles((0, 0, 0), half, half), two_sided=True, names=["floor"]),
+        TriangleSoup.from_positions(CUBE, two_sided=False, names=["cube"])])
+
+
+@pytest.mark.parametrize("delta", [1.0, 10.0])
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_cube_on_a_huge_floor_is_the_cube_on_a_small_one(renderer, delta, falloff):
+    """A cube on a 10 km floor, and on a floor 1e7 across, equals the cube on a 20 m floor within
+    1e-3 per pixel (camera pass) and per receiver (gather: the vertex and texture targets'
+    path). Before the cut: speckles, the contact shadow gone, a mean of 0.12 at 1e7."""
+    settings = BakeSettings(delta, falloff)
+    small = renderer.render(cube_on_floor(10.0), CAMERA, settings)
+    rng = np.random.default_rng(0)
+    floor = np.c_[rng.uniform(-1.5, 1.5, 300), rng.uniform(-1.5, 1.5, 300), np.zeros(300)]
+    floor = floor[np.abs(floor[:, :2]).max(axis=1) > 0.52]
+    side = np.c_[np.full(50, 0.5), rng.uniform(-0.45, 0.45, 50), rng.uniform(0.02, 0.98, 50)]
+    receivers = np.r_[floor, side]
+    normals = np.r_[np.tile([0.0, 0.0, 1.0], (len(floor), 1)), np.tile([1.0, 0.0, 0.0], (50, 1))]
+    gather = GatherRenderer(renderer.ctx)
+    near = gather.run(receivers, normals, Occluders.from_soup(cube_on_floor(10.0), settings), settings).accessibility
+    assert (small.accessibility[small.coverage] < 0.9).sum() > 30 and (near < 0.9).sum() > 10
+    for half in (5e3, 5e6):
+        huge = renderer.render(cube_on_floor(half), CAMERA, settings)
+        cover = huge.coverage & small.coverage
+        assert cover.sum() > 0.9 * small.coverage.sum()
+        assert np.abs(huge.accessibility - small.accessibility)[cover].max() <= 1e-3
+        far = gather.run(receivers, normals, Occluders.from_soup(cube_on_floor(half), settings), settings)
+        assert np.abs(far.accessibility - near).max() <= 1e-3
+
+
+@pytest.mark.parametrize("size", [1e4, 1e5, 1e7])
+def test_a_huge_plane_alone_occludes_nothing(renderer, size):
+    """One triangle 1e4 to 1e7 across, seen from 2 units above it: a flat plane occludes none of
+    its own points (before: banding, a mean of 0.40)."""
+    tri = np.array([[[-size, -size, 0.0], [size, -size, 0.0], [0.0, size, 0.0]]])
+    soup = TriangleSoup.from_positions(tri, two_sided=True)
+    cam = CameraParams(look_at((0.3, -2.0, 2.0), (0.0, 1.0, 0.0)), width=48, height=27, clip_start=0.05,
+                       clip_end=1e8)
+    for falloff in ("linear", "step"):
+        res = renderer.render(soup, cam, BakeSettings(1.0, falloff))
+        assert res.coverage.sum() > 0.3 * res.coverage.size
+        assert res.accessibility[res.coverage].min() >= 1.0 - 1e-3
+
+
+def around(point):
+    """Receivers around one point, none of them away."""
+    point = np.asarray(point, dtype=np.float64)
+    return lambda centres, radii: (np.linalg.norm(centres - point, axis=1) - radii, np.zeros(len(centres), bool))
+
+
+def test_pieces_tile_their_triangle_and_shrink_with_distance():
+    """The cut keeps each triangle exactly (the pieces' areas add up, winding kept), pieces near
+    the reference point are at most SIZE·δ across, farther ones at most SLOPE·distance."""
+    tri = np.array([[[-1e5, -1e5, 0.0], [1e5, -1e5, 0.0], [0.0, 1e5, 0.0]],
+                    [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]])   # the second needs no cut
+    pieces, parent, bary = precision.split_far_triangles(tri, 1.0, around((5.0, 3.0, 1.0)))
+    assert set(parent.tolist()) == {0}
+    area = 0.5 * np.linalg.norm(np.cross(pieces[:, 1] - pieces[:, 0], pieces[:, 2] - pieces[:, 0]), axis=1)
+    whole = 0.5 * np.linalg.norm(np.cross(tri[0, 1] - tri[0, 0], tri[0, 2] - tri[0, 0]))
+    assert abs(area.sum() - whole) <= 1e-9 * whole
+    normal = np.cross(pieces[:, 1] - pieces[:, 0], pieces[:, 2] - pieces[:, 0])[:, 2]
+    assert (normal > 0).all()
+    assert np.allclose(np.einsum("kij,jx->kix", bary, tri[0]), pieces)
+    centre = pieces.mean(axis=1)
+    longest = np.max(np.linalg.norm(pieces - np.roll(pieces, 1, axis=1), axis=2), axis=1)
+    dist = np.linalg.norm(centre - [5.0, 3.0, 1.0], axis=1)
+    assert longest[dist < 100].max() <= precision.SIZE
+    assert (longest <= np.maximum(precision.SIZE, precision.SLOPE * dist) + 1e-6 * dist).all()
+    assert len(pieces) < 250_000   # all around the point (no frustum): SLOPE keeps the far field coarse
+    soup = TriangleSoup.from_positions(tri, two_sided=True)
+    cut = precision.cut_soup(soup, 1.0, around((5.0, 3.0, 1.0)))
+    assert len(cut) == len(pieces) + 1 and np.array_equal(cut.positions[0], tri[1])
+    assert precision.cut_soup(soup, 1e7, around((0.0, 0.0, 0.0))) is soup
