@@ -20,7 +20,7 @@ float aov_ball_solid_angle(vec3 p0, vec3 p1, vec3 p2) {
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
     float h = dot(m, p0);
     float ah = abs(h);
-    if (ah <= AOV_COPLANAR || ah >= 1.0) return 0.0;
+    if (ah <= aov_edge_on_floor(longest2) || ah >= 1.0) return 0.0;
     float rho = sqrt(max(1.0 - h * h, 0.0));
     vec3 centre = m * h;
     vec3 p[3] = vec3[3](p0, p1, p2);

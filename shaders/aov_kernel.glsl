@@ -43,9 +43,15 @@ vec3 aov_edge_term(vec3 a, vec3 b) {
     return c * (theta / max(s, AOV_CROSS_FLOOR));
 }
 
-// kernel.coplanar_threshold: the edge-on threshold for a receiver at this camera distance
+// kernel.coplanar_threshold: the edge-on threshold float32 needs at this camera distance
 float aov_coplanar_threshold(float distance_to_camera, float inv_delta) {
-    return max(AOV_COPLANAR, AOV_COPLANAR_PER_DISTANCE * distance_to_camera * inv_delta);
+    return AOV_COPLANAR_PER_DISTANCE * distance_to_camera * inv_delta;
+}
+
+// kernel.edge_on_floor: AOV_COPLANAR of delta, or of the triangle's size (longest edge², units of
+// delta²) where that is smaller
+float aov_edge_on_floor(float longest2) {
+    return AOV_COPLANAR * min(1.0, sqrt(longest2));
 }
 
 vec3 aov_safe_normalize(vec3 v) {
@@ -263,7 +269,7 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
     float h = dot(m, p0);
-    if (abs(h) <= coplanar || abs(h) >= 1.0) return 0.0;
+    if (abs(h) <= max(coplanar, aov_edge_on_floor(longest2)) || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
     // clip to n.y >= 0 (Sutherland-Hodgman's polygon, in closed form): rotate the corners so that
@@ -311,7 +317,7 @@ float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_si
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
     float h = dot(m, p0);
-    if (abs(h) <= coplanar || abs(h) >= 1.0) return 0.0;
+    if (abs(h) <= max(coplanar, aov_edge_on_floor(longest2)) || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
     // the triangle's closed-form clip with four corners: the kept corners of a convex polygon are

@@ -189,7 +189,7 @@ void main() {
         if (!aov_beyond(a, b, c)) {
             if (own_known && object != own) {
                 float away = aov_face_distance(a, b, c);
-                blocked = blocked || away <= coplanar;
+                blocked = blocked || away <= max(coplanar, AOV_COPLANAR);
                 contact = contact || away <= AOV_CONTACT;
             }
             // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes

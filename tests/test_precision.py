@@ -89,3 +89,61 @@ def test_pieces_tile_their_triangle_and_shrink_with_distance():
     cut = precision.cut_soup(soup, 1.0, around((5.0, 3.0, 1.0)))
     assert len(cut) == len(pieces) + 1 and np.array_equal(cut.positions[0], tri[1])
     assert precision.cut_soup(soup, 1e7, around((0.0, 0.0, 0.0))) is soup
+
+
+DELTAS = [1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9, 1e12, 1e30]
+
+
+@pytest.mark.parametrize("falloff", ["step", "linear"])
+def test_any_delta_matches_the_float64_kernel(renderer, falloff):
+    """δ from 1e-6 to 1e12 scene units: the camera pass equals the float64 kernel at that δ within
+    1e-4 (the plain sum, every casting triangle, no culling), and for δ far beyond the scene step
+    reaches its limit (every occluder in the hemisphere counts), 1e30 too, without a warning.
+    Before: the mean went 0.85 → 0.96 → 1.0 (no occlusion at all) from δ = 1e3 to 1e6, and 1e30
+    overflowed."""
+    import warnings
+
+    from geometry import boxes_camera, boxes_soup
+    from test_gl_pass import numpy_occlusion_sum
+    soup, cam = boxes_soup(), boxes_camera(24, 14)
+    means = []
+    for delta in DELTAS:
+        settings = BakeSettings(delta, falloff, compensation="none")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            result = renderer.render(soup, cam, settings)
+        if delta <= 1e12:   # beyond, float64's own products of δ-units underflow: the limit
+            want = np.clip(1.0 - numpy_occlusion_sum(result, soup, cam, settings), 0.0, 1.0)
+            diff = np.abs(result.accessibility - want)[result.coverage]
+            assert diff.max() <= 1e-4, (delta, diff.max())
+        means.append(float(result.accessibility[result.coverage].mean()))
+    assert means[0] > 0.999 and means[2] < 0.97           # tiny δ: nothing within reach
+    assert max(means[4:]) - min(means[4:]) <= 1e-4        # the limit, from δ = 1e6 on
+    assert means[-1] < 0.9                                # ... and real occlusion in it
+
+
+@pytest.mark.parametrize("falloff", ["step", "linear"])
+def test_any_delta_in_the_gather(renderer, falloff):
+    """The gather (vertex and texture bakes) for δ from 1e-6 to 1e30: the float64 kernel's sum at
+    that δ within 1e-4 up to 1e12, and the step limit beyond the scene (before: the texture target
+    went to 0)."""
+    from aov_addon.core import kernel
+    from geometry import boxes_soup
+    soup = boxes_soup()
+    rng = np.random.default_rng(4)
+    pos = np.c_[rng.uniform(-3.5, 3.5, 80), rng.uniform(-3.5, 3.5, 80), np.zeros(80)]
+    pos = pos[np.abs(pos[:, :2]).max(axis=1) > 0.6]
+    nrm = np.tile([0.0, 0.0, 1.0], (len(pos), 1))
+    gather = GatherRenderer(renderer.ctx)
+    results = []
+    for delta in DELTAS:
+        settings = BakeSettings(delta, falloff, compensation="none")
+        occ = Occluders.from_soup(soup, settings)
+        got = gather.run(pos, nrm, occ, settings, inside_test=False).accessibility
+        if delta <= 1e12:
+            want = np.array([1.0 - min(1.0, kernel.occlusion((occ.positions - x) / delta, np.broadcast_to(n, (len(occ), 3)),
+                                                             occ.two_sided, falloff).sum()) for x, n in zip(pos, nrm)])
+            assert np.abs(got - want).max() <= 1e-4, delta
+        results.append(got)
+    assert results[0].min() > 0.999 and results[-1].max() < 0.999
+    assert np.abs(results[-1] - results[4]).max() <= 1e-4

@@ -271,10 +271,14 @@ def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
             print(f"AOV preview: {why}")
         return False
     try:
+        from ..core.settings import extent_of, for_extent
         from .gpu_preview import GpuPreviewRenderer
         if _gpu_renderer is None:
             _gpu_renderer = GpuPreviewRenderer()
-        frame = core_gpu.prepare(_scene_soup(context), np.array(rv3d.view_matrix),
+        soup = _scene_soup(context)
+        # a δ far beyond the scene runs as the camera pass runs it (settings.for_extent)
+        settings = for_extent(settings, extent_of(soup.positions[soup.valid]))
+        frame = core_gpu.prepare(soup, np.array(rv3d.view_matrix),
                                  np.array(rv3d.window_matrix), region.width, region.height, settings,
                                  clip_end=_clip_end(context, rv3d))
         texture, result_stats = _gpu_renderer.render(frame, settings, scale)

@@ -19,7 +19,7 @@ from . import camera as camera_model
 from . import precision, quads, raymask, shader_source
 from .gl_context import check_errors, create_context, renderer_string
 from .kernel import LOG_SPAN, gauss_legendre_01, split_nodes
-from .settings import SPLIT_EDGE, BakeSettings, check_resolution
+from .settings import SPLIT_EDGE, BakeSettings, check_resolution, extent_of, for_extent
 from .subdivide import split_long_edges
 from .soup import CameraParams, TriangleSoup
 from .tolerance import TOL
@@ -622,6 +622,10 @@ class CameraPassRenderer:
         ctx = self.ctx
         stats: dict = {}
         t0 = time.perf_counter()
+        used = for_extent(settings, extent_of(soup.positions[soup.valid]))
+        if used != settings:
+            stats["settings_used"] = {"delta": used.delta, "falloff": used.falloff}
+            settings = used
         prepared, reused = prepare(soup, cam, settings, frustum_culling, reuse, quad_pairs)
         view, drawn = prepared.view, prepared.drawn
         occ_pos, occ_two, groups = prepared.occ_pos, prepared.occ_two, prepared.groups

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernel import _dot, _safe_normalize
+from .kernel import _dot, _safe_normalize, edge_on_floor
 from .tolerance import TOL
 from .topology import connected_components
 
@@ -41,7 +41,7 @@ def ball_solid_angle(p) -> np.ndarray:
     p : (k, 3, 3) float corners relative to the receiver, in units of the ball's radius (δ).
     Returns (k,) float64 in [−2π, 2π]: positive where the origin is behind the triangle (its
     right-hand normal points away from the origin). Degenerate, non-finite, coplanar
-    (|h| ≤ TOL.coplanar) and out-of-reach (|h| ≥ 1) triangles give 0.
+    (|h| ≤ kernel.edge_on_floor) and out-of-reach (|h| ≥ 1) triangles give 0.
 
     In the triangle's plane (unit normal m, offset h, foot c = h m, disc radius ρ = √(1 − h²)) the
     region ∩ disc is the fan of wedges (c, a, b) over the edges. A wedge part bounded by the circle
@@ -61,7 +61,8 @@ def ball_solid_angle(p) -> np.ndarray:
     e = p - p[:, [1, 2, 0]]
     longest2 = np.max(_dot(e, e), axis=1)
     with np.errstate(invalid="ignore"):
-        alive = (area2 > TOL.degenerate_area_rel * longest2) & (np.abs(h) > TOL.coplanar) & (np.abs(h) < 1.0)
+        alive = ((area2 > TOL.degenerate_area_rel * longest2) & (np.abs(h) > edge_on_floor(longest2))
+                 & (np.abs(h) < 1.0))
     alive &= np.all(np.isfinite(p), axis=(1, 2))
     if not alive.any():
         return out

@@ -40,7 +40,7 @@ from . import precision, raymask, shader_source
 from .camera_pass import edge_table_texture, kernel_defines, set_kernel_uniforms
 from .enclosure import ball_solid_angle, surface_labels
 from .gl_context import check_errors, create_context, renderer_string
-from .settings import SPLIT_EDGE, BakeSettings
+from .settings import SPLIT_EDGE, BakeSettings, extent_of, for_extent
 from .soup import TriangleSoup
 from .subdivide import split_long_edges
 from .tolerance import TOL
@@ -87,19 +87,6 @@ class Occluders:
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
                    np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64))
 
-    def cut_near(self, receivers: np.ndarray, delta: float) -> "Occluders":
-        """These occluders with the triangles over precision.SIZE·δ across cut into pieces that
-        float32 holds near the receivers (r, 3) (``precision``); themselves where none is."""
-        if not precision.needs_split(self.positions, delta):
-            return self
-        pieces, parent, _ = precision.split_far_triangles(self.positions, delta, precision.from_box(receivers, delta))
-        keep = np.ones(len(self), dtype=bool)
-        keep[parent] = False
-        return Occluders(np.concatenate([self.positions[keep], pieces]),
-                         np.concatenate([self.two_sided[keep], self.two_sided[parent]]),
-                         np.concatenate([self.object_index[keep], self.object_index[parent]]),
-                         np.concatenate([self.surface[keep], self.surface[parent]]))
-
 
 def reach(settings: BakeSettings) -> float:
     """How far from a receiver a triangle is looked for: δ, grown by the float32 margin and the
@@ -115,7 +102,9 @@ class GatherChunk:
     cell_start, cell_count : (c,) int32 into ``refs``; refs : (m,) int32 local triangle;
     run_end : (m,) int32 one past the last entry of each entry's run (same cell, object, surface);
     triangles : (t,) int64 rows of the occluders; origin : (3,) float64 (positions are uploaded
-    relative to it).
+    relative to it); pieces : (q, 3, 3) float64 the chunk's pieces of huge triangles (each clipped to
+    the box of a cell it reaches, ``precision.clip_to_boxes``), local triangles t … t + q − 1, and
+    piece_parent : (q,) their occluder rows.
     """
 
     receivers: np.ndarray
@@ -126,6 +115,18 @@ class GatherChunk:
     triangles: np.ndarray
     origin: np.ndarray
     run_end: np.ndarray | None = None
+    pieces: np.ndarray | None = None
+    piece_parent: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.pieces is None:
+            self.pieces = np.zeros((0, 3, 3))
+            self.piece_parent = np.zeros(0, np.int64)
+
+    @property
+    def sources(self) -> np.ndarray:
+        """(t + q,) the occluder row of every local triangle (a piece's parent)."""
+        return np.concatenate([self.triangles, self.piece_parent])
 
     @property
     def work(self) -> int:
@@ -139,7 +140,7 @@ class GatherChunk:
             return -(-max(int(entries), 1) // GATHER_WIDTH) * GATHER_WIDTH * texel_bytes
         r = len(self.receivers)
         return (table(r, 16) * 6 + table(len(self.cell_start), 8)
-                + table(len(self.refs), 8) + table(3 * len(self.triangles), 16))
+                + table(len(self.refs), 8) + table(3 * len(self.sources), 16))
 
 
 def _sort_rank(occ: Occluders) -> np.ndarray:
@@ -156,7 +157,7 @@ _PLANS_LOCK = threading.Lock()
 
 def _chunk_bytes(chunk: GatherChunk) -> int:
     return sum(a.nbytes for a in (chunk.receivers, chunk.receiver_cell, chunk.cell_start, chunk.cell_count,
-                                  chunk.refs, chunk.triangles, chunk.origin)
+                                  chunk.refs, chunk.triangles, chunk.origin, chunk.pieces, chunk.piece_parent)
                if a is not None) + (0 if chunk.run_end is None else chunk.run_end.nbytes)
 
 
@@ -266,6 +267,8 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
         keep = np.zeros(0, dtype=bool)
     cand_all = np.nonzero(keep)[0]
     rank = _sort_rank(occ) if len(occ) else np.zeros(0, dtype=np.int64)
+    # triangles too large for float32 relative to a chunk are clipped to each cell they reach
+    huge = precision.longest_edges(tri) > precision.SIZE * float(settings.delta) if len(tri) else np.zeros(0, bool)
 
     def pairs_for(c0, c1):
         """(local cell, triangle) pairs for the cells c0..c1 of the sorted cell list."""
@@ -324,9 +327,13 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
         return cell, tri_idx
 
     def make(c0, c1, cell, tri_idx):
-        sort = np.lexsort((rank[tri_idx], cell))
-        cell, tri_idx = cell[sort], tri_idx[sort]
+        cell, tri_idx, pieces, piece_parent = clip_huge(c0, cell, tri_idx)
+        source = np.where(tri_idx < len(occ), tri_idx, piece_parent[np.maximum(tri_idx - len(occ), 0)]
+                          if len(piece_parent) else 0)
+        sort = np.lexsort((rank[source], cell))
+        cell, tri_idx, source = cell[sort], tri_idx[sort], source[sort]
         triangles, local = np.unique(tri_idx, return_inverse=True)
+        triangles = triangles[triangles < len(occ)]
         ncell = c1 - c0
         cell_count = np.bincount(cell, minlength=ncell).astype(np.int32)
         cell_start = (np.cumsum(cell_count) - cell_count).astype(np.int32)
@@ -339,13 +346,30 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
         m = len(cell)
         new = np.ones(m, dtype=bool)
         if m:
-            o, su = occ.object_index[tri_idx], occ.surface[tri_idx]
+            o, su = occ.object_index[source], occ.surface[source]
             new[1:] = (cell[1:] != cell[:-1]) | (o[1:] != o[:-1]) | (su[1:] != su[:-1])
         starts = np.nonzero(new)[0]
         ends = np.r_[starts[1:], m].astype(np.int32)
         run_end = ends[np.cumsum(new) - 1] if m else np.zeros(0, dtype=np.int32)
         return GatherChunk(receivers, receiver_cell, cell_start, cell_count,
-                           local.astype(np.int32), triangles, origin, run_end.astype(np.int32))
+                           local.astype(np.int32), triangles, origin, run_end.astype(np.int32),
+                           pieces, piece_parent)
+
+    def clip_huge(c0, cell, tri_idx):
+        """The (cell, triangle) pairs with each huge triangle's pair replaced by its pieces clipped
+        to that cell's box grown by the reach: (cells, triangles, pieces (q, 3, 3), parents (q,));
+        a piece's triangle id is len(occ) + its index."""
+        big = huge[tri_idx]
+        if not big.any():
+            return cell, tri_idx, np.zeros((0, 3, 3)), np.zeros(0, np.int64)
+        bc, bt = cell[big], tri_idx[big]
+        box_lo = lo + cell_xyz[c0 + bc] * size - grow
+        pc, valid = precision.clip_to_boxes(tri[bt], box_lo, box_lo + size + 2 * grow)
+        which, slot = np.nonzero(valid)
+        pieces = pc[which, slot]
+        ids = len(occ) + np.arange(len(pieces))
+        return (np.concatenate([cell[~big], bc[which]]), np.concatenate([tri_idx[~big], ids]),
+                pieces, bt[which].astype(np.int64))
 
     def split(c0, c1):
         cell, tri_idx = pairs_for(c0, c1)
@@ -368,13 +392,15 @@ def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSe
             part = slice(r0, r0 + max_receivers)
             yield (chunk if len(chunk.receivers) <= max_receivers else
                    GatherChunk(chunk.receivers[part], chunk.receiver_cell[part], chunk.cell_start,
-                               chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin, chunk.run_end))
+                               chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin, chunk.run_end,
+                               chunk.pieces, chunk.piece_parent))
 
     def _halve(chunk):
         half = len(chunk.receivers) // 2
         for part in (slice(0, half), slice(half, None)):
             sub = GatherChunk(chunk.receivers[part], chunk.receiver_cell[part], chunk.cell_start,
-                              chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin, chunk.run_end)
+                              chunk.cell_count, chunk.refs, chunk.triangles, chunk.origin, chunk.run_end,
+                              chunk.pieces, chunk.piece_parent)
             if sub.gpu_bytes > max_bytes:
                 if len(sub.receivers) == 1:
                     raise MemoryError(_too_dense(sub, max_bytes))
@@ -417,12 +443,12 @@ def _walk_steps(chunk: GatherChunk, occ: Occluders, inside_test: bool) -> np.nda
     heads[1:] = chunk.run_end[1:] != chunk.run_end[:-1]
     per = 1 + heads.astype(np.int64)
     if inside_test:
-        per += ~occ.two_sided[chunk.triangles[chunk.refs]]
+        per += ~occ.two_sided[chunk.sources[chunk.refs]]
     return np.bincount(cell_of, weights=per, minlength=len(chunk.cell_start)).astype(np.int64) + 1
 
 
 def _too_dense(chunk: GatherChunk, max_bytes: int) -> str:
-    return (f"one gather cell lists {len(chunk.triangles)} triangles ({chunk.gpu_bytes / 2**20:.0f} MB "
+    return (f"one gather cell lists {len(chunk.sources)} triangles ({chunk.gpu_bytes / 2**20:.0f} MB "
             f"of GPU memory, over the {max_bytes / 2**20:.0f} MB allowed); lower δ or raise the GPU "
             "memory limit")
 
@@ -530,10 +556,13 @@ class GatherRenderer:
                  "draws": 0, "refs": 0, "cells": 0, "pairs": 0, "gpu_bytes_peak": 0,
                  "occluders": int(len(occluders)), "occluders_used": 0}
         live = np.nonzero(ok)[0]
+        used = for_extent(settings, extent_of(pos[live], occluders.positions))
+        if used != settings:
+            stats["settings_used"] = {"delta": used.delta, "falloff": used.falloff}
+            settings = used
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact)
-        occluders = occluders.cut_near(pos[live], settings.delta)
         prog, vao = self._program(settings, inside_test)
         set_kernel_uniforms(prog, settings)
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -558,7 +587,8 @@ class GatherRenderer:
             stats["refs"] += int(len(chunk.refs))
             stats["cells"] += int(len(chunk.cell_start))
             stats["gpu_bytes_peak"] = max(stats["gpu_bytes_peak"], chunk.gpu_bytes)
-            used[chunk.triangles] = True
+            sources = chunk.sources
+            used[sources] = True
             work = chunk.cell_count[chunk.receiver_cell].astype(np.int64)
             stats["pairs"] += int(work.sum())
             if len(chunk.refs) == 0:  # nothing within reach of any receiver of the chunk
@@ -569,17 +599,16 @@ class GatherRenderer:
                 rp = np.empty((r, 4), dtype=np.float32)
                 rp[:, :3] = pos[rows_idx] - chunk.origin
                 rp[:, 3] = chunk.receiver_cell
-                tri = np.empty((len(chunk.triangles), 3, 4), dtype=np.float32)
-                tri[:, :, :3] = occluders.positions[chunk.triangles] - chunk.origin
-                tri[:, 0, 3] = occluders.two_sided[chunk.triangles]
-                objects, local_obj = np.unique(occluders.object_index[chunk.triangles], return_inverse=True)
+                tri = np.empty((len(sources), 3, 4), dtype=np.float32)
+                tri[:, :, :3] = np.concatenate([occluders.positions[chunk.triangles], chunk.pieces]) - chunk.origin
+                tri[:, 0, 3] = occluders.two_sided[sources]
+                objects, local_obj = np.unique(occluders.object_index[sources], return_inverse=True)
                 at = np.searchsorted(objects, own[rows_idx])
                 hit = (at < len(objects)) & (objects[np.minimum(at, len(objects) - 1)] == own[rows_idx])
                 rn = np.empty((r, 4), dtype=np.float32)
                 rn[:, :3] = nrm[rows_idx]
                 rn[:, 3] = 3.0 + np.where(hit, at, -1) if own_known else 1.0
-                surf_key = np.stack([occluders.object_index[chunk.triangles],
-                                     occluders.surface[chunk.triangles]], axis=1)
+                surf_key = np.stack([occluders.object_index[sources], occluders.surface[sources]], axis=1)
                 _, local_surf = np.unique(surf_key, axis=0, return_inverse=True)
                 tri[:, 1, 3] = local_obj.ravel()
                 tri[:, 2, 3] = local_surf.ravel()
@@ -688,9 +717,10 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     1 − min(1, Σ) products (compensation 'objects') or one clamped sum ('none'); one-sided
     triangles of a closed surface occlude from behind for a receiver inside it; a receiver on a
     face of another object than ``receiver_object`` (when given) is fully occluded by it;
-    'union' combines every occluder by ``raymask.union_occlusion``.
-    ``return_contact``: also the (r,) bool contact flags of GatherResult."""
+    'union' combines every occluder by ``raymask.union_occlusion``; a δ far beyond the scene runs
+    as the GL gather runs it (``settings.for_extent``). ``return_contact``: also the (r,) bool contact flags of GatherResult."""
     pos, nrm, ok = _valid_receivers(positions, normals, active)
+    settings = for_extent(settings, extent_of(pos[ok], occluders.positions))
     own = (None if receiver_object is None
            else np.asarray(receiver_object, dtype=np.int64).reshape(len(pos)))
     out = np.ones(len(pos))

@@ -28,8 +28,9 @@ Occlusion of a receiver (origin, unit normal n) by a triangle P, one of:
 
 Sidedness: a one-sided triangle occludes only receivers on its front side (m·(x − p₀) > 0, m by the
 right-hand rule); a two-sided one occludes from both sides. A receiver within ``TOL.coplanar`` of
-the triangle's plane sees it edge-on: 0 (the threshold grows with the receiver's distance to the
-camera, as float32 positions do: ``coplanar_threshold``).
+the triangle's plane (of δ, or of the triangle's size if smaller: ``edge_on_floor``) sees it
+edge-on: 0 (the threshold grows with the receiver's distance to the camera, as float32 positions
+do: ``coplanar_threshold``).
 
 Quads: a convex planar quad (two coplanar triangles, ``quads``) is drawn as one prism; its kernel
 (``aov_occlusion_quad`` in the GLSL) clips and integrates the quad as one polygon, and its float64
@@ -52,8 +53,16 @@ MIN_NODES = 2
 
 
 def coplanar_threshold(distance_to_camera, delta):
-    """The edge-on threshold (units of δ) for a receiver at this distance from the camera."""
-    return np.maximum(TOL.coplanar, TOL.coplanar_per_distance * np.asarray(distance_to_camera) / delta)
+    """The edge-on threshold (units of δ) that float32 positions need for a receiver at this
+    distance from the camera; the kernel never goes below ``edge_on_floor``."""
+    return TOL.coplanar_per_distance * np.asarray(distance_to_camera, dtype=np.float64) / delta
+
+
+def edge_on_floor(longest2):
+    """(k,) the smallest edge-on threshold (units of δ) of triangles whose longest edge² (units of
+    δ²) is longest2: TOL.coplanar of δ, or of the triangle's size where that is smaller, so that a
+    δ far larger than the scene does not make every triangle edge-on."""
+    return TOL.coplanar * np.minimum(1.0, np.sqrt(longest2))
 
 
 def _dot(a, b):
@@ -294,12 +303,13 @@ def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
 
 
 def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",
-              nodes: int = DEFAULT_NODES, coplanar=TOL.coplanar) -> np.ndarray:
+              nodes: int = DEFAULT_NODES, coplanar=0.0) -> np.ndarray:
     """Occlusion of receivers at the origin by triangles ``p`` (already relative and in δ units).
 
     p : (k, 3, 3) float, n : (k, 3) float unit normals, two_sided : (k,) bool or scalar,
     coplanar : (k,) or scalar, the plane distance (units of δ) under which a triangle is seen
-    edge-on (``coplanar_threshold`` gives it for a receiver from its distance to the camera).
+    edge-on (``coplanar_threshold`` gives it for a receiver from its distance to the camera; never
+    below ``edge_on_floor``).
     Returns (k,) float64 in [0, 1].
     """
     if falloff not in FALLOFFS or rule not in RULES:
@@ -311,7 +321,8 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
     m, h, area2 = _plane(p)
     longest2 = np.max(_dot(p - p[:, [1, 2, 0]], p - p[:, [1, 2, 0]]), axis=1)
     alive = area2 > TOL.degenerate_area_rel * longest2
-    alive &= np.abs(h) > np.broadcast_to(np.asarray(coplanar, dtype=np.float64), (k,))
+    alive &= np.abs(h) > np.maximum(np.broadcast_to(np.asarray(coplanar, dtype=np.float64), (k,)),
+                                    edge_on_floor(longest2))
     alive &= two_sided | (h < 0.0)  # one-sided: the receiver must be in front (m·(0 − p₀) > 0)
     alive &= np.abs(h) < 1.0
     alive &= np.all(np.isfinite(p), axis=(1, 2))
@@ -352,7 +363,7 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
 
 
 def quad_occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",
-                   nodes: int = DEFAULT_NODES, coplanar=TOL.coplanar) -> np.ndarray:
+                   nodes: int = DEFAULT_NODES, coplanar=0.0) -> np.ndarray:
     """Occlusion by convex planar quads ``p`` (k, 4, 3) (``quads.quad_corners``), the twin of the
     GLSL ``aov_occlusion_quad``: the sum over the triangles (p0, p1, p2) and (p0, p2, p3), which
     is exact because every term of the kernel is an integral over the polygon (the GLSL clips the

@@ -8,13 +8,14 @@ nonsense). Only the part of a triangle within δ of a receiver matters, so a tri
 piece is at most max(SIZE·δ, SLOPE·d) across, d the piece's distance from the receivers: a piece
 within reach of a receiver is then at most a few SIZE·δ from it, and far pieces, which only far
 receivers can see (whose own float32 positions are no better than SLOPE·d), stay large. The
-analytic integral over the pieces is the integral over the triangle; nothing else changes.
+analytic integral over the pieces is the integral over the triangle; nothing else changes. The
+gather, whose receivers each lie in a cell, clips each huge triangle to the box of every cell it
+reaches instead (``clip_to_boxes``: a few δ across, whatever δ and the triangle).
 
 Arrays: positions (n, 3, 3) float64 world; the receivers are a callable (centres (k, 3), radii (k,))
 -> (d (k,) float64, away (k,) bool): a lower bound of each piece's distance from the receivers that
-set its precision (the camera's eye, or the gather's receivers), and whether it lies beyond reach of
-every receiver (outside the δ-grown frustum, or beyond δ of the receivers' box): such pieces are
-dropped, as the culling would drop them.
+set its precision (the camera's eye, ``from_camera``), and whether it lies beyond reach of every
+receiver (outside the δ-grown frustum): such pieces are dropped, as the culling would drop them.
 """
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ def split_far_triangles(positions: np.ndarray, delta: float, receivers) -> tuple
     as they are, and drop those that were cut). Winding is kept."""
     p = np.asarray(positions, dtype=np.float64).reshape(-1, 3, 3)
     size = SIZE * float(delta)
-    longest = _longest(p)
+    longest = longest_edges(p)
     with np.errstate(invalid="ignore"):
         todo = np.nonzero(np.isfinite(longest) & (longest > size))[0]
     done_b, done_parent = [], []
@@ -82,14 +83,17 @@ def split_far_triangles(positions: np.ndarray, delta: float, receivers) -> tuple
     return np.einsum("kij,kjx->kix", bary, p[parent]), parent.astype(np.int64), bary
 
 
-def _longest(p: np.ndarray) -> np.ndarray:
+def longest_edges(p: np.ndarray) -> np.ndarray:
+    """(n,) the longest edge of each triangle (n, 3, 3)."""
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3, 3)
     e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)
-    return np.sqrt(np.einsum("nij,nij->ni", e, e).max(axis=1)) if len(p) else np.zeros(0)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.sqrt(np.einsum("nij,nij->ni", e, e).max(axis=1)) if len(p) else np.zeros(0)
 
 
 def needs_split(positions: np.ndarray, delta: float) -> bool:
     """Whether any finite triangle is larger than SIZE·δ (the cheap test before the real work)."""
-    longest = _longest(np.asarray(positions, dtype=np.float64).reshape(-1, 3, 3))
+    longest = longest_edges(positions)
     with np.errstate(invalid="ignore"):
         return bool((np.isfinite(longest) & (longest > SIZE * float(delta))).any())
 
@@ -111,21 +115,6 @@ def from_camera(cam, delta: float):
         norms = np.linalg.norm(planes[:, :3], axis=1)
         away = (side / norms < -(radii[:, None] + reach)).any(axis=1)
         return np.linalg.norm(centres - eye, axis=1) - radii, away
-    return receivers
-
-
-def from_box(points, delta: float):
-    """The gather's receivers: the distance to their bounding box, a lower bound of the distance
-    to each (a spread-out set cuts finer than it needs to); away beyond δ (with the margins) of it."""
-    from .tolerance import TOL
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    reach = float(delta) * (1.0 + TOL.prism_margin + TOL.inside_offset)
-
-    def receivers(centres, radii):
-        outside = np.maximum(np.maximum(lo - centres, centres - hi), 0.0)
-        d = np.linalg.norm(outside, axis=1) - radii
-        return d, d > reach
     return receivers
 
 
@@ -151,3 +140,39 @@ def cut_soup(soup, delta: float, receivers):
                         both(soup.material_index, soup.material_index[parent]),
                         both(soup.two_sided, soup.two_sided[parent]), both(soup.casts, soup.casts[parent]),
                         both(soup.receives, soup.receives[parent]), list(soup.object_names))
+
+
+def clip_to_boxes(tris: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle (k, 3, 3) float64 clipped to its axis-aligned box [lo, hi] (k, 3) in float64
+    (Sutherland–Hodgman, one plane at a time: a crossing is formed only between corners on opposite
+    sides), as a fan: (pieces (k, 7, 3, 3), valid (k, 7) bool). Winding is kept; a triangle that
+    misses its box gives no piece."""
+    tris = np.asarray(tris, dtype=np.float64).reshape(-1, 3, 3)
+    k = len(tris)
+    poly = np.zeros((k, 9, 3))
+    poly[:, :3] = tris
+    count = np.full(k, 3)
+    rows = np.arange(k)
+    for axis in range(3):
+        for sign, bound in ((1.0, lo[:, axis]), (-1.0, hi[:, axis])):
+            d = sign * (poly[:, :, axis] - bound[:, None])          # ≥ 0: inside
+            out = np.zeros_like(poly)
+            n_out = np.zeros(k, dtype=np.int64)
+            for i in range(9):
+                j = (i + 1) % 9
+                live = i < count
+                nxt = np.where(j < count, j, 0)
+                di, dj = d[rows, i], d[rows, nxt]
+                pi, pj = poly[rows, i], poly[rows, nxt]
+                keep = live & (di >= 0.0)
+                out[rows[keep], n_out[keep]] = pi[keep]
+                n_out += keep
+                cross = live & ((di >= 0.0) != (dj >= 0.0))
+                denom = np.where(cross, di - dj, 1.0)
+                q = (di[:, None] * pj - dj[:, None] * pi) / denom[:, None]
+                out[rows[cross], n_out[cross]] = q[cross]
+                n_out += cross
+            poly, count = out, np.minimum(n_out, 9)
+    pieces = np.stack([np.stack([poly[:, 0], poly[:, f + 1], poly[:, f + 2]], axis=1) for f in range(7)], axis=1)
+    valid = np.arange(7)[None, :] + 3 <= count[:, None]
+    return pieces, valid

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .kernel import DEFAULT_NODES, FALLOFFS, MIN_NODES
 
 # exact: clipped to the δ-ball, closed form for both falloffs; quadrature: linear as Gauss–Legendre
@@ -47,6 +49,36 @@ class BakeSettings:
             raise SettingsError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {self.compensation!r}")
         if not MIN_NODES <= int(self.nodes) <= 16:
             raise SettingsError(f"nodes must be between {MIN_NODES} and 16, got {self.nodes!r}")
+
+
+# a δ beyond this many times a scene's extent (the diagonal of its bounding box) reaches every
+# occluder from every receiver: see ``for_extent``
+FAR_DELTA = 1e4
+
+
+def for_extent(settings: BakeSettings, extent: float) -> BakeSettings:
+    """The settings a pass runs with for a scene whose receivers and occluders fit in a box of this
+    diagonal. A δ far larger than the scene only divides float32 coordinates into nothing (and a
+    δ of 1e30 overflows): step with δ ≥ 2·extent counts every occluder within the hemisphere, as it
+    does at δ = 2·extent, so it runs there (exactly the same result); linear, 1 − t/δ, differs from
+    that step limit by less than extent/δ, so beyond FAR_DELTA·extent (under 1e-4) it runs as it."""
+    extent = float(extent)
+    if not (math.isfinite(extent) and extent > 0.0):
+        return settings
+    from dataclasses import replace
+    if settings.falloff == "step" and settings.delta > 2.0 * extent:
+        return replace(settings, delta=2.0 * extent)
+    if settings.falloff == "linear" and settings.delta > FAR_DELTA * extent:
+        return replace(settings, delta=2.0 * extent, falloff="step")
+    return settings
+
+
+def extent_of(*point_sets) -> float:
+    """The diagonal of the bounding box of the finite points of every (…, 3) array given."""
+    pts = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in point_sets]
+    pts = np.concatenate(pts) if pts else np.zeros((0, 3))
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
 
 
 def check_resolution(width, height) -> tuple[int, int]:
