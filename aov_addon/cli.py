@@ -198,6 +198,8 @@ def bake(args, log=print) -> dict:
     }
     stats = {k.removeprefix("coarse_"): v for k, v in result.stats.items()}  # a sparse pass's coarse pass
     report["gpu_bytes"] = int(stats.get("gpu_bytes", 0))
+    if "settings_used" in stats:  # a δ far beyond the scene runs at its limit (settings.for_extent)
+        report["settings_used"] = stats["settings_used"]
     if settings.compensation == "union":
         from .core.raymask import json_report
         report["union"] = json_report(stats)

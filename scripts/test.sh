@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-.venv/bin/python -m pytest -q tests -m "not e2e" "$@"
+.venv/bin/python -m pytest -q tests -m "not e2e and not slow" "$@"
 .venv/bin/python -m pytest -q tests -m e2e "$@"
 bash scripts/setup_venv313.sh
 exec .venv313/bin/python -m pytest -q tests/test_addon.py tests/test_extract.py tests/test_batch.py

@@ -49,9 +49,19 @@ float aov_coplanar_threshold(float distance_to_camera, float inv_delta) {
 }
 
 // kernel.edge_on_floor: AOV_COPLANAR of delta, or of the triangle's size (longest edge², units of
-// delta²) where that is smaller
+// delta²) where that is smaller, and at least AOV_EDGE_ON_PER_SIZE of its size
 float aov_edge_on_floor(float longest2) {
-    return AOV_COPLANAR * min(1.0, sqrt(longest2));
+    float size = sqrt(longest2);
+    return max(AOV_COPLANAR * min(1.0, size), AOV_EDGE_ON_PER_SIZE * min(size, AOV_CUT_SIZE));
+}
+
+// kernel._plane: the plane's offset m·p from the corner nearest the receiver: a receiver a hair off
+// a large triangle's plane near one of its corners (touching it) keeps its height, where m·p0 of a
+// far corner would lose it to float32 rounding of that corner's length
+float aov_plane_offset(vec3 m, vec3 p0, vec3 p1, vec3 p2, vec3 p3) {
+    float d0 = dot(p0, p0), d1 = dot(p1, p1), d2 = dot(p2, p2), d3 = dot(p3, p3);
+    vec3 near01 = d0 <= d1 ? p0 : p1, near23 = d2 <= d3 ? p2 : p3;
+    return dot(m, min(d0, d1) <= min(d2, d3) ? near01 : near23);
 }
 
 vec3 aov_safe_normalize(vec3 v) {
@@ -268,7 +278,7 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
     float longest2 = max(dot(e0, e0), max(dot(e1, e1), dot(e2, e2)));
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
-    float h = dot(m, p0);
+    float h = aov_plane_offset(m, p0, p1, p2, p2);
     if (abs(h) <= max(coplanar, aov_edge_on_floor(longest2)) || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
@@ -316,7 +326,7 @@ float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_si
     float longest2 = max(max(dot(e0, e0), dot(e1, e1)), max(dot(e2, e2), dot(e3, e3)));
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
-    float h = dot(m, p0);
+    float h = aov_plane_offset(m, p0, p1, p2, p3);
     if (abs(h) <= max(coplanar, aov_edge_on_floor(longest2)) || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 

@@ -27,3 +27,4 @@ def renderer(gl_renderer):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "e2e: end-to-end tests in a real Blender (chroot, Xvfb); run after the fast suite")
+    config.addinivalue_line("markers", "slow: the long fuzzing runs (pytest -m slow); not in CI")

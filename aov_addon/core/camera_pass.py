@@ -101,6 +101,8 @@ def kernel_defines(settings: BakeSettings) -> dict:
         "AOV_NODES_LIN": split_nodes(settings.nodes)[1],
         "AOV_LOG_SPAN": float(LOG_SPAN),
         "AOV_COPLANAR": float(TOL.coplanar),
+        "AOV_EDGE_ON_PER_SIZE": float(TOL.edge_on_per_size),
+        "AOV_CUT_SIZE": float(precision.SIZE),
         "AOV_COPLANAR_PER_DISTANCE": float(TOL.coplanar_per_distance),
         "AOV_CROSS_FLOOR": float(TOL.cross_floor),
         "AOV_PRISM_MARGIN_SIZE": float(TOL.prism_margin_size),

@@ -61,8 +61,12 @@ def coplanar_threshold(distance_to_camera, delta):
 def edge_on_floor(longest2):
     """(k,) the smallest edge-on threshold (units of δ) of triangles whose longest edge² (units of
     δ²) is longest2: TOL.coplanar of δ, or of the triangle's size where that is smaller, so that a
-    δ far larger than the scene does not make every triangle edge-on."""
-    return TOL.coplanar * np.minimum(1.0, np.sqrt(longest2))
+    δ far larger than the scene does not make every triangle edge-on; and at least
+    TOL.edge_on_per_size of its size, the float32 uncertainty of a large triangle's plane, up to
+    the size precision.SIZE the passes cut larger triangles to."""
+    size = np.sqrt(longest2)
+    from .precision import SIZE
+    return np.maximum(TOL.coplanar * np.minimum(1.0, size), TOL.edge_on_per_size * np.minimum(size, SIZE))
 
 
 def _dot(a, b):
@@ -273,11 +277,14 @@ def linear_ball_terms(poly: np.ndarray, m: np.ndarray, h: np.ndarray, n: np.ndar
 
 
 def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit normal m (k, 3), signed offset h = m·p₀ (k,) and |e₁ × e₂| (k,) of each triangle."""
+    """Unit normal m (k, 3), signed offset h (k,) and |e₁ × e₂| (k,) of each triangle. h = m·p from
+    the corner nearest the receiver (the GLSL's aov_plane_offset): a receiver a hair off a large
+    triangle's plane near one of its corners keeps its height in float32."""
     c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     area2 = np.linalg.norm(c, axis=1)
     m = c / np.maximum(area2, TOL.cross_floor)[:, None]
-    return m, _dot(m, p[:, 0]), area2
+    nearest = np.argmin(_dot(p, p), axis=1)
+    return m, _dot(m, p[np.arange(len(p)), nearest]), area2
 
 
 def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):

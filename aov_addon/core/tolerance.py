@@ -39,6 +39,11 @@ class Tolerances:
     # ... and where each corner turns by more than this (|side × next side| over the squared
     # longest side): strictly convex, so that the tangent plane keeps one run of corners.
     quad_convexity: float = 1e-6
+    # ... and never less than this fraction of the triangle's own size: its float32 corners are
+    # rounded by ulps of their distance from the receiver, so a large triangle's plane is uncertain
+    # by that much near it (a receiver a hair off a 64 δ triangle near its corner). 16 ulps, of at
+    # most 64 δ: larger triangles are cut to that size before the GL (core/precision.py).
+    edge_on_per_size: float = 16 * 2.0 ** -23
     # The GL pass must match the float64 numpy kernel to this absolute accessibility.
     gl_vs_numpy: float = 1e-4
     # The scene-invariance tests (translation, scale) allow this absolute accessibility change.
