@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -120,8 +121,9 @@ def bake(args, log=print) -> dict:
         check_sparse(args.sparse, args.width or 1 << 20, args.height or 1 << 20)
     except ValueError as error:
         raise BakeError(str(error)) from None
-    out = image_io.check_writable(args.out)
-    preview = image_io.check_writable(args.preview) if args.preview else None
+    out = image_io.check_output(args.out, "--out", inputs=[scene_path])
+    preview = (image_io.check_output(args.preview, "--preview", image_io.PREVIEW_SUFFIXES, [scene_path])
+               if args.preview else None)
     if preview is not None and preview.resolve() == out.resolve():
         raise BakeError("--preview must be another file than --out")
 
@@ -238,7 +240,11 @@ def bake_all(args, log=print) -> dict:
             raise BakeError(f"scene file not found: {job.scene}")
         for arg in batch.PATH_ARGS:
             if getattr(job, arg, None):
-                image_io.check_writable(getattr(job, arg))
+                if arg in ("out", "preview"):
+                    image_io.check_output(getattr(job, arg), f"--{arg}", image_io.OUTPUT_SUFFIXES if arg == "out"
+                                          else image_io.PREVIEW_SUFFIXES, [job.scene])
+                else:
+                    image_io.check_writable(getattr(job, arg))
     reports = []
     for job in jobs:
         report = bake(job)
@@ -251,11 +257,36 @@ def bake_all(args, log=print) -> dict:
     return reports[0] if len(jobs) == 1 else batch.summary(reports)
 
 
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: unwind (every output's temporary file goes with its with-block)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _interrupt(signum, _frame):
+    raise Interrupted(signum)
+
+
 def main(argv=None) -> int:
+    """The command line; SIGINT and SIGTERM end it with one line, no partial file left, and
+    128 + the signal's number (130, 143), as shells expect."""
+    import signal
     argv = list(sys.argv[1:] if argv is None else argv)
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, _interrupt)
     try:
         args = build_parser().parse_args(argv)
         report = bake_all(args)
+    except (Interrupted, KeyboardInterrupt) as stop:
+        from .core import files
+        files.remove_partial()
+        signum = getattr(stop, "signum", signal.SIGINT)
+        print(f"aov: interrupted by {signal.Signals(signum).name}; nothing was written", file=sys.stderr)
+        return 128 + int(signum)
     except SystemExit as exit_:  # --help
         return int(exit_.code or 0)
     except (BakeError, SettingsError, OSError) as error:
@@ -264,5 +295,9 @@ def main(argv=None) -> int:
     except Exception as error:  # GL or Blender failures: one line, non-zero
         print(f"aov: error: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
+    finally:
+        for signum, handler in previous.items():
+            # None: a handler Python did not install (Blender's own); the default is what is left
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
     print(json.dumps(report, allow_nan=False))
     return 0

@@ -15,11 +15,10 @@ of a texture, 0 for a vertex bake —, ``gl_renderer``, …) with ``receivers`` 
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from pathlib import Path
 
-from ..core import image_io
+from ..core import files, image_io
 from ..core.bake_targets import check_texture
 from ..core.settings import BakeSettings
 
@@ -47,15 +46,9 @@ def save_blend(path: Path) -> Path:
     """Save the open file as a copy at ``path`` through a temporary file and a rename."""
     import bpy
 
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=".aov-", suffix=".blend", dir=folder)
-    os.close(fd)
-    try:
+    # no placeholder file: Blender would keep a backup of it (.blend1) beside the saved file
+    with files.replacing(path, suffix=".blend", create=False) as tmp:
         bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, check_existing=False)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
@@ -82,10 +75,9 @@ def check_arguments(args, scene_path: Path, error):
             raise error("--target texture needs --size N, the texture's width and height in texels")
         check_texture(args.size, getattr(args, "supersample", None) or 1,
                       16 if getattr(args, "margin", None) is None else args.margin)
-        out = image_io.check_writable(args.out)
-        if out.suffix.lower() not in (".exr", ".png"):
-            raise error(f"--out must be an .exr or .png file, got {out}")
-        preview = image_io.check_writable(args.preview) if args.preview else None
+        out = image_io.check_output(args.out, "--out", inputs=[scene_path])
+        preview = (image_io.check_output(args.preview, "--preview", image_io.PREVIEW_SUFFIXES, [scene_path])
+                   if args.preview else None)
         paths = [p.resolve() for p in (out, preview, save) if p is not None]
         if len(set(paths)) != len(paths):
             raise error("--out, --preview and --save must be different files")

@@ -13,14 +13,12 @@ that use the system's Python). Both go through a temporary file and a rename.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import bpy
 import numpy as np
 
-from ..core import image_io
+from ..core import files, image_io
 
 BAKE_TAG = "aov_bake"  # custom property on images this add-on wrote: the target that made them
 
@@ -119,20 +117,15 @@ def _write_with_blender(path, rgba: np.ndarray, file_format: str) -> Path:
     """Write through a temporary Blender image, removed afterwards; the data is left as it was."""
     path = Path(path)
     h, w = rgba.shape[:2]
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=".aov-", suffix=path.suffix, dir=folder)
-    os.close(fd)
     image = bpy.data.images.new(".aov-write", w, h, alpha=True, float_buffer=file_format == "OPEN_EXR",
                                 is_data=True)
     try:
-        image.colorspace_settings.name = "Non-Color"
-        image.pixels.foreach_set(np.ascontiguousarray(rgba[::-1], dtype=np.float32).reshape(-1))
-        image.filepath_raw = tmp
-        image.file_format = file_format
-        image.save()
-        os.replace(tmp, path)
+        with files.replacing(path) as tmp:
+            image.colorspace_settings.name = "Non-Color"
+            image.pixels.foreach_set(np.ascontiguousarray(rgba[::-1], dtype=np.float32).reshape(-1))
+            image.filepath_raw = tmp
+            image.file_format = file_format
+            image.save()
     finally:
         bpy.data.images.remove(image)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path

@@ -6,10 +6,11 @@ atomic rename, so a failed write never leaves half a file nor touches an existin
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from . import files
 
 
 class ImageWriteError(OSError):
@@ -24,12 +25,35 @@ def _oiio():
     return oiio
 
 
+# what an output may be, by its name: --out takes float32 OpenEXR (the data) or an 8-bit PNG,
+# --preview an 8-bit PNG; every target follows the same rule
+OUTPUT_SUFFIXES = {".exr": "float32 OpenEXR", ".png": "8-bit PNG"}
+PREVIEW_SUFFIXES = {".png": "8-bit PNG"}
+
+
+def check_output(path, flag: str = "--out", suffixes: dict = OUTPUT_SUFFIXES, inputs=()) -> Path:
+    """``check_writable`` plus the rule for output names: a suffix ``suffixes`` allows (one line
+    naming the user's path and what is allowed otherwise), and never one of the ``inputs`` (the
+    scene files being baked)."""
+    path = check_writable(path)
+    if path.suffix.lower() not in suffixes:
+        allowed = " or ".join(f"{s} ({what})" for s, what in suffixes.items())
+        raise ImageWriteError(f"{flag} {path}: give a {allowed} file")
+    for scene in inputs:
+        if Path(scene).exists() and path.exists() and os.path.samefile(path, scene):
+            raise ImageWriteError(f"{flag} {path} is the scene being baked, which is never overwritten; "
+                                  "give another file")
+    return path
+
+
 def check_writable(path, overwrite: bool = True) -> Path:
     """Fail early, before any bake work, if ``path`` cannot be written."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if path.exists() and path.is_dir():
         raise ImageWriteError(f"output path {path} is a folder; give a file name")
+    if path.exists() and not path.is_file():
+        raise ImageWriteError(f"output path {path} is not a regular file (a device or a pipe); give a file name")
     if path.exists() and not overwrite:
         raise ImageWriteError(f"{path} exists; pass --overwrite to replace it")
     if not folder.is_dir():
@@ -44,9 +68,7 @@ def _write(path, pixels: np.ndarray, dtype: str, attributes: dict | None = None)
     path = Path(path)
     pixels = np.ascontiguousarray(pixels)
     h, w, c = pixels.shape
-    fd, tmp = tempfile.mkstemp(prefix=".aov-", suffix=path.suffix, dir=path.parent if str(path.parent) else ".")
-    os.close(fd)
-    try:
+    with files.replacing(path) as tmp:
         spec = oiio.ImageSpec(w, h, c, dtype)
         if c == 4:
             spec.channelnames = ("R", "G", "B", "A")
@@ -57,15 +79,11 @@ def _write(path, pixels: np.ndarray, dtype: str, attributes: dict | None = None)
             spec.attribute(key, value)
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec):
-            raise ImageWriteError(f"cannot write {path}: {oiio.geterror()}")
+            raise ImageWriteError(f"cannot write {path}: {oiio.geterror().replace(tmp, str(path))}")
         ok = out.write_image(pixels)
         out.close()
         if not ok:
-            raise ImageWriteError(f"cannot write {path}: {out.geterror()}")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+            raise ImageWriteError(f"cannot write {path}: {out.geterror().replace(tmp, str(path))}")
     return path
 
 
