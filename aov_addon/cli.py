@@ -72,12 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--preview", help="also write an 8-bit PNG preview here")
     bake.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
     # vertex and texture targets (blender/cli_targets.py)
-    bake.add_argument("--objects", help="vertex, texture: the receiving meshes, NAME[,NAME…]")
+    bake.add_argument("--objects", action="append",
+                      help="vertex, texture: the receiving meshes, NAME[,NAME…]; repeat it, or write "
+                      r"a comma in a name as \, (--objects 'A\,B')")
     bake.add_argument("--save", help="vertex, texture: write the baked scene to this new .blend "
                       "(never SCENE.blend)")
     bake.add_argument("--replace", action="store_true",
                       help="vertex, texture: allow replacing an existing attribute or image of that name")
-    bake.add_argument("--attribute", help="vertex: colour attribute name (default AOV)")
+    bake.add_argument("--attribute", type=_name, help="vertex: colour attribute name (default AOV)")
     bake.add_argument("--domain", choices=("POINT", "CORNER"), help="vertex: POINT (default) or CORNER")
     bake.add_argument("--vertex-mode", choices=("point", "area"),
                       help="vertex: point (default, one sample at the vertex, as Cycles) or area "
@@ -87,15 +89,34 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--uv", help="texture: UV map name (default: the active render UV map)")
     bake.add_argument("--size", type=int, help="texture: width and height in texels")
     bake.add_argument("--margin", type=int, help="texture: margin in texels (default 16)")
-    bake.add_argument("--supersample", type=int, help="texture: samples per texel along each axis (default 1)")
-    bake.add_argument("--image", help="texture with --save: name of the Blender image (default AOV_<object>)")
+    bake.add_argument("--supersample", type=_positive_int, help="texture: samples per texel along each axis (default 1)")
+    bake.add_argument("--image", type=_name, help="texture with --save: name of the Blender image (default AOV_<object>)")
     return parser
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _name(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return text
 
 
 def _scene_delta(scene):
     # the add-on's Scene.aov.delta is stored as this custom property (blender/properties.py)
     value = scene.get("aov_delta") if hasattr(scene, "get") else None
-    return float(value) if value is not None else None
+    if value is None:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise BakeError(f"the scene's aov_delta property is {value!r}, not a distance; set the AOV "
+                        "distance in the scene, or pass --delta") from None
 
 
 def bake(args, log=print) -> dict:
@@ -103,6 +124,8 @@ def bake(args, log=print) -> dict:
     from .core import image_io
 
     scene_path = Path(args.scene)
+    if scene_path.is_dir():
+        raise BakeError(f"{scene_path} is a folder; give the .blend file to bake")
     if not scene_path.is_file():
         raise BakeError(f"scene file not found: {scene_path}")
     if args.target != "camera":  # vertex and texture bakes
@@ -236,6 +259,8 @@ def bake_all(args, log=print) -> dict:
     except batch.BatchError as error:
         raise BakeError(str(error)) from None
     for job in jobs:
+        if Path(job.scene).is_dir():
+            raise BakeError(f"{job.scene} is a folder; give the .blend file to bake")
         if not Path(job.scene).is_file():
             raise BakeError(f"scene file not found: {job.scene}")
         for arg in batch.PATH_ARGS:

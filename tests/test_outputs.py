@@ -115,3 +115,50 @@ def test_replacing_leaves_nothing_when_the_write_stops(tmp_path):
     with files.replacing(target) as tmp:
         Path(tmp).write_bytes(b"new")
     assert target.read_bytes() == b"new" and leftovers(tmp_path) == []
+
+
+def test_messages_say_what_to_change(tmp_path):
+    """A folder as the scene, a non-numeric aov_delta, empty names, a supersample of 0, an object
+    that is not a camera, a name with a comma: one line each that names the user's input."""
+    proc = cli("bake", tmp_path, "--target", "camera", "--out", tmp_path / "a.exr")
+    assert proc.returncode == 2 and "is a folder; give the .blend file" in proc.stderr
+    for flag, value, target in (("--attribute", "", "vertex"), ("--image", " ", "texture"),
+                                ("--supersample", "0", "texture")):
+        proc = cli("bake", BOXES, "--target", target, "--objects", "Floor", flag, value)
+        assert proc.returncode == 2 and flag in proc.stderr, proc.stderr
+    proc = cli("bake", BOXES, "--target", "camera", "--camera", "BoxBase", "--out", tmp_path / "a.exr")
+    assert proc.returncode == 2 and "'BoxBase' is a mesh object, not a camera" in proc.stderr
+    assert "camera_object" not in proc.stderr
+    proc = cli("bake", BOXES, "--target", "camera", "--width", "4", "--height", "2", "--sparse", "8",
+               "--out", tmp_path / "a.exr")
+    assert proc.returncode == 2 and "use --sparse 4 or less" in proc.stderr
+    scene = tmp_path / "odd.blend"
+    script = f"""
+import bpy
+bpy.ops.wm.open_mainfile(filepath={str(BOXES)!r})
+bpy.context.scene["aov_delta"] = "abc"
+bpy.data.objects["BoxBase"].name = "Box,Base"
+bpy.ops.wm.save_as_mainfile(filepath={str(scene)!r})
+"""
+    subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, timeout=120)
+    proc = cli("bake", scene, "--target", "camera", "--out", tmp_path / "a.exr")
+    assert proc.returncode == 2 and "aov_delta property is 'abc', not a distance" in proc.stderr
+    proc = cli("bake", scene, "--target", "vertex", "--delta", "1", "--objects", r"Box\,Base", "--objects", "Floor",
+               "--save", tmp_path / "out.blend")
+    assert proc.returncode == 0, proc.stderr
+    assert '"objects": ["Box,Base", "Floor"]' in proc.stdout
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="mounts a tiny tmpfs")
+def test_a_full_disk_says_so(tmp_path):
+    full = tmp_path / "full"
+    full.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(full)]).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        proc = cli("bake", BOXES, "--target", "vertex", "--objects", "Floor", "--save", full / "out.blend")
+        assert proc.returncode != 0
+        assert proc.stderr.strip().splitlines()[-1].startswith(f"aov: error: cannot save {full / 'out.blend'}")
+        assert "Success" not in proc.stderr and leftovers(full) == []
+    finally:
+        subprocess.run(["umount", str(full)])

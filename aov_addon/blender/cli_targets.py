@@ -15,6 +15,7 @@ of a texture, 0 for a vertex bake —, ``gl_renderer``, …) with ``receivers`` 
 from __future__ import annotations
 
 import os
+import re
 import time
 from pathlib import Path
 
@@ -23,8 +24,16 @@ from ..core.bake_targets import check_texture
 from ..core.settings import BakeSettings
 
 
-def _names(text: str | None) -> list[str]:
-    return [n.strip() for n in (text or "").split(",") if n.strip()]
+def _names(values) -> list[str]:
+    """The object names of every --objects value (one string or a list of them): split at commas,
+    a backslash-escaped comma (A\\,B) kept in the name."""
+    if values is None:
+        return []
+    out = []
+    for text in [values] if isinstance(values, str) else values:
+        parts = re.split(r"(?<!\\),", text)
+        out += [p.replace("\\,", ",").strip() for p in parts if p.strip()]
+    return out
 
 
 def _check_save(save, scene_path: Path, error):
@@ -48,8 +57,42 @@ def save_blend(path: Path) -> Path:
 
     # no placeholder file: Blender would keep a backup of it (.blend1) beside the saved file
     with files.replacing(path, suffix=".blend", create=False) as tmp:
-        bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, check_existing=False)
+        try:
+            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, check_existing=False)
+        except RuntimeError as error:
+            # Blender reports a failed write as "Error: Success" when the disk is full
+            said = str(error).strip().splitlines()[-1] if str(error).strip() else ""
+            why = "the disk may be full" if not said or said.endswith("Success") else said.replace(tmp, str(path))
+            raise OSError(f"cannot save {path}: {why}") from None
+        if not blend_complete(tmp):
+            # Blender reports success for a file a full disk cut short
+            raise OSError(f"cannot save {path}: the file came out incomplete (the disk may be full)")
     return path
+
+
+def blend_complete(path) -> bool:
+    """Whether a saved .blend ends with its ENDB block (plain, or zstd-compressed as Blender 3+
+    writes it); True where the compressed form cannot be read here."""
+    with open(path, "rb") as f:
+        head = f.read(4)
+        if head == b"\x28\xb5\x2f\xfd":
+            try:
+                import zstandard
+            except ImportError:
+                return True
+            f.seek(0)
+            tail = b""
+            try:
+                with zstandard.ZstdDecompressor().stream_reader(f, read_across_frames=True) as reader:
+                    while chunk := reader.read(1 << 20):
+                        tail = (tail + chunk)[-64:]
+            except zstandard.ZstdError:
+                return False
+        else:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 64))
+            tail = f.read()
+    return b"ENDB" in tail
 
 
 def check_arguments(args, scene_path: Path, error):

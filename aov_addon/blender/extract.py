@@ -276,10 +276,11 @@ def camera_params(scene, camera_object=None) -> CameraParams:
     cam_obj = scene.camera if camera_object is None else camera_object
     if cam_obj is None:
         raise ValueError(f"the scene {scene.name!r} has no camera; add one and make it the "
-                         "active camera (Scene properties > Camera), or pass camera_object.")
+                         "active camera (Scene properties > Camera), or name one with --camera")
     if cam_obj.type != "CAMERA":
-        raise ValueError(f"the scene has no camera; {cam_obj.name!r} is a {cam_obj.type.lower()} "
-                         "object, not a camera.")
+        kind = cam_obj.type.lower()
+        raise ValueError(f"{cam_obj.name!r} is {'an' if kind[0] in 'aeiou' else 'a'} {kind} object, not a "
+                         "camera; name a camera with --camera")
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
         raise ValueError(f"camera {cam_obj.name!r} is {cam.type}; only perspective and "

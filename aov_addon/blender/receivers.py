@@ -27,7 +27,9 @@ def find_objects(names) -> list:
         if obj is None:
             raise TargetError(f"no object named {name!r}")
         if obj.type != "MESH":
-            raise TargetError(f"object {name!r} is a {obj.type.lower()}, not a mesh; only meshes can be baked")
+            kind = obj.type.lower()
+            raise TargetError(f"object {name!r} is {'an' if kind[0] in 'aeiou' else 'a'} {kind}, not a mesh; "
+                              "only meshes can be baked")
         if obj in out:
             raise TargetError(f"object {name!r} is given twice")
         out.append(obj)

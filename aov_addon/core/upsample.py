@@ -132,7 +132,9 @@ def check_sparse(k, width: int, height: int) -> int:
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= int(k) <= MAX_SPARSE:
         raise ValueError(f"sparse sampling takes one pixel in k×k, k an integer from 1 to {MAX_SPARSE}; got {k!r}")
     if round(width / k) < 1 or round(height / k) < 1:
-        raise ValueError(f"{width}×{height} pixels is too small for sparse sampling 1/{k}²")
+        most = max(1, 2 * min(width, height))
+        raise ValueError(f"{width}×{height} pixels is too small for sparse sampling 1/{k}²: use --sparse "
+                         f"{min(most, MAX_SPARSE)} or less, or more pixels")
     return int(k)
 
 
