@@ -153,7 +153,7 @@ def bake(args, log=print) -> dict:
     import bpy  # only here: the rest of the command line works without Blender
 
     from .blender import images as image_files  # OpenImageIO, or Blender's writer where it is missing
-    from .blender.extract import camera_params, extract_soup
+    from .blender.extract import as_rendered, camera_params, extract_soup
 
     try:
         bpy.ops.wm.open_mainfile(filepath=str(scene_path.resolve()), load_ui=False)
@@ -186,8 +186,8 @@ def bake(args, log=print) -> dict:
     except ValueError as error:
         raise BakeError(str(error)) from None
 
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    soup = extract_soup(depsgraph)
+    with as_rendered(bpy.context) as depsgraph:   # the scene Cycles renders, not the viewport's
+        soup = extract_soup(depsgraph)
     if len(soup) == 0 or not soup.valid.any():
         raise BakeError(f"{scene_path.name} has no visible mesh with faces to bake")
 

@@ -142,7 +142,7 @@ def bake_target(args, scene_path: Path, scene_delta, error) -> dict:
 
     from ..core.gather import GatherRenderer  # noqa: F401  (GL errors surface as one line)
     from ..core.gl_context import create_context, renderer_string
-    from .extract import extract_soup
+    from .extract import as_rendered, extract_soup
     from .receivers import TargetError
     from .texture_bake import prepare_texture_bake, run_prepared
     from .vertex_bake import prepare_vertex_bake
@@ -159,25 +159,26 @@ def bake_target(args, scene_path: Path, scene_delta, error) -> dict:
     if delta is None:
         raise error("no --delta given and the scene has no AOV distance set; pass --delta in scene units")
     settings = BakeSettings(delta, args.falloff, args.rule, args.nodes, args.compensation)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    soup = extract_soup(depsgraph)
-    replace = bool(getattr(args, "replace", False))
-    try:
-        if args.target == "vertex":
-            job = prepare_vertex_bake(
-                depsgraph, objects, settings, attribute=args.attribute or "AOV",
-                domain=args.domain or "POINT", data_type=args.color_type or "FLOAT_COLOR",
-                mode=args.vertex_mode or "point", overwrite=replace, soup=soup)
-        else:
-            image = None
-            if save is not None:
-                image = args.image or f"AOV_{objects[0]}"
-            job = prepare_texture_bake(
-                depsgraph, objects, settings, uv_map=args.uv or "", size=args.size,
-                margin=16 if args.margin is None else args.margin, supersample=args.supersample or 1,
-                image_name=image, out=out, overwrite=replace, soup=soup, preview=preview)
-    except (TargetError, ValueError) as err:
-        raise error(str(err)) from None
+    # the scene Cycles renders, not the viewport's: its receivers and occluders are read inside
+    with as_rendered(bpy.context) as depsgraph:
+        soup = extract_soup(depsgraph)
+        replace = bool(getattr(args, "replace", False))
+        try:
+            if args.target == "vertex":
+                job = prepare_vertex_bake(
+                    depsgraph, objects, settings, attribute=args.attribute or "AOV",
+                    domain=args.domain or "POINT", data_type=args.color_type or "FLOAT_COLOR",
+                    mode=args.vertex_mode or "point", overwrite=replace, soup=soup)
+            else:
+                image = None
+                if save is not None:
+                    image = args.image or f"AOV_{objects[0]}"
+                job = prepare_texture_bake(
+                    depsgraph, objects, settings, uv_map=args.uv or "", size=args.size,
+                    margin=16 if args.margin is None else args.margin, supersample=args.supersample or 1,
+                    image_name=image, out=out, overwrite=replace, soup=soup, preview=preview)
+        except (TargetError, ValueError) as err:
+            raise error(str(err)) from None
     ctx = create_context()
     stats = run_prepared(job, ctx)
     if save is not None:

@@ -14,6 +14,7 @@ an instance of the object itself; ``to_mesh()`` is used only where that mesh is 
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import bpy
@@ -22,7 +23,61 @@ import numpy as np
 from ..core.soup import CameraParams, TriangleSoup
 from ..core.topology import closed_faces
 
-__all__ = ["extract_soup", "camera_params", "object_settings"]
+__all__ = ["extract_soup", "camera_params", "object_settings", "as_rendered"]
+
+# modifiers whose subdivision level has a render twin
+_LEVELS = {"SUBSURF": ("levels", "render_levels"), "MULTIRES": ("levels", "render_levels")}
+
+
+@contextmanager
+def as_rendered(context):
+    """The scene as a render evaluates it, for the duration of the block; yields its evaluated
+    depsgraph. A bake must see what Cycles renders, and a script cannot ask Blender for a render
+    depsgraph, so the viewport's settings are set to the render's and put back afterwards, however
+    the block ends: each object's and collection's *Disable in Viewports* follows its *Disable in
+    Renders*, the view layer's eye icons (objects, collections) are opened (a render ignores them),
+    each modifier's viewport switch follows its render switch, and Subdivision and Multiresolution
+    use their render levels. Excluded collections stay excluded, as in a render."""
+    scene, view_layer = context.scene, context.view_layer
+    undo = []
+
+    def put(owner, attr, value):
+        old = getattr(owner, attr)
+        if old != value:
+            undo.append(("attr", owner, attr, old))
+            setattr(owner, attr, value)
+
+    def layer_collections(lc):
+        yield lc
+        for child in lc.children:
+            yield from layer_collections(child)
+
+    try:
+        for lc in layer_collections(view_layer.layer_collection):
+            if not lc.exclude:
+                put(lc, "hide_viewport", False)
+                put(lc.collection, "hide_viewport", lc.collection.hide_render)
+        in_layer = set(view_layer.objects)
+        for obj in scene.objects:
+            put(obj, "hide_viewport", obj.hide_render)
+            if obj in in_layer and obj.hide_get(view_layer=view_layer):
+                undo.append(("eye", obj, None, True))
+                obj.hide_set(False, view_layer=view_layer)
+            for mod in obj.modifiers:
+                put(mod, "show_viewport", mod.show_render)
+                if mod.type in _LEVELS:
+                    viewport, render = _LEVELS[mod.type]
+                    put(mod, viewport, getattr(mod, render))
+        view_layer.update()
+        yield context.evaluated_depsgraph_get()
+    finally:
+        for kind, owner, attr, old in reversed(undo):
+            if kind == "eye":
+                owner.hide_set(True, view_layer=view_layer)
+            else:
+                setattr(owner, attr, old)
+        if undo:
+            view_layer.update()
 
 # Blender fills unused persistent-id levels of an instance with INT_MAX.
 _NO_ID = 2**31 - 1

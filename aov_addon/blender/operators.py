@@ -26,6 +26,7 @@ from ..core import image_io
 from ..core.settings import check_resolution
 from ..core.worker import BakeCancelled, BakeWorker
 from . import images
+from .extract import as_rendered
 from .preferences import last_renderer, preferences
 from .properties import settings_from_scene
 
@@ -109,7 +110,8 @@ def prepare_camera(context, memory_limit: int) -> PreparedBake:
         sparse = check_sparse(aov.sparse, w, h)
     except ValueError as error:
         raise BakeError(str(error)) from None
-    soup = extract_soup(context.evaluated_depsgraph_get())
+    with as_rendered(context) as depsgraph:   # the scene Cycles renders, not the viewport's
+        soup = extract_soup(depsgraph)
     if len(soup) == 0 or not soup.valid.any():
         raise BakeError("the scene has no visible mesh with faces; show or add the objects to bake")
     chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake")
@@ -157,10 +159,11 @@ def prepare_vertex(context, memory_limit: int) -> PreparedBake:
     aov = context.scene.aov
     settings = settings_from_scene(context.scene)
     objects = _receiver_objects(context)
-    return _targets().prepare_vertex_bake(
-        context.evaluated_depsgraph_get(), objects, settings, attribute=aov.attribute,
-        domain=aov.domain, data_type=aov.data_type, mode=aov.vertex_mode, overwrite=aov.overwrite,
-        memory_limit=memory_limit)
+    with as_rendered(context) as depsgraph:
+        return _targets().prepare_vertex_bake(
+            depsgraph, objects, settings, attribute=aov.attribute,
+            domain=aov.domain, data_type=aov.data_type, mode=aov.vertex_mode, overwrite=aov.overwrite,
+            memory_limit=memory_limit)
 
 
 def prepare_texture(context, memory_limit: int) -> PreparedBake:
@@ -172,11 +175,12 @@ def prepare_texture(context, memory_limit: int) -> PreparedBake:
     if aov.use_image:
         images.check_image_target(aov.image_name, aov.overwrite)
     out = _check_file(_abspath(aov.filepath), aov.overwrite) if aov.filepath else None
-    return _targets().prepare_texture_bake(
-        context.evaluated_depsgraph_get(), objects, settings, uv_map=aov.uv_map,
-        size=aov.texture_size, margin=aov.margin, supersample=aov.supersample,
-        image_name=aov.image_name if aov.use_image else None, out=out, overwrite=aov.overwrite,
-        memory_limit=memory_limit)
+    with as_rendered(context) as depsgraph:
+        return _targets().prepare_texture_bake(
+            depsgraph, objects, settings, uv_map=aov.uv_map,
+            size=aov.texture_size, margin=aov.margin, supersample=aov.supersample,
+            image_name=aov.image_name if aov.use_image else None, out=out, overwrite=aov.overwrite,
+            memory_limit=memory_limit)
 
 
 class _BakeOperator:

@@ -112,12 +112,12 @@ def topology_matches(obj, arrays: dict) -> bool:
 
 
 def topology_message(obj, arrays: dict) -> str:
-    mods = [f"{m.name} ({m.type.replace('_', ' ').title()})" for m in obj.modifiers if m.show_viewport]
+    mods = [f"{m.name} ({m.type.replace('_', ' ').title()})" for m in obj.modifiers if m.show_render]
     return (f"object {obj.name!r}: its modifiers ({', '.join(mods) or 'none'}) change its topology "
             f"({len(obj.data.vertices)} → {len(arrays['co'])} vertices, {len(obj.data.loops)} → "
             f"{len(arrays['corner_vertex'])} corners), so its vertex colours cannot be mapped back to "
-            "the mesh; apply the modifiers (Object > Apply > Visual Geometry to Mesh), disable them in "
-            "the viewport, or bake a texture instead")
+            "the mesh; apply the modifiers (Object > Apply > Visual Geometry to Mesh), disable them for "
+            "renders (bakes see the scene as a render does), or bake a texture instead")
 
 
 def link_to_soup(meshes, soup) -> None:
