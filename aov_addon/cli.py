@@ -221,6 +221,12 @@ def bake(args, log=print) -> dict:
         "out": str(out),
         "timings": {k: round(v, 6) for k, v in result.stats.items() if k.startswith("seconds_")},
     }
+    from .blender.extract import missing_libraries
+    from .core.soup import dropped
+    report["dropped_triangles"], warnings = dropped(soup)
+    report["warnings"] = warnings + missing_libraries()
+    for warning in report["warnings"]:
+        print(f"aov: warning: {warning}", file=sys.stderr)
     stats = {k.removeprefix("coarse_"): v for k, v in result.stats.items()}  # a sparse pass's coarse pass
     report["gpu_bytes"] = int(stats.get("gpu_bytes", 0))
     if "settings_used" in stats:  # a δ far beyond the scene runs at its limit (settings.for_extent)

@@ -180,3 +180,40 @@ def test_nan_vertex_is_skipped_not_propagated(tmp_path):
     assert np.isfinite(img_bad).all()
     assert rep_bad["triangles"] < rep_good["triangles"]
     assert math.isfinite(rep_bad["mean_accessibility"])
+    # never a silent drop: the JSON and stderr say how many and where
+    lost = rep_bad["dropped_triangles"]
+    assert lost > 0 and rep_good["dropped_triangles"] == 0   # every triangle at the NaN vertex
+    assert rep_bad["warnings"] == [f"{lost} triangles of 'Cube' have non-finite corners (a NaN or "
+                                   "infinite vertex or transform) and are left out"]
+    assert rep_good["warnings"] == []
+
+
+def test_a_camera_scaled_to_zero_and_a_missing_library_are_said(tmp_path):
+    """A camera scaled to 0 is refused with one line; a linked library that is missing is named
+    in stderr and the JSON's warnings (its objects are empty placeholders, baked as nothing)."""
+    lib, scene, zero = tmp_path / "lib.blend", tmp_path / "linking.blend", tmp_path / "zero.blend"
+    script = f"""
+import bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.mesh.primitive_cube_add(size=1, location=(0, 0, 0.5))
+bpy.context.object.name = "Linked"
+bpy.ops.wm.save_as_mainfile(filepath={str(lib)!r})
+bpy.ops.wm.open_mainfile(filepath={str(BOXES)!r})
+with bpy.data.libraries.load({str(lib)!r}, link=True) as (src, dst):
+    dst.objects = ["Linked"]
+bpy.context.scene.collection.objects.link(bpy.data.objects["Linked"])
+bpy.ops.wm.save_as_mainfile(filepath={str(scene)!r})
+bpy.ops.wm.open_mainfile(filepath={str(BOXES)!r})
+bpy.context.scene.camera.scale = (0.0, 0.0, 0.0)
+bpy.ops.wm.save_as_mainfile(filepath={str(zero)!r})
+"""
+    subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, timeout=120)
+    lib.unlink()
+    proc = run_cli("bake", scene, "--delta", "1", "--width", "32", "--height", "18", "--out", tmp_path / "a.exr")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert any("lib.blend" in w and "is missing" in w for w in report["warnings"])
+    assert "aov: warning: the linked library" in proc.stderr
+    proc = run_cli("bake", zero, "--delta", "1", "--out", tmp_path / "b.exr")
+    assert proc.returncode == 2 and "zero or non-finite scale" in proc.stderr
+    assert not (tmp_path / "b.exr").exists()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -206,6 +207,12 @@ def bake_target(args, scene_path: Path, scene_delta, error) -> dict:
     if settings.compensation == "union":
         from ..core.raymask import json_report
         report["union"] = json_report({})
+    from ..core.soup import dropped
+    from .extract import missing_libraries
+    report["dropped_triangles"], warnings = dropped(soup)
+    report["warnings"] = warnings + missing_libraries()
+    for warning in report["warnings"]:
+        print(f"aov: warning: {warning}", file=sys.stderr)
     if args.target == "vertex":
         report.update({"attribute": args.attribute or "AOV", "domain": args.domain or "POINT",
                        "vertex_mode": args.vertex_mode or "point",

@@ -23,7 +23,14 @@ import numpy as np
 from ..core.soup import CameraParams, TriangleSoup
 from ..core.topology import closed_faces
 
-__all__ = ["extract_soup", "camera_params", "object_settings", "as_rendered"]
+__all__ = ["extract_soup", "camera_params", "object_settings", "as_rendered", "missing_libraries"]
+
+
+def missing_libraries() -> list:
+    """One warning per linked library file that is missing: what the scene links from it is an
+    empty placeholder, so it is not baked (nor rendered)."""
+    return [f"the linked library {lib.filepath!r} is missing: what the scene links from it is not baked"
+            for lib in bpy.data.libraries if lib.is_missing]
 
 # modifiers whose subdivision level has a render twin
 _LEVELS = {"SUBSURF": ("levels", "render_levels"), "MULTIRES": ("levels", "render_levels")}
@@ -336,6 +343,10 @@ def camera_params(scene, camera_object=None) -> CameraParams:
         kind = cam_obj.type.lower()
         raise ValueError(f"{cam_obj.name!r} is {'an' if kind[0] in 'aeiou' else 'a'} {kind} object, not a "
                          "camera; name a camera with --camera")
+    matrix = np.array(cam_obj.matrix_world, dtype=np.float64)
+    if not np.isfinite(matrix).all() or (np.linalg.norm(matrix[:3, :3], axis=0) < 1e-12).any():
+        raise ValueError(f"camera {cam_obj.name!r} has a zero or non-finite scale or location; give it a "
+                         "non-zero scale (its view does not depend on it)")
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
         raise ValueError(f"camera {cam_obj.name!r} is {cam.type}; only perspective and "

@@ -153,3 +153,17 @@ class CameraParams:
     height: int = 180
     pixel_aspect_x: float = 1.0
     pixel_aspect_y: float = 1.0
+
+
+def dropped(soup: TriangleSoup) -> tuple[int, list]:
+    """(count, warnings): the triangles left out for non-finite corners (a NaN or infinite vertex
+    or transform), with one sentence per object that has any; zero-area triangles are dropped as
+    well but are a normal part of meshes and not reported."""
+    bad = ~np.isfinite(soup.positions).all(axis=(1, 2))
+    if not bad.any():
+        return 0, []
+    names = soup.object_names
+    counts = np.bincount(soup.object_index[bad], minlength=len(names))
+    warnings = [f"{int(c)} triangle{'s' if c > 1 else ''} of {names[i]!r} have non-finite corners (a NaN or "
+                "infinite vertex or transform) and are left out" for i, c in enumerate(counts) if c]
+    return int(bad.sum()), warnings
