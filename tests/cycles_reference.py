@@ -130,6 +130,12 @@ def _view_layer(scene) -> "bpy.types.ViewLayer":
     return scene.view_layers[0]
 
 
+# Cycles settings read back from the scene during the last render (the references record them)
+RECORDED = ("device", "samples", "use_adaptive_sampling", "use_denoising", "seed", "use_animated_seed",
+            "time_limit", "use_sample_subset", "sample_offset", "filter_width", "pixel_filter_type")
+last_settings: dict = {}
+
+
 @contextlib.contextmanager
 def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override_materials,
               filepath, film_transparent=True, extra_settings=None,
@@ -190,6 +196,8 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         s.set(c, "caustics_refractive", False)
         s.set(c, "use_fast_gi", False)
 
+        last_settings.clear()
+        last_settings.update({k: getattr(c, k) for k in RECORDED})
         layer = _view_layer(scene)
         s.set(layer, "use", True)
         s.set(layer, "use_pass_ambient_occlusion", True)

@@ -47,10 +47,15 @@ import bpy  # noqa: E402
 import bake_scenes  # noqa: E402
 
 SEEDS = (1, 2)
+last_settings: dict = {}     # RECORDED as the last bake read them back
 K_DISTANCES = 8
 
 
-def setup_cycles(scene, samples: int, seed: int, distance: float):
+RECORDED = ("device", "use_adaptive_sampling", "use_denoising", "use_animated_seed", "time_limit")
+
+
+def setup_cycles(scene, samples: int, seed: int, distance: float) -> dict:
+    """Set the bake's Cycles settings; returns the RECORDED ones read back from the scene."""
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"
@@ -66,6 +71,7 @@ def setup_cycles(scene, samples: int, seed: int, distance: float):
     for ob in scene.objects:
         if hasattr(ob, "shadow_terminator_geometry_offset"):
             ob.shadow_terminator_geometry_offset = 0.0
+    return {k: getattr(c, k) for k in RECORDED}
 
 
 def select_only(objects):
@@ -86,7 +92,7 @@ def corner_vertex(obj):
 def bake_vertices(objects, samples, seed, distance):
     """Per-vertex values (objects concatenated): the mean over each vertex's corners of a CORNER bake."""
     scene = bpy.context.scene
-    setup_cycles(scene, samples, seed, distance)
+    last_settings.update(setup_cycles(scene, samples, seed, distance))
     for ob in objects:
         me = ob.data
         if "CyclesAO" not in me.color_attributes:
@@ -127,7 +133,7 @@ def texture_target(obj, size):
 def bake_texture(obj, size, samples, seed, distance):
     """(N, N) values (rows bottom to top) and the texels baked; unbaked texels keep −1."""
     scene = bpy.context.scene
-    setup_cycles(scene, samples, seed, distance)
+    last_settings.update(setup_cycles(scene, samples, seed, distance))
     image = texture_target(obj, size)
     image.pixels.foreach_set(np.full(size * size * 4, -1.0, dtype=np.float32))
     select_only([obj])
@@ -168,7 +174,7 @@ def make(name, samples, linear_samples, K, out_dir):
                       "texture_object": info.texture_object, "uv": info.uv, "size": info.size,
                       "samples_step": samples, "samples_linear_per_distance": linear_samples,
                       "distances": K, "seeds": list(SEEDS), "blender": bpy.app.version_string,
-                      "seconds": {}}
+                      "seconds": {}, "cycles_settings": last_settings}
     for s, seed in zip("ab", SEEDS):
         v, t = bake_vertices(objects, samples, seed, info.delta)
         data[f"vertex_step_{s}"] = v
@@ -205,22 +211,56 @@ def make(name, samples, linear_samples, K, out_dir):
     return path
 
 
+def _grid(name, z, flip=False, tilt_normals_deg=None, cuts=4, half=2.0):
+    """A square of cuts×cuts quads at height z (normal +Z, −Z when flipped), optionally smooth with
+    custom normals tilted about +Y."""
+    xs = np.linspace(-half, half, cuts + 1)
+    n = cuts + 1
+    faces = [(j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i) for j in range(cuts) for i in range(cuts)]
+    me = bpy.data.meshes.new(name)
+    me.from_pydata([(float(x), float(y), z) for y in xs for x in xs], [],
+                   [f[::-1] for f in faces] if flip else faces)
+    me.update()
+    if tilt_normals_deg is not None:
+        a = np.radians(tilt_normals_deg)
+        me.shade_smooth()
+        me.normals_split_custom_set([(float(np.sin(a)), 0.0, float(np.cos(a)))] * len(me.loops))
+    ob = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def semantics(samples=256):
+    """What Cycles' AO bake computes, on a floor (vertices within 1.5 of the centre) under a 40×40
+    ceiling at h = 1: {case: (measured, prediction)}. Binary cosine-weighted visibility up to the
+    World's AO distance D (h²/D²); a ceiling seen from its back occludes as from its front; the
+    hemisphere follows the corner's shading (custom) normal."""
+    from cycles_reference import _mc_tilted
+    out = {}
+
+    def inner_mean(floor, distance):
+        values, _ = bake_vertices([floor], samples, 1, distance)
+        co = np.array([v.co[:] for v in floor.data.vertices])
+        inner = (np.abs(co[:, 0]) < 1.5) & (np.abs(co[:, 1]) < 1.5)
+        return float(values[inner].mean())
+
+    for flip_ceiling, tilt in ((True, None), (False, None), (True, 45.0)):
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        floor = _grid("floor", 0.0, tilt_normals_deg=tilt)
+        _grid("ceiling", 1.0, flip=flip_ceiling, cuts=1, half=20.0)
+        if tilt is not None:
+            out["shading_normal_D2"] = (inner_mean(floor, 2.0), _mc_tilted(tilt, 1.0, 2.0))
+        elif flip_ceiling:
+            for d in (0.5, 1.5, 2.0, 3.0):
+                out[f"binary_D{d}"] = (inner_mean(floor, d), min(1.0, 1.0 / d ** 2))
+        else:
+            out["ceiling_back_face_D2"] = (inner_mean(floor, 2.0), 0.25)
+    return out
+
+
 def verify(samples=256):
-    """The distance Cycles' AO bake uses: a floor under a wide ceiling at h = 1 (see the docstring)."""
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    floor = bpy.data.objects.new("floor", bpy.data.meshes.new("floor"))
-    xs = np.linspace(-2, 2, 5)
-    floor.data.from_pydata([(float(x), float(y), 0.0) for y in xs for x in xs], [],
-                           [(j * 5 + i, j * 5 + i + 1, (j + 1) * 5 + i + 1, (j + 1) * 5 + i)
-                            for j in range(4) for i in range(4)])
-    ceiling = bpy.data.objects.new("ceiling", bpy.data.meshes.new("ceiling"))
-    ceiling.data.from_pydata([(-20, -20, 1), (-20, 20, 1), (20, 20, 1), (20, -20, 1)], [], [(0, 1, 2, 3)])
-    for ob in (floor, ceiling):
-        bpy.context.scene.collection.objects.link(ob)
-    inner = [i for i, v in enumerate(floor.data.vertices) if abs(v.co.x) < 1.5 and abs(v.co.y) < 1.5]
-    for d in (0.5, 1.5, 2.0, 3.0):
-        values, _ = bake_vertices([floor], samples, 1, d)
-        print(f"D = {d}: {values[inner].mean():.4f} (h²/D² = {min(1.0, 1 / d ** 2):.4f})")
+    for case, (measured, predicted) in semantics(samples).items():
+        print(f"{case}: {measured:.4f} (prediction {predicted:.4f})")
 
 
 def main(argv=None):

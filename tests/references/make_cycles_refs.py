@@ -230,6 +230,7 @@ def make_reference(name: str, *, quick: bool, out_dir: str, budget_s: float, tar
         scene=name, source=source, blender_version=bpy.app.version_string,
         cycles_device="CPU", threads=int(scene.render.threads),
         sampling_pattern=str(scene.cycles.sampling_pattern), filter_width=0.01,
+        cycles_settings={k: v for k, v in cr.last_settings.items() if k not in ("samples", "seed")},
         override_materials=True, noise_target=target, quick=quick,
         shadow_terminator_geometry_offset=("scene" if terminator_offset is None
                                            else float(terminator_offset)),
