@@ -6,28 +6,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import claims
+import needs
 from aov_addon.core.metrics import error_stats
 from aov_addon.core.settings import BakeSettings
-from scenes import skip_unless
+from scenes import needs_scene
 
 REFS = Path(__file__).resolve().parent / "references"
 ROOT = Path(__file__).resolve().parents[1]
 
-# scene -> falloff -> (RMSE, |bias|) limits for the defaults (exact rule, union compensation) over
-# every covered pixel; measured (README table) plus ~15% headroom (bias: plus 0.001)
-LIMITS = {
-    "boxes": {"linear": (0.0013, 0.001), "step": (0.0016, 0.001)},
-    "room": {"linear": (0.0058, 0.0011), "step": (0.0056, 0.001)},
-    "layers": {"linear": (0.0025, 0.001), "step": (0.0026, 0.001)},
-    "sibenik": {"linear": (0.0365, 0.0023), "step": (0.0390, 0.0018)},
-}
-# RMSE limits over the pixels where Cycles is not contradicted by the BVH referee
-LIMITS_TRUSTED = {
-    "boxes": {"linear": 0.0013, "step": 0.0016},
-    "room": {"linear": 0.0055, "step": 0.0053},
-    "layers": {"linear": 0.0025, "step": 0.0026},
-    "sibenik": {"linear": 0.0074, "step": 0.0079},
-}
+# "scene.falloff.rmse" / ".bias" (every covered pixel) / ".trusted" (the pixels where the BVH
+# referee does not contradict Cycles): the defaults (exact rule, union compensation), the README's
+# measurements with ~15% headroom (tests/claims.py)
+LIMITS = claims.group("cycles.camera")
 
 
 def load(name):
@@ -53,18 +44,21 @@ def cycles_artifacts(name, falloff, shape):
     """(H, W) bool: pixels where Blender's BVH referee (tests/references/make_referee.py) differs
     from Cycles by more than its threshold: Cycles' AO rays hitting a coincident twin face."""
     mask = np.zeros(shape, dtype=bool)
-    path = REFS / f"referee_{name}.npz"
-    if path.is_file():
-        ref = np.load(path)
-        bad = np.abs(ref[falloff] - ref[f"cycles_{falloff}"]) > float(ref["threshold"])
-        mask[ref["y"][bad], ref["x"][bad]] = True
+    ref = referee(name)
+    bad = np.abs(ref[falloff] - ref[f"cycles_{falloff}"]) > float(ref["threshold"])
+    mask[ref["y"][bad], ref["x"][bad]] = True
     return mask
+
+
+def referee(name):
+    path = REFS / f"referee_{name}.npz"
+    needs.need(path.is_file(), f"the BVH referee {path.name} (tests/references/make_referee.py)")
+    return np.load(path)
 
 
 def bake_and_compare(renderer, scene_cache, name, falloff, trusted_only=False, **settings):
     ref_path = REFS / f"cycles_{name}.npz"
-    if not ref_path.is_file():
-        pytest.skip(f"no Cycles reference {ref_path.name}")
+    needs.need(ref_path.is_file(), f"the Cycles reference {ref_path.name} (tests/references/make_cycles_refs.py)")
     if name not in scene_cache:
         scene_cache[name] = load(name)
     soup, cam, delta = scene_cache[name]
@@ -80,20 +74,52 @@ def bake_and_compare(renderer, scene_cache, name, falloff, trusted_only=False, *
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])
-@pytest.mark.parametrize("name", ["boxes", "room", "layers", pytest.param("sibenik", marks=skip_unless("sibenik"))])
+@pytest.mark.parametrize("name", ["boxes", "room", "layers", pytest.param("sibenik", marks=needs_scene("sibenik"))])
 def test_matches_cycles(renderer, scene_cache, name, falloff):
-    """Every covered pixel, and (the limits in LIMITS_TRUSTED) the pixels where Cycles is not
+    """Every covered pixel, and (the ".trusted" limits) the pixels where Cycles is not
     contradicted by the BVH referee."""
     stats = bake_and_compare(renderer, scene_cache, name, falloff)
     print(f"{name} {falloff} all: {stats}")
-    rmse_limit, bias_limit = LIMITS[name][falloff]
+    rmse_limit, bias_limit = LIMITS[f"{name}.{falloff}.rmse"], LIMITS[f"{name}.{falloff}.bias"]
     assert stats["reference_noise_rmse"] < 0.006  # the references were made to this noise
     assert stats["rmse"] <= rmse_limit, stats
     assert abs(stats["bias"]) <= bias_limit, stats
     trusted = bake_and_compare(renderer, scene_cache, name, falloff, trusted_only=True)
     print(f"{name} {falloff} trusted: {trusted}")
     assert trusted["pixels"] >= 0.99 * stats["pixels"]
-    assert trusted["rmse"] <= LIMITS_TRUSTED[name][falloff], trusted
+    assert trusted["rmse"] <= LIMITS[f"{name}.{falloff}.trusted"], trusted
+
+
+def rms(values) -> float:
+    return float(np.sqrt(np.mean(np.square(values, dtype=np.float64)))) if len(values) else 0.0
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+@pytest.mark.parametrize("name", ["boxes", "room", "layers", pytest.param("sibenik", marks=needs_scene("sibenik"))])
+def test_the_referee_backs_the_pixels_it_drops(renderer, scene_cache, name, falloff):
+    """The trusted RMSE leaves out the pixels where Blender's BVH referee overrules Cycles; the
+    referee is only asked where AOV and Cycles disagree, so AOV must agree with it there (it does not
+    just drop what AOV gets wrong), and at random covered pixels, chosen without AOV, the referee
+    agrees with Cycles (it is a faithful tracer) and so does AOV."""
+    if name not in scene_cache:
+        scene_cache[name] = load(name)
+    soup, cam, delta = scene_cache[name]
+    ref = referee(name)
+    aov = renderer.render(soup, cam, BakeSettings(delta, falloff)).accessibility.astype(np.float64)
+    bvh, cycles = ref[falloff], ref[f"cycles_{falloff}"]
+    dropped = np.abs(bvh - cycles) > float(ref["threshold"])
+    at = aov[ref["y"][dropped], ref["x"][dropped]]
+    print(f"{name} {falloff}: {dropped.sum()} dropped, AOV vs BVH {rms(at - bvh[dropped]):.4f}, "
+          f"Cycles vs BVH {rms(cycles[dropped] - bvh[dropped]):.4f}")
+    assert rms(at - bvh[dropped]) <= LIMITS[f"{name}.{falloff}.dropped"]
+    assert rms(at - bvh[dropped]) <= 0.25 * rms(cycles[dropped] - bvh[dropped]) or not dropped.any()
+    control = ref[f"control_{falloff}"]
+    at = aov[ref["control_y"], ref["control_x"]]
+    print(f"{name} {falloff} control: BVH vs Cycles {rms(control - ref[f'control_cycles_{falloff}']):.4f}, "
+          f"AOV vs BVH {rms(at - control):.4f}")
+    assert len(control) == 256
+    assert rms(control - ref[f"control_cycles_{falloff}"]) <= LIMITS[f"{name}.{falloff}.control"]
+    assert rms(at - control) <= LIMITS[f"{name}.{falloff}.control_aov"]
 
 
 def test_exact_rule_beats_the_paper_rule(renderer, scene_cache):
@@ -117,7 +143,7 @@ def test_union_counts_layers_of_one_mesh_once(renderer, scene_cache, falloff):
     rule, which cannot tell the layers of one object apart (step: 8×, measured)."""
     union = bake_and_compare(renderer, scene_cache, "layers", falloff)
     objects = bake_and_compare(renderer, scene_cache, "layers", falloff, compensation="objects")
-    assert union["rmse"] <= LIMITS["layers"][falloff][0]
+    assert union["rmse"] <= LIMITS[f"layers.{falloff}.rmse"]
     assert objects["rmse"] > (1.3 if falloff == "linear" else 5.0) * union["rmse"]
 
 
@@ -151,6 +177,6 @@ def test_joined_objects_bake_as_the_separate_ones(renderer, name):
                 assert rmse <= 0.005, rmse
                 stats = error_stats(b.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"],
                                     b.coverage & (ref["coverage"] > 0.5))
-                assert stats["rmse"] <= LIMITS[name][falloff][0], stats
+                assert stats["rmse"] <= LIMITS[f"{name}.{falloff}.rmse"], stats
             else:
                 assert rmse > 0.002, rmse   # the test can tell: joining changes the per-object rule

@@ -1,13 +1,17 @@
 """Referee for the camera references: where the AOV camera pass and Cycles disagree by more than
 0.15 on a pixel, trace that pixel's receiver again with Blender's own BVH (``Scene.ray_cast``, an
 independent tracer: origin 1e-5 δ above the surface along the shading normal, so a coincident twin
-face is not hit at t ≈ 0 as Cycles' AO rays hit it), 2048 cosine-distributed stratified rays.
+face is not hit at t ≈ 0 as Cycles' AO rays hit it), 2048 cosine-distributed stratified rays; and
+the same at CONTROL covered pixels drawn at random (seeded), chosen without AOV, where the
+referee is checked against Cycles.
 
     .venv/bin/python tests/references/make_referee.py [--only sibenik]
 
-Writes tests/references/referee_<scene>.npz: y, x (pixels), step, linear (BVH accessibility),
-cycles_step, cycles_linear. Tests treat a pixel as a Cycles artifact when the BVH referee differs
-from Cycles by more than 0.15 (both falloffs reported).
+Writes tests/references/referee_<scene>.npz: y, x (disputed pixels), step, linear (BVH
+accessibility), cycles_step, cycles_linear; control_y, control_x, control_step, control_linear,
+control_cycles_step, control_cycles_linear. Tests treat a disputed pixel as a Cycles artifact when
+the referee differs from Cycles by more than 0.15, and assert AOV against the referee there
+(tests/test_cycles_camera.py).
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 THRESHOLD = 0.15
 RAYS = 2048
+CONTROL = 256
 
 
 def directions(count: int) -> np.ndarray:
@@ -45,7 +50,7 @@ def main() -> int:
     from aov_addon.core.settings import BakeSettings
 
     parser = argparse.ArgumentParser()
-    parser.add_argument("--only", default="boxes,room,sibenik")
+    parser.add_argument("--only", default="boxes,room,layers,sibenik")
     args = parser.parse_args()
     renderer = CameraPassRenderer()
     local = directions(RAYS)
@@ -68,28 +73,40 @@ def main() -> int:
             covered = result.coverage & (ref["coverage"] > 0.5)
             bad |= covered & (np.abs(result.accessibility - cyc[falloff]) > THRESHOLD)
         world = camera_model.normalized_world_from_camera(cam)
+
+        def trace(ys, xs):
+            """BVH accessibility (step, linear) at the receivers of pixels (ys, xs)."""
+            out = {"step": [], "linear": []}
+            for y, x in zip(ys, xs):
+                p = world[:3, :3] @ result.position[y, x].astype(np.float64) + world[:3, 3]
+                n = world[:3, :3] @ result.normal[y, x].astype(np.float64)
+                n /= np.linalg.norm(n)
+                t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+                t /= np.linalg.norm(t)
+                b = np.cross(n, t)
+                origin = Vector(p + 1e-5 * delta * n)
+                hits = np.full(len(local), np.inf)
+                for k, (lx, ly, lz) in enumerate(local):
+                    ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(lx * t + ly * b + lz * n),
+                                                      distance=delta)
+                    if ok:
+                        hits[k] = (Vector(location) - origin).length
+                out["step"].append(1.0 - np.mean(hits < delta))
+                out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
+            return {f: np.array(v) for f, v in out.items()}
+
         ys, xs = np.nonzero(bad)
-        out = {"y": ys, "x": xs, "step": [], "linear": []}
-        for y, x in zip(ys, xs):
-            p = world[:3, :3] @ result.position[y, x].astype(np.float64) + world[:3, 3]
-            n = world[:3, :3] @ result.normal[y, x].astype(np.float64)
-            n /= np.linalg.norm(n)
-            t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-            t /= np.linalg.norm(t)
-            b = np.cross(n, t)
-            origin = Vector(p + 1e-5 * delta * n)
-            hits = np.full(len(local), np.inf)
-            for k, (lx, ly, lz) in enumerate(local):
-                ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(lx * t + ly * b + lz * n),
-                                                  distance=delta)
-                if ok:
-                    hits[k] = (Vector(location) - origin).length
-            out["step"].append(1.0 - np.mean(hits < delta))
-            out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
+        out = trace(ys, xs)
+        covered = np.argwhere(result.coverage & (ref["coverage"] > 0.5))
+        pick = covered[np.sort(np.random.default_rng(0).choice(len(covered), CONTROL, replace=False))]
+        cy, cx = pick[:, 0], pick[:, 1]
+        control = trace(cy, cx)
         np.savez_compressed(ROOT / "tests" / "references" / f"referee_{name}.npz",
-                            y=ys, x=xs, step=np.array(out["step"]), linear=np.array(out["linear"]),
+                            y=ys, x=xs, step=out["step"], linear=out["linear"],
                             cycles_step=cyc["step"][ys, xs], cycles_linear=cyc["linear"][ys, xs],
-                            rays=RAYS, threshold=THRESHOLD)
+                            control_y=cy, control_x=cx, control_step=control["step"],
+                            control_linear=control["linear"], control_cycles_step=cyc["step"][cy, cx],
+                            control_cycles_linear=cyc["linear"][cy, cx], rays=RAYS, threshold=THRESHOLD)
         artifacts = {f: int(np.sum(np.abs(np.array(out[f]) - cyc[f][ys, xs]) > THRESHOLD)) for f in ("step", "linear")}
         print(f"{name}: {len(ys)} disputed pixels, Cycles artifacts {artifacts}, {time.perf_counter() - t0:.0f}s")
     return 0
