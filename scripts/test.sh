@@ -1,11 +1,24 @@
 #!/usr/bin/env bash
 # Set up and run the tests (what CI runs): the fast suite first, then the end-to-end suite in a real
-# Blender 4.3 (marker e2e; it sets up its own Debian chroot, and skips itself where not root), then
-# the Blender-layer tests again on the latest pip bpy 5.x (Python 3.13, .venv313).
+# Blender 4.3 (marker e2e; it sets up its own Debian chroot), then the Blender-layer tests again on
+# the latest pip bpy 5.x (Python 3.13, .venv313). AOV_STRICT=1: a test whose input is missing (a
+# shared scene, bpy, root, a reference) fails instead of skipping (tests/needs.py); every skip
+# that remains is listed at the end. AOV_STRICT=0 bash scripts/test.sh skips instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+export AOV_STRICT="${AOV_STRICT:-1}"
+mkdir -p build
+export AOV_SKIPPED_LOG="$PWD/build/skipped.txt"
+: > "$AOV_SKIPPED_LOG"
+summary() {
+    local n
+    n=$(wc -l < "$AOV_SKIPPED_LOG")
+    echo "== skipped: $n test(s) (AOV_STRICT=$AOV_STRICT)"
+    sed 's/^/   /' "$AOV_SKIPPED_LOG"
+}
+trap summary EXIT
 bash scripts/setup.sh
 .venv/bin/python -m pytest -q tests -m "not e2e and not slow" "$@"
 .venv/bin/python -m pytest -q tests -m e2e "$@"
 bash scripts/setup_venv313.sh
-exec .venv313/bin/python -m pytest -q tests/test_addon.py tests/test_extract.py tests/test_batch.py
+.venv313/bin/python -m pytest -q tests/test_addon.py tests/test_extract.py tests/test_batch.py "$@"

@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -25,6 +26,39 @@ def renderer(gl_renderer):
     check_errors(gl_renderer.ctx, "left by this test")
 
 
+@pytest.fixture
+def empty_scene():
+    """Blender's factory settings with no objects, before and after the test."""
+    import bpy
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    yield bpy.context.scene
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "e2e: end-to-end tests in a real Blender (chroot, Xvfb); run after the fast suite")
     config.addinivalue_line("markers", "slow: the long fuzzing runs (pytest -m slow); not in CI")
+    config.addinivalue_line("markers", "needs_scene(name): needs ../shared/scenes' scene (tests/needs.py)")
+
+
+def pytest_runtest_setup(item):
+    from needs import need
+    from scenes import SCENES, scene_available, scene_path
+    for mark in item.iter_markers("needs_scene"):
+        name = mark.args[0]
+        # a machine without the shared folder at all skips (and lists) them; one that has it must
+        # have every scene the tests name
+        need(scene_available(name), f"{scene_path(name)} (../shared/scenes)", strict=SCENES.is_dir())
+
+
+def pytest_runtest_logreport(report):
+    """Every skip, one line each, into $AOV_SKIPPED_LOG (scripts/test.sh prints them at its end)."""
+    log = os.environ.get("AOV_SKIPPED_LOG")
+    if log and report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        with open(log, "a", encoding="utf-8") as f:
+            f.write(f"{report.nodeid}: {reason.removeprefix('Skipped: ')}\n")
+
+
+def pytest_collectreport(report):
+    pytest_runtest_logreport(report)

@@ -61,3 +61,30 @@ def boxes_camera(width=64, height=36, offset=(0.0, 0.0, 0.0), scale=1.0, **kw) -
     target = np.array([0.0, 0.0, 0.3]) * scale + offset
     return CameraParams(look_at(eye, target), width=width, height=height, clip_start=0.1 * scale,
                         clip_end=100.0 * scale, **kw)
+
+
+def point_triangle_distance(points, tris) -> np.ndarray:
+    """(r, t) float64 exact distance from each point (r, 3) to each closed, filled triangle
+    (t, 3, 3): the plane's distance where the point projects inside, else the nearest edge as a
+    closed segment (tests/reference_integrals.py's mpmath rule, vectorised)."""
+    p = np.asarray(points, dtype=np.float64)[:, None, :]                      # (r, 1, 3)
+    v = np.asarray(tris, dtype=np.float64)[None]                              # (1, t, 3, 3)
+    a, b, c = v[..., 0, :], v[..., 1, :], v[..., 2, :]
+    e1, e2 = b - a, c - a
+    cr = np.cross(e1, e2)
+    c2 = np.einsum("...k,...k", cr, cr)
+    w = p - a
+    safe = np.where(c2 > 0, c2, 1.0)
+    s = np.einsum("...k,...k", np.cross(w, e2), cr) / safe
+    t = np.einsum("...k,...k", np.cross(e1, w), cr) / safe
+    plane = np.abs(np.einsum("...k,...k", cr, w)) / np.sqrt(safe)
+    seg = np.min([_segment_distance(p, q0, q1) for q0, q1 in ((a, b), (b, c), (c, a))], axis=0)
+    inside = (c2 > 0) & (s >= 0) & (t >= 0) & (s + t <= 1)
+    return np.where(inside, plane, seg)
+
+
+def _segment_distance(p, q0, q1):
+    d = q1 - q0
+    dd = np.einsum("...k,...k", d, d)
+    u = np.clip(np.einsum("...k,...k", p - q0, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - (q0 + u[..., None] * d), axis=-1)

@@ -2,11 +2,11 @@
 
 The meshes are read where they lie (``/work/shared/scenes`` beside the repository); they are never
 copied into the repository (their licences do not allow it, see each folder's PROVENANCE.txt).
-``scene_available`` needs no Blender, so it can drive ``pytest.mark.skipif``; the loaders import
+``scene_available`` needs no Blender, so it can drive the ``needs_scene`` mark; the loaders import
 bpy. Every loader resets Blender to an empty scene, so call it before anything else of a test.
 
-    from scenes import load_sibenik, skip_unless
-    @skip_unless("sibenik")
+    from scenes import load_sibenik, needs_scene
+    @needs_scene("sibenik")
     def test_something():
         scene = load_sibenik()
 """
@@ -52,12 +52,12 @@ def scene_available(name: str) -> bool:
     return scene_path(name).is_file()
 
 
-def skip_unless(name: str):
-    """``pytest.mark.skipif`` for a test that needs the scene ``name``."""
+def needs_scene(name: str):
+    """A mark for a test that needs the scene ``name``: conftest.py skips it where the scene is
+    missing, and fails it under AOV_STRICT=1 (tests/needs.py)."""
     import pytest
 
-    return pytest.mark.skipif(not scene_available(name),
-                              reason=f"{scene_path(name)} is not there (../shared/scenes)")
+    return pytest.mark.needs_scene(name)
 
 
 def _reset():
@@ -185,6 +185,6 @@ def preview(scene, path):
     return Path(path)
 
 
-__all__ = ["SCENES", "FILES", "scene_path", "scene_available", "skip_unless", "load_sibenik",
+__all__ = ["SCENES", "FILES", "scene_path", "scene_available", "needs_scene", "load_sibenik",
            "load_bunny_on_floor", "load_sponza_curtains", "preview", "SIBENIK_CAMERA", "SIBENIK_DELTA", "BUNNY_CAMERA",
            "BUNNY_DELTA", "BUNNY_SCALE", "CURTAINS_CAMERA", "CURTAINS_DELTA"]

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import needs
+
+bpy = needs.module("bpy")
 
 import aov_addon  # noqa: E402
 from aov_addon.blender.images import openimageio_available  # noqa: E402
@@ -33,7 +35,12 @@ HANDLER_LISTS = ("undo_post", "redo_post", "load_post", "depsgraph_update_post",
 
 
 def blender_state():
-    """What registration could leave behind: types, RNA properties, handlers, threads."""
+    """What registration could leave behind: types, RNA properties, handlers, threads, the draw
+    functions appended to the Overlays popover, and every loaded copy's (a renamed package is a
+    second copy) preview timers and viewport draw handler."""
+    previews = [m for name, m in sorted(sys.modules.items())
+                if name.endswith("aov_addon.blender.preview") and m is not None]
+    overlay = getattr(bpy.types.VIEW3D_PT_overlay.draw, "_draw_funcs", None) or []
     return {
         "types": sorted(n for n in dir(bpy.types) if "aov" in n.lower()),
         "scene_props": sorted(p.identifier for p in bpy.types.Scene.bl_rna.properties if "aov" in p.identifier),
@@ -41,7 +48,30 @@ def blender_state():
         "handlers": {name: len(getattr(bpy.app.handlers, name)) for name in HANDLER_LISTS},
         "threads": sorted(t.name for t in threading.enumerate()),
         "ops": sorted(n for n in dir(bpy.ops.aov)),
+        "overlay_draw": [f"{f.__module__}.{f.__qualname__}" for f in overlay   # Blender's own draw
+                         if not f.__module__.startswith("bl_ui.")],           # is listed once appended
+        "timers": [(m.__name__, fn.__name__) for m in previews for fn in (m._poll, m.sync)
+                   if bpy.app.timers.is_registered(fn)],
+        "draw_handlers": [m.__name__ for m in previews if m._handle is not None],
     }
+
+
+def test_the_state_sees_what_registration_adds():
+    """blender_state can fail: registering changes every part it compares."""
+    from aov_addon.blender import preview
+    before = blender_state()
+    aov_addon.register()
+    try:
+        bpy.app.timers.register(preview._poll, first_interval=60.0)
+        during = blender_state()
+    finally:
+        if bpy.app.timers.is_registered(preview._poll):
+            bpy.app.timers.unregister(preview._poll)
+        aov_addon.unregister()
+    for key in ("types", "scene_props", "object_props", "handlers", "ops", "overlay_draw", "timers"):
+        assert during[key] != before[key], key
+    assert "aov_addon.blender.preview.draw_overlay_toggle" in during["overlay_draw"]
+    assert blender_state() == before
 
 
 @pytest.fixture
@@ -144,7 +174,8 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     obj = bpy.data.objects[0]
     obj.aov.sidedness = "TWO"
     obj.aov.casts = False
-    assert obj["aov_sidedness"] == "TWO" and obj["aov_casts"] is False or obj["aov_casts"] == 0
+    assert obj["aov_sidedness"] == "TWO"
+    assert obj["aov_casts"] in (False, 0) and not isinstance(obj["aov_casts"], str)
     from aov_addon.blender.extract import object_settings
     assert object_settings(obj) == (True, False, True)
     from aov_addon.blender.properties import settings_from_scene

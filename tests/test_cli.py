@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import claims
+
 from aov_addon.core.image_io import read_image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,7 +94,7 @@ def test_sparse_sampling_is_close_to_every_pixel(tmp_path):
     assert np.array_equal(images[2][..., 3], images[1][..., 3])
     covered = images[1][..., 3] == 1
     diff = images[2][..., 0][covered] - images[1][..., 0][covered]
-    assert np.sqrt(np.mean(diff ** 2)) < 0.03 and np.abs(diff).mean() < 0.01
+    assert np.sqrt(np.mean(diff ** 2)) <= claims.limit("sparse.half") and np.abs(diff).mean() < 0.01
     assert np.abs(diff).max() > 0  # it is not the full pass
 
 
@@ -217,3 +219,23 @@ bpy.ops.wm.save_as_mainfile(filepath={str(zero)!r})
     proc = run_cli("bake", zero, "--delta", "1", "--out", tmp_path / "b.exr")
     assert proc.returncode == 2 and "zero or non-finite scale" in proc.stderr
     assert not (tmp_path / "b.exr").exists()
+
+
+def test_same_bits_in_two_processes(tmp_path):
+    """Two processes, each with cold caches, bake the same bits: the camera pass (union rule and
+    per object) and a UV texture of a plane under a cube."""
+    scene = make_blend(tmp_path / "plane.blend")
+    jobs = {"camera": [BOXES, "--width", "64", "--height", "36"],
+            "objects": [BOXES, "--width", "64", "--height", "36", "--compensation", "objects",
+                        "--falloff", "step"],
+            "texture": [scene, "--target", "texture", "--objects", "Plane", "--size", "32", "--delta", "1.0"]}
+    for name, args in jobs.items():
+        images = []
+        for run in ("a", "b"):
+            out = tmp_path / f"{name}_{run}.exr"
+            proc = run_cli("bake", *args, "--out", out)
+            assert proc.returncode == 0, proc.stderr
+            images.append(read_image(out))
+        assert images[0].dtype == np.float32 and (images[0][..., 0] < 0.95).any(), name
+        assert images[0].tobytes() == images[1].tobytes(), name
+

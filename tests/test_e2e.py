@@ -27,6 +27,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import claims
+
+import needs
+
 from aov_addon.core.image_io import read_image
 
 pytestmark = pytest.mark.e2e
@@ -36,7 +40,7 @@ SAMPLES = ROOT / "sample_blends"
 # inside the repository (bound at the same path in the chroot); one per run, as runs may overlap
 WORK = ROOT / "build" / "e2e" / f"run-{os.getpid()}"
 HOME = f"/tmp/aov-e2e-home-{os.getpid()}"   # the chroot's HOME for this run (fresh preferences)
-TOLERANCE = 1e-4
+TOLERANCE = claims.limit("e2e.pip_bpy")
 # Blender's own harmless lines (the .blend files are from 4.5, a newer Blender than 4.3)
 HARMLESS = re.compile(r"File written by newer Blender binary|could not get a list of mounted|"
                       r"^Color management: |^Read blend:|ALSA|^Warning: Unable to open|XDG_RUNTIME_DIR|"
@@ -63,8 +67,7 @@ def python_errors(text: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def blender_root():
-    if os.geteuid() != 0:
-        pytest.skip("the end-to-end suite needs root (debootstrap, chroot, mounts)")
+    needs.need(os.geteuid() == 0, "root, for the end-to-end suite (debootstrap, chroot, mounts)")
     proc = subprocess.run(["bash", str(ROOT / "scripts" / "blender_root.sh")], capture_output=True,
                           text=True, timeout=3000)
     assert proc.returncode == 0, proc.stderr[-4000:]

@@ -21,6 +21,7 @@ import time
 import numpy as np
 import pytest
 
+import claims
 from tests.test_e2e import SAMPLES, ROOT, WORK, blender_root, in_root, installed, python_errors, start_xvfb, xwd_to_rgb  # noqa: F401
 
 pytestmark = pytest.mark.e2e
@@ -120,8 +121,10 @@ def test_viewport_preview_matches_the_bake(installed):
     shutil.copytree(work, ROOT / "build" / "e2e-viewport-last", dirs_exist_ok=True)
     assert lit.mean() > 0.5
     for name, r in correlations.items():
-        assert r >= 0.9, f"correlation ({name}) {r:.3f}; report {report}"
+        assert r >= claims.limit("e2e_viewport.correlation"), f"correlation ({name}) {r:.4f}; report {report}"
+    limits = {"camera": claims.limit("e2e_viewport.camera"), "ortho": claims.limit("e2e_viewport.ortho"),
+              "quadrature": claims.limit("e2e_viewport.ortho")}
     for name, projection in (("camera", "PERSP"), ("ortho", "ORTHO"), ("quadrature", "ORTHO")):
         assert report[f"{name}_projection"] == projection
-        assert report[f"{name}_mean_abs_diff"] <= 0.01, {k: v for k, v in report.items() if k.startswith(name)}
+        assert report[f"{name}_mean_abs_diff"] <= limits[name], {k: v for k, v in report.items() if k.startswith(name)}
         assert report[f"{name}_occluded_fraction"] > 0.02, report

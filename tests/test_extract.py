@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import needs
+
+bpy = needs.module("bpy")
 import bmesh  # noqa: E402  (ships with bpy)
 
 from aov_addon.blender.extract import camera_params, extract_soup  # noqa: E402
@@ -14,11 +16,7 @@ from aov_addon.core.camera import projection_matrix  # noqa: E402
 from aov_addon.core.soup import face_normals  # noqa: E402
 
 
-@pytest.fixture(autouse=True)
-def empty_scene():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    yield
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+pytestmark = pytest.mark.usefixtures("empty_scene")  # conftest.py: factory settings, no objects
 
 
 def soup(**kwargs):
@@ -494,10 +492,10 @@ def test_camera_params_errors():
 
 # --- the shared real scenes (tests/scenes.py) --------------------------------------------------
 
-from scenes import SIBENIK_DELTA, load_bunny_on_floor, load_sibenik, skip_unless  # noqa: E402
+from scenes import SIBENIK_DELTA, load_bunny_on_floor, load_sibenik, needs_scene  # noqa: E402
 
 
-@skip_unless("sibenik")
+@needs_scene("sibenik")
 def test_sibenik_loads_with_the_camera_in_the_nave():
     scene = load_sibenik(width=160, height=90)
     s = soup()
@@ -516,7 +514,7 @@ def test_sibenik_loads_with_the_camera_in_the_nave():
     assert view[0] < -0.98
 
 
-@skip_unless("bunny")
+@needs_scene("bunny")
 def test_bunny_stands_on_the_floor():
     scene = load_bunny_on_floor()
     s = soup()

@@ -1,13 +1,14 @@
 """Seeded fuzzing of the GLSL kernel against its float64 twin, and of the twin against the mpmath
 oracle (tests/reference_integrals.py): triangles from 1e-7 δ to 1e7 δ, slivers, edge-on ones,
 corners touching the receiver, triangles crossing the tangent plane, receivers 1e4 δ from the
-origin. 10⁵ cases per falloff here; ``-m slow`` runs 10⁶ and more mpmath cases. The worst errors
-found are in the README (What it computes)."""
+origin. 10⁶ cases per falloff here (``-m slow``: 10⁷); the worst errors found are in the README
+(What it computes) and their limits in tests/claims.py."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import claims
 from aov_addon.core import kernel, precision, shader_source
 from aov_addon.core.camera_pass import kernel_defines
 from aov_addon.core.settings import BakeSettings
@@ -16,13 +17,12 @@ from test_union import idle
 PROBES = Path(__file__).resolve().parent / "shaders"
 CATEGORIES = ("random", "tiny", "sliver", "edge_on", "touching", "straddling", "far_receiver", "huge")
 COLUMNS = 4096
-# |GL − twin| on the same float32 inputs, per category: float32 arithmetic, the worst over 10⁶
-# cases a falloff (the slow run; README) with headroom, cases at the edge-on threshold aside. Slivers (aspect 1e-6) and receivers a
-# hair off a plane are ill-conditioned in float32; "touching" is a corner within 1e-9..1e-3 δ of
-# the receiver on a triangle up to 100 δ across, whose plane float32 holds only to ε·size near it
-# (the edge-on floor, kernel.edge_on_floor, takes the worst of it): 2.1e-3 / 1.4e-3.
-GL_VS_TWIN = {"random": 1e-4, "tiny": 1e-4, "straddling": 3e-4, "far_receiver": 1e-4,
-              "edge_on": 3e-4, "sliver": 2e-3, "touching": 5e-3}
+# |GL − twin| on the same float32 inputs, per category and falloff: float32 arithmetic, cases at the
+# edge-on threshold aside. Slivers (aspect 1e-6) and receivers a hair off a plane are
+# ill-conditioned in float32; "touching" is a corner within 1e-9..1e-3 δ of the receiver on a
+# triangle up to 100 δ across, whose plane float32 holds only to ε·size near it (the edge-on floor,
+# kernel.edge_on_floor, takes the worst of it).
+GL_VS_TWIN = claims.group("fuzz")      # "random.step": limit, ...
 
 
 def unit(v):
@@ -126,27 +126,33 @@ def run_fuzz(ctx, falloff, count, seed):
     return np.where(at_threshold(tri, x), 0.0, np.abs(got - want)), cat, got
 
 
+def worst_over(ctx, falloff, seeds):
+    """{category: worst |GL − twin|} over 10⁵ cases a seed; every value finite, in [0, 1]."""
+    worst, occluding = {}, []
+    for seed in seeds:
+        err, cat, got = run_fuzz(ctx, falloff, 100_000, seed=seed)
+        assert np.isfinite(got).all() and (got >= 0).all() and (got <= 1).all()
+        occluding.append((got > 0.01).mean())
+        for c in np.unique(cat):
+            worst[CATEGORIES[c]] = max(worst.get(CATEGORIES[c], 0.0), float(err[cat == c].max()))
+    assert min(occluding) > 0.08   # a tenth of the cases occlude visibly
+    return worst
+
+
 @pytest.mark.parametrize("falloff", ["step", "linear"])
-def test_glsl_kernel_against_its_twin_on_random_cases(gl_renderer, falloff):
-    err, cat, got = run_fuzz(gl_renderer.ctx, falloff, 100_000, seed=7 + (falloff == "linear"))
-    assert np.isfinite(got).all() and (got >= 0).all() and (got <= 1).all()
-    worst = {CATEGORIES[c]: float(err[cat == c].max()) for c in np.unique(cat)}
-    print(worst)
-    assert all(worst[c] <= GL_VS_TWIN[c] for c in worst), worst
-    assert (got > 0.01).mean() > 0.08   # a tenth of the cases occlude visibly
+def test_glsl_kernel_against_its_twin(gl_renderer, falloff):
+    worst = worst_over(gl_renderer.ctx, falloff, range(100, 110))
+    print(f"worst |GL - twin| over 10^6 {falloff} cases: {worst}")
+    assert len(worst) == len(CATEGORIES) - 1
+    assert all(worst[c] <= GL_VS_TWIN[f"{c}.{falloff}"] for c in worst), worst
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("falloff", ["step", "linear"])
-def test_glsl_kernel_against_its_twin_on_a_million_cases(gl_renderer, falloff):
-    worst = {}
-    for seed in range(10):
-        err, cat, got = run_fuzz(gl_renderer.ctx, falloff, 100_000, seed=100 + seed)
-        assert np.isfinite(got).all()
-        for c in np.unique(cat):
-            worst[CATEGORIES[c]] = max(worst.get(CATEGORIES[c], 0.0), float(err[cat == c].max()))
-    print(f"worst |GL - twin| over 10^6 {falloff} cases: {worst}")
-    assert all(worst[c] <= GL_VS_TWIN[c] for c in worst), worst
+def test_glsl_kernel_against_its_twin_on_ten_million_cases(gl_renderer, falloff):
+    worst = worst_over(gl_renderer.ctx, falloff, range(1000, 1100))
+    print(f"worst |GL - twin| over 10^7 {falloff} cases: {worst}")
+    assert all(worst[c] <= GL_VS_TWIN[f"{c}.{falloff}"] for c in worst), worst
 
 
 def huge_cases(rng, count):
@@ -202,4 +208,4 @@ def test_twin_against_mpmath_on_random_cases(falloff):
         want = ri.reference_occlusion(x[i], n[i], tri[i], 1.0, falloff)
         got = kernel.occlusion((tri[i] - x[i])[None], n[i][None], True, falloff)[0]
         worst = max(worst, abs(got - want))
-    assert worst <= 1e-7, worst   # measured 2.1e-8 (step and linear)
+    assert worst <= claims.limit("fuzz.twin_mpmath"), worst

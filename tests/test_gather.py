@@ -3,6 +3,8 @@ chunking, inside test and limits. No Blender needed."""
 import numpy as np
 import pytest
 
+import claims
+
 from aov_addon.core import shader_source
 from aov_addon.core.camera_pass import kernel_defines
 from aov_addon.core.enclosure import ball_solid_angle, surface_labels
@@ -12,7 +14,7 @@ from aov_addon.core.gl_context import check_errors
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import TriangleSoup
 from aov_addon.core.tolerance import TOL
-from geometry import box_triangles, boxes_soup, quad_triangles
+from geometry import box_triangles, boxes_soup, point_triangle_distance, quad_triangles
 
 
 @pytest.fixture(scope="module")
@@ -125,8 +127,8 @@ def test_same_bits_twice_and_chunking_only_rounds(g):
 
 
 def test_cell_lists_hold_every_triangle_within_reach():
-    """Brute force: each receiver's cell lists every triangle with a corner-to-receiver distance
-    (point–triangle) within δ, for random triangles of all sizes and orientations."""
+    """Brute force: each receiver's cell lists every triangle whose exact point–triangle distance
+    is within δ, for random triangles of all sizes and orientations."""
     rng = np.random.default_rng(11)
     centres = rng.uniform(-3, 3, (300, 3))
     scale = rng.choice([0.05, 0.3, 2.0, 6.0], 300)[:, None, None]
@@ -142,7 +144,7 @@ def test_cell_lists_hold_every_triangle_within_reach():
         for r, cell in zip(chunk.receivers, chunk.receiver_cell):
             s, n = chunk.cell_start[cell], chunk.cell_count[cell]
             listed[r, chunk.triangles[chunk.refs[s:s + n]]] = True
-    dist = _point_triangle_distance(pos, occ.positions)
+    dist = point_triangle_distance(pos, occ.positions)
     need = dist <= settings.delta
     assert need.sum() > 200
     assert not (need & ~listed).any()
@@ -150,22 +152,9 @@ def test_cell_lists_hold_every_triangle_within_reach():
     assert listed.mean() < 0.5
 
 
-def _point_triangle_distance(points, tris):
-    """(r, t) exact distance by dense sampling of the closed triangle (upper bound) and a margin:
-    a triangle is 'within δ' when some sample is; the check is then conservative the right way."""
-    u = np.linspace(0, 1, 41)
-    a, b = np.meshgrid(u, u)
-    keep = a + b <= 1
-    bary = np.stack([1 - a[keep] - b[keep], a[keep], b[keep]], axis=1)     # (s, 3)
-    samples = np.einsum("sk,tkc->tsc", bary, tris)                          # (t, s, 3)
-    out = np.empty((len(points), len(tris)))
-    for i, p in enumerate(points):
-        out[i] = np.linalg.norm(samples - p, axis=2).min(axis=1)
-    return out
-
-
 def test_chunks_respect_memory_for_a_million_receivers():
-    """A 1M-vertex bake: every chunk's GPU tables stay within the default budget (128 MB)."""
+    """A 1M-vertex bake: every chunk's GPU tables stay within the default budget (128 MB); here four
+    chunks of about 24 MB (the README's numbers; the plan is deterministic)."""
     side = 1000
     xs = np.linspace(-5, 5, side)
     pos = np.stack(np.meshgrid(xs, xs, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -179,9 +168,9 @@ def test_chunks_respect_memory_for_a_million_receivers():
         peak = max(peak, chunk.gpu_bytes)
         total += len(chunk.receivers)
         count += 1
-    assert total == len(pos) and count >= 4
-    assert peak <= 128 << 20, peak
-    assert peak <= 64 << 20  # receivers dominate here: 2^18 per chunk × 36 bytes plus lists
+    assert total == len(pos) and count == 4
+    # receivers dominate here: at most 2^18 a chunk × 36 bytes, plus the lists
+    assert peak <= 128 << 20 and peak <= claims.limit("gather.million_mb") * 2**20, peak / 2**20
 
 
 def test_dense_occluders_split_by_bytes():
@@ -199,15 +188,32 @@ def test_dense_occluders_split_by_bytes():
     assert sum(len(c.receivers) for c in chunks) == len(pos)
 
 
-def test_cancel_releases_everything(g):
+def test_cancel_releases_everything(g, monkeypatch):
+    """Closing the steps mid-chunk releases every texture and framebuffer the gather made (the
+    chunk's tables and state targets are live at that moment) and leaves no GL error."""
     soup = boxes_soup()
     settings = BakeSettings(1.0, "linear")
     occ = Occluders.from_soup(soup, settings)
     pos, nrm = boxes_receivers(300)
+    g.run(pos[:5], nrm[:5], occ, settings)            # the kept edge table exists before counting
+    made = []
+    context = type(g.ctx)
+    for name in ("texture", "framebuffer"):
+        original = getattr(context, name)
+
+        def tracked(self, *args, _original=original, **kw):
+            obj = _original(self, *args, **kw)
+            made.append(obj)
+            return obj
+        monkeypatch.setattr(context, name, tracked)
     steps = g.steps(pos, nrm, occ, settings, max_receivers=30)
     next(steps)
     next(steps)
+    live = [obj for obj in made if type(obj.mglo).__name__ != "InvalidObject"]
+    assert len(live) >= 9, len(live)                  # five tables, four state targets, two fbos
     steps.close()
+    monkeypatch.undo()
+    assert [obj for obj in made if type(obj.mglo).__name__ != "InvalidObject"] == []
     check_errors(g.ctx, "after a cancelled gather")
     assert g.run(pos[:5], nrm[:5], occ, settings).accessibility.shape == (5,)
 

@@ -102,13 +102,24 @@ def test_object_compensation_matches_numpy(renderer):
     assert diff.max() <= TOL.gl_vs_numpy, diff.max()
 
 
-def test_same_bits_twice(renderer):
+@pytest.mark.parametrize("compensation", ["union", "objects"])
+def test_same_bits_cold_and_warm(renderer, compensation):
+    """A cold bake (nothing prepared, nothing kept, a new renderer: its programs and targets made
+    afresh) and a warm one (the view prepared and its buffers kept by an earlier bake) give the
+    same bits; two processes: tests/test_cli.py."""
+    from aov_addon.core import camera_pass
     soup = boxes_soup()
     cam = boxes_camera(48, 27)
-    settings = BakeSettings(1.0, "linear")
-    a = renderer.render(soup, cam, settings).accessibility
-    b = renderer.render(soup, cam, settings).accessibility
-    assert a.tobytes() == b.tobytes()
+    settings = BakeSettings(1.0, "linear", compensation=compensation)
+    camera_pass.clear_prepared()
+    renderer.release_kept()
+    cold = camera_pass.CameraPassRenderer(renderer.ctx).render(soup, cam, settings)
+    assert not cold.stats["prepared_reused"]
+    renderer.render(soup, cam, settings)
+    warm = renderer.render(soup, cam, settings)
+    assert warm.stats["prepared_reused"] and warm.stats["gpu_bytes_kept"] > 0
+    assert cold.accessibility.tobytes() == warm.accessibility.tobytes()
+    assert (cold.accessibility < 0.9).mean() > 0.05
 
 
 def test_translation_and_scale_invariance(renderer):

@@ -1,7 +1,7 @@
 """The viewport preview's gpu-module path, without Blender: the shader interface split for
-GPUShaderCreateInfo, the infinite-far projection, the packed occluders, and the whole path's
-programs (the same files, vertex pulling, one draw per compensation group) run through moderngl
-against the camera pass. The gpu module itself runs in tests/test_e2e_viewport.py."""
+GPUShaderCreateInfo, the infinite-far projection, the packed occluders, and blender/gpu_preview.py
+itself (its declarations, textures, passes and draws) on tests/fake_gpu.py (Blender's gpu module
+on moderngl) against the camera pass. The real gpu module runs in tests/test_e2e_viewport.py."""
 from __future__ import annotations
 
 import dataclasses
@@ -9,10 +9,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+import claims
+
 from aov_addon.core import camera as camera_model
 from aov_addon.core import gpu_preview, shader_source
 from aov_addon.core.settings import BakeSettings
-from aov_addon.core.tolerance import TOL
 
 
 def test_split_interface_reads_the_declarations_and_drops_them():
@@ -90,112 +91,17 @@ def test_prepare_packs_each_object_as_one_range():
     assert len(none.groups) == 1 and sum(none.groups[0][1:]) == frame.prisms
 
 
-def emulate(renderer, frame, settings, scale):
-    """The gpu path's passes in moderngl, as blender/gpu_preview.py draws them with the gpu
-    module: the same programs, textures, blend modes and depth tests; on the shared context, whose
-    state and objects it leaves as it found them."""
-    ctx = renderer.ctx
-    mode = ctx.gc_mode
-    ctx.gc_mode = "context_gc"
-    try:
-        return _emulate(ctx, frame, settings, scale)
-    finally:
-        renderer._idle_fbo.use()
-        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
-        ctx.gc()
-        ctx.gc_mode = mode
-
-
-def _emulate(ctx, frame, settings, scale):
-    from aov_addon.core import upsample
-    kernel = gpu_preview.shader_sources(settings)
-    prog = {name: ctx.program(vertex_shader="#version 410 core\n" + v, fragment_shader="#version 410 core\n" + f)
-            for name, (v, f) in kernel.items()}
-    W, H = frame.width, frame.height
-    proj = frame.projection.T.astype("f4").tobytes()
-
-    def gbuffer(w, h):
-        pos, nrm = ctx.texture((w, h), 4, dtype="f4"), ctx.texture((w, h), 4, dtype="f4")
-        depth = ctx.depth_texture((w, h))
-        fbo = ctx.framebuffer([pos, nrm], depth)
-        fbo.use()
-        fbo.clear(0, 0, 0, 0, depth=1.0)
-        data = np.concatenate([frame.gbuffer_position, frame.gbuffer_normal, frame.gbuffer_face_normal,
-                               frame.gbuffer_receives[:, None]], axis=1).astype("f4")
-        if len(data):
-            p = prog["gbuffer"]
-            p["projection"].write(proj)
-            vbo = ctx.buffer(data.tobytes())
-            vao = ctx.vertex_array(p, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal", "in_face_normal",
-                                        "in_receives")])
-            ctx.disable(ctx.CULL_FACE | ctx.BLEND)
-            ctx.enable(ctx.DEPTH_TEST)
-            ctx.depth_func = "<"
-            vao.render()
-        return pos, nrm, depth
-
-    w, h = (W, H) if scale == 1 else (max(1, round(W / scale)), max(1, round(H / scale)))
-    pos, nrm, depth = gbuffer(w, h)
-    tri_tex = ctx.texture(frame.triangles.shape[1::-1], 4, frame.triangles.tobytes(), dtype="f4")
-    tri_tex.filter = ctx.NEAREST, ctx.NEAREST
-    acc = ctx.texture((w, h), 1, dtype="f4")
-    acc_fbo = ctx.framebuffer([acc])
-    acc_fbo.clear(1, 1, 1, 1)
-    sums = ctx.texture((w, h), 2, dtype="f4")
-    sum_fbo = ctx.framebuffer([sums], depth)
-    sum_fbo.depth_mask = False
-    pp = prog["prism"]
-    pp["projection"].write(proj)
-    pp["reach"].value = float(settings.delta * (1.0 + TOL.prism_margin))
-    pp["inv_delta"].value = 1.0 / settings.delta
-    pp["triangles"].value, pp["gbuffer_position"].value, pp["gbuffer_normal"].value = 2, 0, 1
-    for name, values in gpu_preview.kernel_arrays(settings).items():
-        pp[name].write(values.astype("f4").tobytes())
-    corners = ctx.buffer(np.arange(8, dtype="f4").tobytes())
-    index = ctx.buffer(np.array(gpu_preview.BOX_TRIANGLES, dtype="i4").tobytes())
-    vao = ctx.vertex_array(pp, [(corners, "1f", "corner")], index_buffer=index, index_element_size=4)
-    rp = prog["resolve"]
-    rp["occlusion_sum"].value = 3
-    empty = ctx.vertex_array(rp, [])
-    for first, entry, exit_ in frame.groups:
-        sum_fbo.use()
-        sum_fbo.clear(0, 0, 0, 0)
-        pos.use(0)
-        nrm.use(1)
-        tri_tex.use(2)
-        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
-        ctx.blend_func = ctx.ONE, ctx.ONE
-        for start, count, cull, test in ((first, entry, "back", "<="), (first + entry, exit_, "front", ">=")):
-            if count:
-                pp["first"].value = start
-                ctx.cull_face, ctx.depth_func = cull, test
-                vao.render(instances=count)
-        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-        sums.use(3)
-        acc_fbo.use()
-        ctx.blend_func = ctx.DST_COLOR, ctx.ZERO
-        empty.render(vertices=3)
-        ctx.disable(ctx.BLEND)
-    if scale == 1:
-        out = acc
-    else:
-        fpos, fnrm, _fdepth = gbuffer(W, H)
-        up = prog["upsample"]
-        out = ctx.texture((W, H), 1, dtype="f4")
-        out_fbo = ctx.framebuffer([out])
-        for unit, (name, tex) in enumerate((("fine_position", fpos), ("fine_normal", fnrm),
-                                            ("coarse_acc", acc), ("coarse_position", pos),
-                                            ("coarse_normal", nrm))):
-            up[name].value = unit
-            tex.use(unit)
-        up["pitch"].value = (W / w, H / h)
-        up["inv_sigma"].value = 1.0 / (upsample.SIGMA_PLANE * settings.delta)
-        up["normal_power"].value = upsample.NORMAL_POWER
-        up["radius"].value = upsample.RADIUS
-        up["weight_floor"].value = upsample.WEIGHT_FLOOR
-        out_fbo.use()
-        ctx.vertex_array(up, []).render(vertices=3)
-    return np.frombuffer(out.read(), dtype="f4").reshape(H, W)[::-1].copy()
+def gpu_path(renderer, frame, settings, scale):
+    """blender/gpu_preview.py's own GpuPreviewRenderer (its shaders' declarations, textures,
+    framebuffers, blend modes, depth tests and draws) on tests/fake_gpu.py, which stands for
+    Blender's gpu module on the shared moderngl context: (accessibility rows top to bottom, stats,
+    the GL state it left)."""
+    import fake_gpu
+    with fake_gpu.installed(renderer.ctx, renderer._idle_fbo) as module:
+        out, stats = module.GpuPreviewRenderer().render(frame, settings, scale)
+        image = out.read()[..., 0][::-1].copy()
+        state = dict(fake_gpu._state)
+    return image, stats, state
 
 
 @pytest.mark.parametrize("case", [("linear", "objects", 1, False), ("step", "none", 1, False),
@@ -219,10 +125,16 @@ def test_the_gpu_path_equals_the_camera_pass(renderer, case):
     p = camera_model.projection_matrix(cam).astype(np.float32)
     frame = gpu_preview.prepare(soup, camera_model.camera_from_world(cam), p, cam.width, cam.height,
                                 settings, clip_end=cam.clip_end)
-    got = emulate(renderer, frame, settings, scale)
+    got, stats, state = gpu_path(renderer, frame, settings, scale)
+    assert stats["path"] == "gpu" and stats["prisms"] == frame.prisms
+    assert (state["blend"], state["depth_test"], state["depth_mask"], state["culling"]) == \
+        ("NONE", "NONE", True, "NONE")              # Blender's state as it found it
     want, _stats = render_preview(renderer, soup, frame.camera, settings, scale)
     diff = np.abs(got - want)
-    assert diff.mean() < 2e-3 and np.quantile(diff, 0.99) < 0.05, (diff.mean(), diff.max())
+    # the same shaders on one device; the gpu path's infinite far plane and exit-face prisms round
+    # differently (measured: max 3.2e-5, mean 1.3e-7, over the seven cases)
+    assert diff.max() <= claims.limit("gpu_path.max") and diff.mean() <= claims.limit("gpu_path.mean"), \
+        (diff.mean(), diff.max())
     assert (want < 0.9).mean() > 0.02   # something is occluded
     exits = sum(g[2] for g in frame.groups)
     assert (exits > 0) == (view == "inside") and exits < frame.prisms

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import claims
 from aov_addon.core import kernel
 
 CASES = Path(__file__).resolve().parent / "references" / "kernel_cases.npz"
@@ -24,20 +25,20 @@ def ours(cases, falloff, rule, nodes=kernel.DEFAULT_NODES, scale=1.0):
 def test_step_is_exact(cases):
     err = np.abs(ours(cases, "step", "exact") - cases["step"])
     worst = int(np.argmax(err))
-    assert err.max() <= 1e-9, (err.max(), str(cases["label"][worst]))
+    assert err.max() <= claims.limit("kernel.step"), (err.max(), str(cases["label"][worst]))
 
 
 @pytest.mark.parametrize("falloff,key", [("step", "paper_step"), ("linear", "paper_linear")])
 def test_paper_rule(cases, falloff, key):
     err = np.abs(ours(cases, falloff, "paper") - cases[key])
     worst = int(np.argmax(err))
-    assert err.max() <= 1e-9, (err.max(), str(cases["label"][worst]))
+    assert err.max() <= claims.limit("kernel.paper"), (err.max(), str(cases["label"][worst]))
 
 
 def test_linear_is_exact(cases):
     err = np.abs(ours(cases, "linear", "exact") - cases["linear"])
     worst = int(np.argmax(err))
-    assert err.max() <= 1e-9, (err.max(), str(cases["label"][worst]))
+    assert err.max() <= claims.limit("kernel.linear"), (err.max(), str(cases["label"][worst]))
 
 
 def test_linear_quadrature_converges(cases):
@@ -46,7 +47,7 @@ def test_linear_quadrature_converges(cases):
     # measured: 2.4e-3 (4 nodes), 8.3e-4 (8), 1.4e-4 (16); the kinks of step(s) where the sphere
     # starts to cut an edge or passes a corner limit the order
     assert errors[16] <= 2e-4, errors
-    assert errors[kernel.DEFAULT_NODES] <= 3e-3, errors
+    assert errors[kernel.DEFAULT_NODES] <= claims.limit("kernel.quadrature"), errors
     assert errors[16] < errors[4] < errors[2], errors
 
 

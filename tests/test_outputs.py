@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+import needs
+
 from aov_addon.core import files
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,8 +66,8 @@ def test_output_names_are_checked_before_the_bake(tmp_path, name, why):
     assert not any(tmp_path.iterdir())
 
 
-@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
 def test_a_device_is_not_an_output(tmp_path):
+    needs.need(os.path.exists("/dev/full"), "/dev/full")
     proc = cli("bake", BOXES, "--target", "camera", "--out", "/dev/full")
     assert proc.returncode == 2 and "/dev/full" in proc.stderr and "not a regular file" in proc.stderr
 
@@ -149,12 +151,12 @@ bpy.ops.wm.save_as_mainfile(filepath={str(scene)!r})
     assert '"objects": ["Box,Base", "Floor"]' in proc.stdout
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="mounts a tiny tmpfs")
 def test_a_full_disk_says_so(tmp_path):
+    needs.need(os.geteuid() == 0, "root, to mount a tiny tmpfs")
     full = tmp_path / "full"
     full.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(full)]).returncode != 0:
-        pytest.skip("cannot mount a tmpfs here")
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(full)]).returncode == 0
+    needs.need(mounted, "a tmpfs mount")
     try:
         proc = cli("bake", BOXES, "--target", "vertex", "--objects", "Floor", "--save", full / "out.blend")
         assert proc.returncode != 0

@@ -3,6 +3,8 @@ the δ-ball, however far its corners are (float32 holds the pieces near each rec
 import numpy as np
 import pytest
 
+import claims
+
 from aov_addon.core import precision
 from aov_addon.core.gather import GatherRenderer, Occluders
 from aov_addon.core.settings import BakeSettings
@@ -23,9 +25,15 @@ def cube_on_floor(half: float) -> TriangleSoup:
 @pytest.mark.parametrize("delta", [1.0, 10.0])
 @pytest.mark.parametrize("falloff", ["linear", "step"])
 def test_cube_on_a_huge_floor_is_the_cube_on_a_small_one(renderer, delta, falloff):
-    """A cube on a 10 km floor, and on a floor 1e7 across, equals the cube on a 20 m floor within
-    1e-3 per pixel (camera pass) and per receiver (gather: the vertex and texture targets'
-    path). Before the cut: speckles, the contact shadow gone, a mean of 0.12 at 1e7."""
+    """A cube on a 10 km floor, and on a floor 1e7 across, equals the cube on a 20 m floor per pixel
+    (camera pass) and per receiver (gather: the vertex and texture targets' path), within the
+    README's limits (measured 6e-6 at δ = 1; 8.8e-5 linear and 6.2e-4 step at δ = 10, where the
+    floor's float32 plane is coarser relative to δ's pieces). Before the cut: speckles, the contact
+    shadow gone, a mean of 0.12 at 1e7."""
+    limits = {(1.0, "linear"): claims.limit("precision.huge_floor.1"),
+              (1.0, "step"): claims.limit("precision.huge_floor.1"),
+              (10.0, "linear"): claims.limit("precision.huge_floor.10.linear"),
+              (10.0, "step"): claims.limit("precision.huge_floor.10.step")}
     settings = BakeSettings(delta, falloff)
     small = renderer.render(cube_on_floor(10.0), CAMERA, settings)
     rng = np.random.default_rng(0)
@@ -41,9 +49,9 @@ def test_cube_on_a_huge_floor_is_the_cube_on_a_small_one(renderer, delta, fallof
         huge = renderer.render(cube_on_floor(half), CAMERA, settings)
         cover = huge.coverage & small.coverage
         assert cover.sum() > 0.9 * small.coverage.sum()
-        assert np.abs(huge.accessibility - small.accessibility)[cover].max() <= 1e-3
+        assert np.abs(huge.accessibility - small.accessibility)[cover].max() <= limits[(delta, falloff)]
         far = gather.run(receivers, normals, Occluders.from_soup(cube_on_floor(half), settings), settings)
-        assert np.abs(far.accessibility - near).max() <= 1e-3
+        assert np.abs(far.accessibility - near).max() <= limits[(delta, falloff)]
 
 
 @pytest.mark.parametrize("size", [1e4, 1e5, 1e7])
@@ -115,7 +123,7 @@ def test_any_delta_matches_the_float64_kernel(renderer, falloff):
         if delta <= 1e12:   # beyond, float64's own products of δ-units underflow: the limit
             want = np.clip(1.0 - numpy_occlusion_sum(result, soup, cam, settings), 0.0, 1.0)
             diff = np.abs(result.accessibility - want)[result.coverage]
-            assert diff.max() <= 1e-4, (delta, diff.max())
+            assert diff.max() <= claims.limit("precision.any_delta"), (delta, diff.max())
         means.append(float(result.accessibility[result.coverage].mean()))
     assert means[0] > 0.999 and means[2] < 0.97           # tiny δ: nothing within reach
     assert max(means[4:]) - min(means[4:]) <= 1e-4        # the limit, from δ = 1e6 on
@@ -143,7 +151,7 @@ def test_any_delta_in_the_gather(renderer, falloff):
         if delta <= 1e12:
             want = np.array([1.0 - min(1.0, kernel.occlusion((occ.positions - x) / delta, np.broadcast_to(n, (len(occ), 3)),
                                                              occ.two_sided, falloff).sum()) for x, n in zip(pos, nrm)])
-            assert np.abs(got - want).max() <= 1e-4, delta
+            assert np.abs(got - want).max() <= claims.limit("precision.any_delta"), delta
         results.append(got)
     assert results[0].min() > 0.999 and results[-1].max() < 0.999
     assert np.abs(results[-1] - results[4]).max() <= 1e-4

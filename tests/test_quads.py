@@ -8,7 +8,7 @@ from aov_addon.core.camera_pass import prisms_containing_eye
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import CameraParams, TriangleSoup
 from aov_addon.core.tolerance import TOL
-from geometry import look_at, quad_triangles
+from geometry import look_at, point_triangle_distance, quad_triangles
 from test_gl_pass import numpy_occlusion_sum
 
 
@@ -100,22 +100,15 @@ def test_quad_box_containing_eye_matches_its_triangles():
     rng = np.random.default_rng(5)
     q, tris = random_quads(rng, 40)
     reach = 0.5
-    for _ in range(20):
-        eye = rng.normal(size=3) * 2.0
-        near = kernel_distance(tris - eye) <= reach
+    near_total = 0
+    for i in range(60):    # eyes near a quad's corner (most within reach of a triangle) or anywhere
+        eye = q[i % 40, rng.integers(4)] + rng.normal(size=3) * 0.4 if i < 40 else rng.normal(size=3) * 2.0
+        near = point_triangle_distance(eye[None], tris)[0] <= reach
         inside = prisms_containing_eye((q - eye)[None].reshape(-1, 4, 3), reach, "PERSP")
         near_quad = near[:40] | near[40:]
         assert not (near_quad & ~inside).any()
-
-
-def kernel_distance(tris):
-    """(n,) float64: distance from the origin to each triangle (n, 3, 3)."""
-    out = np.empty(len(tris))
-    for i, (a, b, c) in enumerate(tris):
-        samples = [a * u + b * v + c * (1 - u - v) for u in np.linspace(0, 1, 21)
-                   for v in np.linspace(0, 1 - u, max(2, int(21 * (1 - u))))]
-        out[i] = np.min(np.linalg.norm(samples, axis=1))
-    return out
+        near_total += int(near_quad.sum())
+    assert near_total >= 60, near_total      # the check has cases to fail on
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])

@@ -295,6 +295,21 @@ def test_point_triangle_distance():
         assert d <= brute + 1e-12 and brute - d < 2e-2
 
 
+def test_vectorised_point_triangle_distance_is_the_mpmath_one():
+    """tests/geometry.py's float64 twin (used by the gather's and the quads' set checks) against
+    the mpmath distance, on triangles of every size, slivers and a degenerate one."""
+    from geometry import point_triangle_distance as vectorised
+    rng = np.random.default_rng(8)
+    tris = rng.normal(size=(40, 3, 3)) * rng.choice([0.01, 1.0, 30.0], 40)[:, None, None]
+    tris[0, 2] = tris[0, 0] + 1e-7 * (tris[0, 1] - tris[0, 0])          # a sliver
+    tris[1, 2] = tris[1, 1]                                              # no area
+    points = rng.normal(size=(25, 3)) * 3.0
+    got = vectorised(points, tris)
+    want = np.array([[point_triangle_distance(p, t) for t in tris] for p in points])
+    assert got.shape == (25, 40)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
 # ---------------------------------------------------------------------------------------------
 # the cached cases used by the kernel's tests
 # ---------------------------------------------------------------------------------------------

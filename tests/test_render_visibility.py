@@ -1,11 +1,14 @@
-"""Bakes see the scene Cycles renders (issue 12.4), not the viewport's: render visibility of
+"""Bakes see the scene Cycles renders, not the viewport's: render visibility of
 objects and collections, the view layer's eye icons, modifiers' render switches and Subdivision's
 render levels (blender/extract.py: as_rendered), checked against a Cycles render of the same file;
 and the scene is left exactly as it was."""
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import claims
+import needs
+
+bpy = needs.module("bpy")
 
 from aov_addon.blender.extract import as_rendered, camera_params, extract_soup  # noqa: E402
 from aov_addon.core.settings import BakeSettings  # noqa: E402
@@ -120,5 +123,5 @@ def test_bake_matches_a_cycles_render_of_the_same_file(renderer):
     before = error_stats(old.accessibility, a, b, old.coverage & (alpha > 0.5))
     print("rendered scene", now["rmse"], "viewport scene", before["rmse"])
     assert (ours.coverage != (alpha > 0.5)).mean() < 0.02
-    assert now["rmse"] <= 0.01, now   # measured 0.0011 (the viewport scene: 0.115)
-    assert before["rmse"] > 2 * now["rmse"], (before, now)
+    assert now["rmse"] <= claims.limit("render.visibility"), now
+    assert before["rmse"] > 0.05 > 10 * now["rmse"], (before, now)      # measured 0.115

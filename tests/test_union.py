@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import claims
 from aov_addon.core import camera as camera_model
 from aov_addon.core import kernel, raymask, shader_source
 from aov_addon.core.camera_pass import edge_table_texture, kernel_defines
@@ -308,7 +309,7 @@ def test_glsl_kernel_on_the_mpmath_cases(gl_renderer, falloff):
     err = np.abs(got - cases[falloff])
     worst = int(np.argmax(err))
     assert np.isfinite(got).all()
-    assert err.max() <= TOL.gl_vs_numpy, (err.max(), str(cases["label"][worst]))
+    assert err.max() <= {"step": claims.limit("glsl.mpmath.step"), "linear": claims.limit("glsl.mpmath.linear")}[falloff], (err.max(), str(cases["label"][worst]))
     assert (cases[falloff] > 0.01).sum() > 30   # the cases occlude
 
 
@@ -455,7 +456,9 @@ def test_coincident_copies_occlude_as_one(renderer, falloff):
     # copies add up there, by at most what a triangle can occlude between the rays
     shaded = floor & (once.accessibility < 0.95)
     assert shaded.sum() > 60 and diff[shaded].max() <= 1e-4
-    assert diff[floor].max() <= 0.01
+    assert diff[floor].max() <= claims.limit("union.copies.floor")
+    on_boxes = once.coverage & ~floor
+    assert on_boxes.sum() > 100 and diff[on_boxes].max() <= claims.limit("union.copies.boxes")
     assert (np.abs(summed.accessibility - once.accessibility)[floor] > 0.05).sum() > 20  # the sum counts them twice
 
 

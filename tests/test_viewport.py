@@ -7,6 +7,8 @@ import time
 import numpy as np
 import pytest
 
+import claims
+
 from aov_addon.core import camera as camera_model
 from aov_addon.core.soup import CameraParams
 from aov_addon.core.viewport import camera_from_matrices
@@ -77,7 +79,8 @@ def test_preview_of_the_camera_matrices_is_the_camera_bake(renderer):
                                 camera_model.projection_matrix(cam).astype(np.float32),
                                 cam.width, cam.height, clip_end=cam.clip_end)
     full, _ = render_preview(renderer, soup, view, settings, 1)
-    assert np.mean(np.abs(full - bake)) < 2e-3
+    # one pass of the same matrices, rebuilt from the view (measured max 6e-8)
+    assert np.abs(full - bake).max() <= claims.limit("preview.camera_bake")
     for scale in (2, 4):
         low, stats = render_preview(renderer, soup, view, settings, scale)
         assert low.shape == bake.shape and stats["sparse"] == scale
@@ -97,4 +100,4 @@ def test_gpu_upsampling_equals_the_numpy_upsampling(renderer, scale):
     cpu = render_sparse(renderer, soup, cam, settings, scale).accessibility
     assert stats["sparse"] == scale and gpu.shape == cpu.shape
     diff = np.abs(gpu - cpu)
-    assert diff.mean() < 1e-4 and np.mean(diff > 1e-3) < 1e-3, (diff.mean(), diff.max())
+    assert diff.mean() <= claims.limit("upsample.numpy") and np.mean(diff > 1e-3) < 1e-3, (diff.mean(), diff.max())
