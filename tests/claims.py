@@ -1,10 +1,11 @@
-"""Every number the README states that a test asserts: the README's words, the limit the test
+"""Every number the README or docs/ state that a test asserts: their words, the limit the test
 asserts, the last measurement and the test.
 
 Tests read their limits from here (``claims.limit(key)``, or ``claims.group(prefix)`` for a table);
-tests/test_claims.py checks that the README still says each phrase, that each named test exists in
-a file that names the claim, that each measurement is within its limit with the headroom stated
-(at most 3× unless ``note`` says why), and that docs/CLAIMS.md is this table:
+tests/test_claims.py checks that the README or docs/ (README.md and docs/*.md but docs/CLAIMS.md)
+still say each phrase, that each named test exists in a file that names the claim, that each
+measurement is within its limit with the headroom stated (at most 3× unless ``note`` says why), and
+that docs/CLAIMS.md is this table:
 
     .venv/bin/python tests/claims.py > docs/CLAIMS.md
 """
@@ -15,9 +16,9 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Claim:
-    readme: str              # the README's words, verbatim (whitespace aside)
+    readme: str              # the words of the README or docs/, verbatim (whitespace aside)
     limit: float             # what the test asserts: value ≤ limit (≥ where at_least)
-    measured: float | None   # the last measurement (None: the README states the bound itself)
+    measured: float | None   # the last measurement (None: the docs state the bound itself)
     test: str                # tests/FILE.py::FUNCTION
     note: str = ""           # why the headroom, where it is over 3×
     at_least: bool = False
@@ -25,7 +26,8 @@ class Claim:
 
 
 def _table_rows(prefix, test, rows, bias_limit, bias_note):
-    """Claims of a README accuracy table: per row key, (row prefix, RMSE limit, RMSE, |bias|)."""
+    """Claims of an accuracy table (docs/accuracy.md): per row key, (row prefix, RMSE limit, RMSE,
+    |bias|)."""
     out = {}
     for key, (row, rmse_limit, rmse, bias) in rows.items():
         out[f"{prefix}.{key}.rmse"] = Claim(row, rmse_limit, rmse, test)
@@ -41,7 +43,7 @@ ZERO_BIAS = ("a bias the README rounds to ±0.0000–0.0005: the limit is well u
              "so that the bias check can fail on its own")
 
 CLAIMS: dict[str, Claim] = {
-    # -- the kernel against mpmath (README: What it computes; Accuracy against Cycles)
+    # -- the kernel against mpmath (docs/design.md: What it computes; docs/accuracy.md)
     "kernel.linear": Claim("it matches the independent mpmath reference within 1.1e-13", 2e-13, 1.08e-13,
                            "tests/test_kernel.py::test_linear_is_exact"),
     "kernel.step": Claim("within 1.4e-15 for step and 4e-16 for the paper rule", 1e-14, 1.33e-15,
@@ -54,7 +56,7 @@ CLAIMS: dict[str, Claim] = {
                               "tests/test_union.py::test_glsl_kernel_on_the_mpmath_cases"),
     "glsl.mpmath.linear": Claim("within 1.1e-5 (step) and 5.1e-5 (linear) of the reference", 1e-4, 5.1e-5,
                                 "tests/test_union.py::test_glsl_kernel_on_the_mpmath_cases"),
-    # -- fuzzing: |GL − twin| over 10⁶ cases a falloff (README: What it computes)
+    # -- fuzzing: |GL − twin| over 10⁶ cases a falloff (docs/design.md: What it computes)
     "fuzz.random.step": Claim("2.7e-6 / 4.3e-5 random", 7e-6, 2.65e-6, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.random.linear": Claim("2.7e-6 / 4.3e-5 random", 1e-4, 4.30e-5, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.tiny.step": Claim("7.3e-7 tiny", 2e-6, 7.19e-7, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
@@ -72,7 +74,7 @@ CLAIMS: dict[str, Claim] = {
     "fuzz.touching.step": Claim("8.8e-4 touching a corner", 2e-3, 8.82e-4, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.touching.linear": Claim("8.8e-4 touching a corner", 2e-3, 8.82e-4, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.twin_mpmath": Claim("within 2.1e-8. The fuzzing", 5e-8, 2.1e-8, "tests/test_fuzz.py::test_twin_against_mpmath_on_random_cases"),
-    # -- huge inputs (README: Any δ; Huge triangles)
+    # -- huge inputs (docs/design.md: Any δ; Huge triangles)
     "precision.any_delta": Claim("the camera pass and the gather equal the float64 kernel at that δ within 1e-4", 1e-4, None,
                                  "tests/test_precision.py::test_any_delta_matches_the_float64_kernel"),
     "precision.huge_floor.1": Claim("within 6e-6 (δ = 1)", 1.5e-5, 5.9e-6,

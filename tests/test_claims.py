@@ -1,6 +1,8 @@
-"""The README's numbers and the tests that assert them agree (tests/claims.py): each phrase is in
-the README, each named test exists in a file that reads the claim, each measurement is within its
-limit with the headroom stated, and docs/CLAIMS.md is the table of them all."""
+"""The numbers of the README and docs/ and the tests that assert them agree (tests/claims.py): each
+phrase is in the README or docs/ (README.md and every docs/*.md but the generated docs/CLAIMS.md,
+which quotes every phrase and so would make the check unable to fail), each named test exists in a
+file that reads the claim, each measurement is within its limit with the headroom stated, and
+docs/CLAIMS.md is the table of them all."""
 import ast
 import re
 from pathlib import Path
@@ -16,12 +18,15 @@ def flat(text: str) -> str:
     return re.sub(r"\s+", " ", text)
 
 
-README = flat((ROOT / "README.md").read_text(encoding="utf-8"))
+DOCS = [ROOT / "README.md"] + sorted(p for p in (ROOT / "docs").glob("*.md")
+                                    if p.name != "CLAIMS.md")
+TEXTS = [flat(p.read_text(encoding="utf-8")) for p in DOCS]  # README.md, then docs/*.md
 
 
 @pytest.mark.parametrize("key", sorted(claims.CLAIMS))
 def test_the_readme_says_it(key):
-    assert flat(claims.CLAIMS[key].readme) in README, claims.CLAIMS[key].readme
+    """The phrase is in README.md or a docs/*.md (docs/CLAIMS.md excluded)."""
+    assert any(flat(claims.CLAIMS[key].readme) in text for text in TEXTS), claims.CLAIMS[key].readme
 
 
 @pytest.mark.parametrize("key", sorted(claims.CLAIMS))
@@ -43,7 +48,7 @@ def test_the_test_exists_and_reads_the_claim(key):
 @pytest.mark.parametrize("key", sorted(claims.CLAIMS))
 def test_the_measurement_is_within_the_limit_with_stated_headroom(key):
     c = claims.CLAIMS[key]
-    if c.measured is None:      # the README states the asserted bound itself
+    if c.measured is None:      # the README or docs/ state the asserted bound itself
         assert c.limit > 0
         return
     if c.at_least:
@@ -56,4 +61,5 @@ def test_the_measurement_is_within_the_limit_with_stated_headroom(key):
 def test_docs_claims_is_the_table():
     assert (ROOT / "docs" / "CLAIMS.md").read_text(encoding="utf-8") == claims.table(), \
         "rerun: .venv/bin/python tests/claims.py > docs/CLAIMS.md"
-    assert "docs/CLAIMS.md" in README
+    assert any("docs/CLAIMS.md" in text for text in TEXTS), \
+        "the README or docs/ should point to docs/CLAIMS.md"
