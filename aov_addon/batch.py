@@ -1,7 +1,7 @@
 """Batches for the bake command: several .blend files and ``--frames A-B`` in one call.
 
-bpy cannot be imported here. ``expand`` turns one parsed command line into one argument set per
-(scene, frame), each with its own output paths:
+bpy cannot be imported here. ``expand`` turns the command line's scene files, frames and target into one
+job per (scene, frame), each with its own output paths:
 
 * ``--frames A-B`` (or a single ``N``) bakes each frame; a path's last run of ``#`` becomes the
   frame number padded to the run's length, as in Blender's output paths (``out/shot_####.exr`` →
@@ -13,17 +13,19 @@ bpy cannot be imported here. ``expand`` turns one parsed command line into one a
 """
 from __future__ import annotations
 
-import argparse
 import os
 import re
+from dataclasses import dataclass, replace
 from pathlib import Path
+
+from .core.errors import AOVError
 
 # argument name -> the extension a folder output gets
 PATH_ARGS = {"out": ".exr", "preview": ".png", "save": ".blend"}
 MAX_FRAMES = 100000
 
 
-class BatchError(ValueError):
+class BatchError(AOVError, ValueError):
     """A batch that cannot run, with a sentence that says what to change."""
 
 
@@ -73,22 +75,30 @@ def scene_path(template: str, scene: str, suffix: str, several: bool) -> str:
     return template
 
 
-def expand(args: argparse.Namespace) -> list[argparse.Namespace]:
-    """One argument set per (scene, frame); each has ``scene`` (one path) and ``frame`` (int or
-    None), and its own output paths. Two bakes never write the same file."""
-    scenes = list(args.scene) if isinstance(args.scene, (list, tuple)) else [args.scene]
-    frames = parse_frames(getattr(args, "frames", None))
+@dataclass(frozen=True)
+class Job:
+    """One bake of a batch: a scene file, a frame (None: its current one) and the target with
+    this bake's own output paths."""
+    scene: str
+    frame: int | None
+    target: object
+
+
+def expand(scenes, frames: str | None, target) -> list[Job]:
+    """One job per (scene, frame) of ``scenes`` (paths) and ``frames`` ('A-B', 'N' or None), each
+    with its own output paths (``target``'s ``out``, ``preview``, ``save`` as templates). Two bakes
+    never write the same file."""
+    frame_list = parse_frames(frames)
     several = len(scenes) > 1
     jobs, seen = [], {}
     for scene in scenes:
-        for frame in (frames or [None]):
-            job = argparse.Namespace(**vars(args))
-            job.scene, job.frame = scene, frame
+        for frame in (frame_list or [None]):
+            paths = {}
             for arg, suffix in PATH_ARGS.items():
-                template = getattr(args, arg, None)
+                template = getattr(target, arg, None)
                 if template is None:
                     continue
-                path = scene_path(str(template), scene, suffix, several)
+                path = scene_path(str(template), str(scene), suffix, several)
                 if frame is not None:
                     path = frame_path(path, frame)
                 key = os.path.normcase(os.path.abspath(path))
@@ -96,8 +106,8 @@ def expand(args: argparse.Namespace) -> list[argparse.Namespace]:
                     raise BatchError(f"{scene} and {seen[key]} would both write {path}; give each "
                                      "its own output (use {name} or a folder, and # for frames)")
                 seen[key] = f"{scene}" + (f" frame {frame}" if frame is not None else "")
-                setattr(job, arg, path)
-            jobs.append(job)
+                paths[arg] = Path(path)
+            jobs.append(Job(str(scene), frame, replace(target, **paths)))
     return jobs
 
 

@@ -17,19 +17,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import sys
 import threading
-import time
+from dataclasses import replace
 from pathlib import Path
 
+from .core.errors import AOVError, BakeError
 from .core.kernel import DEFAULT_NODES, FALLOFFS
-from .core.settings import COMPENSATIONS, DEFAULT_COMPENSATION, RULES, BakeSettings, SettingsError, check_resolution
-
-TARGETS = ("camera", "vertex", "texture")
-
-
-class BakeError(RuntimeError):
-    """A bake that cannot run, with a sentence that says what to change."""
+from .core.options import TARGETS, CameraTarget, KernelOptions, TextureTarget, VertexTarget
+from .core.progress import Progress
+from .core.settings import COMPENSATIONS, DEFAULT_COMPENSATION, RULES, check_resolution
 
 
 class _Parser(argparse.ArgumentParser):
@@ -70,8 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--height", type=int)
     bake.add_argument("--out", help="OpenEXR file to write (camera and texture targets)")
     bake.add_argument("--preview", help="also write an 8-bit PNG preview here")
-    bake.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
-    # vertex and texture targets (blender/cli_targets.py)
+    bake.add_argument("--quiet", action="store_true",
+                      help="no progress on stderr (by default: a bar on a terminal, a line every "
+                      "few seconds in a log); stdout's last line is the JSON report either way")
+    # vertex and texture targets
     bake.add_argument("--objects", action="append",
                       help="vertex, texture: the receiving meshes, NAME[,NAME…]; repeat it, or write "
                       r"a comma in a name as \, (--objects 'A\,B')")
@@ -107,136 +108,110 @@ def _name(text: str) -> str:
     return text
 
 
-def _scene_delta(scene):
-    # the add-on's Scene.aov.delta is stored as this custom property (blender/properties.py)
-    value = scene.get("aov_delta") if hasattr(scene, "get") else None
-    if value is None:
-        return None
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise BakeError(f"the scene's aov_delta property is {value!r}, not a distance; set the AOV "
-                        "distance in the scene, or pass --delta") from None
+def options(args) -> tuple[KernelOptions, object]:
+    """The parsed arguments as frozen options (the namespace goes no further than this module);
+    everything checkable without the scene is checked here."""
+    kernel = KernelOptions(args.delta, args.falloff, args.rule, args.nodes, args.compensation)
+    if args.delta is not None:
+        kernel.settings()
+    if args.target == "camera":
+        return kernel, _camera_target(args)
+    if args.width is not None or args.height is not None or args.camera is not None:
+        raise BakeError(f"--width, --height and --camera are for the camera target, not --target {args.target}")
+    objects = tuple(_names(args.objects))
+    if not objects:
+        raise BakeError(f"--target {args.target} needs --objects NAME[,NAME…], the meshes that receive the bake")
+    if args.target == "vertex":
+        return kernel, _vertex_target(args, objects)
+    return kernel, _texture_target(args, objects)
 
 
-def bake(args, log=print) -> dict:
-    """Run one bake from parsed arguments; returns the JSON-able report."""
-    from .core import image_io
-
-    scene_path = Path(args.scene)
-    if scene_path.is_dir():
-        raise BakeError(f"{scene_path} is a folder; give the .blend file to bake")
-    if not scene_path.is_file():
-        raise BakeError(f"scene file not found: {scene_path}")
-    if args.target != "camera":  # vertex and texture bakes
-        from .blender.cli_targets import bake_target
-        return bake_target(args, scene_path, _scene_delta, BakeError)
+def _camera_target(args) -> CameraTarget:
+    from .core.upsample import check_sparse
     if args.out is None:
         raise BakeError("the camera target needs --out OUT.exr")
-    if args.delta is not None:
-        BakeSettings(args.delta, args.falloff, args.rule, args.nodes, args.compensation)
     if (args.width is None) != (args.height is None):
         raise BakeError("give both --width and --height, or neither")
     if args.width is not None:
         check_resolution(args.width, args.height)
-    from .core.upsample import check_sparse
-    try:
-        check_sparse(args.sparse, args.width or 1 << 20, args.height or 1 << 20)
-    except ValueError as error:
-        raise BakeError(str(error)) from None
-    out = image_io.check_output(args.out, "--out", inputs=[scene_path])
-    preview = (image_io.check_output(args.preview, "--preview", image_io.PREVIEW_SUFFIXES, [scene_path])
-               if args.preview else None)
-    if preview is not None and preview.resolve() == out.resolve():
-        raise BakeError("--preview must be another file than --out")
+    check_sparse(args.sparse, args.width or 1 << 20, args.height or 1 << 20)
+    return CameraTarget(camera=args.camera, width=args.width, height=args.height, sparse=args.sparse,
+                        out=args.out, preview=args.preview)
 
-    import bpy  # only here: the rest of the command line works without Blender
 
-    from .blender import images as image_files  # OpenImageIO, or Blender's writer where it is missing
-    from .blender.extract import as_rendered, camera_params, extract_soup
+def _vertex_target(args, objects) -> VertexTarget:
+    if args.save is None:
+        raise BakeError("--target vertex writes colour attributes into the scene: give --save OUT.blend "
+                        "(SCENE.blend itself is never written)")
+    for flag in ("out", "preview", "uv", "size", "image"):
+        if getattr(args, flag) is not None:
+            raise BakeError(f"--{flag} is for the camera and texture targets, not --target vertex")
+    return VertexTarget(objects=objects, attribute=args.attribute or "AOV", domain=args.domain or "POINT",
+                        mode=args.vertex_mode or "point", data_type=args.color_type or "FLOAT_COLOR",
+                        replace=args.replace, save=args.save)
 
-    try:
-        bpy.ops.wm.open_mainfile(filepath=str(scene_path.resolve()), load_ui=False)
-    except RuntimeError as error:
-        raise BakeError(f"cannot open {scene_path}: {str(error).strip().splitlines()[-1]}") from None
-    start = time.perf_counter()
-    scene = bpy.context.scene
-    if getattr(args, "frame", None) is not None:
-        scene.frame_set(args.frame)
-    delta = args.delta if args.delta is not None else _scene_delta(scene)
-    if delta is None:
-        raise BakeError("no --delta given and the scene has no AOV distance set; pass --delta in scene units")
-    settings = BakeSettings(delta, args.falloff, args.rule, args.nodes, args.compensation)
 
-    camera_object = None
-    if args.camera:
-        camera_object = bpy.data.objects.get(args.camera)
-        if camera_object is None:
-            raise BakeError(f"no object named {args.camera!r} in {scene_path.name}")
-    try:
-        cam = camera_params(scene, camera_object)
-    except ValueError as error:
-        raise BakeError(str(error)) from None
-    if args.width is not None:
-        from dataclasses import replace
-        cam = replace(cam, width=int(args.width), height=int(args.height))
-    check_resolution(cam.width, cam.height)
-    try:
-        check_sparse(args.sparse, cam.width, cam.height)
-    except ValueError as error:
-        raise BakeError(str(error)) from None
+def _texture_target(args, objects) -> TextureTarget:
+    from .core.bake_targets import check_texture
+    if args.out is None:
+        raise BakeError("--target texture needs --out OUT.exr (or .png)")
+    if args.size is None:
+        raise BakeError("--target texture needs --size N, the texture's width and height in texels")
+    margin = 16 if args.margin is None else args.margin
+    check_texture(args.size, args.supersample or 1, margin)
+    if args.image is not None and args.save is None:
+        raise BakeError("--image names the Blender image of the saved scene: give --save OUT.blend too")
+    image = (args.image or f"AOV_{objects[0]}") if args.save is not None else None
+    return TextureTarget(objects=objects, uv=args.uv or "", size=args.size, margin=margin,
+                         supersample=args.supersample or 1, out=args.out, preview=args.preview,
+                         image=image, replace=args.replace, save=args.save)
 
-    with as_rendered(bpy.context) as depsgraph:   # the scene Cycles renders, not the viewport's
-        soup = extract_soup(depsgraph)
-    if len(soup) == 0 or not soup.valid.any():
-        raise BakeError(f"{scene_path.name} has no visible mesh with faces to bake")
 
-    from .core.camera_pass import CameraPassRenderer
-    from .core.upsample import render_sparse
-    renderer = CameraPassRenderer()
-    result = render_sparse(renderer, soup, cam, settings, args.sparse)
-    rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
-    image_files.write_exr(out, rgba, {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff})
-    if preview is not None:
-        image_files.write_png(preview, rgba)
-    seconds = time.perf_counter() - start
-    covered = result.accessibility[result.coverage]
-    report = {
-        "seconds": round(seconds, 6),
-        "triangles": int(soup.valid.sum()),
-        "pixels": int(cam.width * cam.height),
-        "gl_renderer": renderer.renderer,
-        "target": "camera",
-        "width": int(cam.width),
-        "height": int(cam.height),
-        "delta": settings.delta,
-        "falloff": settings.falloff,
-        "rule": settings.rule,
-        "compensation": settings.compensation,
-        "sparse": int(args.sparse),
-        "prisms": result.stats["prisms"],
-        "quad_prisms": result.stats.get("quad_prisms", result.stats.get("coarse_quad_prisms", 0)),
-        "covered_pixels": int(result.coverage.sum()),
-        "mean_accessibility": float(covered.mean()) if covered.size else 1.0,
-        "out": str(out),
-        "timings": {k: round(v, 6) for k, v in result.stats.items() if k.startswith("seconds_")},
-    }
-    from .blender.extract import missing_libraries
-    from .core.soup import dropped
-    report["dropped_triangles"], warnings = dropped(soup)
-    report["warnings"] = warnings + missing_libraries()
-    for warning in report["warnings"]:
-        print(f"aov: warning: {warning}", file=sys.stderr)
-    stats = {k.removeprefix("coarse_"): v for k, v in result.stats.items()}  # a sparse pass's coarse pass
-    report["gpu_bytes"] = int(stats.get("gpu_bytes", 0))
-    if "settings_used" in stats:  # a δ far beyond the scene runs at its limit (settings.for_extent)
-        report["settings_used"] = stats["settings_used"]
-    if settings.compensation == "union":
-        from .core.raymask import json_report
-        report["union"] = json_report(stats)
-    if preview is not None:
-        report["preview"] = str(preview)
-    return report
+def _names(values) -> list[str]:
+    """The object names of every --objects value: split at commas, a backslash-escaped comma
+    (A\\,B) kept in the name."""
+    out = []
+    for text in values or []:
+        parts = re.split(r"(?<!\\),", text)
+        out += [p.replace("\\,", ",").strip() for p in parts if p.strip()]
+    return out
+
+
+def checked(job):
+    """``job`` (batch.Job) with its scene file and output paths checked, before any bake: the
+    paths as the target's Paths, never the scene being baked, ``--preview`` ≠ ``--out``."""
+    from .core import image_io
+    scene, target = Path(job.scene), job.target
+    if scene.is_dir():
+        raise BakeError(f"{scene} is a folder; give the .blend file to bake")
+    if not scene.is_file():
+        raise BakeError(f"scene file not found: {scene}")
+    paths = {}
+    if getattr(target, "out", None) is not None:
+        paths["out"] = image_io.check_output(target.out, "--out", inputs=[scene])
+    if getattr(target, "preview", None) is not None:
+        paths["preview"] = image_io.check_output(target.preview, "--preview", image_io.PREVIEW_SUFFIXES, [scene])
+    if getattr(target, "save", None) is not None:
+        paths["save"] = _check_save(target.save, scene)
+    resolved = [p.resolve() for p in paths.values()]
+    if len(set(resolved)) != len(resolved):
+        raise BakeError("--preview must be another file than --out" if target.kind == "camera"
+                        else "--out, --preview and --save must be different files")
+    return replace(job, target=replace(target, **paths))
+
+
+def _check_save(save, scene_path: Path) -> Path:
+    from .core import image_io
+    save = image_io.check_writable(save)
+    if save.suffix.lower() != ".blend":
+        raise BakeError(f"--save must name a .blend file, got {save}")
+    same = save.resolve() == scene_path.resolve()
+    if not same and save.exists():
+        same = os.path.samefile(save, scene_path)
+    if same:
+        raise BakeError(f"--save {save} is the scene being baked, which is never overwritten; "
+                        "give another file")
+    return save
 
 
 def _loaded_blend() -> str:
@@ -252,33 +227,24 @@ def _loaded_blend() -> str:
 
 
 def bake_all(args, log=print) -> dict:
-    """Every (scene, frame) of the command line (batch.py): all scene files and output folders are
+    """Every (scene, frame) of the command line (batch.py): all scene files and outputs are
     checked before the first bake. With more than one bake each prints its own JSON line (with
     ``scene`` and ``frame``) as it ends, and the returned last line is ``batch.summary``."""
     from . import batch
-    from .core import image_io
-
-    if not args.scene:
-        args.scene = [_loaded_blend()]
-    try:
-        jobs = batch.expand(args)
-    except batch.BatchError as error:
-        raise BakeError(str(error)) from None
-    for job in jobs:
-        if Path(job.scene).is_dir():
-            raise BakeError(f"{job.scene} is a folder; give the .blend file to bake")
-        if not Path(job.scene).is_file():
-            raise BakeError(f"scene file not found: {job.scene}")
-        for arg in batch.PATH_ARGS:
-            if getattr(job, arg, None):
-                if arg in ("out", "preview"):
-                    image_io.check_output(getattr(job, arg), f"--{arg}", image_io.OUTPUT_SUFFIXES if arg == "out"
-                                          else image_io.PREVIEW_SUFFIXES, [job.scene])
-                else:
-                    image_io.check_writable(getattr(job, arg))
+    kernel, target = options(args)
+    jobs = [checked(job) for job in batch.expand(args.scene or [_loaded_blend()], args.frames, target)]
+    from .blender.jobs import bake_file  # only here: the checks above work without Blender
     reports = []
     for job in jobs:
-        report = bake(job)
+        label = Path(job.scene).name + (f" frame {job.frame}" if job.frame is not None else "")
+        progress = None if args.quiet else Progress(label)
+        try:
+            report = bake_file(Path(job.scene), job.frame, kernel, job.target, progress)
+        finally:
+            if progress is not None:
+                progress.close()
+        for warning in report["warnings"]:
+            print(f"aov: warning: {warning}", file=sys.stderr)
         if job.frame is not None:
             report["frame"] = job.frame
         if len(jobs) > 1:
@@ -320,7 +286,7 @@ def main(argv=None) -> int:
         return 128 + int(signum)
     except SystemExit as exit_:  # --help
         return int(exit_.code or 0)
-    except (BakeError, SettingsError, OSError) as error:
+    except (AOVError, OSError) as error:
         print(f"aov: error: {error}", file=sys.stderr)
         return 2
     except Exception as error:  # GL or Blender failures: one line, non-zero

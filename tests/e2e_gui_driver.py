@@ -142,7 +142,7 @@ def check_texture():
 
 def targets_available():
     import importlib.util
-    return importlib.util.find_spec(report["addon_module"][0] + ".aov_addon.blender.targets") is not None
+    return importlib.util.find_spec(report["addon_module"][0] + ".aov_addon.blender.jobs") is not None
 
 
 def step():

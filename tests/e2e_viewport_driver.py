@@ -84,7 +84,7 @@ def frame_rect():
 
 def bake(width, height):
     extract = module("blender.extract")
-    props = module("blender.properties")
+    props = module("blender.scene_options")
     camera_pass = module("core.camera_pass")
     worker = module("core.worker")
     import dataclasses
@@ -125,7 +125,7 @@ def moderngl_accessibility(soup, cam, settings, scale):
 def compare_paths(name):
     """The gpu path's texture of the current view against the moderngl path on the same matrices."""
     preview = module("blender.preview")
-    props = module("blender.properties")
+    props = module("blender.scene_options")
     extract = module("blender.extract")
     win, area, region = view3d()
     rv3d = area.spaces.active.region_3d

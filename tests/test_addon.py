@@ -178,7 +178,7 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     assert obj["aov_casts"] in (False, 0) and not isinstance(obj["aov_casts"], str)
     from aov_addon.blender.extract import object_settings
     assert object_settings(obj) == (True, False, True)
-    from aov_addon.blender.properties import settings_from_scene
+    from aov_addon.blender.scene_options import settings_from_scene
     s = settings_from_scene(scene)
     assert (s.delta, s.falloff, s.rule, s.compensation) == (0.25, "linear", "exact", "union")
 
@@ -258,10 +258,11 @@ def test_bake_with_no_mesh(addon):
 
 
 def test_memory_limit_refuses_before_baking(boxes):
-    from aov_addon.blender import operators
-    with pytest.raises(operators.BakeError, match="GPU memory"):
-        operators._memory_chunk(10 * 2**20, 2**20, "test bake")
-    assert operators._memory_chunk(0, 2**30, "test") > 1024
+    from aov_addon.blender import jobs
+    from aov_addon.core.errors import BakeError
+    with pytest.raises(BakeError, match="GPU memory"):
+        jobs._memory_chunk(10 * 2**20, 2**20, "test bake")
+    assert jobs._memory_chunk(0, 2**30, "test") > 1024
 
 
 def test_one_undo_step_restores_the_previous_image(boxes):
@@ -373,7 +374,7 @@ def test_worker_hands_errors_to_the_caller():
 
 
 def test_eta_text():
-    from aov_addon.core.worker import eta_text
+    from aov_addon.core.progress import eta_text
     assert "estimating" in eta_text(0.0, 3.0)
     assert eta_text(0.5, 10.0) == "about 10 s left"
     assert eta_text(0.25, 60.0) == "about 3 min left"

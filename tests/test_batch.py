@@ -1,5 +1,4 @@
 """Batches of the bake command: several .blend files and --frames, numbered as Blender numbers frames."""
-import argparse
 import json
 import subprocess
 import sys
@@ -44,25 +43,24 @@ def test_frame_path(path, frame, expected):
     assert batch.frame_path(path, frame) == expected
 
 
-def args(**kw):
-    base = dict(scene=["a.blend"], out="o.exr", preview=None, frames=None)
-    base.update(kw)
-    return argparse.Namespace(**base)
+def args(scene=("a.blend",), frames=None, **paths):
+    from aov_addon.core.options import CameraTarget
+    return list(scene), frames, CameraTarget(**{"out": "o.exr", **paths})
 
 
 def test_expand_several_files(tmp_path):
-    jobs = batch.expand(args(scene=["x/a.blend", "y/b.blend"], out=str(tmp_path) + "/", frames="1-2",
-                             preview=str(tmp_path / "{name}_####.png")))
-    assert [(j.scene, j.frame, Path(j.out).name, Path(j.preview).name) for j in jobs] == [
+    jobs = batch.expand(*args(scene=["x/a.blend", "y/b.blend"], out=str(tmp_path) + "/", frames="1-2",
+                              preview=str(tmp_path / "{name}_####.png")))
+    assert [(j.scene, j.frame, j.target.out.name, j.target.preview.name) for j in jobs] == [
         ("x/a.blend", 1, "a_0001.exr", "a_0001.png"), ("x/a.blend", 2, "a_0002.exr", "a_0002.png"),
         ("y/b.blend", 1, "b_0001.exr", "b_0001.png"), ("y/b.blend", 2, "b_0002.exr", "b_0002.png")]
 
 
 def test_expand_refuses_shared_outputs():
     with pytest.raises(batch.BatchError, match="names one file"):
-        batch.expand(args(scene=["a.blend", "b.blend"]))
+        batch.expand(*args(scene=["a.blend", "b.blend"]))
     with pytest.raises(batch.BatchError, match="both write"):
-        batch.expand(args(scene=["x/a.blend", "y/a.blend"], out="{name}.exr"))
+        batch.expand(*args(scene=["x/a.blend", "y/a.blend"], out="{name}.exr"))
 
 
 def make_animated(path):

@@ -97,7 +97,9 @@ def test_a_signal_ends_the_bake_with_one_line_and_nothing_left(tmp_path, signum,
     proc.send_signal(signum)
     _stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == code, stderr
-    assert stderr.strip().splitlines() == [f"aov: interrupted by {signal.Signals(signum).name}; nothing was written"]
+    *progress, last = stderr.strip().splitlines()
+    assert last == f"aov: interrupted by {signal.Signals(signum).name}; nothing was written"
+    assert all(line.startswith("aov: boxes.blend: ") and "left" in line for line in progress), progress
     assert list(tmp_path.iterdir()) == []
 
 

@@ -36,17 +36,18 @@ def uv_grid(name, n=4, half=2.0, uv_name="UVMap"):
 
 
 def prepare(objects, settings, **kw):
-    from aov_addon.blender.targets import prepare_texture_bake
-    return prepare_texture_bake(bpy.context.evaluated_depsgraph_get(), objects, settings, **kw)
+    from aov_addon.blender.texture_bake import prepare_texture_bake
+    from aov_addon.core.options import TextureTarget
+    return prepare_texture_bake(bpy.context.evaluated_depsgraph_get(), TextureTarget(tuple(objects), **kw), settings)
 
 
 def test_blender_texture_bake_into_image(empty_scene, gl_renderer, tmp_path):
-    from aov_addon.blender.targets import run_prepared
+    from aov_addon.core.prepared import run as run_prepared
     floor = uv_grid("Floor")
     bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0, 0, 0.5))
     settings = BakeSettings(2.0, "step")   # more than the cube's diagonal: dark all under it
     out = tmp_path / "floor.exr"
-    stats = run_prepared(prepare([floor], settings, size=32, margin=2, image_name="AOV floor", out=out),
+    stats = run_prepared(prepare([floor], settings, size=32, margin=2, image="AOV floor", out=out),
                          gl_renderer.ctx)
     image = bpy.data.images["AOV floor"]
     assert image.is_float and image.colorspace_settings.name == "Non-Color" and tuple(image.size) == (32, 32)
@@ -63,10 +64,10 @@ def test_blender_texture_bake_into_image(empty_scene, gl_renderer, tmp_path):
 def test_baked_image_survives_save_and_reload(empty_scene, gl_renderer, tmp_path):
     """A baked image has no user until a material uses it; Blender drops such images on save. It
     gets a fake user, so the saved .blend holds it, with its pixels (packed)."""
-    from aov_addon.blender.targets import run_prepared
+    from aov_addon.core.prepared import run as run_prepared
     floor = uv_grid("Floor")
     bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0, 0, 0.5))
-    run_prepared(prepare([floor], BakeSettings(2.0, "step"), size=16, margin=1, image_name="AOV saved"),
+    run_prepared(prepare([floor], BakeSettings(2.0, "step"), size=16, margin=1, image="AOV saved"),
                  gl_renderer.ctx)
     image = bpy.data.images["AOV saved"]
     assert image.use_fake_user and image.packed_file is not None
@@ -87,21 +88,21 @@ def test_baked_image_survives_save_and_reload(empty_scene, gl_renderer, tmp_path
 
 def test_missing_uv_map_and_existing_image(empty_scene, gl_renderer):
     from aov_addon.blender.receivers import TargetError
-    from aov_addon.blender.targets import run_prepared
+    from aov_addon.core.prepared import run as run_prepared
     bare = uv_grid("Bare", uv_name=None)
     with pytest.raises(TargetError, match="no UV map"):
-        prepare([bare], BakeSettings(1.0), size=8, image_name="x")
+        prepare([bare], BakeSettings(1.0), size=8, image="x")
     floor = uv_grid("Floor")
     with pytest.raises(TargetError, match="no UV map 'Nope'.*UVMap"):
-        prepare([floor], BakeSettings(1.0), size=8, image_name="x", uv_map="Nope")
+        prepare([floor], BakeSettings(1.0), size=8, image="x", uv="Nope")
     old = bpy.data.images.new("Mine", 4, 4)
     old.pixels.foreach_set(np.full(64, 0.5, dtype=np.float32))
     before = np.empty(64, dtype=np.float32)
     old.pixels.foreach_get(before)
     with pytest.raises(Exception, match="exists"):
-        prepare([floor], BakeSettings(1.0), size=8, image_name="Mine")
+        prepare([floor], BakeSettings(1.0), size=8, image="Mine")
     # cancelled: the image keeps its pixels
-    job = prepare([floor], BakeSettings(1.0), size=8, image_name="Mine", overwrite=True)
+    job = prepare([floor], BakeSettings(1.0), size=8, image="Mine", replace=True)
     steps = job.make_steps(gl_renderer.ctx)
     next(steps)
     steps.close()
@@ -167,7 +168,7 @@ print(im.packed_file is not None, float(px.reshape(48, 48, 4)[..., 0].min()))
 
 REFS = ROOT / "tests" / "references"
 # "scene.falloff.rmse" (Cycles' noise removed) and ".bias" of the defaults (union rule): the
-# README's table ("Vertex and texture bakes", from bench/bake_targets.py) with headroom
+# table of docs/accuracy.md ("Vertex and texture bakes", from bench/bake_targets.py) with headroom
 # (tests/claims.py); issue 3's targets are 0.02 (linear), 0.04 (step)
 LIMITS = claims.group("bake.texture")
 CASES = sorted({tuple(key.split(".")[:2]) for key in LIMITS})

@@ -41,8 +41,10 @@ def cube(name, size=1.0, location=(0, 0, 0.5)):
 
 
 def bake(objects, settings, gl_renderer, **kw):
-    from aov_addon.blender.targets import prepare_vertex_bake, run_prepared
-    job = prepare_vertex_bake(bpy.context.evaluated_depsgraph_get(), objects, settings, **kw)
+    from aov_addon.blender.vertex_bake import prepare_vertex_bake
+    from aov_addon.core.options import VertexTarget
+    from aov_addon.core.prepared import run as run_prepared
+    job = prepare_vertex_bake(bpy.context.evaluated_depsgraph_get(), VertexTarget(tuple(objects), **kw), settings)
     return run_prepared(job, gl_renderer.ctx)
 
 
@@ -129,7 +131,7 @@ def test_existing_attribute_kept_without_overwrite(empty_scene, gl_renderer):
         bake([floor], BakeSettings(1.0), gl_renderer)
     rgba, _ = colors(floor)
     assert (rgba == 0.25).all()
-    bake([floor], BakeSettings(1.0), gl_renderer, overwrite=True)
+    bake([floor], BakeSettings(1.0), gl_renderer, replace=True)
     rgba, _ = colors(floor)
     assert (rgba[:, 3] == 1.0).all() and rgba[:, 0].min() < 0.99
     assert [a.name for a in floor.data.color_attributes] == ["AOV"]
@@ -140,17 +142,18 @@ def _attribute_names(obj):
 
 
 def test_cancel_and_failure_leave_meshes_untouched(empty_scene, gl_renderer):
-    from aov_addon.blender.targets import prepare_vertex_bake
+    from aov_addon.blender.vertex_bake import prepare_vertex_bake
+    from aov_addon.core.options import VertexTarget
     floor = grid("Floor", n=4)
     crate = cube("Crate")
     before = (_attribute_names(floor), _attribute_names(crate))
-    job = prepare_vertex_bake(bpy.context.evaluated_depsgraph_get(), [floor, crate], BakeSettings(1.0))
+    job = prepare_vertex_bake(bpy.context.evaluated_depsgraph_get(), VertexTarget((floor, crate)), BakeSettings(1.0))
     steps = job.make_steps(gl_renderer.ctx)
     next(steps)
     steps.close()                               # cancelled: nothing was written
     assert (_attribute_names(floor), _attribute_names(crate)) == before
     # a failure while writing (the second mesh changed since the bake started) rolls back the first
-    job = prepare_vertex_bake(bpy.context.evaluated_depsgraph_get(), [floor, crate], BakeSettings(1.0))
+    job = prepare_vertex_bake(bpy.context.evaluated_depsgraph_get(), VertexTarget((floor, crate)), BakeSettings(1.0))
     result = run(job.make_steps(gl_renderer.ctx))
     import bmesh
     bm = bmesh.new()
@@ -266,7 +269,7 @@ print(a.domain, len(a.data), float(v.reshape(-1, 4)[:, 0].min()))
 
 REFS = ROOT / "tests" / "references"
 # "scene.falloff.rmse" (Cycles' noise removed) and ".bias" of the defaults (union rule): the
-# README's table ("Vertex and texture bakes", from bench/bake_targets.py) with headroom
+# table of docs/accuracy.md ("Vertex and texture bakes", from bench/bake_targets.py) with headroom
 # (tests/claims.py); issue 3's targets are 0.02 (linear), 0.04 (step)
 LIMITS = claims.group("bake.vertex")
 CASES = sorted({tuple(key.split(".")[:2]) for key in LIMITS})

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
+from ..core.errors import BakeError
 from ..core.soup import CameraParams, TriangleSoup
 from ..core.topology import closed_faces
 
@@ -165,7 +166,7 @@ def object_settings(obj) -> tuple[bool | None, bool, bool]:
         side = obj.get("aov_sidedness", "AUTO")
     side = str(side).upper()
     if side not in _SIDEDNESS:
-        raise ValueError(f"object {obj.name!r}: aov_sidedness is {side!r}; it must be one of "
+        raise BakeError(f"object {obj.name!r}: aov_sidedness is {side!r}; it must be one of "
                          f"{sorted(_SIDEDNESS)}")
     casts = _prop(props, "casts")
     receives = _prop(props, "receives")
@@ -337,19 +338,19 @@ def camera_params(scene, camera_object=None) -> CameraParams:
     """The camera of ``scene`` (or ``camera_object``) and the scene's render size, as numbers."""
     cam_obj = scene.camera if camera_object is None else camera_object
     if cam_obj is None:
-        raise ValueError(f"the scene {scene.name!r} has no camera; add one and make it the "
+        raise BakeError(f"the scene {scene.name!r} has no camera; add one and make it the "
                          "active camera (Scene properties > Camera), or name one with --camera")
     if cam_obj.type != "CAMERA":
         kind = cam_obj.type.lower()
-        raise ValueError(f"{cam_obj.name!r} is {'an' if kind[0] in 'aeiou' else 'a'} {kind} object, not a "
+        raise BakeError(f"{cam_obj.name!r} is {'an' if kind[0] in 'aeiou' else 'a'} {kind} object, not a "
                          "camera; name a camera with --camera")
     matrix = np.array(cam_obj.matrix_world, dtype=np.float64)
     if not np.isfinite(matrix).all() or (np.linalg.norm(matrix[:3, :3], axis=0) < 1e-12).any():
-        raise ValueError(f"camera {cam_obj.name!r} has a zero or non-finite scale or location; give it a "
+        raise BakeError(f"camera {cam_obj.name!r} has a zero or non-finite scale or location; give it a "
                          "non-zero scale (its view does not depend on it)")
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
-        raise ValueError(f"camera {cam_obj.name!r} is {cam.type}; only perspective and "
+        raise BakeError(f"camera {cam_obj.name!r} is {cam.type}; only perspective and "
                          "orthographic cameras are supported.")
     render = scene.render
     # Blender's BKE_render_resolution: integer arithmetic, rounding down.

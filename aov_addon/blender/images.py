@@ -19,11 +19,12 @@ import bpy
 import numpy as np
 
 from ..core import files, image_io
+from ..core.errors import AOVError
 
 BAKE_TAG = "aov_bake"  # custom property on images this add-on wrote: the target that made them
 
 
-class ImageTargetError(ValueError):
+class ImageTargetError(AOVError, ValueError):
     """The result cannot go where the settings say, with a sentence that says what to change."""
 
 
@@ -129,3 +130,29 @@ def _write_with_blender(path, rgba: np.ndarray, file_format: str) -> Path:
     finally:
         bpy.data.images.remove(image)
     return path
+
+
+def bake_attributes(settings, **more) -> dict:
+    """The metadata every baked EXR carries (``aov:delta``, ``aov:falloff``, then ``more``)."""
+    return {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff,
+            **{f"aov:{k}": str(v) for k, v in more.items()}}
+
+
+def write_outputs(rgba: np.ndarray, target, attributes: dict, kind: str) -> list:
+    """Write a baked image where ``target`` (a camera or texture target) says: the files first
+    (``out``: .exr, or .png; ``preview``: .png), so that if one fails the scene is still untouched,
+    then the Blender image ``target.image``. Returns where it went."""
+    where = []
+    if target.out is not None:
+        if str(target.out).lower().endswith(".png"):
+            write_png(target.out, rgba)
+        else:
+            write_exr(target.out, rgba, attributes)
+        where.append(str(target.out))
+    if target.preview is not None:
+        write_png(target.preview, rgba)
+        where.append(str(target.preview))
+    if target.image is not None:
+        image = store_image(target.image, rgba, kind, overwrite=target.replace)
+        where.append(f"image '{image.name}'")
+    return where

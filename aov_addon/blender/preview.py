@@ -321,7 +321,7 @@ def _draw_region(context):
     if region is None or rv3d is None or region.width < 2 or region.height < 2:
         return
     stats["draws"] += 1
-    from .properties import settings_from_scene
+    from .scene_options import settings_from_scene
     try:
         settings = settings_from_scene(scene)
     except SettingsError as error:

@@ -4,8 +4,8 @@ The settings the command line also reads are stored as the ID's own custom prope
 ``python -m aov_addon bake`` (no add-on registered) and ``blender -c aov bake`` (add-on enabled) see
 the same values in a .blend: ``Scene.aov.delta`` is ``scene["aov_delta"]``, and ``Object.aov``'s
 sidedness, casts and receives are ``obj["aov_sidedness"]``, ``obj["aov_casts"]``,
-``obj["aov_receives"]`` (what ``extract.object_settings`` reads). ``settings_from_scene`` turns the
-scene's group into the frozen ``BakeSettings`` once; nothing below the operators reads properties.
+``obj["aov_receives"]`` (what ``extract.object_settings`` reads). ``scene_options`` turns the
+scene's group into frozen settings and targets once; nothing below the operators reads properties.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, P
                        StringProperty)
 
 from ..core.kernel import DEFAULT_NODES, MIN_NODES
-from ..core.settings import DEFAULT_COMPENSATION, BakeSettings
+from ..core.settings import DEFAULT_COMPENSATION
 
 DEFAULT_DELTA = 1.0
 SIDEDNESS = ("AUTO", "ONE", "TWO")
@@ -230,12 +230,6 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
     @classmethod
     def unregister(cls):
         del bpy.types.Scene.aov
-
-
-def settings_from_scene(scene) -> BakeSettings:
-    """The scene's AOV settings as the frozen ``BakeSettings`` (raises ``SettingsError``)."""
-    aov = scene.aov
-    return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation)
 
 
 # in dependency order, for the add-on's one register_classes_factory tuple

@@ -10,12 +10,13 @@ import bpy
 import numpy as np
 
 from ..core.bake_targets import ReceiverMesh
+from ..core.errors import AOVError
 from .extract import object_settings
 
 __all__ = ["TargetError", "find_objects", "read_receiver", "topology_matches", "link_to_soup"]
 
 
-class TargetError(ValueError):
+class TargetError(AOVError, ValueError):
     """A receiver object that cannot be baked, with a sentence that says what to change."""
 
 

@@ -2,7 +2,7 @@
 gather to a worker, write.
 
 Thin: the work is ``core.bake_targets.texture_bake_steps``. ``prepare_texture_bake`` (main
-thread) reads and checks everything and returns an ``operators.PreparedBake``: ``make_steps(ctx)``
+thread) reads and checks everything and returns a ``core.prepared.PreparedBake``: ``make_steps(ctx)``
 never touches bpy, ``apply(result)`` (main thread) writes the file first, then the image
 (``images.store_image``: float, Non-Color, packed), so a cancelled or failed bake leaves every image
 as it was. RGBA = (accessibility ×3, coverage before the margin), as the camera pass's EXR.
@@ -14,6 +14,9 @@ from __future__ import annotations
 
 from ..core.bake_targets import check_texture, texture_bake_steps
 from ..core.gather import GatherRenderer, Occluders, limits_for_memory
+from ..core.options import TextureTarget
+from ..core.prepared import PreparedBake
+from ..core.raymask import json_report
 from ..core.settings import BakeSettings
 from ..core.uv_raster import MAX_TILE, UVRasterizer
 from . import images
@@ -40,28 +43,23 @@ def tile_for_memory(limit: int | None) -> int:
     return int(max(64, min(MAX_TILE, (int(limit) // 4 // 20) ** 0.5)))
 
 
-def prepare_texture_bake(depsgraph, objects, settings: BakeSettings, *, uv_map: str = "",
-                         size: int = 1024, margin: int = 16, supersample: int = 1,
-                         image_name: str | None = None, out=None, overwrite: bool = False,
-                         memory_limit: int | None = None, soup=None, preview=None):
-    """A ``PreparedBake`` of ``objects`` (mesh objects or names) into a size² texture.
-
-    ``image_name``: the Blender image to fill (None: none); ``out``: an .exr (or .png) file to
-    write (None: none); ``preview``: an 8-bit PNG as well. ``apply(result)`` returns the stats
-    (``where``, ``warnings``, ``receivers``…).
-    """
-    from .operators import PreparedBake
-
+def prepare_texture_bake(depsgraph, target: TextureTarget, settings: BakeSettings,
+                         memory_limit: int | None = None, soup=None) -> PreparedBake:
+    """A ``PreparedBake`` of ``target.objects`` (mesh objects or names) into a size² texture:
+    the Blender image ``target.image`` and/or the file ``target.out`` (.exr or .png), and an 8-bit
+    PNG ``target.preview``. ``apply(result)`` returns the stats (``where``, ``warnings``,
+    ``receivers``…)."""
+    objects = list(target.objects)
     if objects and isinstance(objects[0], str):
         objects = find_objects(objects)
     if not objects:
         raise TargetError("no mesh to bake; select the meshes that receive the bake")
-    size, supersample, margin = check_texture(size, supersample, margin)
-    if image_name is None and out is None:
+    size, supersample, margin = check_texture(target.size, target.supersample, target.margin)
+    if target.image is None and target.out is None:
         raise TargetError("the texture bake has nowhere to go; give an image or a file")
-    if image_name is not None:
-        images.check_image_target(image_name, overwrite)
-    uv_names = [uv_map_name(obj, uv_map) for obj in objects]
+    if target.image is not None:
+        images.check_image_target(target.image, target.replace)
+    uv_names = [uv_map_name(obj, target.uv) for obj in objects]
     meshes = []
     for obj, name in zip(objects, uv_names):
         receiver, _ = read_receiver(obj, depsgraph, uv_name=name)
@@ -74,11 +72,8 @@ def prepare_texture_bake(depsgraph, objects, settings: BakeSettings, *, uv_map: 
     occluders = Occluders.from_soup(soup, settings)
     limits = limits_for_memory(memory_limit)
     tile = tile_for_memory(memory_limit)
-    triangles = int(soup.valid.sum())
     uv_label = repr(uv_names[0]) if len(set(uv_names)) == 1 else "the UV maps"
-    attributes = {"aov:delta": str(settings.delta), "aov:falloff": settings.falloff,
-                  "aov:target": "texture", "aov:objects": ",".join(o.name for o in objects),
-                  "aov:uv": ",".join(uv_names)}
+    names = [o.name for o in objects]
 
     def make_steps(ctx):
         return texture_bake_steps(GatherRenderer(ctx), UVRasterizer(ctx), meshes, occluders, settings,
@@ -86,50 +81,28 @@ def prepare_texture_bake(depsgraph, objects, settings: BakeSettings, *, uv_map: 
 
     def apply(result):
         rgba = result.rgba()
-        where = []
-        if out is not None:  # the file first: if it fails, the scene is still untouched
-            if str(out).lower().endswith(".png"):
-                images.write_png(out, rgba)
-            else:
-                images.write_exr(out, rgba, attributes)
-            where.append(str(out))
-        if preview is not None:
-            images.write_png(preview, rgba)
-            where.append(str(preview))
-        if image_name is not None:
-            image = images.store_image(image_name, rgba, "texture", overwrite=overwrite)
-            where.append(f"image '{image.name}'")
+        where = images.write_outputs(rgba, target, images.bake_attributes(
+            settings, target="texture", objects=",".join(names), uv=",".join(uv_names)), "texture")
         covered = result.accessibility[result.coverage]
-        return {"where": where, "warnings": list(result.warnings),
-                "receivers": int(result.stats["receivers"]), "occluders": int(len(occluders)),
-                "texels_covered": int(result.coverage.sum()), "size": size,
-                "supersample": supersample, "margin": margin, "uv": uv_names,
-                "not_receiving": [m.name for m in meshes if not m.receives],
-                "mean_accessibility": float(covered.mean()) if covered.size else 1.0,
-                "gather": {k: v for k, v in result.stats.items() if not k.startswith("seconds")},
-                "timings": {k: v for k, v in result.stats.items() if k.startswith("seconds")}}
+        stats = {"where": where, "warnings": list(result.warnings),
+                 "receivers": int(result.stats["receivers"]), "occluders": int(len(occluders)),
+                 "texels_covered": int(result.coverage.sum()), "size": size,
+                 "supersample": supersample, "margin": margin, "uv": uv_names,
+                 "not_receiving": [m.name for m in meshes if not m.receives],
+                 "mean_accessibility": float(covered.mean()) if covered.size else 1.0,
+                 "gather": {k: v for k, v in result.stats.items() if not k.startswith("seconds")},
+                 "timings": {k: v for k, v in result.stats.items() if k.startswith("seconds")}}
+        report = {k: stats[k] for k in ("occluders", "mean_accessibility", "not_receiving", "uv")}
+        report.update({"timings": {k: round(float(v), 6) for k, v in stats["timings"].items()},
+                       "covered_texels": stats["texels_covered"]})
+        if settings.compensation == "union":
+            report["union"] = json_report({})
+        return {**stats, "report": report}
 
-    return PreparedBake("texture", make_steps, apply, triangles=triangles,
+    return PreparedBake("texture", make_steps, apply, triangles=int(soup.valid.sum()),
                         receivers=size * size * supersample * supersample,
-                        stats={"size": f"{size}×{size}", "objects": [o.name for o in objects]})
+                        stats={"size": f"{size}×{size}", "objects": names},
+                        report={"objects": names, "size": size, "margin": margin, "supersample": supersample})
 
 
-def run_prepared(job, ctx=None, progress=None):
-    """Run a ``PreparedBake`` to the end on this thread (command line, scripts, tests): its
-    steps on ``ctx`` (a new context when None), then ``apply``. Returns apply's stats."""
-    from ..core.gl_context import create_context
-
-    ctx = ctx or create_context()
-    steps = job.make_steps(ctx)
-    while True:
-        try:
-            fraction, text = next(steps)
-        except StopIteration as done:
-            result = done.value
-            break
-        if progress:
-            progress(fraction, text)
-    return job.apply(result)
-
-
-__all__ = ["prepare_texture_bake", "run_prepared", "uv_map_name"]
+__all__ = ["prepare_texture_bake", "uv_map_name"]

@@ -1,7 +1,7 @@
 """Vertex-colour bakes into Blender meshes: read the receivers, hand the gather to a worker, write.
 
 Thin: the work is ``core.bake_targets.vertex_bake_steps``. ``prepare_vertex_bake`` (main thread)
-reads and checks everything and returns an ``operators.PreparedBake``: its ``make_steps(ctx)``
+reads and checks everything and returns a ``core.prepared.PreparedBake``: its ``make_steps(ctx)``
 never touches bpy (it runs on the bake's own thread and GL context), its ``apply(result)`` (main
 thread) is the only part that changes Blender data, so a cancelled or failed bake leaves every
 mesh as it was.
@@ -25,6 +25,9 @@ import numpy as np
 
 from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, vertex_bake_steps
 from ..core.gather import GatherRenderer, Occluders, limits_for_memory
+from ..core.options import VertexTarget
+from ..core.prepared import PreparedBake
+from ..core.raymask import json_report
 from ..core.settings import BakeSettings
 from .extract import extract_soup
 from .receivers import TargetError, find_objects, link_to_soup, read_receiver, topology_matches, topology_message
@@ -109,26 +112,24 @@ def read_vertex_receivers(depsgraph, objects):
     return meshes
 
 
-def prepare_vertex_bake(depsgraph, objects, settings: BakeSettings, *, attribute: str = "AOV",
-                        domain: str = "POINT", data_type: str = "FLOAT_COLOR", mode: str = "point",
-                        overwrite: bool = False, memory_limit: int | None = None,
-                        area_samples: int = 6, soup=None):
-    """A ``PreparedBake`` of ``objects`` (mesh objects or names) into a colour attribute.
+def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
+                        memory_limit: int | None = None, soup=None) -> PreparedBake:
+    """A ``PreparedBake`` of ``target.objects`` (mesh objects or names) into a colour attribute.
 
     ``make_steps(ctx)`` returns the generator of ``core.bake_targets.vertex_bake_steps``;
     ``apply(result)`` writes the attributes and returns the stats (``where``, ``receivers``…).
     ``soup``: the occluders' TriangleSoup if the caller extracted it already.
     """
-    from .operators import PreparedBake
-
+    objects = list(target.objects)
     if objects and isinstance(objects[0], str):
         objects = find_objects(objects)
     if not objects:
         raise TargetError("no mesh to bake; select the meshes that receive the bake")
-    if mode not in VERTEX_MODES:
-        raise TargetError(f"vertex mode must be one of {', '.join(VERTEX_MODES)}, got {mode!r}")
-    if area_samples not in AREA_SAMPLES:
-        raise TargetError(f"area samples must be one of {AREA_SAMPLES}, got {area_samples!r}")
+    if target.mode not in VERTEX_MODES:
+        raise TargetError(f"vertex mode must be one of {', '.join(VERTEX_MODES)}, got {target.mode!r}")
+    if target.area_samples not in AREA_SAMPLES:
+        raise TargetError(f"area samples must be one of {AREA_SAMPLES}, got {target.area_samples!r}")
+    attribute, domain, data_type, overwrite = target.attribute, target.domain, target.data_type, target.replace
     check_target(objects, attribute, domain, data_type, overwrite)
     meshes = read_vertex_receivers(depsgraph, objects)
     if soup is None:
@@ -136,13 +137,11 @@ def prepare_vertex_bake(depsgraph, objects, settings: BakeSettings, *, attribute
     link_to_soup(meshes, soup)
     occluders = Occluders.from_soup(soup, settings)
     limits = limits_for_memory(memory_limit)
-    triangles = int(soup.valid.sum())
     names = [o.name for o in objects]
-    receivers_hint = sum(len(m.corner_vertex) for m in meshes)
 
     def make_steps(ctx):
-        return vertex_bake_steps(GatherRenderer(ctx), meshes, occluders, settings, mode, area_samples,
-                                 **limits)
+        return vertex_bake_steps(GatherRenderer(ctx), meshes, occluders, settings, target.mode,
+                                 target.area_samples, **limits)
 
     def apply(result):
         results, stats = result
@@ -151,13 +150,22 @@ def prepare_vertex_bake(depsgraph, objects, settings: BakeSettings, *, attribute
             raise TargetError("a receiver object was removed while baking; bake again")
         write_attributes(objects, results, attribute, domain, data_type, overwrite)
         values = np.concatenate([r.values(domain) for r in results]) if results else np.ones(1)
+        timings = {k: v for k, v in stats.items() if k.startswith("seconds")}
+        report = {"occluders": int(len(occluders)), "mean_accessibility": float(values.mean()),
+                  "not_receiving": [m.name for m in meshes if not m.receives],
+                  "timings": {k: round(float(v), 6) for k, v in timings.items()},
+                  "vertices": int(stats["vertices"]), "corners": int(stats["corners"])}
+        if settings.compensation == "union":
+            report["union"] = json_report({})
         return {"where": [f"attribute '{attribute}' of {', '.join(names)}"],
                 "receivers": int(stats["receivers"]), "vertices": int(stats["vertices"]),
                 "corners": int(stats["corners"]), "occluders": int(len(occluders)),
-                "not_receiving": [m.name for m in meshes if not m.receives],
-                "mean_accessibility": float(values.mean()),
+                "not_receiving": report["not_receiving"], "mean_accessibility": report["mean_accessibility"],
                 "gather": {k: v for k, v in stats.items() if not k.startswith("seconds")},
-                "timings": {k: v for k, v in stats.items() if k.startswith("seconds")}}
+                "timings": timings, "report": report}
 
-    return PreparedBake("vertex", make_steps, apply, triangles=triangles, receivers=receivers_hint,
-                        stats={"objects": names})
+    report = {"objects": names, "attribute": attribute, "domain": domain, "vertex_mode": target.mode,
+              "color_type": data_type}
+    return PreparedBake("vertex", make_steps, apply, triangles=int(soup.valid.sum()),
+                        receivers=sum(len(m.corner_vertex) for m in meshes), stats={"objects": names},
+                        report=report)

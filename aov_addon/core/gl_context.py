@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import os
 
+from .errors import AOVError
+
 REQUIRED_GL = 410
 
 
-class GLUnavailable(RuntimeError):
-    pass
+class GLUnavailable(AOVError, RuntimeError):
+    """No OpenGL context of the version the bake needs could be made."""
 
 
 def create_context(backend: str | None = None):

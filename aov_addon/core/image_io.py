@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from . import files
+from .errors import AOVError
 
 
-class ImageWriteError(OSError):
-    pass
+class ImageWriteError(AOVError, OSError):
+    """An image could not be written where it was asked for."""
 
 
 def _oiio():
@@ -55,7 +56,7 @@ def check_writable(path, overwrite: bool = True) -> Path:
     if path.exists() and not path.is_file():
         raise ImageWriteError(f"output path {path} is not a regular file (a device or a pipe); give a file name")
     if path.exists() and not overwrite:
-        raise ImageWriteError(f"{path} exists; pass --overwrite to replace it")
+        raise ImageWriteError(f"{path} exists; allow overwriting it or give another name")
     if not folder.is_dir():
         raise ImageWriteError(f"output folder {folder} does not exist")
     if not os.access(folder, os.W_OK):

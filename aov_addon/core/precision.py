@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import AOVError
+
 # pieces near a receiver: at most this many δ across. The edge–ball roots lose about ε·|a|² (a the
 # corner's offset in δ, ε = 2⁻²⁴): 64 δ keeps that near 1e-4 δ; the 1e3 δ that still looked fine
 # is 0.06 δ
@@ -31,7 +33,7 @@ SLOPE = 1.0 / 32.0
 MAX_PIECES = 4_000_000
 
 
-class PrecisionError(MemoryError):
+class PrecisionError(AOVError, MemoryError):
     """Cutting the huge triangles down would need more than MAX_PIECES pieces."""
 
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import AOVError
 from .kernel import DEFAULT_NODES, FALLOFFS, MIN_NODES
 
 # exact: clipped to the δ-ball, closed form for both falloffs; quadrature: linear as Gauss–Legendre
@@ -22,7 +23,7 @@ DEFAULT_COMPENSATION = "union"
 MAX_PIXELS = 16384 * 16384
 
 
-class SettingsError(ValueError):
+class SettingsError(AOVError, ValueError):
     """Bad settings, with a sentence that says what to change."""
 
 

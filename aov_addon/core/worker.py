@@ -15,11 +15,12 @@ from __future__ import annotations
 import threading
 import time
 
+from .errors import BakeCancelled
 from .gl_context import create_context, renderer_string
+from .progress import eta_text
+from .steps import drive
 
-
-class BakeCancelled(Exception):
-    """The bake was cancelled before it finished."""
+__all__ = ["BakeCancelled", "BakeWorker"]
 
 
 class BakeWorker:
@@ -44,29 +45,20 @@ class BakeWorker:
         try:
             ctx = create_context(self._backend)
             self.gl_renderer = renderer_string(ctx)
-            steps = self._make_steps(ctx)
             try:
-                while True:
-                    if self._cancel.is_set():
-                        self.cancelled = True
-                        return
-                    try:
-                        fraction, text = next(steps)
-                    except StopIteration as done:
-                        self.result = done.value
-                        return
-                    with self._lock:
-                        self.fraction, self.text = float(fraction), str(text)
-            finally:
-                close = getattr(steps, "close", None)
-                if close is not None:
-                    close()  # a no-op when it finished; on cancel or error it cleans up
+                self.result = drive(self._make_steps(ctx), self._set_progress, self._cancel.is_set)
+            except BakeCancelled:
+                self.cancelled = True
         except BaseException as error:  # handed to the caller's thread, never swallowed
             self.error = error
         finally:
             if ctx is not None:
                 ctx.release()
             self.seconds = time.perf_counter() - self.started_at
+
+    def _set_progress(self, fraction, text):
+        with self._lock:
+            self.fraction, self.text = float(fraction), str(text)
 
     # -- the caller's thread -----------------------------------------------------------------
     def start(self) -> "BakeWorker":
@@ -114,13 +106,3 @@ class BakeWorker:
         if self.cancelled:
             raise BakeCancelled("the bake was cancelled")
         return self.result
-
-
-def eta_text(fraction: float, elapsed: float) -> str:
-    """Estimated time left from the fraction done after ``elapsed`` seconds."""
-    if fraction <= 0.02 or elapsed < 0.5:
-        return "estimating time left"
-    left = elapsed * (1.0 - fraction) / fraction
-    if left < 60:
-        return f"about {left:.0f} s left"
-    return f"about {left / 60:.0f} min left"

@@ -1,0 +1,194 @@
+"""The one way a bake runs: the panel's operators, ``blender -b … -c aov bake`` and
+``python -m aov_addon bake`` all come through here.
+
+* ``prepare(context, target, settings, memory_limit)``: a ``core.prepared.PreparedBake`` of one
+  target (``core.options.CameraTarget``, ``VertexTarget`` or ``TextureTarget``) in the open scene,
+  read as Cycles renders it (``extract.as_rendered``). The operators hand it to a worker thread
+  (``core.worker``); the command line runs it on its own thread.
+* ``bake_file(path, frame, kernel, target, progress)``: the command line's bake of one scene file
+  and frame: open it, prepare, run with progress, apply, save ``target.save``, and the JSON report.
+
+Everything that can fail is checked in ``prepare``, before any GPU work; ``apply`` is the only part
+that changes Blender data or writes files.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import bpy
+
+from ..core import image_io
+from ..core.errors import BakeError
+from ..core.options import CameraTarget, KernelOptions, TextureTarget, VertexTarget
+from ..core.prepared import PreparedBake, run
+from ..core.settings import BakeSettings, check_resolution
+from ..core.soup import dropped
+from . import images
+from .blend_files import save_blend
+from .extract import as_rendered, camera_params, extract_soup, missing_libraries
+
+# bytes per pixel of the camera pass: two RGBA32F G-buffer targets, depth, two R32F sums, and the
+# three arrays read back; bytes per prism in one draw call's instance buffer
+CAMERA_BYTES_PER_PIXEL = 16 + 16 + 4 + 4 + 4 + 4 * 9
+PRISM_BYTES = 40
+MIN_CHUNK = 1024
+
+
+def prepare(context, target, settings: BakeSettings, memory_limit: int | None = None) -> PreparedBake:
+    """A prepared bake of ``target`` in ``context.scene`` (main thread; changes nothing)."""
+    with as_rendered(context) as depsgraph:   # the scene Cycles renders, not the viewport's
+        soup = extract_soup(depsgraph)
+        if target.kind == "camera":
+            job = _prepare_camera(context.scene, soup, target, settings, memory_limit)
+        elif target.kind == "vertex":
+            from .vertex_bake import prepare_vertex_bake
+            job = prepare_vertex_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
+        else:
+            from .texture_bake import prepare_texture_bake
+            job = prepare_texture_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
+    job.report["dropped_triangles"], job.warnings = dropped(soup)
+    job.warnings += missing_libraries()
+    return job
+
+
+def _memory_chunk(fixed_bytes: int, limit: int | None, what: str) -> int:
+    """Prisms per draw call that fit the memory limit next to ``fixed_bytes``."""
+    from ..core.camera_pass import PRISM_CHUNK
+    if limit is None:
+        return PRISM_CHUNK
+    if fixed_bytes + MIN_CHUNK * PRISM_BYTES > limit:
+        raise BakeError(f"the {what} needs about {fixed_bytes / 2**20:.0f} MB of GPU memory, more than "
+                        f"the limit of {limit / 2**20:.0f} MB; lower the resolution or raise "
+                        "the GPU memory limit in the add-on's preferences")
+    return int(min(PRISM_CHUNK, (limit - fixed_bytes) // PRISM_BYTES))
+
+
+def _camera_view(scene, target: CameraTarget):
+    camera_object = None
+    if target.camera:
+        camera_object = bpy.data.objects.get(target.camera)
+        if camera_object is None:
+            where = Path(bpy.data.filepath).name or f"scene {scene.name!r}"
+            raise BakeError(f"no object named {target.camera!r} in {where}")
+    cam = camera_params(scene, camera_object)
+    if target.width is not None:
+        cam = replace(cam, width=int(target.width), height=int(target.height))
+    check_resolution(cam.width, cam.height)
+    return cam
+
+
+def _prepare_camera(scene, soup, target: CameraTarget, settings: BakeSettings, memory_limit) -> PreparedBake:
+    from ..core.camera_pass import CameraPassRenderer
+    from ..core.upsample import check_sparse, sparse_steps
+
+    if target.image is None and target.out is None:
+        raise BakeError("the camera bake has nowhere to go; give an image or a file")
+    if target.image is not None:
+        images.check_image_target(target.image, target.replace)
+    cam = _camera_view(scene, target)
+    w, h = cam.width, cam.height
+    sparse = check_sparse(target.sparse, w, h)
+    if len(soup) == 0 or not soup.valid.any():
+        where = Path(bpy.data.filepath).name or "the scene"
+        raise BakeError(f"{where} has no visible mesh with faces to bake; show or add the objects to bake")
+    chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake")
+
+    def make_steps(ctx):
+        if sparse > 1:
+            return sparse_steps(CameraPassRenderer(ctx), soup, cam, settings, sparse)
+        return CameraPassRenderer(ctx).steps(soup, cam, settings, chunk=chunk)
+
+    def apply(result):
+        rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
+        where = images.write_outputs(rgba, target, images.bake_attributes(settings), "camera")
+        return {"where": where, "prisms": result.stats.get("prisms", 0), "report": _camera_report(result, settings)}
+
+    report = {"width": int(w), "height": int(h), "sparse": int(sparse)}
+    return PreparedBake("camera", make_steps, apply, triangles=int(soup.valid.sum()), receivers=w * h,
+                        stats={"size": f"{w}×{h}"}, report=report)
+
+
+def _camera_report(result, settings: BakeSettings) -> dict:
+    """The camera pass's own JSON fields (a sparse pass reports its coarse pass's counts)."""
+    from ..core.raymask import json_report
+
+    covered = result.accessibility[result.coverage]
+    stats = {k.removeprefix("coarse_"): v for k, v in result.stats.items()}
+    report = {"prisms": result.stats["prisms"], "quad_prisms": stats.get("quad_prisms", 0),
+              "covered_pixels": int(result.coverage.sum()),
+              "mean_accessibility": float(covered.mean()) if covered.size else 1.0,
+              "timings": {k: round(v, 6) for k, v in result.stats.items() if k.startswith("seconds_")},
+              "gpu_bytes": int(stats.get("gpu_bytes", 0))}
+    if "settings_used" in stats:  # a δ far beyond the scene runs at its limit (settings.for_extent)
+        report["settings_used"] = stats["settings_used"]
+    if settings.compensation == "union":
+        report["union"] = json_report(stats)
+    return report
+
+
+def scene_delta(scene) -> float | None:
+    """The scene's own δ: the add-on's Scene.aov.delta is stored as the custom property aov_delta."""
+    value = scene.get("aov_delta") if hasattr(scene, "get") else None
+    if value is None:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise BakeError(f"the scene's aov_delta property is {value!r}, not a distance; set the AOV "
+                        "distance in the scene, or pass --delta") from None
+
+
+def open_scene(path: Path, frame: int | None):
+    """Open ``path`` (never written) at ``frame`` (None: its current frame); returns the scene."""
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(Path(path).resolve()), load_ui=False)
+    except RuntimeError as error:
+        raise BakeError(f"cannot open {path}: {str(error).strip().splitlines()[-1]}") from None
+    scene = bpy.context.scene
+    if frame is not None:
+        scene.frame_set(frame)
+    return scene
+
+
+def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, progress=None) -> dict:
+    """The command line's bake of one scene file and frame; returns the JSON report."""
+    from ..core.gl_context import create_context, renderer_string
+
+    scene = open_scene(path, frame)
+    start = time.perf_counter()
+    settings = kernel.settings(scene_delta(scene))
+    job = prepare(bpy.context, target, settings)
+    ctx = create_context()
+    try:
+        stats = run(job, ctx, progress)
+        gl_renderer = renderer_string(ctx)
+    finally:
+        ctx.release()
+    if getattr(target, "save", None) is not None:
+        if target.kind == "texture" and target.image is not None:
+            bpy.data.images[target.image].use_fake_user = True  # else dropped on save: nothing uses it yet
+        save_blend(target.save)
+    return _report(job, stats, target, settings, time.perf_counter() - start, gl_renderer)
+
+
+def _report(job: PreparedBake, stats: dict, target, settings: BakeSettings, seconds: float,
+            gl_renderer: str) -> dict:
+    """The last JSON line of one bake (the command line's contract: README › The bake command)."""
+    pixels = {"camera": job.receivers, "texture": int(getattr(target, "size", 0)) ** 2}.get(target.kind, 0)
+    report = {"seconds": round(seconds, 6), "triangles": job.triangles, "pixels": pixels,
+              "gl_renderer": gl_renderer, "target": target.kind}
+    if target.kind != "camera":
+        report["receivers"] = int(stats["receivers"])
+    report.update({"delta": settings.delta, "falloff": settings.falloff, "rule": settings.rule,
+                   "compensation": settings.compensation})
+    report.update(job.report)
+    report.update(stats.get("report", {}))
+    report["warnings"] = job.warnings + list(stats.get("warnings", []))
+    for name in ("out", "preview", "save"):
+        if getattr(target, name, None) is not None:
+            report[name] = str(getattr(target, name))
+    if target.kind == "texture" and target.save is not None:
+        report["image"] = target.image
+    return report

@@ -1,0 +1,52 @@
+"""The panel's properties (``Scene.aov``, the selection) as the frozen options the job layer takes:
+read once when an operator starts or the preview redraws; nothing below reads properties."""
+from __future__ import annotations
+
+import bpy
+
+from ..core import image_io
+from ..core.errors import BakeError
+from ..core.options import CameraTarget, TextureTarget, VertexTarget
+from ..core.settings import BakeSettings
+
+
+def settings_from_scene(scene) -> BakeSettings:
+    """The scene's AOV settings as the frozen ``BakeSettings`` (raises ``SettingsError``)."""
+    aov = scene.aov
+    return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation)
+
+
+def _output_file(aov):
+    """The panel's File path, checked writable (an existing file only with Overwrite), or None."""
+    if not aov.use_image and not aov.filepath:
+        raise BakeError("the bake has nowhere to go; tick Image or give a File path")
+    if not aov.filepath:
+        return None
+    try:
+        return image_io.check_writable(bpy.path.abspath(aov.filepath), overwrite=aov.overwrite)
+    except OSError as error:
+        raise BakeError(f"{error}; change the File path") from None
+
+
+def _selected_meshes(context) -> tuple:
+    objects = tuple(o for o in context.selected_objects if o.type == "MESH")
+    if not objects:
+        raise BakeError("no mesh is selected; select the meshes that receive the bake")
+    return objects
+
+
+def target_from_scene(context, kind: str):
+    """The target of the panel's bake ``kind`` ("camera", "vertex", "texture")."""
+    aov = context.scene.aov
+    if kind == "camera":
+        size = {} if aov.use_scene_resolution else {"width": int(aov.width), "height": int(aov.height)}
+        return CameraTarget(camera=aov.camera.name if aov.camera else None, sparse=int(aov.sparse),
+                            out=_output_file(aov), image=aov.image_name if aov.use_image else None,
+                            replace=aov.overwrite, **size)
+    if kind == "vertex":
+        return VertexTarget(objects=_selected_meshes(context), attribute=aov.attribute, domain=aov.domain,
+                            mode=aov.vertex_mode, data_type=aov.data_type, replace=aov.overwrite)
+    objects = _selected_meshes(context)
+    return TextureTarget(objects=objects, uv=aov.uv_map, size=aov.texture_size, margin=aov.margin,
+                         supersample=aov.supersample, out=_output_file(aov),
+                         image=aov.image_name if aov.use_image else None, replace=aov.overwrite)

@@ -1,0 +1,83 @@
+"""What a bake is asked to do, as frozen plain objects: made once at the edge (the command line's
+arguments, the panel's properties) and handed down to the job layer (``blender/jobs.py``).
+
+* ``KernelOptions``: δ (None: the scene's own), falloff, rule, quadrature nodes, compensation; the
+  ``BakeSettings`` once δ is known.
+* one target each: ``CameraTarget``, ``VertexTarget``, ``TextureTarget``. Outputs are files
+  (``out``, ``preview``, ``save``) or Blender data (``image``, the vertex ``attribute``); ``replace``
+  allows replacing an existing image or attribute of that name (files named on the command line are
+  replaced: naming them is asking).
+
+Each owns its defaults, so the command line, the panel and the tests agree on them. bpy is not
+imported here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .kernel import DEFAULT_NODES
+from .settings import DEFAULT_COMPENSATION, BakeSettings
+
+TARGETS = ("camera", "vertex", "texture")
+
+
+@dataclass(frozen=True)
+class KernelOptions:
+    delta: float | None = None          # None: the scene's AOV distance (custom property aov_delta)
+    falloff: str = "linear"
+    rule: str = "exact"
+    nodes: int = DEFAULT_NODES
+    compensation: str = DEFAULT_COMPENSATION
+
+    def settings(self, scene_delta: float | None = None) -> BakeSettings:
+        """The frozen ``BakeSettings`` with this δ, else ``scene_delta`` (raises SettingsError)."""
+        from .errors import BakeError
+        delta = self.delta if self.delta is not None else scene_delta
+        if delta is None:
+            raise BakeError("no --delta given and the scene has no AOV distance set; pass --delta in scene units")
+        return BakeSettings(delta, self.falloff, self.rule, self.nodes, self.compensation)
+
+
+@dataclass(frozen=True)
+class CameraTarget:
+    camera: str | None = None           # camera object name; None: the scene's active camera
+    width: int | None = None            # None: the scene's render resolution
+    height: int | None = None
+    sparse: int = 1                     # one pixel in sparse² computed, the rest upsampled
+    out: Path | None = None             # an OpenEXR file
+    preview: Path | None = None         # an 8-bit PNG of it
+    image: str | None = None            # a Blender float image of that name
+    replace: bool = False               # replace an existing image of that name
+    kind = "camera"
+
+
+@dataclass(frozen=True)
+class VertexTarget:
+    objects: tuple = ()                 # receiving meshes: names, or Blender objects (the panel's selection)
+    attribute: str = "AOV"
+    domain: str = "POINT"               # POINT or CORNER
+    mode: str = "point"                 # point: one sample at the vertex, as Cycles; area: face mean
+    data_type: str = "FLOAT_COLOR"      # FLOAT_COLOR or BYTE_COLOR
+    area_samples: int = 6
+    replace: bool = False               # replace an existing attribute of that name
+    save: Path | None = None            # write the baked scene to this new .blend
+    kind = "vertex"
+
+
+@dataclass(frozen=True)
+class TextureTarget:
+    objects: tuple = ()                 # receiving meshes: names, or Blender objects
+    uv: str = ""                        # "": each object's active render UV map
+    size: int = 1024                    # width and height in texels
+    margin: int = 16                    # texels
+    supersample: int = 1                # samples per texel along each axis
+    out: Path | None = None             # .exr (or .png) file
+    preview: Path | None = None
+    image: str | None = None            # a Blender image of that name
+    replace: bool = False
+    save: Path | None = None
+    kind = "texture"
+
+
+Target = CameraTarget | VertexTarget | TextureTarget
