@@ -222,116 +222,137 @@ def extract_soup(depsgraph, *, object_filter=None) -> TriangleSoup:
     ``object_names`` has one entry per object instance: an object's name, or
     ``"Name[instance K of Instancer]"`` for the K-th instance (0-based) an instancer made.
     """
-    view_layer = depsgraph.view_layer
-    meshes: dict = {}               # cache key -> _MeshData | None
-    groups: dict = {}               # cache key -> [_Placement]
-    names: list = []                # per entry: (name, instancer pointer, instancer name) or None
-    covered: set = set()            # (object, instancer) pairs whose evaluated mesh was listed
-    pending: list = []              # non-mesh entries that may need to_mesh()
-    visible: dict = {}              # (original pointer, check view layer) -> bool
-    settings: dict = {}             # original pointer -> object_settings()
+    reader = _SoupReader(depsgraph, object_filter)
+    for inst in depsgraph.object_instances:
+        reader.visit(inst)
+    reader.read_pending()
+    return reader.soup()
 
-    def is_visible(orig, check_view_layer: bool) -> bool:
+
+class _SoupReader:
+    """One pass over a depsgraph's object instances: each mesh read once, its placements grouped."""
+
+    def __init__(self, depsgraph, object_filter):
+        self.depsgraph, self.object_filter = depsgraph, object_filter
+        self.view_layer = depsgraph.view_layer
+        self.meshes: dict = {}      # cache key -> _MeshData | None
+        self.groups: dict = {}      # cache key -> [_Placement]
+        self.names: list = []       # per entry: (name, instancer pointer, instancer name) or None
+        self.covered: set = set()   # (object, instancer) pairs whose evaluated mesh was listed
+        self.pending: list = []     # non-mesh entries that may need to_mesh()
+        self.visible: dict = {}     # (original pointer, check view layer) -> bool
+        self.settings: dict = {}    # original pointer -> object_settings()
+
+    def is_visible(self, orig, check_view_layer: bool) -> bool:
         key = (orig.as_pointer(), check_view_layer)
-        if key not in visible:
+        if key not in self.visible:
             ok = not orig.hide_render
             if ok and check_view_layer:
-                ok = bool(orig.visible_get(view_layer=view_layer))
-            visible[key] = ok
-        return visible[key]
+                ok = bool(orig.visible_get(view_layer=self.view_layer))
+            self.visible[key] = ok
+        return self.visible[key]
 
-    for inst in depsgraph.object_instances:
-        obj = inst.object
-        orig = obj.original
-        data = obj.data
-        is_mesh = isinstance(data, bpy.types.Mesh)
-        if not is_mesh and obj.type not in _GEOMETRY_TYPES:
-            continue
+    def _entry(self, inst):
+        """(original object, instancer or None, whether it is its own geometry, pair) of a
+        visible instance the filter keeps; None otherwise."""
+        orig = inst.object.original
         if inst.is_instance:
             parent = inst.parent.original
-            if not is_visible(parent, True) or not is_visible(orig, False):
-                continue
+            if not self.is_visible(parent, True) or not self.is_visible(orig, False):
+                return None
             # Curves, text... list their evaluated mesh as an instance of themselves.
             self_geometry = (parent.as_pointer() == orig.as_pointer()
                              and parent.type != "MESH" and inst.persistent_id[1] == _NO_ID)
             pair = (orig.as_pointer(), None if self_geometry else parent.as_pointer())
         else:
-            if not inst.show_self or not is_visible(orig, True):
-                continue
+            if not inst.show_self or not self.is_visible(orig, True):
+                return None
             parent, self_geometry = None, False
             pair = (orig.as_pointer(), None)
-        if object_filter is not None and not object_filter(orig):
-            continue
+        if self.object_filter is not None and not self.object_filter(orig):
+            return None
+        return orig, parent, self_geometry, pair
 
+    def _mesh_key(self, inst, orig, is_mesh: bool, pair):
+        obj, data = inst.object, inst.object.data
         if is_mesh:
             key = ("mesh", data.as_pointer())
-            if key not in meshes:
-                meshes[key] = _read_mesh(data)
-            covered.add(pair)
+            if key not in self.meshes:
+                self.meshes[key] = _read_mesh(data)
+            self.covered.add(pair)
         elif inst.is_instance:
             # An instance's object only lives during this step of the iteration: read it now,
             # and drop it below if Blender listed its evaluated mesh as well.
             key = ("to_mesh", orig.as_pointer(), data.as_pointer() if data else 0)
-            if key not in meshes:
-                meshes[key] = _read_mesh(obj.to_mesh())
+            if key not in self.meshes:
+                self.meshes[key] = _read_mesh(obj.to_mesh())
                 obj.to_mesh_clear()
         else:
             key = ("to_mesh", orig.as_pointer(), 0)
-        if meshes.get(key, True) is None:
-            continue
+        return key
 
-        if parent is None or self_geometry:
-            name = (orig.name, None, None)
-        else:
-            name = (orig.name, parent.as_pointer(), parent.name)
-        settings_key = orig.as_pointer()
-        if settings_key not in settings:
-            settings[settings_key] = object_settings(orig)
+    def visit(self, inst) -> None:
+        is_mesh = isinstance(inst.object.data, bpy.types.Mesh)
+        if not is_mesh and inst.object.type not in _GEOMETRY_TYPES:
+            return
+        entry = self._entry(inst)
+        if entry is None:
+            return
+        orig, parent, self_geometry, pair = entry
+        key = self._mesh_key(inst, orig, is_mesh, pair)
+        if self.meshes.get(key, True) is None:
+            return
+        name = (orig.name, None, None) if parent is None or self_geometry else \
+            (orig.name, parent.as_pointer(), parent.name)
+        if orig.as_pointer() not in self.settings:
+            self.settings[orig.as_pointer()] = object_settings(orig)
         mw = inst.matrix_world  # float32; unpacked flat (np.array(Matrix) is ten times slower)
-        placement = _Placement([*mw[0], *mw[1], *mw[2], *mw[3]], len(names),
-                               *settings[settings_key])
-        names.append(name)
+        placement = _Placement([*mw[0], *mw[1], *mw[2], *mw[3]], len(self.names),
+                               *self.settings[orig.as_pointer()])
+        self.names.append(name)
         if is_mesh:
-            groups.setdefault(key, []).append(placement)
+            self.groups.setdefault(key, []).append(placement)
         else:
-            pending.append((pair, key, placement, None if inst.is_instance else orig))
+            self.pending.append((pair, key, placement, None if inst.is_instance else orig))
 
-    for pair, key, placement, original in pending:
-        if pair in covered:
-            names[placement.object_index] = None      # its mesh came through the depsgraph
-            continue
-        if key not in meshes:                         # a non-instance: evaluate it now
-            evaluated = original.evaluated_get(depsgraph)
-            meshes[key] = _read_mesh(evaluated.to_mesh())
-            evaluated.to_mesh_clear()
-        if meshes[key] is None:
-            names[placement.object_index] = None
-            continue
-        groups.setdefault(key, []).append(placement)
+    def read_pending(self) -> None:
+        """Non-mesh objects: dropped where the depsgraph listed their evaluated mesh, else read."""
+        for pair, key, placement, original in self.pending:
+            if pair in self.covered:
+                self.names[placement.object_index] = None      # its mesh came through the depsgraph
+                continue
+            if key not in self.meshes:                         # a non-instance: evaluate it now
+                evaluated = original.evaluated_get(self.depsgraph)
+                self.meshes[key] = _read_mesh(evaluated.to_mesh())
+                evaluated.to_mesh_clear()
+            if self.meshes[key] is None:
+                self.names[placement.object_index] = None
+                continue
+            self.groups.setdefault(key, []).append(placement)
 
-    chunks = [_place(meshes[key], placements) for key, placements in groups.items()]
-    if not chunks:
-        return TriangleSoup.empty()
-    fields = [np.concatenate(parts) for parts in zip(*chunks)]
-    # Renumber the objects without the dropped entries and keep the depsgraph's order.
-    keep = [i for i, n in enumerate(names) if n is not None]
-    instance_count: dict = {}       # instancer pointer -> instances so far
-    final_names = []
-    for i in keep:
-        name, parent_pointer, parent_name = names[i]
-        if parent_pointer is not None:
-            k = instance_count.get(parent_pointer, 0)
-            instance_count[parent_pointer] = k + 1
-            name = f"{name}[instance {k} of {parent_name}]"
-        final_names.append(name)
-    renumber = np.full(len(names), -1, dtype=np.int32)
-    renumber[keep] = np.arange(len(keep), dtype=np.int32)
-    fields[2] = renumber[fields[2]]
-    order = np.argsort(fields[2], kind="stable")
-    fields = [f[order] for f in fields]
-    positions, normals, object_index, material, two_sided, casts, receives = fields
-    return TriangleSoup(positions, normals, object_index, material, two_sided, casts, receives,
-                        final_names)
+    def soup(self) -> TriangleSoup:
+        chunks = [_place(self.meshes[key], placements) for key, placements in self.groups.items()]
+        if not chunks:
+            return TriangleSoup.empty()
+        fields = [np.concatenate(parts) for parts in zip(*chunks)]
+        # Renumber the objects without the dropped entries and keep the depsgraph's order.
+        keep = [i for i, n in enumerate(self.names) if n is not None]
+        instance_count: dict = {}       # instancer pointer -> instances so far
+        final_names = []
+        for i in keep:
+            name, parent_pointer, parent_name = self.names[i]
+            if parent_pointer is not None:
+                k = instance_count.get(parent_pointer, 0)
+                instance_count[parent_pointer] = k + 1
+                name = f"{name}[instance {k} of {parent_name}]"
+            final_names.append(name)
+        renumber = np.full(len(self.names), -1, dtype=np.int32)
+        renumber[keep] = np.arange(len(keep), dtype=np.int32)
+        fields[2] = renumber[fields[2]]
+        order = np.argsort(fields[2], kind="stable")
+        positions, normals, object_index, material, two_sided, casts, receives = [f[order] for f in fields]
+        return TriangleSoup(positions, normals, object_index, material, two_sided, casts, receives,
+                            final_names)
 
 
 def camera_params(scene, camera_object=None) -> CameraParams:
