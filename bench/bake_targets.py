@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT / "tests" / "references"))
 import bpy  # noqa: E402
 
 import bake_scenes  # noqa: E402
-from aov_addon.core.gather import clear_plans  # noqa: E402
+from aov_addon.core.gather_plan import clear_plans  # noqa: E402
 from aov_addon.core.gl_context import create_context, renderer_string  # noqa: E402
 from aov_addon.core.metrics import error_stats  # noqa: E402
 from aov_addon.core.settings import BakeSettings  # noqa: E402
@@ -205,7 +205,6 @@ def sibenik(ctx, samples: list[int], size: int, cache_dir=None, cycles_only: boo
     delta = float(scene["aov_delta"])
     cathedral, floor = split_floor()
     info = bake_scenes.BakeScene("sibenik", delta, [cathedral.name, floor.name], floor.name, "UVMap", size)
-    settings = BakeSettings(delta, "step")
     out = {"delta": delta, "vertices": sum(len(o.data.vertices) for o in (cathedral, floor)),
            "corners": sum(len(o.data.loops) for o in (cathedral, floor)),
            "triangles": sum(len(o.data.loop_triangles) for o in (cathedral, floor)), "size": size,

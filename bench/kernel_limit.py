@@ -20,8 +20,10 @@ import time
 import numpy as np
 
 from aov_addon.core import camera as camera_model
-from aov_addon.core import camera_pass as cp
 from aov_addon.core import shader_source
+from aov_addon.core.camera_pass import CameraPassRenderer
+from aov_addon.core.kernel_program import kernel_defines, set_kernel_uniforms
+from aov_addon.core.prisms import BOX_INDICES, occluder_arrays, prisms_containing_eye
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
 from aov_addon.core.view import cull_for_camera, to_camera_space
@@ -81,7 +83,7 @@ def _timed(fn, runs=3, warm=True):
     return statistics.median(times)
 
 
-def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: str) -> dict:
+def run(renderer: CameraPassRenderer, soup, cam, delta: float, micro, name: str) -> dict:
     ctx = renderer.ctx
     W, H = cam.width, cam.height
     view = to_camera_space(soup, cam)
@@ -106,13 +108,13 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
             tris = micro_triangles(count)
             for falloff in ("linear", "step"):
                 settings = BakeSettings(1.0, falloff)
-                defines = cp.kernel_defines(settings)
+                defines = kernel_defines(settings)
                 defines["MICRO_N"] = int(count)
                 head = ["#version 410 core"] + [shader_source.format_define(k, v)
                                                 for k, v in defines.items() if v is not False]
                 prog = ctx.program(vertex_shader=shader_source.load("fullscreen.vert"),
                                    fragment_shader="\n".join(head) + "\n" + _resolve(MICRO_FRAG))
-                cp.set_kernel_uniforms(prog, settings)
+                set_kernel_uniforms(prog, settings)
                 prog["tris"].write(tris.reshape(-1, 3).tobytes())
                 prog["gbuffer_position"].value = 0
                 prog["gbuffer_normal"].value = 1
@@ -132,15 +134,15 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
                                                pairs_per_second=pairs / seconds)
 
         # -- count pass: the camera pass's prisms, a trivial fragment shader
-        pos, two, _ = cp.occluder_arrays(view, occluders, BakeSettings(delta, "step"))
+        pos, two, _ = occluder_arrays(view, occluders, BakeSettings(delta, "step"))
         out["prisms"] = int(len(pos))
         prog = ctx.program(vertex_shader=shader_source.load("prism.vert",
-                                                            cp.kernel_defines(BakeSettings(delta, "step"))),
+                                                            kernel_defines(BakeSettings(delta, "step"))),
                            fragment_shader=COUNT_FRAG)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(delta * (1.0 + TOL.prism_margin))
         made.append(prog)
-        eye = cp.prisms_containing_eye(pos, delta * (1.0 + TOL.prism_margin), cam.projection, two)
+        eye = prisms_containing_eye(pos, delta * (1.0 + TOL.prism_margin), cam.projection, two)
         out["prisms_by_exit_faces"] = int(eye.sum())
         draws = []
         for entry, subset in ((True, ~eye), (False, eye)):
@@ -151,7 +153,7 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
             inst[:, 9] = two[subset]  # one-sided boxes stop behind their plane (prism_box.glsl)
             vbo = ctx.buffer(inst.tobytes())
             vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f/i", "tri_a", "tri_b", "tri_c", "tri_two_sided")],
-                                   index_buffer=renderer._box, index_element_size=4)
+                                   index_buffer=renderer.box_indices, index_element_size=4)
             made += [vbo, vao]
             draws.append((entry, vao, len(inst)))
 
@@ -169,7 +171,7 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
             for entry, vao, n in draws:
                 ctx.cull_face = "back" if entry else "front"
                 ctx.depth_func = "<=" if entry else ">="
-                vao.render(ctx.TRIANGLES, vertices=len(cp.BOX_INDICES), instances=n)
+                vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=n)
             ctx.finish()
         out["count_seconds"] = _timed(count_draw)
         counts = np.frombuffer(sum_tex.read(), np.float32).reshape(H, W, 2)[:, :, 0]
@@ -199,11 +201,9 @@ def run(renderer: cp.CameraPassRenderer, soup, cam, delta: float, micro, name: s
             out[f"pass_{falloff}"] = dict(seconds=seconds, contributing=int(query.samples),
                                           pairs_per_second=out["pairs"] / seconds)
     finally:
-        renderer._idle_fbo.use()
         ctx.disable_direct(0x864F)
         ctx.disable(ctx.CULL_FACE | ctx.BLEND)
-        for obj in made:
-            obj.release()
+        renderer.release(made)
     return out
 
 

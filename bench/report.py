@@ -621,7 +621,7 @@ def perf_section(add, results):
         "(per direction of a hemisphere map, the rays surely and maybe inside a plane of that normal) "
         "leaves only the rays that may pass all of a polygon's edges to the exact test: the same bits "
         "as testing every ray (*every ray tested*), several times faster on llvmpipe.")
-    add("* **Entry faces** (`camera_pass.prisms_containing_eye`): a prism that does not contain the eye "
+    add("* **Entry faces** (`prisms.prisms_containing_eye`): a prism that does not contain the eye "
         "is drawn by its front faces with the depth test *face in front of the receiver*, so the "
         "hardware rejects the receivers in front of it (before: back faces behind the receiver, which "
         "shades every receiver in front of the prism, e.g. a column hiding it). Prisms around the eye "
@@ -646,16 +646,16 @@ def perf_section(add, results):
         "just behind its plane (by the frame's rounding) instead of δ behind it; the receivers behind "
         "are never rasterized. Same bits (the kernel returned 0 there). Sibenik is 98 % two-sided, so "
         "this shows on the sample scenes (boxes, room: 15–18 % less volume time).")
-    add("* **Receiver bounds cull** (`camera_pass.prisms_reaching_receivers`): after the G-buffer, "
+    add("* **Receiver bounds cull** (`prisms.prisms_reaching_receivers`): after the G-buffer, "
         "the bounding box of the receiving pixels (camera space, grown by δ) bounds where an occluder "
         "can matter; a triangle outside it is 0 at every receiver and its prism is not drawn. The "
         "δ-expanded frustum bounds the same from the camera's side (on in every row); this bounds it "
         "from the scene's (the wall closing the view, the floor under it). The G-buffer's positions "
         "are read back before the volumes instead of after, so it costs one min/max over the pixels. "
-        "Off by default (`camera_pass.RECEIVER_CULLING`, the `receiver_culling` option): on these "
+        "Off by default (`pass_options.RECEIVER_CULLING`, the `receiver_culling` option): on these "
         "scenes it culls under 1 % of the prisms the frustum keeps (its row's *drawn* count), as the "
         "nave's far wall and floor are in the frustum anyway, and it costs more than that saves.")
-    add("* **Prepared view and GPU buffers reused** (`camera_pass.prepare`, "
+    add("* **Prepared view and GPU buffers reused** (`prepared_view.prepare`, "
         "`CameraPassRenderer._vertex_buffer`): the camera-space triangles, culling, quad pairs, "
         "occluder arrays and groups are kept by a digest of the soup and the view, and the renderer "
         "keeps the view's vertex buffers (G-buffer triangle chunks, prism instances; at most 256 MB), "

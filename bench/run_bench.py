@@ -168,7 +168,7 @@ def inputs(name: str):
 def time_aov(renderer, soup, cam, settings, sparse: int, runs: int):
     """(median seconds, all seconds, last result) of the whole camera pass after extraction, cold:
     no prepared view is reused between runs (``optimisation_cells`` measures reuse)."""
-    from aov_addon.core.camera_pass import clear_prepared
+    from aov_addon.core.prepared_view import clear_prepared
     from aov_addon.core.upsample import render_sparse
     small = dataclasses.replace(cam, width=8, height=8)
     render_sparse(renderer, soup, small, settings, 1)  # compiles the programs
@@ -443,7 +443,7 @@ def baseline_shader_dir() -> Path:
 
 
 OPTIMISATIONS = (
-    # (label, baseline kernel, options of CameraPassRenderer.steps, compensation)
+    # (label, baseline kernel, PassOptions fields of CameraPassRenderer.steps, compensation)
     ("before: exit faces, indexed-array clip", True,
      dict(entry_faces=False, quad_pairs=False, back_face_culling=False, receiver_culling=False), "objects"),
     ("+ entry faces (depth test rejects receivers in front)", True,
@@ -465,12 +465,9 @@ OPTIMISATIONS = (
 
 def _default_row() -> int:
     """The row of OPTIMISATIONS whose options are the pass's defaults (the current default)."""
-    import inspect
-
-    from aov_addon.core.camera_pass import CameraPassRenderer
+    from aov_addon.core.pass_options import PassOptions
     from aov_addon.core.settings import DEFAULT_COMPENSATION
-    defaults = {k: p.default for k, p in inspect.signature(CameraPassRenderer.steps).parameters.items()
-                if p.default is not inspect.Parameter.empty}
+    defaults = dataclasses.asdict(PassOptions())
     for i, (_, old_kernel, options, compensation) in enumerate(OPTIMISATIONS):
         if (not old_kernel and "reuse" not in options and compensation == DEFAULT_COMPENSATION
                 and all(defaults[k] == v for k, v in options.items())):
@@ -488,8 +485,11 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
     cfg.hd_runs runs, interleaved (run i of every variant before run i + 1 of any), so that a
     change of load on the machine hits every variant alike; every image is compared with the
     current default's (all variants are exact: the differences are float32 rounding)."""
-    from aov_addon.core.camera_pass import CameraPassRenderer, clear_prepared
+    from aov_addon.core.camera_pass import CameraPassRenderer
+    from aov_addon.core.pass_options import PassOptions
+    from aov_addon.core.prepared_view import clear_prepared
     from aov_addon.core.settings import BakeSettings
+    from aov_addon.core.steps import drive
     baseline = CameraPassRenderer(renderer.ctx, shader_dir=baseline_shader_dir())
     c = dataclasses.replace(cam, width=cfg.hd[0], height=cfg.hd[1])
     out = []
@@ -499,9 +499,9 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
         for compensation in ("objects", "union"):
             settings = BakeSettings(delta, falloff, compensation=compensation)
             renderer.render(soup, small, settings)  # compiles
-            renderer.render(soup, small, settings, mask_direct=compensation == "union")
+            renderer.render(soup, small, settings, PassOptions(mask_direct=compensation == "union"))
             renderer.compile(settings)
-        baseline.render(soup, small, per_object, quad_pairs=False)  # the old kernel has no quads
+        baseline.render(soup, small, per_object, PassOptions(quad_pairs=False))  # the old kernel has no quads
         times = {v[0]: [] for v in OPTIMISATIONS}
         results = {}
         for _ in range(cfg.hd_runs):
@@ -516,13 +516,7 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
                     clear_prepared()
                     r.release_kept()
                 t = time.perf_counter()
-                steps = r.steps(soup, c, settings, **options)
-                while True:
-                    try:
-                        next(steps)
-                    except StopIteration as done:
-                        result = done.value
-                        break
+                result = drive(r.steps(soup, c, settings, PassOptions(**options)))
                 times[label].append(time.perf_counter() - t)
                 results[label] = result
         now_row = _default_row()
@@ -564,7 +558,7 @@ def run_bakes(cfg: Config, renderer_ctx):
     rows = []
     try:
         import bake_scenes
-        from aov_addon.core.gather import clear_plans
+        from aov_addon.core.gather_plan import clear_plans
         from aov_addon.core.metrics import error_stats
         from aov_addon.core.settings import BakeSettings
     except Exception as exc:  # the bake layer is missing
@@ -701,7 +695,6 @@ def main(argv=None) -> int:
         results["phases"][name] = results["phases"].get(name, 0.0) + time.perf_counter() - t
         return value
 
-    sib = None
     for name in cfg.scenes:
         if not scene_available(name):
             results["notes"].append(f"scene {name}: its file is not in ../shared/scenes; skipped")
@@ -741,7 +734,6 @@ def main(argv=None) -> int:
                      cfg.ladder, cfg.cycles_runs, min(cfg.cycles_width_high, cam.width), cfg.high_from)
         entry["rows"] += rows or []
         if name == "sibenik":
-            sib = (scene, soup, cam, delta)
             results["cycles_scaling"] = phase("cycles_scaling", run_cycles_scaling, scene, name, delta,
                                               cfg.cycles_scaling[0], cfg.cycles_scaling[1],
                                               cam.width / cam.height)

@@ -47,7 +47,6 @@ STEP_PAST = 1e-5        # units of δ: how far past a hit the ray goes on
 
 
 def main(argv=None) -> int:
-    import bake_scenes
     import bake_targets as bt
     import scenes
     from make_referee import directions
@@ -59,6 +58,7 @@ def main(argv=None) -> int:
     from aov_addon.core.gather import GatherRenderer, Occluders
     from aov_addon.core.gl_context import create_context
     from aov_addon.core.settings import BakeSettings
+    from aov_addon.core.steps import drive
     from aov_addon.core.tolerance import TOL
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -79,8 +79,7 @@ def main(argv=None) -> int:
     settings = BakeSettings(delta, "step")
     occ = Occluders.from_soup(soup, settings)
     t0 = time.perf_counter()
-    results, stats = bake_scenes._run(vertex_bake_steps(GatherRenderer(create_context()), meshes, occ,
-                                                        settings, "point"))
+    results, stats = drive(vertex_bake_steps(GatherRenderer(create_context()), meshes, occ, settings, "point"))
     seconds = time.perf_counter() - t0
     ours = np.concatenate([r.corner for r in results]).astype(np.float64)
     pairs = []

@@ -118,6 +118,7 @@ def aov_vertex_values(info: BakeScene, settings, ctx=None, mode: str = "point") 
     from aov_addon.blender.vertex_bake import read_vertex_receivers
     from aov_addon.core.bake_targets import vertex_bake_steps
     from aov_addon.core.gather import GatherRenderer, Occluders
+    from aov_addon.core.steps import drive
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
     from aov_addon.blender.receivers import link_to_soup
@@ -125,7 +126,7 @@ def aov_vertex_values(info: BakeScene, settings, ctx=None, mode: str = "point") 
     soup = extract_soup(depsgraph)
     link_to_soup(meshes, soup)
     occ = Occluders.from_soup(soup, settings)
-    results, stats = _run(vertex_bake_steps(GatherRenderer(ctx), meshes, occ, settings, mode))
+    results, stats = drive(vertex_bake_steps(GatherRenderer(ctx), meshes, occ, settings, mode))
     return np.concatenate([r.point for r in results]).astype(np.float64), stats
 
 
@@ -135,6 +136,7 @@ def aov_texture_values(info: BakeScene, settings, ctx=None, supersample: int = 1
     from aov_addon.blender.receivers import read_receiver
     from aov_addon.core.bake_targets import texture_bake_steps
     from aov_addon.core.gather import GatherRenderer, Occluders
+    from aov_addon.core.steps import drive
     from aov_addon.core.uv_raster import UVRasterizer
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
@@ -144,14 +146,6 @@ def aov_texture_values(info: BakeScene, settings, ctx=None, supersample: int = 1
     link_to_soup([mesh], soup)
     occ = Occluders.from_soup(soup, settings)
     gather = GatherRenderer(ctx)
-    result = _run(texture_bake_steps(gather, UVRasterizer(gather.ctx), mesh, occ, settings,
+    result = drive(texture_bake_steps(gather, UVRasterizer(gather.ctx), mesh, occ, settings,
                                      size or info.size, supersample, margin=0))
     return result.accessibility.astype(np.float64), result.coverage, result.stats
-
-
-def _run(steps):
-    while True:
-        try:
-            next(steps)
-        except StopIteration as done:
-            return done.value

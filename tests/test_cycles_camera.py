@@ -1,6 +1,6 @@
 """The camera pass against Cycles on the sample scenes and a real scene (committed references made by
-tests/references/make_cycles_refs.py). Thresholds are the measured errors (README table) with small
-headroom; the reference's own noise is removed (two seeds)."""
+tests/references/make_cycles_refs.py). Thresholds are the measured errors (docs/accuracy.md's
+table) with small headroom; the reference's own noise is removed (two seeds)."""
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +16,10 @@ REFS = Path(__file__).resolve().parent / "references"
 ROOT = Path(__file__).resolve().parents[1]
 
 # "scene.falloff.rmse" / ".bias" (every covered pixel) / ".trusted" (the pixels where the BVH
-# referee does not contradict Cycles): the defaults (exact rule, union compensation), the README's
-# measurements with ~15% headroom (tests/claims.py)
+# referee does not contradict Cycles): the defaults (exact rule, union compensation),
+# docs/accuracy.md's measurements with ~15% headroom (tests/claims.py)
 LIMITS = claims.group("cycles.camera")
+pytestmark = needs.bpy   # every scene is loaded through Blender
 
 
 def load(name):

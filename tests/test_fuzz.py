@@ -1,8 +1,8 @@
 """Seeded fuzzing of the GLSL kernel against its float64 twin, and of the twin against the mpmath
 oracle (tests/reference_integrals.py): triangles from 1e-7 δ to 1e7 δ, slivers, edge-on ones,
 corners touching the receiver, triangles crossing the tangent plane, receivers 1e4 δ from the
-origin. 10⁶ cases per falloff here (``-m slow``: 10⁷); the worst errors found are in the README
-(What it computes) and their limits in tests/claims.py."""
+origin. 10⁶ cases per falloff here (``-m slow``: 10⁷); the worst errors found are in
+docs/design.md (What it computes) and their limits in tests/claims.py."""
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +10,7 @@ import pytest
 
 import claims
 from aov_addon.core import kernel, precision, shader_source
-from aov_addon.core.camera_pass import kernel_defines
+from aov_addon.core.kernel_program import kernel_defines
 from aov_addon.core.settings import BakeSettings
 from test_union import idle
 

@@ -6,11 +6,11 @@ import pytest
 import claims
 
 from aov_addon.core import shader_source
-from aov_addon.core.camera_pass import kernel_defines
 from aov_addon.core.enclosure import ball_solid_angle, surface_labels
-from aov_addon.core.gather import (GatherChunk, GatherRenderer, Occluders, gather_numpy, plan_chunks,
-                                   reach)
+from aov_addon.core.gather import GatherRenderer, gather_numpy
+from aov_addon.core.gather_plan import Occluders, plan_chunks
 from aov_addon.core.gl_context import check_errors
+from aov_addon.core.kernel_program import kernel_defines
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import TriangleSoup
 from aov_addon.core.tolerance import TOL
@@ -154,7 +154,7 @@ def test_cell_lists_hold_every_triangle_within_reach():
 
 def test_chunks_respect_memory_for_a_million_receivers():
     """A 1M-vertex bake: every chunk's GPU tables stay within the default budget (128 MB); here four
-    chunks of about 24 MB (the README's numbers; the plan is deterministic)."""
+    chunks of about 24 MB (docs/design.md's numbers; the plan is deterministic)."""
     side = 1000
     xs = np.linspace(-5, 5, side)
     pos = np.stack(np.meshgrid(xs, xs, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -307,9 +307,7 @@ void main() {
     fbo.use()
     vao.render(ctx.TRIANGLES, vertices=3)
     got = np.frombuffer(out.read(), dtype=np.float32)
-    for obj in (vao, fbo, out, tex, prog):
-        obj.release()
-    gl_renderer._idle_fbo.use()
+    gl_renderer.release((vao, fbo, out, tex, prog))
     want = ball_solid_angle(tris.astype(np.float32).astype(np.float64))
     assert np.abs(got - want).max() <= 1e-4 * 4 * np.pi
 
@@ -375,25 +373,25 @@ def test_long_cell_lists_are_walked_to_the_end(g):
 def test_grid_kept_for_unchanged_receivers_and_geometry(g, monkeypatch):
     """A second bake of the same receivers and occluders reuses the binned grid (same bits, also for
     the other falloff); moved geometry or receivers bin again; a grid over the budget is not kept."""
-    from aov_addon.core import gather as gather_module
+    from aov_addon.core import gather_plan
     soup = boxes_soup()
     settings = BakeSettings(1.0, "linear")
     occ = Occluders.from_soup(soup, settings)
     pos, nrm = boxes_receivers(200, seed=5)
-    gather_module.clear_plans()
+    gather_plan.clear_plans()
     first = g.run(pos, nrm, occ, settings)
     again = g.run(pos, nrm, occ, settings)
     assert not first.stats["plan_reused"] and again.stats["plan_reused"]
     assert first.accessibility.tobytes() == again.accessibility.tobytes()
     step = g.run(pos, nrm, occ, BakeSettings(1.0, "step"))
     assert step.stats["plan_reused"]
-    cold_step = g.run(pos, nrm, occ, BakeSettings(1.0, "step"), max_refs=gather_module.MAX_CHUNK_REFS - 1)
+    cold_step = g.run(pos, nrm, occ, BakeSettings(1.0, "step"), max_refs=gather_plan.MAX_CHUNK_REFS - 1)
     assert not cold_step.stats["plan_reused"]
     assert step.accessibility.tobytes() == cold_step.accessibility.tobytes()
     moved = Occluders(occ.positions + [0.0, 0.0, 0.1], occ.two_sided, occ.object_index, occ.surface)
     assert not g.run(pos, nrm, moved, settings).stats["plan_reused"]
     assert not g.run(pos + [0.01, 0.0, 0.0], nrm, occ, settings).stats["plan_reused"]
-    monkeypatch.setattr(gather_module, "PLANS_MAX_BYTES", 100)
-    gather_module.clear_plans()
+    monkeypatch.setattr(gather_plan._PLANS, "max_bytes", 100)
+    gather_plan.clear_plans()
     g.run(pos, nrm, occ, settings)
     assert not g.run(pos, nrm, occ, settings).stats["plan_reused"]

@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 
 from aov_addon.core import kernel
+from aov_addon.core.pass_options import PassOptions
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import TriangleSoup
+from aov_addon.core.steps import drive
 from aov_addon.core.tolerance import TOL
 from aov_addon.core.view import to_camera_space
 from geometry import boxes_camera, boxes_soup, look_at
@@ -68,14 +70,8 @@ def test_entry_faces_equal_exit_faces(renderer, eye):
     cam = CameraParams(look_at(eye, (0.0, 0.0, 0.3)), width=32, height=20, clip_start=0.01)
     settings = BakeSettings(1.0, "linear")
     fast = renderer.render(soup, cam, settings)
-    steps = renderer.steps(soup, cam, settings, entry_faces=False)
-    while True:
-        try:
-            next(steps)
-        except StopIteration as done:
-            slow = done.value
-            break
-    full_boxes = renderer.render(soup, cam, settings, back_face_culling=False)
+    slow = drive(renderer.steps(soup, cam, settings, PassOptions(entry_faces=False)))
+    full_boxes = renderer.render(soup, cam, settings, PassOptions(back_face_culling=False))
     assert fast.coverage.sum() > 100
     assert (slow.accessibility < 0.95).sum() > 10
     assert np.abs(fast.accessibility - slow.accessibility).max() <= 1e-6
@@ -107,11 +103,11 @@ def test_same_bits_cold_and_warm(renderer, compensation):
     """A cold bake (nothing prepared, nothing kept, a new renderer: its programs and targets made
     afresh) and a warm one (the view prepared and its buffers kept by an earlier bake) give the
     same bits; two processes: tests/test_cli.py."""
-    from aov_addon.core import camera_pass
+    from aov_addon.core import camera_pass, prepared_view
     soup = boxes_soup()
     cam = boxes_camera(48, 27)
     settings = BakeSettings(1.0, "linear", compensation=compensation)
-    camera_pass.clear_prepared()
+    prepared_view.clear_prepared()
     renderer.release_kept()
     cold = camera_pass.CameraPassRenderer(renderer.ctx).render(soup, cam, settings)
     assert not cold.stats["prepared_reused"]
@@ -160,18 +156,13 @@ def test_chunked_steps_equal_one_draw_and_cancel_cleans_up(renderer):
     cam = boxes_camera(32, 18)
     settings = BakeSettings(1.0, "linear", compensation="none")
     whole = renderer.render(soup, cam, settings)
-    steps = renderer.steps(soup, cam, settings, chunk=5)
     fractions = []
-    while True:
-        try:
-            fractions.append(next(steps)[0])
-        except StopIteration as done:
-            chunked = done.value
-            break
+    chunked = drive(renderer.steps(soup, cam, settings, PassOptions(chunk=5)),
+                    lambda fraction, _text: fractions.append(fraction))
     assert len(fractions) > 5 and fractions == sorted(fractions) and fractions[-1] <= 1.0
     assert np.abs(chunked.accessibility - whole.accessibility).max() <= 1e-6
     # cancel half-way: closing the generator releases its GL objects, and the next bake is intact
-    steps = renderer.steps(soup, cam, settings, chunk=5)
+    steps = renderer.steps(soup, cam, settings, PassOptions(chunk=5))
     for _ in range(4):
         next(steps)
     steps.close()
@@ -185,7 +176,7 @@ def test_view_culling_drops_far_triangles(renderer):
                                       names=["far"])
     both = TriangleSoup.concatenate([soup, far])
     for quads in (False, True):
-        result = renderer.render(both, boxes_camera(16, 9), BakeSettings(1.0), quad_pairs=quads)
+        result = renderer.render(both, boxes_camera(16, 9), BakeSettings(1.0), PassOptions(quad_pairs=quads))
         # a quad prism stands for two triangles
         drawn = result.stats["prisms"] + result.stats["quad_prisms"]
         assert drawn == result.stats["triangles"] - 1 - _outside_count(soup)
@@ -223,11 +214,11 @@ def test_prepared_view_is_reused_only_for_unchanged_geometry_and_view(renderer):
     prepared view and gives the same bits; moved geometry or another view prepares again."""
     import dataclasses
 
-    from aov_addon.core import camera_pass
+    from aov_addon.core import prepared_view
 
     soup, cam = boxes_soup(), boxes_camera(24, 14)
     settings = BakeSettings(1.0, "linear")
-    camera_pass.clear_prepared()
+    prepared_view.clear_prepared()
     first = renderer.render(soup, cam, settings)
     again = renderer.render(dataclasses.replace(soup, positions=soup.positions.copy()), cam, settings)
     assert not first.stats["prepared_reused"] and again.stats["prepared_reused"]
@@ -239,30 +230,31 @@ def test_prepared_view_is_reused_only_for_unchanged_geometry_and_view(renderer):
     other = dataclasses.replace(cam, clip_start=cam.clip_start * 1.5)
     assert not renderer.render(soup, other, settings).stats["prepared_reused"]
     assert not renderer.render(soup, cam, dataclasses.replace(settings, delta=0.8)).stats["prepared_reused"]
-    assert len(camera_pass._PREPARED) == camera_pass.PREPARED_KEEP
+    assert len(prepared_view._PREPARED) == prepared_view.PREPARED_KEEP
 
 
 def test_prepared_views_stay_within_their_memory(renderer, monkeypatch):
-    from aov_addon.core import camera_pass
+    from aov_addon.core import prepared_view
 
     soup, cam = boxes_soup(), boxes_camera(24, 14)
-    camera_pass.clear_prepared()
-    prepared, _ = camera_pass.prepare(soup, cam, BakeSettings(1.0, "linear"))
-    monkeypatch.setattr(camera_pass, "PREPARED_MAX_BYTES", prepared.nbytes - 1)
-    camera_pass.clear_prepared()
+    prepared_view.clear_prepared()
+    prepared, _ = prepared_view.prepare(soup, cam, BakeSettings(1.0, "linear"))
+    assert prepared_view._PREPARED.max_bytes == prepared_view.PREPARED_MAX_BYTES
+    monkeypatch.setattr(prepared_view._PREPARED, "max_bytes", prepared.nbytes - 1)
+    prepared_view.clear_prepared()
     renderer.render(soup, cam, BakeSettings(1.0, "linear"))
     assert not renderer.render(soup, cam, BakeSettings(1.0, "linear")).stats["prepared_reused"]
-    assert len(camera_pass._PREPARED) == 0
+    assert len(prepared_view._PREPARED) == 0
 
 
 def test_gbuffer_in_chunks_equals_one_draw(renderer, monkeypatch):
-    from aov_addon.core import camera_pass
+    from aov_addon.core import camera_pass, prepared_view
 
     soup, cam = boxes_soup(), boxes_camera(32, 18)
     settings = BakeSettings(1.0, "step")
     whole = renderer.render(soup, cam, settings)
     monkeypatch.setattr(camera_pass, "GBUFFER_CHUNK", 7)
-    camera_pass.clear_prepared()
+    prepared_view.clear_prepared()
     chunked = renderer.render(soup, cam, settings)
     assert np.array_equal(whole.accessibility, chunked.accessibility)
     assert np.array_equal(whole.position, chunked.position)
@@ -272,7 +264,7 @@ def test_gbuffer_in_chunks_equals_one_draw(renderer, monkeypatch):
 def test_one_sided_prisms_stop_behind_their_plane():
     """The back-facing cull: a one-sided triangle's box ends just behind its plane (the kernel is 0
     there), a two-sided one's reaches δ on both sides; the float64 twin of the box says so."""
-    from aov_addon.core.camera_pass import prisms_containing_eye
+    from aov_addon.core.prisms import prisms_containing_eye
     tri = np.array([[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]])  # faces +z
     for z, one, two in [(0.5, True, True), (-0.5, False, True), (-1e-4, True, True), (1.5, False, False)]:
         moved = tri - [0.0, 0.0, z]  # the eye at height z above the triangle
@@ -286,11 +278,11 @@ def test_gpu_buffers_kept_only_for_the_same_view(renderer, monkeypatch):
     never draws a kept buffer of the first; the kept memory stays within its bound."""
     import dataclasses
 
-    from aov_addon.core import camera_pass
+    from aov_addon.core import camera_pass, prepared_view
 
     soup, cam = boxes_soup(), boxes_camera(24, 14)
     settings = BakeSettings(1.0, "linear")
-    camera_pass.clear_prepared()
+    prepared_view.clear_prepared()
     renderer.release_kept()
     uploads = []
     real_buffer = renderer.ctx.buffer
@@ -301,17 +293,17 @@ def test_gpu_buffers_kept_only_for_the_same_view(renderer, monkeypatch):
     again = renderer.render(soup, cam, settings)
     assert again.stats["prepared_reused"] and len(uploads) == made and made > 0
     assert again.stats["gpu_bytes_kept"] > 0
-    fresh = renderer.render(soup, cam, settings, keep_buffers=False, reuse=False)
+    fresh = renderer.render(soup, cam, settings, PassOptions(keep_buffers=False, reuse=False))
     assert first.accessibility.tobytes() == again.accessibility.tobytes() == fresh.accessibility.tobytes()
 
     moved = dataclasses.replace(soup, positions=soup.positions + np.array([0.3, 0.0, 0.0]))
     kept = renderer.render(moved, cam, settings)
-    uploaded = renderer.render(moved, cam, settings, keep_buffers=False, reuse=False)
+    uploaded = renderer.render(moved, cam, settings, PassOptions(keep_buffers=False, reuse=False))
     assert kept.accessibility.tobytes() == uploaded.accessibility.tobytes()
     assert np.abs(kept.accessibility - first.accessibility).max() > 0.05
 
     monkeypatch.setattr(camera_pass, "KEPT_GPU_MAX_BYTES", 2000)
-    camera_pass.clear_prepared()
+    prepared_view.clear_prepared()
     renderer.release_kept()
     bounded = renderer.render(soup, cam, settings)
     assert 0 < renderer.kept_bytes <= 2000
@@ -335,8 +327,8 @@ def test_receiver_bounds_cull_prisms_that_reach_no_receiver(renderer):
     soup = TriangleSoup.concatenate([wall, ledge, crate])
     cam = CameraParams(look_at((0.0, -6.0, 0.0), (0.0, 0.0, 0.0)), width=32, height=24, clip_start=0.1)
     settings = BakeSettings(1.0, "linear")
-    culled = renderer.render(soup, cam, settings, receiver_culling=True)
-    every = renderer.render(soup, cam, settings, receiver_culling=False)
+    culled = renderer.render(soup, cam, settings, PassOptions(receiver_culling=True))
+    every = renderer.render(soup, cam, settings, PassOptions(receiver_culling=False))
     assert every.stats["prisms_reaching_receivers"] == every.stats["prisms"] == 8  # quads: 1 + 1 + 6
     assert culled.stats["prisms_reaching_receivers"] == 2  # the wall and the ledge
     assert (culled.accessibility < 0.95).sum() > 10  # the ledge shades the wall
@@ -346,7 +338,7 @@ def test_receiver_bounds_cull_prisms_that_reach_no_receiver(renderer):
 def test_eye_test_prefilter_changes_nothing():
     """prisms_containing_eye tests only boxes whose bounding ball holds the eye: the same answer as
     the exact test on every box, for triangles and quads of all sizes near and far."""
-    from aov_addon.core.camera_pass import _eye_in_boxes, prisms_containing_eye
+    from aov_addon.core.prisms import _eye_in_boxes, prisms_containing_eye
     rng = np.random.default_rng(8)
     centres = rng.normal(size=(4000, 1, 3)) * rng.choice([0.5, 2.0, 20.0], size=(4000, 1, 1))
     for corners in (3, 4):

@@ -97,7 +97,7 @@ def gpu_path(renderer, frame, settings, scale):
     Blender's gpu module on the shared moderngl context: (accessibility rows top to bottom, stats,
     the GL state it left)."""
     import fake_gpu
-    with fake_gpu.installed(renderer.ctx, renderer._idle_fbo) as module:
+    with fake_gpu.installed(renderer.ctx, renderer.idle_framebuffer) as module:
         out, stats = module.GpuPreviewRenderer().render(frame, settings, scale)
         image = out.read()[..., 0][::-1].copy()
         state = dict(fake_gpu._state)

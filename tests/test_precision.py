@@ -26,10 +26,10 @@ def cube_on_floor(half: float) -> TriangleSoup:
 @pytest.mark.parametrize("falloff", ["linear", "step"])
 def test_cube_on_a_huge_floor_is_the_cube_on_a_small_one(renderer, delta, falloff):
     """A cube on a 10 km floor, and on a floor 1e7 across, equals the cube on a 20 m floor per pixel
-    (camera pass) and per receiver (gather: the vertex and texture targets' path), within the
-    README's limits (measured 6e-6 at δ = 1; 8.8e-5 linear and 6.2e-4 step at δ = 10, where the
-    floor's float32 plane is coarser relative to δ's pieces). Before the cut: speckles, the contact
-    shadow gone, a mean of 0.12 at 1e7."""
+    (camera pass) and per receiver (gather: the vertex and texture targets' path), within
+    docs/design.md's limits (measured 6e-6 at δ = 1; 8.8e-5 linear and 6.2e-4 step at δ = 10, where
+    the floor's float32 plane is coarser relative to δ's pieces). Before the cut: speckles, the
+    contact shadow gone, a mean of 0.12 at 1e7."""
     limits = {(1.0, "linear"): claims.limit("precision.huge_floor.1"),
               (1.0, "step"): claims.limit("precision.huge_floor.1"),
               (10.0, "linear"): claims.limit("precision.huge_floor.10.linear"),

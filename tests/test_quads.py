@@ -3,8 +3,9 @@ are made, and the GL quad kernel against the float64 numpy kernel of the two tri
 import numpy as np
 import pytest
 
-from aov_addon.core import kernel, quads
-from aov_addon.core.camera_pass import prisms_containing_eye
+from aov_addon.core import quads
+from aov_addon.core.pass_options import PassOptions
+from aov_addon.core.prisms import prisms_containing_eye
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import CameraParams, TriangleSoup
 from aov_addon.core.tolerance import TOL
@@ -158,7 +159,7 @@ def test_quads_on_and_off_agree(renderer):
     cam = CameraParams(look_at((3.0, -4.0, 3.0), (0.0, 0.0, 0.3)), width=48, height=27, clip_start=0.05)
     settings = BakeSettings(1.0, "linear")
     on = renderer.render(soup, cam, settings)
-    off = renderer.render(soup, cam, settings, quad_pairs=False)
+    off = renderer.render(soup, cam, settings, PassOptions(quad_pairs=False))
     assert on.stats["quad_prisms"] == 17 and off.stats["quad_prisms"] == 0
     assert on.stats["prisms"] == off.stats["prisms"] - 17
     assert (off.accessibility < 0.9).sum() > 20

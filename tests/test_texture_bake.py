@@ -9,6 +9,7 @@ from aov_addon.core.dilate import extend
 from aov_addon.core.gather import GatherRenderer, Occluders, gather_numpy
 from aov_addon.core.settings import BakeSettings, SettingsError
 from aov_addon.core.soup import CameraParams, TriangleSoup
+from aov_addon.core.steps import drive
 from aov_addon.core.tolerance import TOL
 from aov_addon.core.uv_raster import UVRasterizer, interpolate, rasterize_numpy
 from geometry import box_triangles, boxes_soup, look_at
@@ -21,14 +22,6 @@ def gather(gl_renderer):
 @pytest.fixture(scope="module")
 def raster(gl_renderer):
     return UVRasterizer(gl_renderer.ctx)
-
-
-def run(steps):
-    while True:
-        try:
-            next(steps)
-        except StopIteration as done:
-            return done.value
 
 
 def tris_mesh(name, tris3d, uv, normals=None, object_index=0):
@@ -106,7 +99,7 @@ def test_flat_quad_texture_equals_camera_pass(renderer, gather, raster, falloff)
     cam = CameraParams(look_at((0.0, 0.0, 10.0), (0.0, 0.0, 0.0), up=(0, 1, 0)), projection="ORTHO",
                        ortho_scale=8.0, width=n, height=n, clip_start=0.1, clip_end=50.0)
     camera = renderer.render(soup, cam, settings)
-    tex = run(texture_bake_steps(gather, raster, floor_mesh(), Occluders.from_soup(soup, settings),
+    tex = drive(texture_bake_steps(gather, raster, floor_mesh(), Occluders.from_soup(soup, settings),
                                  settings, n, margin=0))
     assert tex.coverage.all()
     seen = camera.coverage & (np.abs(camera.normal[..., 2] - 1.0) < 1e-6)
@@ -123,7 +116,7 @@ def test_supersampling_is_the_mean_of_the_samples(gather, raster):
     occ = Occluders.from_soup(soup, settings)
     mesh = floor_mesh()
     n, s = 8, 3
-    tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, n, supersample=s, margin=0))
+    tex = drive(texture_bake_steps(gather, raster, mesh, occ, settings, n, supersample=s, margin=0))
     (tile,) = raster.tiles(mesh.uv[mesh.triangles], n * s)
     ys, xs, pos, nrm = interpolate(tile, mesh.triangle_positions(), mesh.triangle_normals())
     ref = gather_numpy(pos, nrm, occ, settings, receiver_object=np.zeros(len(pos), int))
@@ -156,8 +149,8 @@ def test_texture_margin_and_alpha(gather, raster):
     settings = BakeSettings(1.0, "step")
     occ = Occluders.from_soup(soup, settings)
     mesh = floor_mesh(uv_of=lambda t: 0.25 + 0.5 * (t[:, :, :2] + 4.0) / 8.0)   # island in the middle
-    tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, 32, margin=4))
-    plain = run(texture_bake_steps(gather, raster, mesh, occ, settings, 32, margin=0))
+    tex = drive(texture_bake_steps(gather, raster, mesh, occ, settings, 32, margin=4))
+    plain = drive(texture_bake_steps(gather, raster, mesh, occ, settings, 32, margin=0))
     assert tex.coverage.sum() == 16 * 16 and np.array_equal(tex.coverage, plain.coverage)
     assert np.array_equal(tex.accessibility[tex.coverage], plain.accessibility[plain.coverage])
     assert tex.filled.sum() == 24 * 24 and (tex.accessibility[~tex.filled] == 1.0).all()
@@ -179,7 +172,7 @@ def test_uv_seam_values_agree_across_islands(gather, raster):
     uv_right = np.stack([0.98 - right[:, :, 0] / 8 * 0.9, (right[:, :, 1] + 4) / 8 * 0.9 + 0.05], -1)
     mesh = tris_mesh("floor", tris, np.concatenate([uv_left, uv_right]))
     n = 64
-    tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, n, margin=2))
+    tex = drive(texture_bake_steps(gather, raster, mesh, occ, settings, n, margin=2))
     acc = tex.accessibility
     cov = tex.coverage
     # the seam's texel columns on either island
@@ -197,14 +190,14 @@ def test_overlapping_and_zero_area_uvs_warn(gather, raster):
     settings = BakeSettings(1.0, "step")
     occ = Occluders.from_soup(soup, settings)
     mesh = floor_mesh(uv_of=lambda t: np.tile([[0.1, 0.1], [0.9, 0.1], [0.9, 0.9]], (2, 1, 1)))
-    tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, 16, margin=0))
+    tex = drive(texture_bake_steps(gather, raster, mesh, occ, settings, 16, margin=0))
     assert any("overlapping" in w for w in tex.warnings)
     flat = floor_mesh(uv_of=lambda t: np.array([[[0.1, 0.1], [0.9, 0.1], [0.9, 0.9]],
                                                 [[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]]]))
-    tex = run(texture_bake_steps(gather, raster, flat, occ, settings, 16, margin=0))
+    tex = drive(texture_bake_steps(gather, raster, flat, occ, settings, 16, margin=0))
     assert any("no area" in w for w in tex.warnings) and not any("overlapping" in w for w in tex.warnings)
     with pytest.raises(SettingsError, match="no UV map"):
-        run(texture_bake_steps(gather, raster, ReceiverMesh("bare", mesh.vertex_positions, mesh.corner_vertex,
+        drive(texture_bake_steps(gather, raster, ReceiverMesh("bare", mesh.vertex_positions, mesh.corner_vertex,
                                                             mesh.corner_normals, mesh.triangles),
                                occ, settings, 16))
 
@@ -213,7 +206,7 @@ def test_lone_quad_is_exactly_one_and_bowl_shades_itself(gather, raster):
     lone = floor_mesh(half=1.0)
     soup = TriangleSoup.from_positions(lone.triangle_positions(), two_sided=True)
     settings = BakeSettings(0.5, "linear")
-    tex = run(texture_bake_steps(gather, raster, lone, Occluders.from_soup(soup, settings), settings, 16))
+    tex = drive(texture_bake_steps(gather, raster, lone, Occluders.from_soup(soup, settings), settings, 16))
     assert (tex.accessibility == 1.0).all()
     # a bowl (open box) is its own occluder: its floor texels match the float64 kernel
     bowl = box_triangles((0, 0, 0.5), (1, 1, 1))
@@ -224,7 +217,7 @@ def test_lone_quad_is_exactly_one_and_bowl_shades_itself(gather, raster):
     mesh = tris_mesh("bowl floor", bottom, bottom[:, :, :2] + 0.5)
     settings = BakeSettings(0.75, "linear")
     occ = Occluders.from_soup(soup, settings)
-    tex = run(texture_bake_steps(gather, raster, mesh, occ, settings, 8, margin=0))
+    tex = drive(texture_bake_steps(gather, raster, mesh, occ, settings, 8, margin=0))
     (tile,) = raster.tiles(mesh.uv[mesh.triangles], 8)
     ys, xs, pos, nrm = interpolate(tile, mesh.triangle_positions(), mesh.triangle_normals())
     want = gather_numpy(pos, nrm, occ, settings, receiver_object=np.zeros(len(pos), int))

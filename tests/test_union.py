@@ -11,8 +11,9 @@ import pytest
 import claims
 from aov_addon.core import camera as camera_model
 from aov_addon.core import kernel, raymask, shader_source
-from aov_addon.core.camera_pass import edge_table_texture, kernel_defines
 from aov_addon.core.gather import GatherRenderer, Occluders, gather_numpy
+from aov_addon.core.kernel_program import edge_table_texture, kernel_defines
+from aov_addon.core.pass_options import PassOptions
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import CameraParams, TriangleSoup
 from aov_addon.core.tolerance import TOL
@@ -439,7 +440,7 @@ def test_coincident_copies_occlude_as_one(renderer, falloff):
     alone occlude (its own plane is edge-on), gets the same image as with one of each, wherever the
     occluders' rays show it. (Where only some occluders overlap, S·U/B spreads their overlap over
     all of them: a copy of the boxes without the floor's moves pixels on the boxes by up to 0.016;
-    README.)"""
+    docs/design.md.)"""
     soup = boxes_soup()
     boxes = soup.object_index > 0
     copy = TriangleSoup.from_positions(soup.positions[boxes], two_sided=False, names=["copies"])
@@ -517,7 +518,7 @@ def test_same_bits_twice_and_no_nan_on_degenerate_input(renderer):
     cam = boxes_camera(40, 24)
     for falloff in ("linear", "step"):
         first = renderer.render(soup, cam, BakeSettings(1.0, falloff))
-        second = renderer.render(soup, cam, BakeSettings(1.0, falloff), reuse=False)
+        second = renderer.render(soup, cam, BakeSettings(1.0, falloff), PassOptions(reuse=False))
         assert first.accessibility.tobytes() == second.accessibility.tobytes()
         assert np.isfinite(first.accessibility).all()
 
@@ -563,7 +564,7 @@ def test_edge_table_changes_no_bit_of_the_pass(renderer):
     for falloff in ("linear", "step"):
         settings = BakeSettings(1.0, falloff)
         fast = renderer.render(soup, cam, settings)
-        direct = renderer.render(soup, cam, settings, mask_direct=True)
+        direct = renderer.render(soup, cam, settings, PassOptions(mask_direct=True))
         assert fast.accessibility.tobytes() == direct.accessibility.tobytes()
         assert (fast.accessibility[fast.coverage] < 0.8).sum() > 20
 
@@ -575,8 +576,8 @@ def test_union_without_image_atomics_runs_through_the_gather(renderer, scene, fa
     G-buffer's receivers through the gather; here both paths run on one context and agree."""
     soup, cam = view_of(scene)
     settings = BakeSettings(1.0, falloff)
-    atomics = renderer.render(soup, cam, settings, union_path="atomics")
-    gather = renderer.render(soup, cam, settings, union_path="gather")
+    atomics = renderer.render(soup, cam, settings, PassOptions(union_path="atomics"))
+    gather = renderer.render(soup, cam, settings, PassOptions(union_path="gather"))
     assert atomics.stats["union_path"] == "atomics" and gather.stats["union_path"] == "gather"
     assert gather.stats["union_gather"]["pairs"] > 0
     assert (atomics.accessibility[atomics.coverage] < 0.9).sum() > 20

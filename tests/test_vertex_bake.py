@@ -10,20 +10,15 @@ from aov_addon.core.bake_targets import (ReceiverMesh, inset_corner_positions, v
                                          vertex_receivers)
 from aov_addon.core.gather import GatherRenderer, Occluders, gather_numpy
 from aov_addon.core.settings import BakeSettings
+from aov_addon.core.steps import drive
 from aov_addon.core.tolerance import TOL
 from geometry import boxes_camera, boxes_soup
+
+
 
 @pytest.fixture(scope="module")
 def gather(gl_renderer):
     return GatherRenderer(gl_renderer.ctx)
-
-
-def run(steps):
-    while True:
-        try:
-            next(steps)
-        except StopIteration as done:
-            return done.value
 
 
 @pytest.mark.parametrize("falloff,compensation", [("linear", "objects"), ("step", "none"),
@@ -151,7 +146,7 @@ def test_crease_vertices_take_the_limit_from_inside_their_faces(gather, falloff)
     mesh, soup, crease = crease_mesh(delta)
     settings = BakeSettings(delta, falloff)
     occ = Occluders.from_soup(soup, settings)
-    results, stats = run(vertex_bake_steps(gather, [mesh], occ, settings, "point"))
+    results, stats = drive(vertex_bake_steps(gather, [mesh], occ, settings, "point"))
     (res,) = results
     corner_ref, point_ref = numpy_vertex_bake(mesh, occ, settings, "point")
     assert np.abs(res.corner - corner_ref).max() <= TOL.gather_vs_camera
@@ -186,7 +181,7 @@ def test_vertex_bake_steps_against_numpy(gather):
     floor = quad_mesh("floor", n=6, size=4.0)
     floor.object_index = 0          # it lies on the soup's floor, its own object
     for mode in ("point", "area"):
-        results, stats = run(vertex_bake_steps(gather, [floor], occ, settings, mode, area_samples=2))
+        results, stats = drive(vertex_bake_steps(gather, [floor], occ, settings, mode, area_samples=2))
         want_corner, want_point = numpy_vertex_bake(floor, occ, settings, mode, area_samples=2)
         assert np.abs(results[0].point - want_point).max() <= TOL.gl_vs_numpy
         assert np.abs(results[0].corner - want_corner).max() <= TOL.gl_vs_numpy

@@ -14,7 +14,8 @@ import needs
 from aov_addon.core.gather import Occluders
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
-from test_vertex_bake import numpy_vertex_bake, run
+from aov_addon.core.steps import drive as run
+from test_vertex_bake import numpy_vertex_bake
 
 ROOT = Path(__file__).resolve().parents[1]
 bpy = needs.module("bpy")

@@ -23,6 +23,7 @@ import numpy as np
 from ..core.errors import BakeError
 from ..core.soup import CameraParams, TriangleSoup
 from ..core.topology import closed_faces
+from ..core.transform import normal_matrix
 
 __all__ = ["extract_soup", "camera_params", "object_settings", "as_rendered", "missing_libraries"]
 
@@ -184,13 +185,8 @@ def _place(data: _MeshData, placements: list[_Placement]):
     t = m[:, :3, 3]
     verts = np.einsum("kij,vj->kvi", a, data.co.astype(np.float64)) + t[:, None, :]
     positions = verts[:, data.tri_verts]                          # (k, t, 3, 3)
-    # Normals transform by the inverse transpose, i.e. the cofactor matrix over det. Using the
-    # cofactor times sign(det) needs no inverse and survives a singular matrix.
-    c0, c1, c2 = a[:, :, 0], a[:, :, 1], a[:, :, 2]
-    cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=2)
-    det = np.einsum("ki,ki->k", c0, cof[:, :, 0])
-    normal_matrix = cof * np.where(det < 0, -1.0, 1.0)[:, None, None]
-    normals = np.einsum("kij,tcj->ktci", normal_matrix, data.tri_normals.astype(np.float64))
+    normals_by, det = normal_matrix(a)      # core/transform.py: the cofactor matrix, no inverse
+    normals = np.einsum("kij,tcj->ktci", normals_by, data.tri_normals.astype(np.float64))
     length = np.linalg.norm(normals, axis=-1, keepdims=True)
     normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
     # A mirroring matrix flips the winding: swap two corners so the right-hand-rule face normal

@@ -21,7 +21,8 @@ import bpy
 
 from ..core import image_io
 from ..core.errors import BakeError
-from ..core.options import CameraTarget, KernelOptions, TextureTarget, VertexTarget
+from ..core.options import CameraTarget, KernelOptions
+from ..core.pass_options import PRISM_CHUNK, PassOptions
 from ..core.prepared import PreparedBake, run
 from ..core.settings import BakeSettings, check_resolution
 from ..core.soup import dropped
@@ -55,7 +56,6 @@ def prepare(context, target, settings: BakeSettings, memory_limit: int | None = 
 
 def _memory_chunk(fixed_bytes: int, limit: int | None, what: str) -> int:
     """Prisms per draw call that fit the memory limit next to ``fixed_bytes``."""
-    from ..core.camera_pass import PRISM_CHUNK
     if limit is None:
         return PRISM_CHUNK
     if fixed_bytes + MIN_CHUNK * PRISM_BYTES > limit:
@@ -98,7 +98,7 @@ def _prepare_camera(scene, soup, target: CameraTarget, settings: BakeSettings, m
     def make_steps(ctx):
         if sparse > 1:
             return sparse_steps(CameraPassRenderer(ctx), soup, cam, settings, sparse)
-        return CameraPassRenderer(ctx).steps(soup, cam, settings, chunk=chunk)
+        return CameraPassRenderer(ctx).steps(soup, cam, settings, PassOptions(chunk=chunk))
 
     def apply(result):
         rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
@@ -158,7 +158,7 @@ def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, prog
 
     scene = open_scene(path, frame)
     start = time.perf_counter()
-    settings = kernel.settings(scene_delta(scene))
+    settings = kernel.settings(scene_delta(scene) if kernel.delta is None else None)
     job = prepare(bpy.context, target, settings)
     ctx = create_context()
     try:

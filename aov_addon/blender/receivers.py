@@ -11,6 +11,7 @@ import numpy as np
 
 from ..core.bake_targets import ReceiverMesh
 from ..core.errors import AOVError
+from ..core.transform import normal_matrix
 from .extract import object_settings
 
 __all__ = ["TargetError", "find_objects", "read_receiver", "topology_matches", "link_to_soup"]
@@ -42,13 +43,6 @@ def find_objects(names) -> list:
 def _matrix(obj_eval) -> np.ndarray:
     mw = obj_eval.matrix_world
     return np.array([*mw[0], *mw[1], *mw[2], *mw[3]], dtype=np.float64).reshape(4, 4)
-
-
-def _normal_matrix(a: np.ndarray) -> np.ndarray:
-    c0, c1, c2 = a[:, 0], a[:, 1], a[:, 2]
-    cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=1)
-    det = float(np.dot(c0, cof[:, 0]))
-    return cof * (-1.0 if det < 0 else 1.0)
 
 
 def mesh_arrays(mesh) -> dict:
@@ -92,7 +86,7 @@ def read_receiver(obj, depsgraph, uv_name: str | None = None):
     m = _matrix(obj_eval)
     a, t = m[:3, :3], m[:3, 3]
     positions = arrays["co"].astype(np.float64) @ a.T + t
-    normals = arrays["corner_normals"].astype(np.float64) @ _normal_matrix(a).T
+    normals = arrays["corner_normals"].astype(np.float64) @ normal_matrix(a)[0].T
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
     _, _, receives = object_settings(obj)

@@ -13,7 +13,8 @@ evaluated mesh and its UVs are baked).
 from __future__ import annotations
 
 from ..core.bake_targets import check_texture, texture_bake_steps
-from ..core.gather import GatherRenderer, Occluders, limits_for_memory
+from ..core.gather import GatherRenderer, limits_for_memory
+from ..core.gather_plan import Occluders
 from ..core.options import TextureTarget
 from ..core.prepared import PreparedBake
 from ..core.raymask import json_report

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, vertex_bake_steps
-from ..core.gather import GatherRenderer, Occluders, limits_for_memory
+from ..core.gather import GatherRenderer, limits_for_memory
+from ..core.gather_plan import Occluders
 from ..core.options import VertexTarget
 from ..core.prepared import PreparedBake
 from ..core.raymask import json_report

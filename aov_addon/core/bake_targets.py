@@ -41,6 +41,7 @@ import numpy as np
 from .dilate import extend
 from .gather import GatherRenderer, Occluders
 from .settings import BakeSettings, SettingsError
+from .steps import rescaled
 from .tolerance import TOL
 from .uv_raster import MAX_SAMPLES, MAX_TILE, UVRasterizer, interpolate, tile_ranges, uv_areas
 
@@ -244,7 +245,7 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
         key = np.empty((l, 6), dtype=np.float64)
         key[:, :3] = corner_pos
         key[:, 3:] = mesh.corner_normals
-        uniq, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
         pos = corner_pos[first]
         nrm = mesh.corner_normals[first].astype(np.float64)
@@ -307,9 +308,9 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
         own = np.zeros(0, dtype=np.int64)
     t1 = time.perf_counter()
     two = mode == "point"
-    result = yield from _scaled_steps(gather.steps(pos, nrm, occluders, settings, active,
-                                                   receiver_object=own, **limits),
-                                      0.0, 0.9 if two else 1.0, "vertices")
+    result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active,
+                                              receiver_object=own, **limits),
+                                 0.0, 0.9 if two else 1.0, "vertices")
     # point mode, pass 2: the corners of flat vertices in contact with another object's face, each
     # moved TOL.corner_inset·δ into its face (crease corners are inset already; elsewhere the
     # inset changes nothing)
@@ -326,9 +327,9 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
         nrm2 = np.concatenate([m.corner_normals[c].astype(np.float64) for m, c in zip(meshes, refine)])
         act2 = np.concatenate([np.full(len(c), m.receives) for m, c in zip(meshes, refine)])
         own2 = np.concatenate([np.full(len(c), m.object_index) for m, c in zip(meshes, refine)])
-        refined = yield from _scaled_steps(gather.steps(pos2, nrm2, occluders, settings, act2,
-                                                        receiver_object=own2, **limits),
-                                           0.9, 1.0, "contact corners")
+        refined = yield from rescaled(gather.steps(pos2, nrm2, occluders, settings, act2,
+                                                   receiver_object=own2, **limits),
+                                      0.9, 1.0, "contact corners")
     out, at = [], 0
     for i, (p, m) in enumerate(zip(parts, meshes)):
         acc = result.accessibility[starts[i]:starts[i] + len(p.positions)]
@@ -434,8 +435,10 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
         receivers += len(pos)
         active = receives[tile_data.triangle[ys, xs]]
         own = owner[tile_data.triangle[ys, xs]]
-        result = yield from _scaled(gather.steps(pos, nrm, occluders, settings, active,
-                                                 receiver_object=own, **limits), number, len(tiles))
+        result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active,
+                                                  receiver_object=own, **limits),
+                                     number / len(tiles), (number + 1) / len(tiles),
+                                     f"texture: tile {number + 1}/{len(tiles)}")
         for key in ("chunks", "draws", "pairs"):
             stats[key] += result.stats.get(key, 0)
         stats["gpu_bytes_peak"] = max(stats["gpu_bytes_peak"], result.stats.get("gpu_bytes_peak", 0))
@@ -457,30 +460,3 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
                   "zero_area_triangles": int(zero.sum()), "seconds": time.perf_counter() - t0})
     return TextureResult(out, covered, filled, warnings, stats)
 
-
-def _scaled_steps(steps, lo: float, hi: float, label: str):
-    """Re-yield a gather's steps as fractions in [lo, hi]; returns its result (closes it when
-    closed)."""
-    try:
-        while True:
-            try:
-                fraction, _text = next(steps)
-            except StopIteration as done:
-                return done.value
-            yield lo + (hi - lo) * fraction, f"{label}: {fraction:.0%}"
-    finally:
-        steps.close()
-
-
-def _scaled(steps, number: int, count: int):
-    """Re-yield a tile's gather steps as fractions of the whole texture; returns its result.
-    Closing this closes the tile's gather (it releases its GL objects)."""
-    try:
-        while True:
-            try:
-                fraction, _text = next(steps)
-            except StopIteration as done:
-                return done.value
-            yield (number + fraction) / count, f"texture: tile {number + 1}/{count}, {fraction:.0%}"
-    finally:
-        steps.close()

@@ -22,20 +22,17 @@ import dataclasses
 import numpy as np
 
 from . import precision, shader_source
-from .camera_pass import kernel_defines, occluder_arrays, prisms_containing_eye
-from .kernel import gauss_legendre_01, split_nodes
+from .kernel_program import kernel_defines, node_arrays
+from .prisms import BOX_INDICES, occluder_arrays, prism_reach, prisms_containing_eye
 from .settings import BakeSettings
 from .soup import CameraParams, TriangleSoup
-from .tolerance import TOL
 from .view import cull_for_camera, to_camera_space
 from .viewport import camera_from_matrices
 
 TRIANGLES_PER_ROW = 1024
 
-# the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from
-# outside (camera_pass.BOX_INDICES; repeated here so the gpu path does not need moderngl loaded)
-BOX_TRIANGLES = [(0, 2, 1), (1, 2, 3), (4, 5, 6), (5, 7, 6), (0, 1, 4), (1, 5, 4),
-                 (2, 6, 3), (3, 6, 7), (0, 4, 2), (2, 4, 6), (1, 3, 5), (3, 7, 5)]
+# the 12 triangles of a prism's box (``prisms.BOX_INDICES``) as the index tuples of a gpu batch
+BOX_TRIANGLES = [tuple(t) for t in BOX_INDICES.reshape(-1, 3).tolist()]
 
 
 def supported(settings: BakeSettings) -> str:
@@ -52,15 +49,10 @@ def supported(settings: BakeSettings) -> str:
 
 def kernel_arrays(settings: BakeSettings) -> dict:
     """{uniform name: float32 values} of the kernel's arrays (the quadrature rule's Gauss–Legendre
-    nodes and weights on [0, 1]; camera_pass.set_kernel_uniforms for moderngl); {} for others."""
+    nodes and weights on [0, 1], ``kernel_program.node_arrays``); {} for others."""
     if not (settings.rule == "quadrature" and settings.falloff == "linear"):
         return {}
-    arrays = {}
-    for part, count in zip(("log", "lin"), split_nodes(settings.nodes)):
-        xs, ws = gauss_legendre_01(count)
-        arrays[f"aov_{part}_x"] = np.asarray(xs, np.float32)
-        arrays[f"aov_{part}_w"] = np.asarray(ws, np.float32)
-    return arrays
+    return node_arrays(settings)
 
 
 def near_plane_radius(window_matrix) -> float:
@@ -126,7 +118,7 @@ def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: 
     receives = np.repeat(view.receives[d].astype(np.float32), 3)
 
     positions, two_sided, objects = occluder_arrays(view, occluders, settings)
-    reach = settings.delta * (1.0 + TOL.prism_margin)
+    reach = prism_reach(settings)
     exit_faces = prisms_containing_eye(positions, reach, cam.projection, two_sided,
                                         widen=near_plane_radius(window_matrix))
     if settings.compensation != "objects":

@@ -11,12 +11,11 @@ convex quad (the kernel's closed-form clip needs the kept corners to be one run)
 """
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
+from .cache import BoundedCache
 from .tolerance import TOL
 
 # soups whose pairs are kept (a bake, then the next frame or preview of the same geometry)
@@ -112,25 +111,18 @@ def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.nda
     return QuadPairs(rows.astype(np.int64), rows.astype(np.int64) + 1, edge.astype(np.int8), apex.astype(np.int8))
 
 
-_PAIRS: OrderedDict = OrderedDict()
-_PAIRS_LOCK = threading.Lock()
+_PAIRS = BoundedCache(PAIRS_KEEP)
 
 
 def soup_pairs(soup, digest: bytes) -> QuadPairs:
     """The pairs of a TriangleSoup's valid casting triangles, kept for the last PAIRS_KEEP soups
-    by their digest (``camera_pass._soup_digest``)."""
-    with _PAIRS_LOCK:
-        if digest in _PAIRS:
-            _PAIRS.move_to_end(digest)
-            return _PAIRS[digest]
-    pairs = find_pairs(soup.positions, soup.valid & soup.casts, soup.object_index, soup.two_sided)
-    with _PAIRS_LOCK:
-        _PAIRS[digest] = pairs
-        while len(_PAIRS) > PAIRS_KEEP:
-            _PAIRS.popitem(last=False)
+    by their digest (``prepared_view.soup_digest``)."""
+    pairs = _PAIRS.get(digest)
+    if pairs is None:
+        pairs = find_pairs(soup.positions, soup.valid & soup.casts, soup.object_index, soup.two_sided)
+        _PAIRS.put(digest, pairs)
     return pairs
 
 
 def clear_pairs() -> None:
-    with _PAIRS_LOCK:
-        _PAIRS.clear()
+    _PAIRS.clear()

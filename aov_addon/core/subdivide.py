@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import GPUMemoryError
+
 MAX_TRIANGLES = 50_000_000
 
 
@@ -28,7 +30,7 @@ def split_long_edges(positions: np.ndarray, max_edge: float) -> tuple[np.ndarray
         done_parent.append(parent[~big])
         p, parent, longest = p[big], parent[big], longest[big]
         if len(done_parent) and sum(len(x) for x in done_parent) + 2 * len(p) > MAX_TRIANGLES:
-            raise MemoryError(f"splitting to edges ≤ {max_edge} needs more than {MAX_TRIANGLES} triangles")
+            raise GPUMemoryError(f"splitting to edges ≤ {max_edge} needs more than {MAX_TRIANGLES} triangles")
         # rotate corners so the longest edge is 0→1, then cut it at its midpoint
         order = (longest[:, None] + np.arange(3)) % 3
         q = np.take_along_axis(p, order[:, :, None], axis=1)

@@ -23,10 +23,13 @@ import time
 
 import numpy as np
 
-from .camera_pass import CameraPassRenderer, CameraResult, prepare
 from .camera import projection_matrix, view_plane
+from .camera_pass import CameraPassRenderer, CameraResult, read_rows
+from .errors import BakeError
+from .prepared_view import prepare
 from .settings import BakeSettings, check_resolution
 from .soup import CameraParams, TriangleSoup
+from .steps import drive, rescaled
 from .view import cull_for_camera, to_camera_space
 
 SIGMA_PLANE = 0.05     # plane distance scale, in units of δ
@@ -82,7 +85,7 @@ def joint_bilateral_upsample(coarse: Coarse, position: np.ndarray, normal: np.nd
     for y0 in range(0, H, rows_per_chunk):
         y1 = min(H, y0 + rows_per_chunk)
         cy, ty = _candidates(np.arange(y0, y1) + 0.5, py, h, radius)   # (R, 2r)
-        R, n = y1 - y0, 2 * radius
+        n = 2 * radius
         # candidate grids: (R, W, n, n) over (row candidate a, column candidate b)
         iy = cy[:, None, :, None]
         ix = cx[None, :, None, :]
@@ -127,14 +130,14 @@ MAX_SPARSE = 16
 
 
 def check_sparse(k, width: int, height: int) -> int:
-    """k as an int, or ValueError with what to change: 1 ≤ k ≤ MAX_SPARSE and the coarse pass keeps
-    at least one pixel in each axis."""
+    """k as an int, or BakeError (a ValueError) with what to change: 1 ≤ k ≤ MAX_SPARSE and the
+    coarse pass keeps at least one pixel in each axis."""
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= int(k) <= MAX_SPARSE:
-        raise ValueError(f"sparse sampling takes one pixel in k×k, k an integer from 1 to {MAX_SPARSE}; got {k!r}")
+        raise BakeError(f"sparse sampling takes one pixel in k×k, k an integer from 1 to {MAX_SPARSE}; got {k!r}")
     if round(width / k) < 1 or round(height / k) < 1:
         most = max(1, 2 * min(width, height))
-        raise ValueError(f"{width}×{height} pixels is too small for sparse sampling 1/{k}²: use --sparse "
-                         f"{min(most, MAX_SPARSE)} or less, or more pixels")
+        raise BakeError(f"{width}×{height} pixels is too small for sparse sampling 1/{k}²: use --sparse "
+                        f"{min(most, MAX_SPARSE)} or less, or more pixels")
     return int(k)
 
 
@@ -143,12 +146,7 @@ def render_sparse(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraP
     """The camera pass at 1/k² of the pixels, upsampled to cam's resolution (``k`` = 1: the plain
     pass). Stats: the coarse pass's (prefixed ``coarse_``), ``seconds_gbuffer_full`` (the fine
     G-buffer), ``seconds_upsample`` and ``seconds`` (all of it)."""
-    steps = sparse_steps(renderer, soup, cam, settings, k)
-    while True:
-        try:
-            next(steps)
-        except StopIteration as done:
-            return done.value
+    return drive(sparse_steps(renderer, soup, cam, settings, k))
 
 
 def sparse_steps(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraParams,
@@ -161,14 +159,7 @@ def sparse_steps(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraPa
     W, H = check_resolution(cam.width, cam.height)
     t0 = time.perf_counter()
     small = coarse_camera(cam, k)
-    coarse_steps = renderer.steps(soup, small, settings)
-    while True:
-        try:
-            fraction, text = next(coarse_steps)
-        except StopIteration as done:
-            low = done.value
-            break
-        yield 0.9 * fraction, text
+    low = yield from rescaled(renderer.steps(soup, small, settings), 0.0, 0.9)
     yield 0.9, "upsampling"
     t1 = time.perf_counter()
     position, normal, coverage, receives = full_gbuffer(renderer, soup, cam, settings.delta, settings)
@@ -195,7 +186,7 @@ def full_gbuffer(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraPa
                  settings: BakeSettings | None = None):
     """The fine G-buffer alone: position, normal (H, W, 3) float32, coverage and receives (H, W)
     bool, rows top to bottom. With the pass's settings, the view the coarse pass prepared is
-    reused (the same frustum: ``camera_pass.prepare``)."""
+    reused (the same frustum: ``prepared_view.prepare``)."""
     W, H = check_resolution(cam.width, cam.height)
     if settings is not None:
         prepared, _ = prepare(soup, cam, settings)
@@ -206,12 +197,10 @@ def full_gbuffer(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraPa
     made = renderer.render_gbuffer(view, drawn, projection_matrix(cam), (W, H))
     try:
         renderer.ctx.finish()
-        pos = np.frombuffer(made[1].read(), dtype=np.float32).reshape(H, W, 4)[::-1]
-        nrm = np.frombuffer(made[2].read(), dtype=np.float32).reshape(H, W, 4)[::-1]
+        pos = read_rows(made[1], W, H)
+        nrm = read_rows(made[2], W, H)
     finally:
-        renderer._idle_fbo.use()
-        for obj in made:
-            obj.release()
+        renderer.release(made)
     coverage = nrm[:, :, 3] > 0.5
     receives = pos[:, :, 3] > 0.5
     return (np.ascontiguousarray(pos[:, :, :3]), np.ascontiguousarray(nrm[:, :, :3]), coverage,

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import shader_source
-from .gl_context import check_errors, create_context
+from .gl_context import check_errors
+from .gl_renderer import GLRenderer
 
 MAX_TILE = 2048            # samples per tile side: 2048² × 20 bytes of GPU memory per tile
 MAX_SAMPLES = 16384        # image size × supersampling, per side
@@ -55,13 +56,12 @@ def uv_areas(uv: np.ndarray) -> np.ndarray:
     return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
 
-class UVRasterizer:
+class UVRasterizer(GLRenderer):
     """GL programs of the texel G-buffer; shares a context with the gather."""
 
     def __init__(self, ctx=None):
-        self.ctx = ctx or create_context()
+        super().__init__(ctx)
         self._programs = {}
-        self._idle_fbo = self.ctx.framebuffer(color_attachments=[self.ctx.renderbuffer((1, 1))])
 
     def _program(self, count: bool):
         if count not in self._programs:
@@ -125,9 +125,7 @@ class UVRasterizer:
                     px = np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, 4)
                     count = np.frombuffer(cnt.read(), dtype=np.float32).reshape(h, w)
                 finally:
-                    self._idle_fbo.use()
-                    for obj in (fbo, cfbo, tex, cnt):
-                        obj.release()
+                    self.release((fbo, cfbo, tex, cnt))
                 covered = px[:, :, 3] > 0.5
                 tri = np.where(covered, px[:, :, 2].astype(np.int64) * int(_ID_SPLIT)
                                + (px[:, :, 3].astype(np.int64) - 1), -1)
@@ -138,9 +136,7 @@ class UVRasterizer:
                 bary[~covered] = 0.0
                 yield UVTile(x0, y0, tri, bary, np.rint(count).astype(np.int32))
         finally:
-            self._idle_fbo.use()
-            for obj in made:
-                obj.release()
+            self.release(made)
         check_errors(ctx, "after the UV G-buffer")
 
 

@@ -111,7 +111,7 @@ def upsample_on_gpu(renderer, soup: TriangleSoup, cam: CameraParams, settings: B
         out_tex = ctx.texture((W, H), 1, dtype="f4")
         out_fbo = ctx.framebuffer(color_attachments=[out_tex])
         made += [out_fbo, out_tex]
-        prog = renderer._program("fullscreen.vert", "upsample.frag")
+        prog = renderer.program("fullscreen.vert", "upsample.frag")
         for unit, (name, tex) in enumerate((("fine_position", pos_tex), ("fine_normal", nrm_tex),
                                             ("coarse_acc", c_acc), ("coarse_position", c_pos),
                                             ("coarse_normal", c_nrm))):
@@ -123,15 +123,13 @@ def upsample_on_gpu(renderer, soup: TriangleSoup, cam: CameraParams, settings: B
         prog["radius"].value = int(upsample.RADIUS)
         prog["weight_floor"].value = float(upsample.WEIGHT_FLOOR)
         ctx.disable(ctx.DEPTH_TEST | ctx.BLEND | ctx.CULL_FACE)
-        renderer._fullscreen(prog, out_fbo)
+        renderer.draw_fullscreen(prog, out_fbo)
         ctx.finish()
         t2 = time.perf_counter()
         acc = np.frombuffer(out_tex.read(), dtype=np.float32).reshape(H, W)[::-1].copy()
         t3 = time.perf_counter()
     finally:
-        renderer._idle_fbo.use()
-        for obj in made:
-            obj.release()
+        renderer.release(made)
     stats = {f"coarse_{key}": value for key, value in low.stats.items()}
     stats.update(triangles=low.stats["triangles"], prisms=low.stats["prisms"], pixels=W * H,
                  coarse_pixels=w * h, sparse=k, seconds_coarse=t1 - t0,

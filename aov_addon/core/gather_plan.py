@@ -1,0 +1,416 @@
+"""The gather's CPU side: the occluders, and the receivers binned with them into chunks.
+
+bpy cannot be imported here. ``plan_chunks`` lays a uniform grid of cells (``CELL_FACTOR``·δ) over
+the receivers' bounds, taken tile by tile (``TILE_CELLS``³ cells, so a chunk spans at most 32 δ and
+its float32 positions, relative to its centre, stay within a few 1e-6 δ). Only cells that hold
+receivers exist; a triangle is listed in every such cell that its δ-bounds reach (axis-aligned box
+grown by δ, then the slab |m·y − h| ≤ δ around its plane), so triangles farther than δ from every
+receiver never reach the GPU. Cells are taken in order and cut into chunks of at most
+``MAX_CHUNK_RECEIVERS`` receivers and ``MAX_CHUNK_REFS`` cell entries, so GPU memory is bounded
+whatever the bake's size (``GatherChunk.gpu_bytes``). ``kept_plan_chunks`` keeps the last plans.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import precision
+from .cache import BoundedCache
+from .digest import digest
+from .enclosure import surface_labels
+from .errors import GPUMemoryError
+from .settings import SPLIT_EDGE, BakeSettings
+from .soup import TriangleSoup
+from .subdivide import split_long_edges
+from .tolerance import TOL
+
+GATHER_WIDTH = 2048            # every table texture is this wide
+CELL_FACTOR = 0.5              # cell edge in units of δ
+MAX_CHUNK_RECEIVERS = 1 << 18  # receivers per GPU upload
+MAX_CHUNK_REFS = 1 << 22       # cell entries (triangle references) per GPU upload
+MAX_CHUNK_BYTES = 128 << 20    # GPU memory of one upload's textures (GatherChunk.gpu_bytes)
+TILE_CELLS = 64                # a chunk's receivers lie in one tile of TILE_CELLS³ cells (32 δ)
+PLANS_KEEP = 2                 # grids (chunk plans) kept for unchanged receivers and geometry
+PLANS_MAX_BYTES = 512 << 20    # ... and the CPU memory they may hold together
+_ENUMERATE_BATCH = 1 << 22     # candidate (triangle, cell) pairs tested at once on the CPU
+
+_PLANS = BoundedCache(PLANS_KEEP, PLANS_MAX_BYTES)
+
+
+@dataclass
+class Occluders:
+    """Triangles that occlude, world space.
+
+    positions : (k, 3, 3) float64; two_sided : (k,) bool; object_index : (k,) int32;
+    surface : (k,) int64 connected closed surface of a one-sided triangle, −1 for two-sided ones.
+    """
+
+    positions: np.ndarray
+    two_sided: np.ndarray
+    object_index: np.ndarray
+    surface: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @classmethod
+    def from_soup(cls, soup: TriangleSoup, settings: BakeSettings | None = None) -> "Occluders":
+        """The casting, valid triangles (bisected for the split rule), each with its object and, for
+        one-sided ones, its connected closed surface (``enclosure.surface_labels``)."""
+        keep = np.nonzero(soup.casts & soup.valid)[0]
+        positions = soup.positions[keep]
+        two_sided = soup.two_sided[keep]
+        obj = soup.object_index[keep]
+        surface = surface_labels(positions, obj, ~two_sided)
+        if settings is not None and settings.rule == "split":
+            positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
+            two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
+        return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
+                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64))
+
+
+def reach(settings: BakeSettings) -> float:
+    """How far from a receiver a triangle is looked for: δ, grown by the float32 margin and the
+    inside test's offset."""
+    return float(settings.delta) * (1.0 + TOL.prism_margin + TOL.inside_offset)
+
+
+@dataclass
+class GatherChunk:
+    """One GPU upload: receivers sorted by cell, each cell's triangle list.
+
+    receivers : (r,) int64 rows of the receiver arrays; receiver_cell : (r,) int32 local cell;
+    cell_start, cell_count : (c,) int32 into ``refs``; refs : (m,) int32 local triangle;
+    run_end : (m,) int32 one past the last entry of each entry's run (same cell, object, surface);
+    triangles : (t,) int64 rows of the occluders; origin : (3,) float64 (positions are uploaded
+    relative to it); pieces : (q, 3, 3) float64 the chunk's pieces of huge triangles (each clipped to
+    the box of a cell it reaches, ``precision.clip_to_boxes``), local triangles t … t + q − 1, and
+    piece_parent : (q,) their occluder rows.
+    """
+
+    receivers: np.ndarray
+    receiver_cell: np.ndarray
+    cell_start: np.ndarray
+    cell_count: np.ndarray
+    refs: np.ndarray
+    triangles: np.ndarray
+    origin: np.ndarray
+    run_end: np.ndarray | None = None
+    pieces: np.ndarray | None = None
+    piece_parent: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.pieces is None:
+            self.pieces = np.zeros((0, 3, 3))
+            self.piece_parent = np.zeros(0, np.int64)
+
+    @property
+    def sources(self) -> np.ndarray:
+        """(t + q,) the occluder row of every local triangle (a piece's parent)."""
+        return np.concatenate([self.triangles, self.piece_parent])
+
+    @property
+    def work(self) -> int:
+        """Receiver–triangle pairs the chunk evaluates."""
+        return int(self.cell_count[self.receiver_cell].astype(np.int64).sum())
+
+    @property
+    def gpu_bytes(self) -> int:
+        """Bytes of the textures the chunk needs on the GPU (tables rounded up to whole rows)."""
+        def table(entries, texel_bytes):
+            return -(-max(int(entries), 1) // GATHER_WIDTH) * GATHER_WIDTH * texel_bytes
+        r = len(self.receivers)
+        return (table(r, 16) * 6 + table(len(self.cell_start), 8)
+                + table(len(self.refs), 8) + table(3 * len(self.sources), 16))
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of its arrays in CPU memory (what a kept plan holds)."""
+        arrays = (self.receivers, self.receiver_cell, self.cell_start, self.cell_count, self.refs,
+                  self.triangles, self.origin, self.pieces, self.piece_parent, self.run_end)
+        return sum(a.nbytes for a in arrays if a is not None)
+
+    def receiver_part(self, part: slice) -> "GatherChunk":
+        """The chunk with only the receivers ``part`` (the same cell lists)."""
+        return GatherChunk(self.receivers[part], self.receiver_cell[part], self.cell_start,
+                           self.cell_count, self.refs, self.triangles, self.origin, self.run_end,
+                           self.pieces, self.piece_parent)
+
+
+def kept_plan_chunks(receiver_positions, occ: Occluders, settings: BakeSettings, *limits):
+    """(chunks, reused): ``plan_chunks`` of these receivers and occluders, kept (the last
+    PLANS_KEEP grids, PLANS_MAX_BYTES together) so that another bake of unchanged geometry and
+    receivers (the other falloff, a re-bake) skips the binning; a plan over the budget is made
+    lazily and not kept."""
+    key = digest(receiver_positions, occ.positions, occ.two_sided, occ.object_index, occ.surface,
+                 (float(settings.delta), limits))
+    kept = _PLANS.get(key)
+    if kept is not None:
+        return iter(kept), True
+
+    def recording():
+        kept, size = [], 0
+        for chunk in plan_chunks(receiver_positions, occ, settings, *limits):
+            if kept is not None:
+                size += chunk.nbytes
+                if _PLANS.fits(size):
+                    kept.append(chunk)
+                else:
+                    kept = None
+            yield chunk
+        if kept is not None:
+            _PLANS.put(key, kept, size)
+
+    return recording(), False
+
+
+def clear_plans() -> None:
+    """Forget every kept grid (benchmarks time cold bakes)."""
+    _PLANS.clear()
+
+
+def plan_chunks(receiver_positions: np.ndarray, occ: Occluders, settings: BakeSettings,
+                max_receivers: int = MAX_CHUNK_RECEIVERS, max_refs: int = MAX_CHUNK_REFS,
+                cell_factor: float = CELL_FACTOR, max_bytes: int = MAX_CHUNK_BYTES):
+    """Yield the ``GatherChunk``s of a bake, in cell order (lazily: CPU memory stays bounded too).
+
+    receiver_positions : (r, 3) float64 world, finite. Every triangle within ``reach(settings)``
+    of a receiver is in that receiver's cell list (tests check it against brute force). A chunk
+    holds at most ``max_receivers`` receivers and, unless it is a single cell, at most
+    ``max_refs`` cell entries and ``max_bytes`` of GPU memory; a single cell over the byte budget
+    is an error (δ is too large for the scene's density, or the budget too small).
+    """
+    pos = np.asarray(receiver_positions, dtype=np.float64).reshape(-1, 3)
+    if len(pos) == 0:
+        return
+    planner = _Planner(pos, occ, settings, float(settings.delta) * float(cell_factor),
+                       (max_receivers, max_refs, max_bytes))
+    # consecutive cells up to max_receivers receivers (a cell with more is a chunk by itself)
+    cum = np.cumsum(planner.counts)
+    c0 = 0
+    while c0 < len(planner.cell_keys):
+        base = cum[c0 - 1] if c0 else 0
+        c1 = int(np.searchsorted(cum, base + max_receivers, side="right"))
+        # a chunk stays within one tile: its positions relative to its origin stay small in float32
+        c1 = min(c1, int(np.searchsorted(planner.cell_tile, planner.cell_tile[c0], side="right")))
+        c1 = max(c1, c0 + 1)
+        yield from planner.split(c0, c1)
+        c0 = c1
+
+
+def _sort_rank(occ: Occluders) -> np.ndarray:
+    """(k,) int64 position of each triangle in the (object, surface, index) order."""
+    order = np.lexsort((np.arange(len(occ)), occ.surface, occ.object_index))
+    rank = np.empty(len(occ), dtype=np.int64)
+    rank[order] = np.arange(len(occ))
+    return rank
+
+
+def _too_dense(chunk: GatherChunk, max_bytes: int) -> str:
+    return (f"one gather cell lists {len(chunk.sources)} triangles ({chunk.gpu_bytes / 2**20:.0f} MB "
+            f"of GPU memory, over the {max_bytes / 2**20:.0f} MB allowed); lower δ or raise the GPU "
+            "memory limit")
+
+
+class _Planner:
+    """One plan's grid and triangles. The cells that hold receivers, sorted by ``cell_key``:
+    cell_keys, first (index into ``order``, the receivers sorted by cell), counts, cell_xyz and
+    cell_tile; each triangle's cell range tlo…thi grown by the reach, its plane (nrm, off), its
+    rank in the (object, surface) order, and whether it is too large for float32 in a chunk."""
+
+    def __init__(self, pos: np.ndarray, occ: Occluders, settings: BakeSettings, size: float, limits: tuple):
+        self.pos, self.occ, self.size = pos, occ, size
+        self.max_receivers, self.max_refs, self.max_bytes = limits
+        self.grow = reach(settings)
+        self.lo = pos.min(axis=0)
+        rc = np.floor((pos - self.lo) / size).astype(np.int64)
+        self.dims = rc.max(axis=0) + 1
+        self.tiles = -(-self.dims // TILE_CELLS)
+        key = self.cell_key(rc)
+        self.order = np.argsort(key, kind="stable")
+        self.cell_keys, self.first, self.counts = np.unique(key[self.order], return_index=True,
+                                                            return_counts=True)
+        self.cell_xyz = rc[self.order][self.first]
+        self.cell_tile = self.cell_keys // TILE_CELLS ** 3
+        self._bound_triangles(settings)
+
+    def _bound_triangles(self, settings: BakeSettings) -> None:
+        tri = self.occ.positions
+        self.tlo = np.floor((tri.min(axis=1) - self.grow - self.lo) / self.size).astype(np.int64)
+        self.thi = np.floor((tri.max(axis=1) + self.grow - self.lo) / self.size).astype(np.int64)
+        keep = np.all((self.thi >= 0) & (self.tlo < self.dims), axis=1)
+        # the plane of each triangle: unit normal and offset, for the slab test
+        nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)[:, None]
+        self.nrm = nrm
+        self.off = np.einsum("ij,ij->i", nrm, tri[:, 0])
+        self.candidates = np.nonzero(keep)[0]
+        self.rank = _sort_rank(self.occ) if len(self.occ) else np.zeros(0, dtype=np.int64)
+        # triangles too large for float32 relative to a chunk are clipped to each cell they reach
+        self.huge = (precision.longest_edges(tri) > precision.SIZE * float(settings.delta) if len(tri)
+                     else np.zeros(0, bool))
+
+    def cell_key(self, c: np.ndarray) -> np.ndarray:
+        """Cells (n, 3) ordered tile by tile (TILE_CELLS³ cells each), then within the tile."""
+        t, l = c // TILE_CELLS, c % TILE_CELLS
+        tile = (t[:, 0] * self.tiles[1] + t[:, 1]) * self.tiles[2] + t[:, 2]
+        return (tile * TILE_CELLS + l[:, 0]) * TILE_CELLS ** 2 + l[:, 1] * TILE_CELLS + l[:, 2]
+
+    # -- chunks ------------------------------------------------------------------------------
+    def split(self, c0: int, c1: int):
+        """The chunks of cells c0…c1 − 1: halved until each is within max_refs and max_bytes."""
+        cell, tri_idx = self.pairs(c0, c1)
+        if c1 - c0 > 1 and len(cell) > self.max_refs:
+            yield from self._halves(c0, c1)
+            return
+        chunk = self.chunk(c0, c1, cell, tri_idx)
+        if chunk.gpu_bytes > self.max_bytes:
+            if c1 - c0 > 1:
+                yield from self._halves(c0, c1)
+            else:
+                yield from self._halve_receivers(chunk)  # one cell: its receivers a part at a time
+            return
+        # a single cell may hold more receivers than a chunk: the same lists, receivers in parts
+        for r0 in range(0, len(chunk.receivers), self.max_receivers):
+            yield (chunk if len(chunk.receivers) <= self.max_receivers else
+                   chunk.receiver_part(slice(r0, r0 + self.max_receivers)))
+
+    def _halves(self, c0: int, c1: int):
+        mid = (c0 + c1) // 2
+        yield from self.split(c0, mid)
+        yield from self.split(mid, c1)
+
+    def _halve_receivers(self, chunk: GatherChunk):
+        half = len(chunk.receivers) // 2
+        for part in (slice(0, half), slice(half, None)):
+            sub = chunk.receiver_part(part)
+            if sub.gpu_bytes > self.max_bytes:
+                if len(sub.receivers) == 1:
+                    raise GPUMemoryError(_too_dense(sub, self.max_bytes))
+                yield from self._halve_receivers(sub)
+            else:
+                yield sub
+
+    def chunk(self, c0: int, c1: int, cell: np.ndarray, tri_idx: np.ndarray) -> GatherChunk:
+        """The chunk of cells c0…c1 − 1 and their (cell, triangle) pairs, each cell's list sorted by
+        (object, surface, triangle) with the runs of one (object, surface) marked."""
+        occ = self.occ
+        cell, tri_idx, pieces, piece_parent = self._clip_huge(c0, cell, tri_idx)
+        source = np.where(tri_idx < len(occ), tri_idx, piece_parent[np.maximum(tri_idx - len(occ), 0)]
+                          if len(piece_parent) else 0)
+        sort = np.lexsort((self.rank[source], cell))
+        cell, tri_idx, source = cell[sort], tri_idx[sort], source[sort]
+        triangles, local = np.unique(tri_idx, return_inverse=True)
+        triangles = triangles[triangles < len(occ)]
+        ncell = c1 - c0
+        cell_count = np.bincount(cell, minlength=ncell).astype(np.int32)
+        cell_start = (np.cumsum(cell_count) - cell_count).astype(np.int32)
+        r0, r1 = self.first[c0], self.first[c1 - 1] + self.counts[c1 - 1]
+        receivers = self.order[r0:r1]
+        receiver_cell = np.repeat(np.arange(ncell, dtype=np.int32), self.counts[c0:c1])
+        p = self.pos[receivers]
+        origin = 0.5 * (p.min(axis=0) + p.max(axis=0))
+        # runs: consecutive entries of one cell with one (object, surface)
+        m = len(cell)
+        new = np.ones(m, dtype=bool)
+        if m:
+            o, su = occ.object_index[source], occ.surface[source]
+            new[1:] = (cell[1:] != cell[:-1]) | (o[1:] != o[:-1]) | (su[1:] != su[:-1])
+        starts = np.nonzero(new)[0]
+        ends = np.r_[starts[1:], m].astype(np.int32)
+        run_end = ends[np.cumsum(new) - 1] if m else np.zeros(0, dtype=np.int32)
+        return GatherChunk(receivers, receiver_cell, cell_start, cell_count,
+                           local.astype(np.int32), triangles, origin, run_end.astype(np.int32),
+                           pieces, piece_parent)
+
+    def _clip_huge(self, c0: int, cell: np.ndarray, tri_idx: np.ndarray):
+        """The (cell, triangle) pairs with each huge triangle's pair replaced by its pieces clipped
+        to that cell's box grown by the reach: (cells, triangles, pieces (q, 3, 3), parents (q,));
+        a piece's triangle id is len(occ) + its index."""
+        big = self.huge[tri_idx]
+        if not big.any():
+            return cell, tri_idx, np.zeros((0, 3, 3)), np.zeros(0, np.int64)
+        bc, bt = cell[big], tri_idx[big]
+        box_lo = self.lo + self.cell_xyz[c0 + bc] * self.size - self.grow
+        pc, valid = precision.clip_to_boxes(self.occ.positions[bt], box_lo, box_lo + self.size + 2 * self.grow)
+        which, slot = np.nonzero(valid)
+        pieces = pc[which, slot]
+        ids = len(self.occ) + np.arange(len(pieces))
+        return (np.concatenate([cell[~big], bc[which]]), np.concatenate([tri_idx[~big], ids]),
+                pieces, bt[which].astype(np.int64))
+
+    # -- (cell, triangle) pairs ----------------------------------------------------------------
+    def pairs(self, c0: int, c1: int):
+        """(local cell, triangle) pairs for the cells c0..c1 of the sorted cell list: the triangles
+        whose grown box reaches the cell and whose slab holds its centre's neighbourhood."""
+        keys = self.cell_keys[c0:c1]
+        coords = self.cell_xyz[c0:c1]
+        blo, bhi = coords.min(axis=0), coords.max(axis=0)
+        cand = self.candidates
+        cand = cand[np.all((self.thi[cand] >= blo) & (self.tlo[cand] <= bhi), axis=1)]
+        if len(cand) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        a = np.maximum(self.tlo[cand], blo)
+        b = np.minimum(self.thi[cand], bhi)
+        ext = b - a + 1
+        total = ext.prod(axis=1)
+        big = total > len(keys)
+        # triangles whose box covers more cells than the chunk has: tested against every cell
+        out_cell, out_tri = self._pairs_by_cells(cand[big], coords, blo, bhi)
+        small = np.nonzero(~big)[0]
+        cells, tris = self._pairs_by_boxes(cand[small], a[small], ext[small], total[small], keys)
+        cell = np.concatenate(out_cell + cells) if out_cell + cells else np.zeros(0, np.int64)
+        tri_idx = np.concatenate(out_tri + tris) if out_tri + tris else np.zeros(0, np.int64)
+        if len(cell):
+            cell, tri_idx = self._near_planes(cell, tri_idx, coords)
+        return cell, tri_idx
+
+    def _pairs_by_cells(self, bigs: np.ndarray, coords: np.ndarray, blo, bhi):
+        """([local cells], [triangles]) of the triangles ``bigs``, each tested against every cell."""
+        out_cell, out_tri = [], []
+        per = max(1, _ENUMERATE_BATCH // len(coords))
+        for s0 in range(0, len(bigs), per):
+            bt = bigs[s0:s0 + per]
+            inside = np.all((coords[None] >= np.maximum(self.tlo[bt], blo)[:, None])
+                            & (coords[None] <= np.minimum(self.thi[bt], bhi)[:, None]), axis=2)
+            ti, ci = np.nonzero(inside)
+            out_cell.append(ci)
+            out_tri.append(bt[ti])
+        return out_cell, out_tri
+
+    def _pairs_by_boxes(self, tris: np.ndarray, a: np.ndarray, ext: np.ndarray, total: np.ndarray,
+                        keys: np.ndarray):
+        """([local cells], [triangles]): every cell of each triangle's box (first corner a (t, 3),
+        extent ext (t, 3), total cells (t,)) that is among ``keys``, in batches of cells."""
+        out_cell, out_tri = [], []
+        cum = np.cumsum(total)
+        start = 0
+        while start < len(tris):
+            base = cum[start - 1] if start else 0
+            stop = int(np.searchsorted(cum, base + _ENUMERATE_BATCH, side="right"))
+            stop = max(stop, start + 1)
+            sel = slice(start, stop)
+            n = total[sel]
+            which = np.repeat(np.arange(stop - start), n)
+            offs = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+            e = ext[sel][which]
+            cz = offs % e[:, 2]
+            cy = (offs // e[:, 2]) % e[:, 1]
+            cx = offs // (e[:, 2] * e[:, 1])
+            cc = a[sel][which] + np.stack([cx, cy, cz], axis=1)
+            k = self.cell_key(cc)
+            at = np.searchsorted(keys, k)
+            hit = (at < len(keys)) & (keys[np.minimum(at, len(keys) - 1)] == k)
+            out_cell.append(at[hit])
+            out_tri.append(tris[sel][which[hit]])
+            start = stop
+        return out_cell, out_tri
+
+    def _near_planes(self, cell: np.ndarray, tri_idx: np.ndarray, coords: np.ndarray):
+        """The pairs whose triangle's plane passes within the reach of the cell's box (the slab)."""
+        centre = self.lo + (coords[cell] + 0.5) * self.size
+        m = self.nrm[tri_idx]
+        slab = self.grow + 0.5 * self.size * np.abs(m).sum(axis=1)
+        near = np.abs(np.einsum("ij,ij->i", m, centre) - self.off[tri_idx]) <= slab
+        return cell[near], tri_idx[near]

@@ -1,0 +1,64 @@
+"""What every GL program that includes shaders/aov_kernel.glsl needs: its defines, its uniforms
+and the union rule's edge table.
+
+bpy cannot be imported here, nor moderngl (Blender's gpu path builds its shaders from these
+defines too). The camera pass, the gather and the viewport preview all compile the one kernel
+with these values, so that their results agree.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import precision, raymask
+from .kernel import LOG_SPAN, gauss_legendre_01, split_nodes
+from .settings import BakeSettings
+from .tolerance import TOL
+
+
+def kernel_defines(settings: BakeSettings) -> dict:
+    """{name: value} of the kernel's #defines for these settings (falloff, rule, nodes, tolerances)."""
+    union = {"AOV_EDGE_RES": raymask.EDGE_RES} if settings.compensation == "union" else {}
+    return {**union,
+        "AOV_FALLOFF_LINEAR" if settings.falloff == "linear" else "AOV_FALLOFF_STEP": True,
+        {"exact": "AOV_RULE_EXACT", "quadrature": "AOV_RULE_QUADRATURE"}.get(
+            settings.rule, "AOV_RULE_PAPER"): True,  # split: paper
+        "AOV_NODES_LOG": split_nodes(settings.nodes)[0],
+        "AOV_NODES_LIN": split_nodes(settings.nodes)[1],
+        "AOV_LOG_SPAN": float(LOG_SPAN),
+        "AOV_COPLANAR": float(TOL.coplanar),
+        "AOV_EDGE_ON_PER_SIZE": float(TOL.edge_on_per_size),
+        "AOV_CUT_SIZE": float(precision.SIZE),
+        "AOV_COPLANAR_PER_DISTANCE": float(TOL.coplanar_per_distance),
+        "AOV_CROSS_FLOOR": float(TOL.cross_floor),
+        "AOV_PRISM_MARGIN_SIZE": float(TOL.prism_margin_size),
+        "AOV_PRISM_MARGIN": float(TOL.prism_margin),
+        "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
+    }
+
+
+def node_arrays(settings: BakeSettings, parts=("log", "lin")) -> dict:
+    """{uniform name: (count,) float32}: the Gauss–Legendre nodes and weights on [0, 1] of the
+    exact linear falloff's ``parts`` (``aov_log_x``, ``aov_log_w``, ``aov_lin_x``, ``aov_lin_w``)."""
+    arrays = {}
+    for part, count in zip(("log", "lin"), split_nodes(settings.nodes)):
+        if part in parts:
+            xs, ws = gauss_legendre_01(count)
+            arrays[f"aov_{part}_x"] = np.asarray(xs, np.float32)
+            arrays[f"aov_{part}_w"] = np.asarray(ws, np.float32)
+    return arrays
+
+
+def set_kernel_uniforms(prog, settings: BakeSettings) -> None:
+    """The kernel's uniforms (``node_arrays``) on any moderngl program that includes
+    aov_kernel.glsl; programs without them (step, paper) are left alone."""
+    parts = [part for part in ("log", "lin") if prog.get(f"aov_{part}_x", None) is not None]
+    for name, values in node_arrays(settings, parts).items():
+        prog[name].write(values.tobytes())
+
+
+def edge_table_texture(ctx):
+    """``raymask.edge_table`` as the RGBA32UI texture the union rule's shaders read."""
+    table = raymask.edge_table()
+    tex = ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(), dtype="u4")
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex

@@ -1,0 +1,45 @@
+"""How a camera pass runs, apart from what it computes (``BakeSettings``): its draw-call size and
+the switches of its optimisations.
+
+bpy cannot be imported here. Every switch gives the same image (to float32 rounding); the
+benchmark turns them off one at a time for its before/after rows (bench/run_bench.py), and tests
+hold each path to the default one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# prisms per draw call: bounds GPU memory and the time between progress steps
+PRISM_CHUNK = 8192
+# draw only the prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``):
+# off by default, as on the benchmark's scenes it culls under 1 % of the prisms beyond the
+# δ-expanded frustum and its readback and min/max cost more than that saves (bench/REPORT.md)
+RECEIVER_CULLING = False
+
+
+@dataclass(frozen=True)
+class PassOptions:
+    """Options of ``CameraPassRenderer.steps``; the defaults are the fastest exact pass."""
+
+    chunk: int = PRISM_CHUNK
+    """prisms per draw call (and between two progress steps)"""
+    entry_faces: bool = True
+    """False: every prism drawn by its exit faces (the slower reference path)"""
+    frustum_culling: bool = True
+    """False: every triangle and prism drawn, however far outside the view"""
+    reuse: bool = True
+    """False: the view is prepared even where an identical one is kept (``prepared_view.prepare``)"""
+    quad_pairs: bool = True
+    """False: every triangle is its own prism (no coplanar pairs as quads, ``quads``)"""
+    keep_buffers: bool = True
+    """False: the vertex buffers are uploaded for this pass only (else kept with the view's on the
+    GPU, ``CameraPassRenderer.kept_bytes``; a cancel keeps only complete ones)"""
+    back_face_culling: bool = True
+    """False: one-sided triangles' boxes reach behind their plane too"""
+    receiver_culling: bool = RECEIVER_CULLING
+    """True: only the prisms within reach of the visible receivers' bounds are drawn"""
+    mask_direct: bool = False
+    """True: the union rule tests every ray for its masks (no edge table; the same bits, slower)"""
+    union_path: str | None = None
+    """how the union rule runs: 'atomics' (masks ORed by image atomics, GL 4.2) or 'gather' (the
+    G-buffer's receivers through the gather); None: atomics where the context has them"""

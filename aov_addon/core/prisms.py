@@ -1,0 +1,201 @@
+"""The camera pass's prisms: which triangles and quads of a view occlude, their boxes, and which
+of them are drawn by their entry or their exit faces.
+
+bpy cannot be imported here. A prism is the oriented box of shaders/prism_box.glsl around an
+occluding triangle ((k, 3, 3) camera space) or convex planar quad ((k, 4, 3), ``quads``), grown by
+the reach δ·(1 + margin): every receiver whose occlusion by it is not 0 lies inside. The tests
+here are the float64 twins of the shader's float32 box, with margins for its rounding.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import quads
+from .settings import SPLIT_EDGE, BakeSettings
+from .soup import TriangleSoup
+from .subdivide import split_long_edges
+from .tolerance import TOL
+from .view import ViewGeometry
+
+# the 12 triangles of a box whose corner id is x + 2y + 4z, wound counter-clockwise seen from outside
+BOX_INDICES = np.array([
+    0, 2, 1, 1, 2, 3,   # z = 0 (outward −z)
+    4, 5, 6, 5, 7, 6,   # z = 1
+    0, 1, 4, 1, 5, 4,   # y = 0
+    2, 6, 3, 3, 6, 7,   # y = 1
+    0, 4, 2, 2, 4, 6,   # x = 0
+    1, 3, 5, 3, 7, 5,   # x = 1
+], dtype=np.int32)
+
+
+def prism_reach(settings: BakeSettings) -> float:
+    """How far a prism's box reaches from its triangle: δ grown by the float32 margin."""
+    return settings.delta * (1.0 + TOL.prism_margin)
+
+
+@dataclass
+class Prisms:
+    """The prisms of one view: positions (k, 4, 3) float32 camera space (a quad's corners, or a
+    triangle's with its last corner repeated); two_sided (k,) bool; object_index (k,); is_quad (k,)
+    bool; eye_inside (k,) bool, drawn by their exit faces (``prisms_containing_eye``); groups, the
+    index arrays of the compensation's groups (one per object for 'objects', else one)."""
+
+    positions: np.ndarray
+    two_sided: np.ndarray
+    object_index: np.ndarray
+    is_quad: np.ndarray
+    eye_inside: np.ndarray
+    groups: list
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @property
+    def nbytes(self) -> int:
+        arrays = [self.positions, self.two_sided, self.object_index, self.eye_inside, self.is_quad]
+        return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
+
+    def corners(self, rows: np.ndarray, quad: bool) -> np.ndarray:
+        """(k, 4, 3) corners of quads, or (k, 3, 3) of triangles, of the prisms ``rows``."""
+        return self.positions[rows] if quad else self.positions[rows, :3]
+
+
+def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, settings: BakeSettings,
+                projection: str, digest: bytes | None) -> Prisms:
+    """The prisms of the ``occluders`` (n,) bool of ``view`` (of ``soup``, whose ``digest`` keys its
+    quad pairs; None: no quads, every triangle its own prism), for a camera of ``projection``."""
+    reach = prism_reach(settings)
+    if digest is not None:
+        quad_pos, quad_rows, covered = quad_prisms(soup, view, occluders, digest)
+    else:
+        quad_pos, quad_rows, covered = np.zeros((0, 4, 3), np.float32), np.zeros(0, np.int64), None
+    tri_pos, tri_two, tri_obj = occluder_arrays(
+        view, occluders if covered is None else occluders & ~covered, settings)
+    positions = np.concatenate([tri_pos[:, [0, 1, 2, 2]], quad_pos]).astype(np.float32)
+    two_sided = np.concatenate([tri_two, view.two_sided[quad_rows]])
+    objects = np.concatenate([tri_obj, view.object_index[quad_rows]])
+    is_quad = np.arange(len(positions)) >= len(tri_pos)
+    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reach, projection, tri_two),
+                                 prisms_containing_eye(quad_pos, reach, projection,
+                                                       view.two_sided[quad_rows])])
+    return Prisms(positions, two_sided, objects, is_quad, eye_inside,
+                  compensation_groups(objects, settings))
+
+
+def compensation_groups(objects: np.ndarray, settings: BakeSettings) -> list:
+    """Index arrays of the prisms (objects (k,), their object index) whose occlusions are summed
+    before they combine: one per object for compensation 'objects', else one of every prism."""
+    if settings.compensation == "objects":
+        order = np.argsort(objects, kind="stable")
+        return np.split(order, np.nonzero(np.diff(objects[order]))[0] + 1) if len(order) else []
+    return [np.arange(len(objects))] if len(objects) else []
+
+
+def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSettings):
+    """Positions (k, 3, 3) float32, two_sided (k,) and object_index (k,) of the prisms to draw;
+    the split rule bisects them first so that no edge is longer than SPLIT_EDGE·δ."""
+    idx = np.nonzero(occluders)[0]
+    positions = view.positions[idx]
+    if settings.rule == "split":
+        positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
+        idx = idx[parent]
+        positions = positions.astype(np.float32)
+    return positions, view.two_sided[idx], view.object_index[idx]
+
+
+def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, digest: bytes):
+    """The soup's coplanar pairs (``quads.soup_pairs``) with a triangle among the occluders, as
+    quads of the view: (corners (q, 4, 3) float32, view rows (q,) of their first triangles, mask
+    (n,) of the view rows they cover)."""
+    pairs = quads.soup_pairs(soup, digest)
+    row_of = np.full(len(soup), -1, np.int64)
+    row_of[view.source_index] = np.arange(len(view.source_index))
+    first, second = row_of[pairs.first], row_of[pairs.second]
+    use = (first >= 0) & (second >= 0)
+    use[use] = occluders[first[use]] | occluders[second[use]]
+    used = quads.QuadPairs(pairs.first[use], pairs.second[use], pairs.edge[use], pairs.apex[use])
+    corners = quads.quad_corners(view.positions, used, first[use], second[use])
+    covered = np.zeros(len(view.positions), dtype=bool)
+    covered[first[use]] = True
+    covered[second[use]] = True
+    return corners.astype(np.float32), first[use], covered
+
+
+def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str,
+                          two_sided: np.ndarray | None = None, widen: float = 0.0) -> np.ndarray:
+    """(k,) bool: the prisms (oriented boxes of prism_box.glsl around triangles (k, 3, 3) or convex
+    quads (k, 4, 3), camera space; two_sided (k,) bool, None: all, one-sided boxes stop behind the
+    plane), grown by ``widen`` on every side, that may contain a perspective camera's eye, in
+    float64 with a margin for the shader's float32 box. Those are drawn by their exit faces; every
+    other prism by its entry faces, so that the depth test rejects the receivers in front of it (the
+    eye outside, each view ray enters the box through a face that faces the camera; depth clamp
+    keeps faces cut by the near plane). An orthographic eye is at infinity: no prism contains it."""
+    inside = np.zeros(len(positions), dtype=bool)
+    if projection == "ORTHO" or len(positions) == 0:
+        return inside
+    # only boxes whose bounding ball about their first corner holds the eye need the exact test:
+    # the box reaches at most √3 (corner spread + grow) from that corner (1 % margin for float32)
+    first = positions[:, :1].astype(np.float32)
+    spread = np.sqrt(((positions - first) ** 2).sum(axis=2).max(axis=1))
+    bound = 1.01 * np.sqrt(3.0) * (spread * (1.0 + 2 * TOL.prism_margin_size) + reach + widen)
+    bound += 1e-4 * np.sqrt((first[:, 0] ** 2).sum(axis=1)) + 1e-6
+    near = np.nonzero((first[:, 0] ** 2).sum(axis=1) <= bound ** 2)[0]
+    if len(near) == 0:
+        return inside
+    inside[near] = _eye_in_boxes(positions[near], reach, None if two_sided is None else two_sided[near],
+                                 widen)
+    return inside
+
+
+def _eye_in_boxes(positions: np.ndarray, reach: float, two_sided, widen: float) -> np.ndarray:
+    """The exact float64 test of ``prisms_containing_eye``."""
+    p = positions.astype(np.float64)
+    a = p[:, 0]
+    # sides in the shader's order (a→b, b→c, ...); its frame: the longest side (first of equals)
+    edges = np.roll(p, -1, axis=1) - p
+    lengths2 = np.einsum("kij,kij->ki", edges, edges)
+    longest = np.argmax(lengths2, axis=1)
+    along = edges[np.arange(len(p)), longest]
+    size = np.sqrt(lengths2.max(axis=1))
+    e = along / np.maximum(size, 1e-300)[:, None]
+    if p.shape[1] == 4:
+        m = np.cross(p[:, 2] - a, p[:, 3] - p[:, 1])
+    else:
+        m = np.cross(p[:, 1] - a, p[:, 2] - a)
+    m /= np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
+    w = np.cross(m, e)
+    grow = reach + TOL.prism_margin_size * size
+    # the float32 box may be larger than the float64 one by rounding relative to its size
+    slack = grow * 1e-3 + 1e-5 * (size + np.linalg.norm(a, axis=1))
+    back = grow if two_sided is None else np.where(two_sided, grow, (grow - reach) + TOL.prism_margin * reach)
+    height = np.einsum("ki,ki->k", -a, m)
+    inside = (height <= grow + widen + slack) & (height >= -back - widen - slack)
+    relative = p - a[:, None, :]
+    for axis in (e, w):
+        corners = np.einsum("kvi,ki->kv", relative, axis)  # corner a gives 0
+        eye = np.einsum("ki,ki->k", -a, axis)
+        side = grow + widen + slack
+        inside &= (eye >= corners.min(axis=1) - side) & (eye <= corners.max(axis=1) + side)
+    return inside
+
+
+def prisms_reaching_receivers(occ_pos: np.ndarray, gbuffer_position: np.ndarray, settings: BakeSettings):
+    """((k,) bool, bounds bytes): the prisms (occ_pos (k, 4, 3) camera space) whose triangle comes
+    within δ (with the prism margin) of the bounding box of the receiving pixels of the G-buffer
+    (gbuffer_position (H, W, 4), w = receives); the others are exactly 0 at every receiver. The
+    δ-expanded frustum bounds the same from the camera's side; this bounds it from the scene's
+    (the wall at the end of the view, the floor under it)."""
+    receivers = gbuffer_position[..., 3] > 0.5
+    if not receivers.any():
+        return np.zeros(len(occ_pos), dtype=bool), b""
+    xyz = gbuffer_position[..., :3][receivers]
+    reach = prism_reach(settings)
+    lo = xyz.min(axis=0).astype(np.float64) - reach
+    hi = xyz.max(axis=0).astype(np.float64) + reach
+    # float32 corners and receivers: a margin relative to their distance from the camera
+    slack = 1e-5 * (np.abs(lo).max() + np.abs(hi).max())
+    tri_lo, tri_hi = occ_pos.min(axis=1), occ_pos.max(axis=1)
+    reaches = ((tri_hi >= lo - slack) & (tri_lo <= hi + slack)).all(axis=1)
+    return reaches, np.concatenate([lo, hi]).tobytes()

@@ -1,0 +1,43 @@
+"""The small shared helpers of core: the bounded cache, the digest that keys it, the normal matrix."""
+import numpy as np
+
+from aov_addon.core.cache import BoundedCache
+from aov_addon.core.digest import digest
+from aov_addon.core.transform import normal_matrix
+
+
+def test_bounded_cache_keeps_the_most_recent_within_its_bounds():
+    cache = BoundedCache(2, max_bytes=100)
+    assert cache.put("a", 1, 40) and cache.put("b", 2, 40)
+    assert cache.get("a") == 1                      # "a" is now the most recently used
+    assert cache.put("c", 3, 40)                    # over both bounds: "b" goes
+    assert cache.get("b") is None and cache.get("a") == 1 and cache.get("c") == 3
+    assert not cache.put("huge", 4, 101) and cache.get("huge") is None and len(cache) == 2
+    assert cache.put("d", 5, 90) and len(cache) == 1    # the bytes bound alone drops the rest
+    cache.clear()
+    assert len(cache) == 0 and cache.get("d", "none") == "none"
+
+
+def test_digest_covers_dtype_shape_and_contents():
+    a = np.arange(6, dtype=np.float64)
+    assert digest(a, (1.0, ())) == digest(a.copy(), (1.0, ()))
+    assert digest(a) != digest(a.astype(np.float32))
+    assert digest(a) != digest(a.reshape(2, 3))
+    b = a.copy()
+    b[5] = np.nextafter(b[5], 10.0)
+    assert digest(a) != digest(b)
+    assert digest(a[::2]) == digest(np.ascontiguousarray(a[::2])) and len(digest(a)) == 20
+
+
+def test_normal_matrix_is_the_inverse_transpose_up_to_a_positive_scale():
+    rng = np.random.default_rng(4)
+    linear = rng.normal(size=(20, 3, 3))
+    m, det = normal_matrix(linear)
+    want = np.linalg.inv(linear).transpose(0, 2, 1)
+    scale = m / want
+    assert np.allclose(scale, np.abs(det)[:, None, None])
+    assert np.allclose(det, np.linalg.det(linear))
+    single, d = normal_matrix(linear[0])
+    assert single.shape == (3, 3) and np.array_equal(single, m[0]) and d == det[0]
+    flat, d0 = normal_matrix(np.diag([1.0, 2.0, 0.0]))     # singular: still the normal of the plane
+    assert d0 == 0.0 and np.array_equal(flat @ [0.0, 0.0, 1.0], [0.0, 0.0, 2.0])
