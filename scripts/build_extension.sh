@@ -3,8 +3,10 @@
 # `extension validate`. Blender picks an extension's wheels by platform only, so there is one zip
 # per Python line, each with moderngl and glcontext for Linux x86_64, Windows x86_64 and macOS
 # (arm64, x86_64):
-#   dist/aov-VERSION-python3.11.zip   Blender 4.2 – 5.0 (blender_version_max = 5.1.0)
-#   dist/aov-VERSION-python3.13.zip   Blender 5.1 and later
+#   dist/aov-VERSION-python3.11.zip   Blender 4.2 – 5.0's own builds (blender_version_max = 5.1.0)
+#   dist/aov-VERSION-python3.13.zip   Blender 5.1 and later, and distribution builds on 3.13 (Debian 13's 4.3)
+#   dist/aov-VERSION-python3.14.zip   distribution builds on 3.14 (Debian sid's 5.2); no macOS x86_64
+#                                     (moderngl has no cp314 wheel there)
 # Options (for distribution builds of Blender that run the system's Python, such as Debian's 4.3
 # with Python 3.13, which the end-to-end tests use):
 #   --python X.Y --blender-min A.B.C [--blender-max A.B.C]   build that one zip instead
@@ -53,17 +55,27 @@ PY
     fi
 }
 
-fetch_wheels() {  # fetch_wheels PY DEST: the wheels of one Python line, cached in build/wheels
+fetch_wheels() {  # fetch_wheels PY DEST: the wheels of one Python line, cached in build/wheels;
+    # prints the Blender platforms it found wheels for. A platform with no wheel for this Python
+    # (macOS x86_64 for 3.14: moderngl's last wheels there are 5.12.0 for 3.13) is left out, said on
+    # stderr, and the zip does not list it.
     local py=$1 dest=$2 cache="build/wheels/py${1/./}" entry plat mgl glc
     mkdir -p "$cache" "$dest"
     for entry in "${PLATFORMS[@]}"; do
         plat=${entry%%:*}
         mgl=$MODERNGL glc=$GLCONTEXT
         if [ "$plat" = macosx_10_13_x86_64 ]; then mgl=$MODERNGL_MAC_X64 glc=$GLCONTEXT_MAC_X64; fi
-        .venv/bin/python -m pip download -q --disable-pip-version-check --only-binary=:all: --no-deps \
-            --platform "$plat" --python-version "$py" --implementation cp --abi "cp${py/./}" \
-            -d "$cache/$plat" "moderngl==$mgl" "glcontext==$glc" >&2
+        if [ "$plat" = macosx_10_13_x86_64 ] && [ "$py" != 3.11 ] && [ "$py" != 3.13 ]; then
+            mgl=$MODERNGL glc=$GLCONTEXT    # the newest pins, in case they ever get such a wheel
+        fi
+        if ! .venv/bin/python -m pip download -q --disable-pip-version-check --only-binary=:all: --no-deps \
+                --platform "$plat" --python-version "$py" --implementation cp --abi "cp${py/./}" \
+                -d "$cache/$plat" "moderngl==$mgl" "glcontext==$glc" >/dev/null 2>&1; then
+            echo "build_extension: no moderngl $mgl / glcontext $glc wheel for Python $py on ${entry#*:}: that platform is left out of this zip" >&2
+            continue
+        fi
         cp "$cache/$plat"/*.whl "$dest/"
+        echo "${entry#*:}"
     done
 }
 
@@ -73,16 +85,17 @@ build_line() {  # build_line PY MIN MAX NAME
     mkdir -p "$stage"
     cp -r __init__.py blender_manifest.toml aov_addon shaders "$stage/"
     find "$stage" -name __pycache__ -type d -prune -exec rm -rf {} +
-    fetch_wheels "$py" "$stage/wheels"
-    .venv/bin/python - "$stage/blender_manifest.toml" "$min" "$max" <<'PY'
+    local platforms
+    platforms=$(fetch_wheels "$py" "$stage/wheels" | paste -sd, -)
+    .venv/bin/python - "$stage/blender_manifest.toml" "$min" "$max" "$platforms" <<'PY'
 import os, re, sys
-path, vmin, vmax = sys.argv[1:4]
+path, vmin, vmax, platforms = sys.argv[1:5]
 text = open(path, encoding="utf-8").read()
 text = re.sub(r'(?m)^blender_version_min = .*$', f'blender_version_min = "{vmin}"', text)
 text = re.sub(r'(?m)^blender_version_max = .*\n', "", text)
 extra = f'blender_version_max = "{vmax}"\n' if vmax else ""
 wheels = sorted(os.listdir(os.path.join(os.path.dirname(path), "wheels")))
-extra += 'platforms = ["linux-x64", "windows-x64", "macos-arm64", "macos-x64"]\n'
+extra += "platforms = [" + ", ".join(f"\"{p}\"" for p in platforms.split(",")) + "]\n"
 extra += "wheels = [\n" + "".join(f'  "./wheels/{w}",\n' for w in wheels) + "]\n"
 text = text.replace('\nlicense = ', "\n" + extra + "\nlicense = ", 1)
 open(path, "w", encoding="utf-8").write(text)
@@ -101,5 +114,6 @@ if [ -n "$CUSTOM_PY" ]; then
     build_line "$CUSTOM_PY" "$CUSTOM_MIN" "$CUSTOM_MAX" "aov-$VERSION-python$CUSTOM_PY-blender$CUSTOM_MIN"
 else
     build_line 3.11 4.2.0 5.1.0 "aov-$VERSION-python3.11"
-    build_line 3.13 5.1.0 "" "aov-$VERSION-python3.13"
+    build_line 3.13 4.2.0 "" "aov-$VERSION-python3.13"
+    build_line 3.14 4.2.0 "" "aov-$VERSION-python3.14"
 fi

@@ -39,11 +39,15 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "e2e: end-to-end tests in a real Blender (chroot, Xvfb); run after the fast suite")
     config.addinivalue_line("markers", "slow: the long fuzzing runs (pytest -m slow); not in CI")
     config.addinivalue_line("markers", "needs_scene(name): needs ../shared/scenes' scene (tests/needs.py)")
+    config.addinivalue_line("markers", "needs_bpy: needs bpy, here or in the command line it runs (tests/needs.py)")
 
 
 def pytest_runtest_setup(item):
     from needs import need
+    from needs import _bpy_importable
     from scenes import SCENES, scene_available, scene_path
+    if item.get_closest_marker("needs_bpy") is not None:
+        need(_bpy_importable(), "bpy (the pip bpy: scripts/setup.sh)")
     for mark in item.iter_markers("needs_scene"):
         name = mark.args[0]
         # a machine without the shared folder at all skips (and lists) them; one that has it must

@@ -36,3 +36,15 @@ def module(name: str):
 def scene(name: str):
     """A mark: the test needs ``../shared/scenes``' scene ``name`` (checked in conftest.py)."""
     return pytest.mark.needs_scene(name)
+
+
+def _bpy_importable() -> bool:
+    try:
+        import bpy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# a mark: the test needs bpy, in this process or in the command line it runs (checked in conftest.py)
+bpy = pytest.mark.needs_bpy

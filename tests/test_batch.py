@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import needs
+
 from aov_addon import batch
 
 try:  # bpy 5.x has no OpenImageIO on PyPI's side: read files with Blender's bundled copy
@@ -88,6 +90,7 @@ bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})
     return path
 
 
+@needs.bpy
 def test_frames_and_several_files_in_one_call(tmp_path):
     anim = make_animated(tmp_path / "anim.blend")
     out = tmp_path / "out"

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import needs
+
 import claims
 
 from aov_addon.core.image_io import read_image
@@ -50,6 +52,7 @@ bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})
     return path
 
 
+@needs.bpy
 def test_bake_camera_contract(tmp_path):
     out = tmp_path / "boxes.exr"
     proc = run_cli("bake", BOXES, "--target", "camera", "--delta", "1.0", "--falloff", "linear",
@@ -78,6 +81,7 @@ def test_bake_camera_contract(tmp_path):
     assert (tmp_path / "p.png").stat().st_size > 0
 
 
+@needs.bpy
 def test_sparse_sampling_is_close_to_every_pixel(tmp_path):
     """--sparse 2: a quarter of the pixels computed, the EXR at full size, within the upsampling's
     error of the full pass (measured: RMSE 0.020, mean |diff| 0.0044 on the boxes at 160×90)."""
@@ -98,6 +102,7 @@ def test_sparse_sampling_is_close_to_every_pixel(tmp_path):
     assert np.abs(diff).max() > 0  # it is not the full pass
 
 
+@needs.bpy
 def test_scene_resolution_is_the_default(tmp_path):
     out = tmp_path / "a.exr"
     proc = run_cli("bake", BOXES, "--delta", "0.5", "--falloff", "step", "--out", out)
@@ -142,6 +147,7 @@ def test_unwritable_output_keeps_nothing(tmp_path):
     assert not target.exists()
 
 
+@needs.bpy
 def test_existing_output_is_replaced_atomically(tmp_path):
     out = tmp_path / "x.exr"
     out.write_bytes(b"old")
@@ -151,6 +157,7 @@ def test_existing_output_is_replaced_atomically(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["x.exr"]  # no temporary left behind
 
 
+@needs.bpy
 def test_missing_scene_and_camera_and_meshes(tmp_path):
     proc = run_cli("bake", tmp_path / "nope.blend", "--delta", "1", "--out", tmp_path / "x.exr")
     assert proc.returncode != 0 and "not found" in proc.stderr
@@ -168,6 +175,7 @@ def test_missing_scene_and_camera_and_meshes(tmp_path):
     assert not (tmp_path / "x.exr").exists()
 
 
+@needs.bpy
 def test_nan_vertex_is_skipped_not_propagated(tmp_path):
     """Documented behaviour: triangles with a non-finite corner are left out (valid mask)."""
     bad = make_blend(tmp_path / "nan.blend", nan_vertex=True)
@@ -190,6 +198,7 @@ def test_nan_vertex_is_skipped_not_propagated(tmp_path):
     assert rep_good["warnings"] == []
 
 
+@needs.bpy
 def test_a_camera_scaled_to_zero_and_a_missing_library_are_said(tmp_path):
     """A camera scaled to 0 is refused with one line; a linked library that is missing is named
     in stderr and the JSON's warnings (its objects are empty placeholders, baked as nothing)."""
@@ -221,6 +230,7 @@ bpy.ops.wm.save_as_mainfile(filepath={str(zero)!r})
     assert not (tmp_path / "b.exr").exists()
 
 
+@needs.bpy
 def test_same_bits_in_two_processes(tmp_path):
     """Two processes, each with cold caches, bake the same bits: the camera pass (union rule and
     per object) and a UV texture of a plane under a cube."""

@@ -1,6 +1,6 @@
-"""End to end in a real Blender: Debian trixie's Blender 4.3 (Python 3.13) in a chroot
-(scripts/blender_root.sh, cached in /var/cache/aov-blender-root), run `-b` and, under Xvfb, with
-its full UI on Mesa's llvmpipe.
+"""End to end in real Blenders: Debian trixie's Blender 4.3 (Python 3.13) and Debian sid's 5.2
+(Python 3.14), each in a chroot (scripts/blender_root.sh, cached in /var/cache/aov-blender-root
+and …-root-sid), run `-b` and, under Xvfb, with its full UI on Mesa's llvmpipe.
 
 * the extension zip, built by scripts/build_extension.sh for this Blender's Python line, installs
   with `blender --command extension install-file --enable`;
@@ -48,9 +48,15 @@ HARMLESS = re.compile(r"File written by newer Blender binary|could not get a lis
 PYTHON_ERROR = re.compile(r"Traceback \(most recent call last\)|^Error|^[A-Za-z]*Error: |Exception", re.M)
 
 
+# Debian's Blenders: trixie's 4.3 on Python 3.13, sid's 5.2 on Python 3.14 (a distribution build
+# on the system's Python, with its own zip); the module's tests run once in each, one after the other
+SUITES = ("trixie", "sid")
+_suite = {"name": SUITES[0]}
+
+
 def in_root(*args, env=None, timeout=600, check=True, background=False):
     cmd = ["bash", str(ROOT / "scripts" / "in_blender_root.sh"), *map(str, args)]
-    full_env = {**os.environ, "AOV_HOME": HOME, **(env or {})}
+    full_env = {**os.environ, "AOV_HOME": HOME, "AOV_BLENDER_SUITE": _suite["name"], **(env or {})}
     if background:
         return subprocess.Popen(cmd, cwd=ROOT, env=full_env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True)
@@ -65,11 +71,12 @@ def python_errors(text: str) -> list[str]:
     return [line for line in lines if PYTHON_ERROR.search(line)]
 
 
-@pytest.fixture(scope="module")
-def blender_root():
+@pytest.fixture(scope="module", params=SUITES)
+def blender_root(request):
     needs.need(os.geteuid() == 0, "root, for the end-to-end suite (debootstrap, chroot, mounts)")
+    _suite["name"] = request.param
     proc = subprocess.run(["bash", str(ROOT / "scripts" / "blender_root.sh")], capture_output=True,
-                          text=True, timeout=3000)
+                          text=True, timeout=3000, env={**os.environ, "AOV_BLENDER_SUITE": request.param})
     assert proc.returncode == 0, proc.stderr[-4000:]
     return Path(proc.stdout.strip().splitlines()[-1])
 

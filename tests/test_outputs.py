@@ -36,6 +36,7 @@ def leftovers(folder):
     return sorted(p.name for p in Path(folder).iterdir() if p.name.startswith(".aov-"))
 
 
+@needs.bpy
 def test_outputs_honour_the_umask_and_keep_an_existing_files_mode(tmp_path):
     """New outputs get 0666 less the umask (mkstemp's 0600 used to survive the rename); an output
     that replaces a file keeps that file's mode; a saved .blend leaves no .blend1 beside it."""
@@ -87,6 +88,7 @@ def test_an_output_is_never_the_scene(tmp_path):
     assert scene.read_bytes() == before and scene2.read_bytes() == before
 
 
+@needs.bpy
 @pytest.mark.parametrize("signum,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_ends_the_bake_with_one_line_and_nothing_left(tmp_path, signum, code):
     out = tmp_path / "big.exr"
@@ -121,6 +123,7 @@ def test_replacing_leaves_nothing_when_the_write_stops(tmp_path):
     assert target.read_bytes() == b"new" and leftovers(tmp_path) == []
 
 
+@needs.bpy
 def test_messages_say_what_to_change(tmp_path):
     """A folder as the scene, a non-numeric aov_delta, empty names, a supersample of 0, an object
     that is not a camera, a name with a comma: one line each that names the user's input."""
@@ -153,6 +156,7 @@ bpy.ops.wm.save_as_mainfile(filepath={str(scene)!r})
     assert '"objects": ["Box,Base", "Floor"]' in proc.stdout
 
 
+@needs.bpy
 def test_a_full_disk_says_so(tmp_path):
     needs.need(os.geteuid() == 0, "root, to mount a tiny tmpfs")
     full = tmp_path / "full"

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import needs
 from aov_addon.core.progress import Progress, eta_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,6 +70,7 @@ def bake(tmp_path, *extra):
     return subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
 
 
+@needs.bpy
 def test_the_command_line_reports_progress_unless_quiet(tmp_path):
     """A bake of a few seconds: progress lines on stderr in a log; none with --quiet; the JSON
     last on stdout both ways, with the same image."""
