@@ -297,3 +297,27 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
         docs = ROOT / "docs"
         docs.mkdir(exist_ok=True)
         shutil.copyfile(gui_dir / "panel.png", docs / "panel.png")
+
+
+def test_every_python_line_has_a_validated_zip(tmp_path):
+    """scripts/build_extension.sh with no arguments: the 3.11, 3.13 and 3.14 zips, each validated
+    by Blender's `extension validate`, with wheels of its own Python for every platform it lists
+    (3.14 lists no macOS x86_64: moderngl has no cp314 wheel there)."""
+    import zipfile
+    build = subprocess.run(["bash", str(ROOT / "scripts" / "build_extension.sh"), "--out", str(tmp_path)],
+                           cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert build.returncode == 0, build.stderr[-4000:]
+    zips = [Path(line) for line in build.stdout.split()]
+    assert [z.name.rsplit("-", 1)[-1] for z in zips] == ["python3.11.zip", "python3.13.zip", "python3.14.zip"]
+    tags = {"linux-x64": "x86_64", "windows-x64": "win_amd64", "macos-arm64": "arm64", "macos-x64": "macosx_10"}
+    for z in zips:
+        with zipfile.ZipFile(z) as archive:
+            manifest = archive.read("blender_manifest.toml").decode()
+            wheels = [n for n in archive.namelist() if n.endswith(".whl")]
+        platforms = re.findall(r'"([a-z]+-[a-z0-9]+)"', re.search(r"platforms = \[(.*)\]", manifest).group(1))
+        cp = "cp" + z.stem.rsplit("python", 1)[1].replace(".", "")
+        assert all(f"-{cp}-" in w for w in wheels), (z.name, wheels)
+        for platform in platforms:
+            names = [w for w in wheels if tags[platform] in w]
+            assert {w.split("/")[-1].split("-")[0] for w in names} == {"moderngl", "glcontext"}, (z.name, platform)
+        assert ("macos-x64" in platforms) == (cp != "cp314"), (z.name, platforms)
