@@ -3,7 +3,7 @@
 bpy cannot be imported here. ``expand`` turns the command line's scene files, frames and target into one
 job per (scene, frame), each with its own output paths:
 
-* ``--frames A-B`` (or a single ``N``) bakes each frame; a path's last run of ``#`` becomes the
+* ``--frames`` (``A-B``, ``N``, or a farm engine's list ``1-3,5,7-20:2``) bakes each frame; a path's last run of ``#`` becomes the
   frame number padded to the run's length, as in Blender's output paths (``out/shot_####.exr`` →
   ``out/shot_0001.exr``); a path without ``#`` gets ``_`` and four digits before its extension
   (``out/shot.exr`` → ``out/shot_0001.exr``). Negative frames read ``-001``, as Blender writes them.
@@ -29,20 +29,37 @@ class BatchError(AOVError, ValueError):
     """A batch that cannot run, with a sentence that says what to change."""
 
 
+_ITEM = re.compile(r"\s*(-?\d+)\s*(?:-\s*(-?\d+)\s*(?::\s*(\d+)\s*)?)?")
+_LEGACY_RANGE = re.compile(r"\s*(-?\d+)\s*:\s*(-?\d+)\s*")    # 'A:B', read as A-B (as before)
+
+
 def parse_frames(text: str | None) -> list[int] | None:
-    """'1-24' → [1, …, 24]; '7' → [7]; None → None (the scene's current frame)."""
+    """The frames of ``text``, in its order, each once; None → None (the scene's current frame).
+
+    Items separated by commas, each ``N``, ``A-B`` or ``A-B:S`` (every S-th frame from A to B):
+    what farm engines hand a task (Flamenco's chunks ``1,2``, ``5``, ``3-8,13``; Open Job
+    Description's ``5-5``, ``1-3,5,7-20:2``). ``A:B`` alone is the range A-B."""
     if text is None:
         return None
-    match = re.fullmatch(r"\s*(-?\d+)\s*(?:[-:]\s*(-?\d+)\s*)?", str(text))
-    if match is None:
-        raise BatchError(f"--frames must be A-B or N (whole frame numbers, A ≤ B), got {text!r}")
-    first = int(match.group(1))
-    last = int(match.group(2)) if match.group(2) is not None else first
-    if last < first:
-        raise BatchError(f"--frames {text}: the last frame is before the first; write A-B with A ≤ B")
-    if last - first + 1 > MAX_FRAMES:
-        raise BatchError(f"--frames {text} is more than {MAX_FRAMES} frames; split the batch")
-    return list(range(first, last + 1))
+    frames: dict[int, None] = {}
+    for item in str(text).split(","):
+        legacy = _LEGACY_RANGE.fullmatch(item)
+        match = _ITEM.fullmatch(item)
+        if legacy is None and match is None:
+            raise BatchError(f"--frames {text!r}: each item must be N, A-B or A-B:STEP (whole frame "
+                             "numbers, A ≤ B), separated by commas, e.g. 1-3,5,7-20:2")
+        first, last, step = (legacy.group(1), legacy.group(2), None) if legacy else match.groups()
+        first = int(first)
+        last = int(last) if last is not None else first
+        step = int(step) if step is not None else 1
+        if last < first:
+            raise BatchError(f"--frames {text}: {item.strip()} ends before it starts; write A-B with A ≤ B")
+        if step < 1:
+            raise BatchError(f"--frames {text}: the step of {item.strip()} must be at least 1")
+        if len(frames) + (last - first) // step + 1 > MAX_FRAMES:
+            raise BatchError(f"--frames {text} is more than {MAX_FRAMES} frames; split the batch")
+        frames.update(dict.fromkeys(range(first, last + 1, step)))
+    return list(frames)
 
 
 def frame_path(path: str, frame: int) -> str:

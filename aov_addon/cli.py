@@ -42,10 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
     bake = sub.add_parser("bake", help="bake accessibility from a .blend file")
     bake.add_argument("scene", nargs="*", help=".blend file(s) to read (never modified); inside "
                       "`blender -b SCENE.blend -c aov bake`, the file Blender opened")
-    bake.add_argument("--frames", help="bake frames A-B (or N) of an animated scene, one file per "
-                      "frame: the last run of # in an output path is the frame number, else _0001 "
-                      "is added before the extension; with several .blend files, {name} in a path "
-                      "or a folder gives each file its own outputs")
+    bake.add_argument("--frames", help="bake these frames of an animated scene, one file per frame: "
+                      "A-B, N, or a list such as 1-3,5,7-20:2 (every 2nd from 7 to 20; what farm "
+                      "engines give a task); the last run of # in an output path is the frame number, "
+                      "else _0001 is added before the extension; with several .blend files, {name} in "
+                      "a path or a folder gives each file its own outputs")
     bake.add_argument("--target", choices=TARGETS, default="camera")
     bake.add_argument("--camera", help="camera object name (default: the scene's active camera)")
     bake.add_argument("--delta", type=float, help="occlusion distance δ in scene units "
@@ -69,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--height", type=int)
     bake.add_argument("--out", help="OpenEXR file to write (camera and texture targets)")
     bake.add_argument("--preview", help="also write an 8-bit PNG preview here")
+    bake.add_argument("--report", help="also write this bake's JSON report (a batch's: every bake, "
+                      "and which failed) to this file, whole or not at all, on success and on failure "
+                      "(for farm engines; see aov collect)")
     bake.add_argument("--quiet", action="store_true",
                       help="no progress on stderr (by default: a bar on a terminal, a line every "
                       "few seconds in a log); stdout's last line is the JSON report either way")
@@ -92,6 +96,11 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--margin", type=int, help="texture: margin in texels (default 16)")
     bake.add_argument("--supersample", type=_positive_int, help="texture: samples per texel along each axis (default 1)")
     bake.add_argument("--image", type=_name, help="texture with --save: name of the Blender image (default AOV_<object>)")
+    collect = sub.add_parser("collect", help="a farm job's last step: check that every scene and frame "
+                             "was baked (OUTDIR/reports/*.json, from bake --report) and write OUTDIR/manifest.json")
+    collect.add_argument("outdir", help="the job's output folder")
+    collect.add_argument("--scenes", nargs="+", required=True, help="the job's .blend files")
+    collect.add_argument("--frames", help="the job's frames, as for bake --frames")
     return parser
 
 
@@ -229,29 +238,58 @@ def _loaded_blend() -> str:
 def bake_all(args, log=print) -> dict:
     """Every (scene, frame) of the command line (batch.py): all scene files and outputs are
     checked before the first bake. With more than one bake each prints its own JSON line (with
-    ``scene`` and ``frame``) as it ends, and the returned last line is ``batch.summary``."""
+    ``scene`` and ``frame``) as it ends, and the returned last line is ``batch.summary``. With
+    ``--report`` the bakes' reports also go to that file, and which one failed (farm.py)."""
     from . import batch
+    from .core import image_io
     kernel, target = options(args)
-    jobs = [checked(job) for job in batch.expand(args.scene or [_loaded_blend()], args.frames, target)]
+    scenes = args.scene or [_loaded_blend()]
+    jobs = [checked(job) for job in batch.expand(scenes, args.frames, target)]
+    report_path = None
+    if args.report:  # its folder is made: a farm task's reports/ may not exist yet
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        report_path = image_io.check_writable(args.report)
     from .blender.jobs import bake_file  # only here: the checks above work without Blender
-    reports = []
-    for job in jobs:
-        label = Path(job.scene).name + (f" frame {job.frame}" if job.frame is not None else "")
-        progress = None if args.quiet else Progress(label)
-        try:
-            report = bake_file(Path(job.scene), job.frame, kernel, job.target, progress)
-        finally:
-            if progress is not None:
-                progress.close()
-        for warning in report["warnings"]:
-            print(f"aov: warning: {warning}", file=sys.stderr)
-        if job.frame is not None:
-            report["frame"] = job.frame
-        if len(jobs) > 1:
-            report["scene"] = str(job.scene)
-            log(json.dumps(report, allow_nan=False))
-        reports.append(report)
+    reports, failed = [], None
+    try:
+        for job in jobs:
+            failed = {"scene": str(job.scene), "frame": job.frame, "error": "interrupted"}
+            report = _bake_one(bake_file, job, kernel, args.quiet)
+            failed = None
+            if len(jobs) > 1:
+                log(json.dumps(report, allow_nan=False))
+            reports.append(report)
+    except BaseException as error:
+        if failed is not None and not isinstance(error, (KeyboardInterrupt, Interrupted)):
+            failed["error"] = str(error) or type(error).__name__
+        raise
+    finally:
+        if report_path is not None:
+            from .farm import write_report
+            write_report(report_path, scenes, args.frames, reports, failed)
     return reports[0] if len(jobs) == 1 else batch.summary(reports)
+
+
+def _bake_one(bake_file, job, kernel, quiet: bool) -> dict:
+    label = Path(job.scene).name + (f" frame {job.frame}" if job.frame is not None else "")
+    progress = None if quiet else Progress(label)
+    try:
+        report = bake_file(Path(job.scene), job.frame, kernel, job.target, progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    for warning in report["warnings"]:
+        print(f"aov: warning: {warning}", file=sys.stderr)
+    if job.frame is not None:
+        report["frame"] = job.frame
+    report["scene"] = str(job.scene)
+    return report
+
+
+def collect(args) -> dict:
+    """``aov collect``: farm.collect on the parsed arguments."""
+    from .farm import collect as collect_reports
+    return collect_reports(args.outdir, args.scenes, args.frames)
 
 
 class Interrupted(BaseException):
@@ -277,7 +315,7 @@ def main(argv=None) -> int:
             previous[signum] = signal.signal(signum, _interrupt)
     try:
         args = build_parser().parse_args(argv)
-        report = bake_all(args)
+        report = bake_all(args) if args.command == "bake" else collect(args)
     except (Interrupted, KeyboardInterrupt) as stop:
         from .core import files
         files.remove_partial()

@@ -13,6 +13,16 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1' || ! ls /usr/lib/*/dri/swra
     fi
 fi
 
+# Node runs the Flamenco job compiler's test (tests/test_farm.py)
+if ! command -v node >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "setup: installing nodejs (for the Flamenco job type's test)"
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends nodejs >/dev/null
+    else
+        echo "setup: warning: node is missing; install nodejs for tests/test_farm.py" >&2
+    fi
+fi
+
 PY=${AOV_PYTHON:-}
 if [ -z "$PY" ]; then
     for candidate in python3.11 /usr/bin/python3.11; do

@@ -23,12 +23,17 @@ ROOM = ROOT / "sample_blends" / "room.blend"
 
 
 @pytest.mark.parametrize("text,frames", [("1-3", [1, 2, 3]), ("7", [7]), ("-2-1", [-2, -1, 0, 1]),
-                                         ("10:11", [10, 11]), (None, None)])
+                                         ("10:11", [10, 11]), (None, None),
+                                         # Flamenco's chunks
+                                         ("1,2", [1, 2]), ("5", [5]), ("3-8,13", [3, 4, 5, 6, 7, 8, 13]),
+                                         # Open Job Description's range expressions
+                                         ("5-5", [5]), ("1-3,5,7-20:2", [1, 2, 3, 5, 7, 9, 11, 13, 15, 17, 19]),
+                                         (" 2 - 4 , 3", [2, 3, 4]), ("-3--1", [-3, -2, -1])])
 def test_parse_frames(text, frames):
     assert batch.parse_frames(text) == frames
 
 
-@pytest.mark.parametrize("text", ["3-1", "a-b", "1-", "1.5"])
+@pytest.mark.parametrize("text", ["3-1", "a-b", "1-", "1.5", "1,,2", "1-5:0", "1-5:-1", "", "0-200000"])
 def test_parse_frames_rejects(text):
     with pytest.raises(batch.BatchError, match="frames"):
         batch.parse_frames(text)

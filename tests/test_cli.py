@@ -4,6 +4,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -233,7 +234,8 @@ bpy.ops.wm.save_as_mainfile(filepath={str(zero)!r})
 @needs.bpy
 def test_same_bits_in_two_processes(tmp_path):
     """Two processes, each with cold caches, bake the same bits: the camera pass (union rule and
-    per object) and a UV texture of a plane under a cube."""
+    per object) and a UV texture of a plane under a cube; the files are the same bytes too (no
+    time of writing in them), seconds apart."""
     scene = make_blend(tmp_path / "plane.blend")
     jobs = {"camera": [BOXES, "--width", "64", "--height", "36"],
             "objects": [BOXES, "--width", "64", "--height", "36", "--compensation", "objects",
@@ -246,6 +248,9 @@ def test_same_bits_in_two_processes(tmp_path):
             proc = run_cli("bake", *args, "--out", out)
             assert proc.returncode == 0, proc.stderr
             images.append(read_image(out))
+            if run == "a":
+                time.sleep(1.1)  # a time stamp would now differ
         assert images[0].dtype == np.float32 and (images[0][..., 0] < 0.95).any(), name
         assert images[0].tobytes() == images[1].tobytes(), name
+        assert (tmp_path / f"{name}_a.exr").read_bytes() == (tmp_path / f"{name}_b.exr").read_bytes(), name
 

@@ -76,6 +76,9 @@ def _write(path, pixels: np.ndarray, dtype: str, attributes: dict | None = None)
             spec.alpha_channel = 3
         if path.suffix.lower() == ".exr":
             spec.attribute("compression", "zip")
+        # OpenImageIO stamps the time of writing where no DateTime is given: the same bake must
+        # give the same bytes (two farm workers, a rerun), so none is written unless asked for
+        spec.attribute("DateTime", "")
         for key, value in (attributes or {}).items():
             spec.attribute(key, value)
         out = oiio.ImageOutput.create(tmp)
