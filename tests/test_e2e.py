@@ -321,3 +321,30 @@ def test_every_python_line_has_a_validated_zip(tmp_path):
             names = [w for w in wheels if tags[platform] in w]
             assert {w.split("/")[-1].split("-")[0] for w in names} == {"moderngl", "glcontext"}, (z.name, platform)
         assert ("macos-x64" in platforms) == (cp != "cp314"), (z.name, platforms)
+
+
+def test_the_openjd_job_runs_with_blender(installed):
+    """farm/openjd/aov_bake with BakeCommand blender: each task is `blender -b SCENE -c aov bake`
+    in this Blender (the extension installed), the last step `blender -b -c aov collect`; the
+    images equal the pip bpy's python-command run of the same job."""
+    wrapper = WORK / "blender.sh"   # the Blender executable the job names: this chroot's
+    # from the repository (bound in the chroot at the same path), not the session's own folder
+    wrapper.write_text(f"#!/bin/sh\ncd {ROOT} && AOV_HOME={HOME} AOV_BLENDER_SUITE={_suite['name']} "
+                       f"exec bash {ROOT / 'scripts' / 'in_blender_root.sh'} blender \"$@\"\n")
+    wrapper.chmod(0o755)
+    template = ROOT / "farm" / "openjd" / "aov_bake" / "template.yaml"
+    outs = {}
+    for command in ("blender", "python"):
+        out = WORK / f"farm_{command}"
+        params = {"Scenes": json.dumps([str(SAMPLES / "boxes.blend")]), "Frames": "1-3", "ChunkSize": "2",
+                  "OutDir": str(out), "Width": "48", "Height": "27", "Delta": "1.0", "BakeCommand": command,
+                  "Blender": str(wrapper), "Python": sys.executable, "AddonPath": str(ROOT)}
+        proc = subprocess.run([str(Path(sys.executable).parent / "openjd"), "run", str(template), "--step", "Collect",
+                               "--run-dependencies", *[a for k, v in params.items() for a in ("-p", f"{k}={v}")]],
+                              cwd=ROOT, capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, proc.stdout[-4000:]
+        assert json.loads((out / "manifest.json").read_text())["bakes"][2]["frame"] == 3
+        outs[command] = {p.name: read_image(p) for p in sorted(out.glob("*.exr"))}
+    assert sorted(outs["blender"]) == ["boxes_0001.exr", "boxes_0002.exr", "boxes_0003.exr"] == sorted(outs["python"])
+    for name, image in outs["blender"].items():
+        assert np.abs(image - outs["python"][name]).max() <= TOLERANCE, name
