@@ -21,7 +21,7 @@ from pathlib import Path
 from .core.errors import AOVError
 
 # argument name -> the extension a folder output gets
-PATH_ARGS = {"out": ".exr", "preview": ".png", "save": ".blend"}
+PATH_ARGS = {"out": ".exr", "preview": ".png", "save": ".blend", "error_map": "_cycles_error.exr"}
 MAX_FRAMES = 100000
 
 
@@ -119,10 +119,14 @@ def expand(scenes, frames: str | None, target) -> list[Job]:
                 if frame is not None:
                     path = frame_path(path, frame)
                 key = os.path.normcase(os.path.abspath(path))
+                label = f"{scene}" + (f" frame {frame}" if frame is not None else "")
+                if key in seen and seen[key][0] == label:
+                    raise BatchError(f"--{seen[key][1].replace('_', '-')} and --{arg.replace('_', '-')} name the "
+                                     f"same file {path}; they must be different files")
                 if key in seen:
-                    raise BatchError(f"{scene} and {seen[key]} would both write {path}; give each "
+                    raise BatchError(f"{scene} and {seen[key][0]} would both write {path}; give each "
                                      "its own output (use {name} or a folder, and # for frames)")
-                seen[key] = f"{scene}" + (f" frame {frame}" if frame is not None else "")
+                seen[key] = (label, arg)
                 paths[arg] = Path(path)
             jobs.append(Job(str(scene), frame, replace(target, **paths)))
     return jobs

@@ -70,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--height", type=int)
     bake.add_argument("--out", help="OpenEXR file to write (camera and texture targets)")
     bake.add_argument("--preview", help="also write an 8-bit PNG preview here")
+    bake.add_argument("--check-cycles", type=_positive_int, metavar="SPP",
+                      help="camera: also render Cycles AO of the same view at SPP samples a pixel "
+                      "(adaptive sampling off) and report RMSE, bias and both times under "
+                      "check_cycles in the JSON, with an error map")
+    bake.add_argument("--error-map", help="with --check-cycles: the error map's OpenEXR (R = AOV − "
+                      "Cycles, G = Cycles, B = AOV, A = compared; default OUT_cycles_error.exr)")
     bake.add_argument("--report", help="also write this bake's JSON report (a batch's: every bake, "
                       "and which failed) to this file, whole or not at all, on success and on failure "
                       "(for farm engines; see aov collect)")
@@ -125,6 +131,8 @@ def options(args) -> tuple[KernelOptions, object]:
         kernel.settings()
     if args.target == "camera":
         return kernel, _camera_target(args)
+    if args.check_cycles or args.error_map:
+        raise BakeError(f"--check-cycles compares the camera target; not --target {args.target} (yet)")
     if args.width is not None or args.height is not None or args.camera is not None:
         raise BakeError(f"--width, --height and --camera are for the camera target, not --target {args.target}")
     objects = tuple(_names(args.objects))
@@ -144,8 +152,24 @@ def _camera_target(args) -> CameraTarget:
     if args.width is not None:
         check_resolution(args.width, args.height)
     check_sparse(args.sparse, args.width or 1 << 20, args.height or 1 << 20)
+    error_map = None
+    if args.check_cycles is not None and args.check_cycles < 2:
+        raise BakeError(f"--check-cycles needs at least 2 samples a pixel (two half renders), got {args.check_cycles}")
+    if args.check_cycles:
+        error_map = args.error_map or _beside(args.out, "_cycles_error")
+    elif args.error_map:
+        raise BakeError("--error-map goes with --check-cycles SPP")
     return CameraTarget(camera=args.camera, width=args.width, height=args.height, sparse=args.sparse,
-                        out=args.out, preview=args.preview)
+                        out=args.out, preview=args.preview, check_cycles=args.check_cycles or 0,
+                        error_map=error_map)
+
+
+def _beside(path: str, tag: str) -> str:
+    """``path`` with ``tag`` before its extension, as .exr (a folder stays a folder: batch.py names it)."""
+    if path.endswith(("/", os.sep)) or Path(path).is_dir():
+        return path
+    stem, _suffix = os.path.splitext(path)
+    return stem + tag + ".exr"
 
 
 def _vertex_target(args, objects) -> VertexTarget:
@@ -202,10 +226,12 @@ def checked(job):
         paths["preview"] = image_io.check_output(target.preview, "--preview", image_io.PREVIEW_SUFFIXES, [scene])
     if getattr(target, "save", None) is not None:
         paths["save"] = _check_save(target.save, scene)
+    if getattr(target, "error_map", None) is not None:
+        paths["error_map"] = image_io.check_output(target.error_map, "--error-map", {".exr": "float32 OpenEXR"},
+                                                   [scene])
     resolved = [p.resolve() for p in paths.values()]
     if len(set(resolved)) != len(resolved):
-        raise BakeError("--preview must be another file than --out" if target.kind == "camera"
-                        else "--out, --preview and --save must be different files")
+        raise BakeError("--out, --preview, --error-map and --save must be different files")
     return replace(job, target=replace(target, **paths))
 
 

@@ -175,6 +175,17 @@ for _key, (_row, _dropped, _control, _control_aov) in {
     CLAIMS[f"cycles.camera.{_key}.control"] = Claim(_row, _control, _measured[0], REFEREE_TEST, FROZEN)
     CLAIMS[f"cycles.camera.{_key}.control_aov"] = Claim(_row, _control_aov, _measured[1], REFEREE_TEST)
 
+CHECK_TEST = "tests/test_check_cycles.py::test_the_check_is_the_reference_view_up_to_its_noise"
+ONE_PAIR = ("one 128-sample pair of Cycles renders: its noise-removed RMSE scatters by ±0.001 around "
+            "AOV's error; the limit is the committed reference's, with the camera test's headroom")
+CLAIMS["check_cycles.boxes.step.rmse"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
+                                               CLAIMS["cycles.camera.boxes.step.rmse"].limit, 0.0010, CHECK_TEST, ONE_PAIR)
+CLAIMS["check_cycles.boxes.linear.rmse"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
+                                                 CLAIMS["cycles.camera.boxes.linear.rmse"].limit, 0.0012, CHECK_TEST, ONE_PAIR)
+for _f in ("step", "linear"):
+    CLAIMS[f"check_cycles.boxes.{_f}.bias"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
+                                                    CLAIMS[f"cycles.camera.boxes.{_f}.bias"].limit, None, CHECK_TEST)
+
 CLAIMS.update(_table_rows("bake.vertex", "tests/test_vertex_bake_blender.py::test_vertex_bake_against_cycles", {
     "boxes.step": ("| boxes | vertex Floor+BoxBase+BoxLarge | step | 2417 | 0.0004 | 0.0030 | 0.0058 | -0.0000 |", 0.0008, 0.0004, 0.0000),
     "boxes.linear": ("| boxes | vertex Floor+BoxBase+BoxLarge | linear | 2417 | 0.0011 | 0.0055 | 0.0137 | -0.0000 |", 0.0014, 0.0011, 0.0000),

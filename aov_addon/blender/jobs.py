@@ -103,7 +103,8 @@ def _prepare_camera(scene, soup, target: CameraTarget, settings: BakeSettings, m
     def apply(result):
         rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
         where = images.write_outputs(rgba, target, images.bake_attributes(settings), "camera")
-        return {"where": where, "prisms": result.stats.get("prisms", 0), "report": _camera_report(result, settings)}
+        return {"where": where, "prisms": result.stats.get("prisms", 0), "report": _camera_report(result, settings),
+                "result": result}
 
     report = {"width": int(w), "height": int(h), "sparse": int(sparse)}
     return PreparedBake("camera", make_steps, apply, triangles=int(soup.valid.sum()), receivers=w * h,
@@ -170,7 +171,25 @@ def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, prog
         if target.kind == "texture" and target.image is not None:
             bpy.data.images[target.image].use_fake_user = True  # else dropped on save: nothing uses it yet
         save_blend(target.save)
-    return _report(job, stats, target, settings, time.perf_counter() - start, gl_renderer)
+    report = _report(job, stats, target, settings, time.perf_counter() - start, gl_renderer)
+    if getattr(target, "check_cycles", 0):
+        report["check_cycles"] = check_against_cycles(scene, target, settings, stats["result"], report)
+    return report
+
+
+def check_against_cycles(scene, target: CameraTarget, settings: BakeSettings, result, report: dict) -> dict:
+    """Cycles AO of the bake's view at ``target.check_cycles`` samples, compared (cycles_check);
+    the error map is written to ``target.error_map``."""
+    from .cycles_check import compare, cycles_truth
+
+    camera = bpy.data.objects.get(target.camera) if target.camera else None
+    a, b, covered, seconds = cycles_truth(scene, camera, report["width"], report["height"],
+                                          settings, target.check_cycles)
+    stats, error_map = compare(result.accessibility, result.coverage, a, b, covered)
+    images.write_exr(target.error_map, error_map, images.bake_attributes(
+        settings, check="cycles", samples=target.check_cycles))
+    return {"samples": int(target.check_cycles), **stats, "cycles_seconds": round(seconds, 6),
+            "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
 
 
 def _report(job: PreparedBake, stats: dict, target, settings: BakeSettings, seconds: float,

@@ -49,6 +49,8 @@ class CameraTarget:
     preview: Path | None = None         # an 8-bit PNG of it
     image: str | None = None            # a Blender float image of that name
     replace: bool = False               # replace an existing image of that name
+    check_cycles: int = 0               # > 0: also render Cycles AO at that many samples and compare
+    error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     kind = "camera"
 
 

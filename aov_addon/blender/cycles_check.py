@@ -1,0 +1,62 @@
+"""How far a camera bake is from Cycles: ``bake --check-cycles SPP`` (and the panel's *Check
+against Cycles*) renders Cycles AO of the same view at SPP samples a pixel, adaptive sampling and
+denoising off (``cycles_ao``), and compares.
+
+The truth of each falloff (README › Accuracy): ``step`` = the AO pass at distance δ; ``linear`` =
+the mean of the pass over K = min(16, SPP/2) distances δ(k − ½)/K. SPP samples a pixel in all, in
+two renders of SPP/2 with other seeds (each distance likewise), so that Cycles' own noise can be
+measured and taken out, as the tests do: ``rmse`` = √(MSE − MSE(a, b)/4) against their mean,
+``rmse_raw`` without that (core/metrics.py).
+
+The error map is a float32 RGBA OpenEXR: R = AOV − Cycles (signed: negative where AOV is darker),
+G = Cycles, B = AOV, A = 1 where both cover the pixel.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..core.errors import BakeError
+from ..core.metrics import error_stats
+from . import cycles_ao
+
+MAX_DISTANCES = 16
+
+
+def cycles_truth(scene, camera, width: int, height: int, settings, samples: int):
+    """(a, b, coverage (H, W) bool, seconds): two Cycles truths of the view, samples/2 each."""
+    if samples < 2:
+        raise BakeError(f"--check-cycles needs at least 2 samples a pixel (two half renders), got {samples}")
+    half = samples // 2
+    if settings.falloff == "step":
+        distances, per = [settings.delta], half
+    else:
+        k = min(MAX_DISTANCES, half)
+        distances, per = list(cycles_ao.linear_distances(settings.delta, k)), half // k
+    t0 = time.perf_counter()
+    truths, alpha = [], None
+    for seed in (1, 2):
+        total = 0.0
+        for i, distance in enumerate(distances):
+            result = cycles_ao.render(scene, distance=float(distance), samples=per,
+                                      seed=cycles_ao._linear_seed(seed, i, len(distances)),
+                                      width=width, height=height, camera=camera)
+            total = total + result.ao.astype(np.float64)
+            alpha = result.alpha if alpha is None else alpha
+        truths.append(total / len(distances))
+    return truths[0], truths[1], alpha > 0.5, time.perf_counter() - t0
+
+
+def compare(accessibility, coverage, a, b, truth_coverage) -> tuple[dict, np.ndarray]:
+    """(stats, error map (H, W, 4) float32) of AOV's ``accessibility`` against Cycles' two
+    half renders ``a``, ``b`` over the pixels both cover."""
+    mask = np.asarray(coverage, bool) & truth_coverage
+    if not mask.any():
+        raise BakeError("no pixel is covered in both the bake and the Cycles render; nothing to compare")
+    acc = np.asarray(accessibility, np.float64)
+    truth = 0.5 * (a + b)
+    stats = error_stats(acc, a, b, mask)
+    diff = np.where(mask, acc - truth, 0.0)
+    error_map = np.stack([diff, np.where(mask, truth, 0.0), np.where(mask, acc, 0.0), mask], axis=-1)
+    return stats, error_map.astype(np.float32)
