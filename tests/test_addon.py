@@ -28,7 +28,7 @@ from aov_addon.core.image_io import read_image  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 BOXES = ROOT / "sample_blends" / "boxes.blend"
 CLASS_NAMES = ("AOV_OT_bake_camera",
-               "AOV_OT_bake_vertex", "AOV_OT_bake_texture", "AOV_OT_check_gpu", "VIEW3D_PT_aov",
+               "AOV_OT_bake_vertex", "AOV_OT_bake_texture", "AOV_OT_check_cycles", "AOV_OT_check_gpu", "VIEW3D_PT_aov",
                "VIEW3D_PT_aov_advanced", "VIEW3D_PT_aov_object", "VIEW3D_PT_aov_preview", "RENDER_PT_aov",
               "OBJECT_PT_aov")
 HANDLER_LISTS = ("undo_post", "redo_post", "load_post", "depsgraph_update_post", "save_pre")
@@ -449,3 +449,27 @@ def test_register_with_the_preview_on_leaves_nothing():
     bpy.context.scene.aov.preview = False
     aov_addon.unregister()
     assert blender_state() == before
+
+
+def test_check_against_cycles_reports_and_maps_the_error(boxes):
+    """The panel's Check against Cycles: the camera bake and Cycles AO of the same view at the
+    Cycles Samples; its numbers are the command line's (blender/jobs.compare_with_cycles), the
+    error map is AOV − Cycles, the scene's render settings and the user's Image are left as they were."""
+    from aov_addon.blender import operators
+    scene = boxes
+    scene.aov.check_samples = 32
+    scene.aov.falloff = "step"
+    before = (scene.render.engine, scene.world.light_settings.distance if scene.world else None,
+              scene.render.resolution_x, scene.cycles.samples)
+    assert bpy.ops.aov.check_cycles("EXEC_DEFAULT", True) == {"FINISHED"}
+    check = dict(operators.last_check)
+    assert check["samples"] == 32 and check["pixels"] > 0.5 * 64 * 36
+    assert check["rmse"] <= 0.03 and abs(check["bias"]) <= 0.01 and check["rmse_raw"] >= check["rmse"]
+    error = pixels(bpy.data.images[operators.CHECK_IMAGE])
+    bake = pixels(bpy.data.images[operators.CHECK_BAKE_IMAGE])
+    mask = error[..., 3] > 0.5
+    assert np.array_equal(error[..., 2][mask], bake[..., 0][mask])
+    assert np.abs(error[..., 0] - (error[..., 2] - error[..., 1]))[mask].max() <= 1e-6
+    assert (scene.render.engine, scene.world.light_settings.distance if scene.world else None,
+            scene.render.resolution_x, scene.cycles.samples) == before
+    assert "AOV" not in bpy.data.images        # the panel's own Image target was not written

@@ -178,18 +178,24 @@ def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, prog
 
 
 def check_against_cycles(scene, target: CameraTarget, settings: BakeSettings, result, report: dict) -> dict:
-    """Cycles AO of the bake's view at ``target.check_cycles`` samples, compared (cycles_check);
-    the error map is written to ``target.error_map``."""
+    """The command line's ``--check-cycles``: the comparison's stats, and its error map written
+    to ``target.error_map``."""
+    stats, error_map = compare_with_cycles(scene, target, settings, result, target.check_cycles)
+    images.write_exr(target.error_map, error_map, images.bake_attributes(
+        settings, check="cycles", samples=target.check_cycles))
+    return {**stats, "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
+
+
+def compare_with_cycles(scene, target: CameraTarget, settings: BakeSettings, result, samples: int):
+    """(stats, error map (H, W, 4)) of a camera bake's ``result`` against Cycles AO of the same
+    view at ``samples`` a pixel (cycles_check; main thread: Cycles renders here)."""
     from .cycles_check import compare, cycles_truth
 
     camera = bpy.data.objects.get(target.camera) if target.camera else None
-    a, b, covered, seconds = cycles_truth(scene, camera, report["width"], report["height"],
-                                          settings, target.check_cycles)
+    height, width = result.accessibility.shape
+    a, b, covered, seconds = cycles_truth(scene, camera, width, height, settings, samples)
     stats, error_map = compare(result.accessibility, result.coverage, a, b, covered)
-    images.write_exr(target.error_map, error_map, images.bake_attributes(
-        settings, check="cycles", samples=target.check_cycles))
-    return {"samples": int(target.check_cycles), **stats, "cycles_seconds": round(seconds, 6),
-            "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
+    return {"samples": int(samples), **stats, "cycles_seconds": round(seconds, 6)}, error_map
 
 
 def _report(job: PreparedBake, stats: dict, target, settings: BakeSettings, seconds: float,

@@ -14,6 +14,7 @@ as it was, and the one undo step the operator pushes on FINISHED holds the whole
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import bpy
 
@@ -21,7 +22,7 @@ from ..core.errors import AOVError, BakeCancelled
 from ..core.worker import BakeWorker
 from . import jobs
 from .preferences import last_renderer, preferences
-from .scene_options import settings_from_scene, target_from_scene
+from .scene_options import camera_view_from_scene, settings_from_scene, target_from_scene
 
 # the workers of running bakes, so that unregister can stop them
 _running: set = set()
@@ -88,8 +89,13 @@ class _BakeOperator:
         except Exception as error:
             self.report({"ERROR"}, f"AOV {job.label} bake could not be stored: {_sentence(error)}")
             return {"CANCELLED"}
-        for warning in stats.get("warnings", []):
+        for warning in job.warnings + list(stats.get("warnings", [])):
             self.report({"WARNING"}, warning)
+        try:
+            self._after_apply(context, job, stats)
+        except AOVError as error:
+            self.report({"ERROR"}, f"AOV {job.label}: {_sentence(error)}")
+            return {"CANCELLED"}
         seconds = time.perf_counter() - self._t0
         receivers = stats.get("receivers", job.receivers)
         where = ", ".join(stats.get("where", [])) or "nowhere"
@@ -97,6 +103,9 @@ class _BakeOperator:
         self.report({"INFO"}, f"AOV {job.label} bake{size}: {seconds:.2f} s, {job.triangles} triangles, "
                     f"{receivers} receivers → {where}")
         return {"FINISHED"}
+
+    def _after_apply(self, context, job, stats) -> None:
+        """What an operator does with an applied bake besides reporting it (none here)."""
 
     # -- blocking (background mode, scripts) -----------------------------------------------------
     def execute(self, context):
@@ -190,13 +199,50 @@ class AOV_OT_bake_texture(_BakeOperator, bpy.types.Operator):
     prepare = _prepare("texture")
 
 
+# the last Check against Cycles: its stats (what the panel shows and the tests read)
+last_check: dict = {}
+CHECK_IMAGE = "AOV Cycles Error"
+CHECK_BAKE_IMAGE = "AOV Cycles Check"
+
+
+class AOV_OT_check_cycles(_BakeOperator, bpy.types.Operator):
+    """Bake the camera pass, render Cycles AO of the same view at the Cycles Samples, and report how
+    far apart they are (RMSE with Cycles' noise taken out, bias, both times), with an error map
+    image: R = AOV − Cycles, G = Cycles, B = AOV"""
+    bl_idname = "aov.check_cycles"
+    bl_label = "Check against Cycles"
+
+    @staticmethod
+    def prepare(context, memory_limit: int):
+        # the check's own images (replaced each time); the panel's Image and File are left alone
+        target = replace(camera_view_from_scene(context), image=CHECK_BAKE_IMAGE, replace=True)
+        job = jobs.prepare(context, target, settings_from_scene(context.scene), memory_limit)
+        job.label = "check"
+        return job
+
+    def _after_apply(self, context, job, stats) -> None:
+        from . import images
+        scene = context.scene
+        target = camera_view_from_scene(context)
+        t0 = time.perf_counter()
+        check, error_map = jobs.compare_with_cycles(scene, target, settings_from_scene(scene), stats["result"],
+                                                    scene.aov.check_samples)
+        images.store_image(CHECK_IMAGE, error_map, "check", overwrite=True)
+        check["aov_seconds"] = round(t0 - self._t0, 6)
+        last_check.clear()
+        last_check.update(check)
+        self.report({"INFO"}, f"AOV against Cycles at {check['samples']} samples: RMSE {check['rmse']:.4f} "
+                    f"(raw {check['rmse_raw']:.4f}), bias {check['bias']:+.4f}; AOV {check['aov_seconds']:.2f} s, "
+                    f"Cycles {check['cycles_seconds']:.2f} s → image '{CHECK_IMAGE}'")
+
+
 def stop_all():
     """Cancel running bakes (unregister): their threads end and release their contexts."""
     while _running:
         _running.pop().cancel()
 
 
-CLASSES = (AOV_OT_bake_camera, AOV_OT_bake_vertex, AOV_OT_bake_texture)
+CLASSES = (AOV_OT_bake_camera, AOV_OT_bake_vertex, AOV_OT_bake_texture, AOV_OT_check_cycles)
 
 # the operator that bakes each Scene.aov.target
 OPERATOR_OF_TARGET = {"CAMERA": AOV_OT_bake_camera.bl_idname, "VERTEX": AOV_OT_bake_vertex.bl_idname,

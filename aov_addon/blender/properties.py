@@ -149,6 +149,9 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                        description="Image width in pixels")
     height: IntProperty(name="Height", default=1080, min=1, max=16384, subtype="PIXEL",
                         description="Image height in pixels")
+    check_samples: IntProperty(
+        name="Cycles Samples", default=64, min=2, soft_max=4096,
+        description="Samples a pixel of the Cycles AO render that Check against Cycles compares with")
     sparse: IntProperty(
         name="Sparse", default=1, min=1, max=16,
         description="Compute one pixel in N×N and upsample edge-aware (depth and normal aware) to "

@@ -2,6 +2,8 @@
 read once when an operator starts or the preview redraws; nothing below reads properties."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import bpy
 
 from ..core import image_io
@@ -35,14 +37,19 @@ def _selected_meshes(context) -> tuple:
     return objects
 
 
+def camera_view_from_scene(context) -> CameraTarget:
+    """The panel's camera view (camera, resolution, sparse), with no output yet."""
+    aov = context.scene.aov
+    size = {} if aov.use_scene_resolution else {"width": int(aov.width), "height": int(aov.height)}
+    return CameraTarget(camera=aov.camera.name if aov.camera else None, sparse=int(aov.sparse), **size)
+
+
 def target_from_scene(context, kind: str):
     """The target of the panel's bake ``kind`` ("camera", "vertex", "texture")."""
     aov = context.scene.aov
     if kind == "camera":
-        size = {} if aov.use_scene_resolution else {"width": int(aov.width), "height": int(aov.height)}
-        return CameraTarget(camera=aov.camera.name if aov.camera else None, sparse=int(aov.sparse),
-                            out=_output_file(aov), image=aov.image_name if aov.use_image else None,
-                            replace=aov.overwrite, **size)
+        return replace(camera_view_from_scene(context), out=_output_file(aov),
+                       image=aov.image_name if aov.use_image else None, replace=aov.overwrite)
     if kind == "vertex":
         return VertexTarget(objects=_selected_meshes(context), attribute=aov.attribute, domain=aov.domain,
                             mode=aov.vertex_mode, data_type=aov.data_type, replace=aov.overwrite)
