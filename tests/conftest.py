@@ -43,16 +43,11 @@ def pytest_configure(config):
 
 
 def pytest_runtest_setup(item):
-    from needs import need
-    from needs import _bpy_importable
-    from scenes import SCENES, scene_available, scene_path
+    from needs import _bpy_importable, need, shared_scene
     if item.get_closest_marker("needs_bpy") is not None:
         need(_bpy_importable(), "bpy (the pip bpy: scripts/setup.sh)")
     for mark in item.iter_markers("needs_scene"):
-        name = mark.args[0]
-        # a machine without the shared folder at all skips (and lists) them; one that has it must
-        # have every scene the tests name
-        need(scene_available(name), f"{scene_path(name)} (../shared/scenes)", strict=SCENES.is_dir())
+        shared_scene(mark.args[0])
 
 
 def pytest_runtest_logreport(report):

@@ -23,6 +23,13 @@ def need(present: bool, what: str, strict: bool = True) -> None:
     pytest.skip(f"missing: {what}")
 
 
+def shared_scene(name: str) -> None:
+    """``need`` the shared scene ``name``: strict where the ../shared folder exists at all (a
+    machine without it skips, and lists, the scene tests)."""
+    from scenes import SCENES, scene_available, scene_path
+    need(scene_available(name), f"{scene_path(name)} (../shared/scenes)", strict=SCENES.is_dir())
+
+
 def module(name: str):
     """``pytest.importorskip`` for a whole test module, an error at collection under AOV_STRICT=1."""
     if STRICT:

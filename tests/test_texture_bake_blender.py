@@ -179,10 +179,10 @@ SUPERSAMPLE = 1     # Cycles bakes texel centres; over the texels both baked
 def test_texture_bake_against_cycles(name, falloff, gl_renderer):
     import bake_scenes
     from aov_addon.core.metrics import error_stats
-    from scenes import scene_available
     path = REFS / f"cycles_bake_{name}.npz"
     needs.need(path.exists(), f"{path.name} (tests/references/make_cycles_bake_refs.py)")
-    needs.need(name != "bunny" or scene_available("bunny"), "the bunny in ../shared/scenes")
+    if name == "bunny":
+        needs.shared_scene("bunny")
     ref = np.load(path)
     info = bake_scenes.prepare(name)
     tex, covered, _ = bake_scenes.aov_texture_values(info, BakeSettings(info.delta, falloff), gl_renderer.ctx,

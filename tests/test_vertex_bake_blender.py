@@ -280,10 +280,10 @@ CASES = sorted({tuple(key.split(".")[:2]) for key in LIMITS})
 def test_vertex_bake_against_cycles(name, falloff, gl_renderer):
     import bake_scenes
     from aov_addon.core.metrics import error_stats
-    from scenes import scene_available
     path = REFS / f"cycles_bake_{name}.npz"
     needs.need(path.exists(), f"{path.name} (tests/references/make_cycles_bake_refs.py)")
-    needs.need(name != "bunny" or scene_available("bunny"), "the bunny in ../shared/scenes")
+    if name == "bunny":
+        needs.shared_scene("bunny")
     ref = np.load(path)
     meta = json.loads(str(ref["meta"]))
     info = bake_scenes.prepare(name)
