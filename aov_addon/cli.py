@@ -49,8 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
                       "a path or a folder gives each file its own outputs")
     bake.add_argument("--target", choices=TARGETS, default="camera")
     bake.add_argument("--camera", help="camera object name (default: the scene's active camera)")
-    bake.add_argument("--delta", type=float, help="occlusion distance δ in scene units "
-                      "(default: the scene's AOV setting or custom property aov_delta)")
+    bake.add_argument("--delta", type=_deltas, help="occlusion distance δ in scene units "
+                      "(default: the scene's AOV setting or custom property aov_delta); up to four "
+                      "separated by commas (0.25,0.5,1,2) bake into the R, G, B, A of one image "
+                      "(camera and texture targets; A stays the coverage for fewer than four)")
     bake.add_argument("--falloff", choices=FALLOFFS, default="linear",
                       help="linear: weight 1 − t/δ; step: occluders within δ count fully (Cycles AO)")
     bake.add_argument("--rule", choices=RULES, default="exact",
@@ -110,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _deltas(text: str) -> tuple:
+    values = tuple(float(part) for part in text.split(","))
+    if not 1 <= len(values) <= 4:
+        raise argparse.ArgumentTypeError(f"one to four distances, got {len(values)}")
+    return values
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -126,9 +135,13 @@ def _name(text: str) -> str:
 def options(args) -> tuple[KernelOptions, object]:
     """The parsed arguments as frozen options (the namespace goes no further than this module);
     everything checkable without the scene is checked here."""
-    kernel = KernelOptions(args.delta, args.falloff, args.rule, args.nodes, args.compensation)
+    first, *more = args.delta if args.delta is not None else (None,)
+    kernel = KernelOptions(first, args.falloff, args.rule, args.nodes, args.compensation, tuple(more))
     if args.delta is not None:
-        kernel.settings()
+        kernel.every_settings()
+    if more and args.target == "vertex":
+        raise BakeError("several distances pack into an image's channels: the camera and texture "
+                        "targets, not --target vertex (yet)")
     if args.target == "camera":
         return kernel, _camera_target(args)
     if args.check_cycles or args.error_map:

@@ -473,3 +473,22 @@ def test_check_against_cycles_reports_and_maps_the_error(boxes):
     assert (scene.render.engine, scene.world.light_settings.distance if scene.world else None,
             scene.render.resolution_x, scene.cycles.samples) == before
     assert "AOV" not in bpy.data.images        # the panel's own Image target was not written
+
+
+def test_more_distances_pack_into_the_image_channels(boxes):
+    """More Distances: the camera bake's G (and B) channel is the bake at that δ alone."""
+    scene = boxes
+    scene.aov.delta = 1.0
+    scene.aov.more_deltas = (0.5, 2.0, 0.0)
+    assert bpy.ops.aov.bake_camera("EXEC_DEFAULT", True) == {"FINISHED"}
+    packed = pixels(bpy.data.images["AOV"]).copy()
+    scene.aov.more_deltas = (0.0, 0.0, 0.0)
+    scene.aov.overwrite = True
+    singles = []
+    for delta in (1.0, 0.5, 2.0):
+        scene.aov.delta = delta
+        assert bpy.ops.aov.bake_camera("EXEC_DEFAULT", True) == {"FINISHED"}
+        singles.append(pixels(bpy.data.images["AOV"]).copy())
+    for i, single in enumerate(singles):
+        assert np.array_equal(packed[..., i], single[..., 0]), i
+    assert np.array_equal(packed[..., 3], singles[0][..., 3]) and not np.array_equal(packed[..., 0], packed[..., 1])

@@ -22,6 +22,7 @@ import bpy
 from ..core import image_io
 from ..core.errors import BakeError
 from ..core.options import CameraTarget, KernelOptions
+from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.pass_options import PRISM_CHUNK, PassOptions
 from ..core.prepared import PreparedBake, run
 from ..core.settings import BakeSettings, check_resolution
@@ -37,12 +38,21 @@ PRISM_BYTES = 40
 MIN_CHUNK = 1024
 
 
-def prepare(context, target, settings: BakeSettings, memory_limit: int | None = None) -> PreparedBake:
-    """A prepared bake of ``target`` in ``context.scene`` (main thread; changes nothing)."""
+def prepare(context, target, settings, memory_limit: int | None = None) -> PreparedBake:
+    """A prepared bake of ``target`` in ``context.scene`` (main thread; changes nothing).
+    ``settings``: a ``BakeSettings``, or a list of up to four that differ in δ, packed into the
+    image's channels (camera and texture targets: ``image_io.packed_rgba``)."""
+    every = list(settings) if isinstance(settings, (list, tuple)) else [settings]
+    if len(every) > 1 and target.kind == "vertex":
+        raise BakeError("several distances pack into an image's channels: the camera and texture "
+                        "targets, not --target vertex (yet)")
+    if len(every) > 4:
+        raise BakeError(f"at most four distances pack into R, G, B, A; got {len(every)}")
+    settings = every[0] if len(every) == 1 else every
     with as_rendered(context) as depsgraph:   # the scene Cycles renders, not the viewport's
         soup = extract_soup(depsgraph)
         if target.kind == "camera":
-            job = _prepare_camera(context.scene, soup, target, settings, memory_limit)
+            job = _prepare_camera(context.scene, soup, target, every, memory_limit)
         elif target.kind == "vertex":
             from .vertex_bake import prepare_vertex_bake
             job = prepare_vertex_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
@@ -79,7 +89,7 @@ def _camera_view(scene, target: CameraTarget):
     return cam
 
 
-def _prepare_camera(scene, soup, target: CameraTarget, settings: BakeSettings, memory_limit) -> PreparedBake:
+def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit) -> PreparedBake:
     from ..core.camera_pass import CameraPassRenderer
     from ..core.upsample import check_sparse, sparse_steps
 
@@ -95,16 +105,27 @@ def _prepare_camera(scene, soup, target: CameraTarget, settings: BakeSettings, m
         raise BakeError(f"{where} has no visible mesh with faces to bake; show or add the objects to bake")
     chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake")
 
-    def make_steps(ctx):
+    settings = every[0]
+
+    def one_pass(ctx, settings):
         if sparse > 1:
             return sparse_steps(CameraPassRenderer(ctx), soup, cam, settings, sparse)
         return CameraPassRenderer(ctx).steps(soup, cam, settings, PassOptions(chunk=chunk))
 
+    def make_steps(ctx):
+        if len(every) == 1:
+            return one_pass(ctx, settings)
+        return each_delta(ctx, every, lambda ctx, i: one_pass(ctx, every[i]))
+
     def apply(result):
-        rgba = image_io.accessibility_rgba(result.accessibility, result.coverage)
-        where = images.write_outputs(rgba, target, images.bake_attributes(settings), "camera")
-        return {"where": where, "prisms": result.stats.get("prisms", 0), "report": _camera_report(result, settings),
-                "result": result}
+        results = result if isinstance(result, list) else [result]
+        result = results[0]
+        rgba = image_io.packed_rgba([r.accessibility for r in results], result.coverage)
+        where = images.write_outputs(rgba, target, images.bake_attributes(settings, **delta_attributes(every)), "camera")
+        report = _camera_report(result, settings)
+        if len(every) > 1:
+            report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
+        return {"where": where, "prisms": result.stats.get("prisms", 0), "report": report, "result": result}
 
     report = {"width": int(w), "height": int(h), "sparse": int(sparse)}
     return PreparedBake("camera", make_steps, apply, triangles=int(soup.valid.sum()), receivers=w * h,
@@ -159,8 +180,9 @@ def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, prog
 
     scene = open_scene(path, frame)
     start = time.perf_counter()
-    settings = kernel.settings(scene_delta(scene) if kernel.delta is None else None)
-    job = prepare(bpy.context, target, settings)
+    every = kernel.every_settings(scene_delta(scene) if kernel.delta is None else None)
+    settings = every[0]
+    job = prepare(bpy.context, target, every if len(every) > 1 else settings)
     ctx = create_context()
     try:
         stats = run(job, ctx, progress)

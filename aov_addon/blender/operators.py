@@ -22,7 +22,7 @@ from ..core.errors import AOVError, BakeCancelled
 from ..core.worker import BakeWorker
 from . import jobs
 from .preferences import last_renderer, preferences
-from .scene_options import camera_view_from_scene, settings_from_scene, target_from_scene
+from .scene_options import camera_view_from_scene, every_settings_from_scene, settings_from_scene, target_from_scene
 
 # the workers of running bakes, so that unregister can stop them
 _running: set = set()
@@ -41,7 +41,8 @@ def _prepare(kind: str):
     """The operator's ``prepare(context, memory_limit)``: the panel's bake ``kind``."""
     def prepare(context, memory_limit: int):
         target = target_from_scene(context, kind)
-        return jobs.prepare(context, target, settings_from_scene(context.scene), memory_limit)
+        settings = settings_from_scene(context.scene) if kind == "vertex" else every_settings_from_scene(context.scene)
+        return jobs.prepare(context, target, settings, memory_limit)
     return staticmethod(prepare)
 
 

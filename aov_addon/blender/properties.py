@@ -10,8 +10,8 @@ scene's group into frozen settings and targets once; nothing below the operators
 from __future__ import annotations
 
 import bpy
-from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 from ..core.kernel import DEFAULT_NODES, MIN_NODES
 from ..core.settings import DEFAULT_COMPENSATION
@@ -100,6 +100,10 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
         "point does not darken it (Cycles' AO distance). Stored as the scene's aov_delta",
         min=1e-6, soft_min=0.001, soft_max=100.0, step=10, precision=3, unit="LENGTH",
         get=_get_delta, set=_set_delta)
+    more_deltas: FloatVectorProperty(
+        name="More Distances", size=3, default=(0.0, 0.0, 0.0), min=0.0, soft_max=100.0, unit="LENGTH",
+        description="Camera and texture bakes: up to three more distances δ, baked into the image's "
+        "G, B and A channels (R holds Distance δ; A stays the coverage with fewer than three; 0: unused)")
     falloff: EnumProperty(
         name="Falloff",
         description="How an occluder's distance t weighs its occlusion",

@@ -18,6 +18,14 @@ def settings_from_scene(scene) -> BakeSettings:
     return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation)
 
 
+def every_settings_from_scene(scene) -> list[BakeSettings]:
+    """``settings_from_scene`` at Distance δ and at each non-zero of More Distances (packed into
+    the image's channels)."""
+    first = settings_from_scene(scene)
+    return [first] + [BakeSettings(d, first.falloff, first.rule, first.nodes, first.compensation)
+                      for d in scene.aov.more_deltas if d > 0]
+
+
 def _output_file(aov):
     """The panel's File path, checked writable (an existing file only with Overwrite), or None."""
     if not aov.use_image and not aov.filepath:

@@ -15,10 +15,11 @@ from __future__ import annotations
 from ..core.bake_targets import check_texture, texture_bake_steps
 from ..core.gather import GatherRenderer, limits_for_memory
 from ..core.gather_plan import Occluders
+from ..core.image_io import packed_rgba
+from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.options import TextureTarget
 from ..core.prepared import PreparedBake
 from ..core.raymask import json_report
-from ..core.settings import BakeSettings
 from ..core.uv_raster import MAX_TILE, UVRasterizer
 from . import images
 from .extract import extract_soup
@@ -44,12 +45,15 @@ def tile_for_memory(limit: int | None) -> int:
     return int(max(64, min(MAX_TILE, (int(limit) // 4 // 20) ** 0.5)))
 
 
-def prepare_texture_bake(depsgraph, target: TextureTarget, settings: BakeSettings,
+def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
                          memory_limit: int | None = None, soup=None) -> PreparedBake:
     """A ``PreparedBake`` of ``target.objects`` (mesh objects or names) into a size² texture:
     the Blender image ``target.image`` and/or the file ``target.out`` (.exr or .png), and an 8-bit
-    PNG ``target.preview``. ``apply(result)`` returns the stats (``where``, ``warnings``,
-    ``receivers``…)."""
+    PNG ``target.preview``. ``settings``: a ``BakeSettings``, or a list of up to four at other δ,
+    packed into the channels (``image_io.packed_rgba``). ``apply(result)`` returns the stats
+    (``where``, ``warnings``, ``receivers``…)."""
+    every = list(settings) if isinstance(settings, (list, tuple)) else [settings]
+    settings = every[0]
     objects = list(target.objects)
     if objects and isinstance(objects[0], str):
         objects = find_objects(objects)
@@ -70,23 +74,33 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings: BakeSetting
     if soup is None:
         soup = extract_soup(depsgraph)
     link_to_soup(meshes, soup)
-    occluders = Occluders.from_soup(soup, settings)
+    occluders = [Occluders.from_soup(soup, s) for s in every]
     limits = limits_for_memory(memory_limit)
     tile = tile_for_memory(memory_limit)
     uv_label = repr(uv_names[0]) if len(set(uv_names)) == 1 else "the UV maps"
     names = [o.name for o in objects]
 
-    def make_steps(ctx):
-        return texture_bake_steps(GatherRenderer(ctx), UVRasterizer(ctx), meshes, occluders, settings,
+    def one_pass(ctx, i):
+        return texture_bake_steps(GatherRenderer(ctx), UVRasterizer(ctx), meshes, occluders[i], every[i],
                                   size, supersample, margin, uv_name=uv_label, tile=tile, **limits)
 
+    def make_steps(ctx):
+        if len(every) == 1:
+            return one_pass(ctx, 0)
+        return each_delta(ctx, every, one_pass)
+
     def apply(result):
+        results = result if isinstance(result, list) else [result]
+        result = results[0]
         rgba = result.rgba()
+        if len(results) > 1:   # rows top to bottom, as rgba()
+            rgba = packed_rgba([r.accessibility[::-1] for r in results], result.coverage[::-1])
         where = images.write_outputs(rgba, target, images.bake_attributes(
-            settings, target="texture", objects=",".join(names), uv=",".join(uv_names)), "texture")
+            settings, target="texture", objects=",".join(names), uv=",".join(uv_names), **delta_attributes(every)),
+            "texture")
         covered = result.accessibility[result.coverage]
         stats = {"where": where, "warnings": list(result.warnings),
-                 "receivers": int(result.stats["receivers"]), "occluders": int(len(occluders)),
+                 "receivers": int(result.stats["receivers"]), "occluders": int(len(occluders[0])),
                  "texels_covered": int(result.coverage.sum()), "size": size,
                  "supersample": supersample, "margin": margin, "uv": uv_names,
                  "not_receiving": [m.name for m in meshes if not m.receives],
@@ -98,6 +112,8 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings: BakeSetting
                        "covered_texels": stats["texels_covered"]})
         if settings.compensation == "union":
             report["union"] = json_report({})
+        if len(every) > 1:
+            report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
         return {**stats, "report": report}
 
     return PreparedBake("texture", make_steps, apply, triangles=int(soup.valid.sum()),

@@ -39,6 +39,7 @@ def draw_scene_settings(layout, context):
         box.prop(aov, "supersample")
 
     if aov.target != "VERTEX":
+        layout.prop(aov, "more_deltas")
         out = layout.column()
         row = out.row(heading="Image")
         row.prop(aov, "use_image", text="")

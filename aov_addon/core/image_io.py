@@ -91,6 +91,21 @@ def _write(path, pixels: np.ndarray, dtype: str, attributes: dict | None = None)
     return path
 
 
+def packed_rgba(accessibilities: list, coverage: np.ndarray) -> np.ndarray:
+    """(H, W, 4) float32 of up to four bakes of one view at other distances δ: channel i is the
+    i-th's accessibility; A is the coverage where fewer than four are packed, and unused colour
+    channels are 1. One bake: ``accessibility_rgba``'s layout (R = G = B)."""
+    if len(accessibilities) == 1:
+        return accessibility_rgba(accessibilities[0], coverage)
+    if not 2 <= len(accessibilities) <= 4:
+        raise ValueError(f"one to four distances pack into RGBA, got {len(accessibilities)}")
+    out = accessibility_rgba(accessibilities[0], coverage)
+    out[..., 1:3] = 1.0
+    for i, acc in enumerate(accessibilities[1:], start=1):
+        out[..., i] = accessibility_rgba(acc, coverage)[..., 0]
+    return out
+
+
 def accessibility_rgba(accessibility: np.ndarray, coverage: np.ndarray) -> np.ndarray:
     """(H, W, 4) float32: R = G = B = accessibility, A = coverage; NaN never gets through."""
     acc = np.nan_to_num(np.asarray(accessibility, dtype=np.float32), nan=1.0, posinf=1.0, neginf=0.0)

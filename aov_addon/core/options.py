@@ -29,6 +29,13 @@ class KernelOptions:
     rule: str = "exact"
     nodes: int = DEFAULT_NODES
     compensation: str = DEFAULT_COMPENSATION
+    more_deltas: tuple = ()             # up to three more δ, packed into G, B, A (camera, texture)
+
+    def every_settings(self, scene_delta: float | None = None) -> list[BakeSettings]:
+        """``settings`` at δ and at each of ``more_deltas``."""
+        first = self.settings(scene_delta)
+        return [first] + [BakeSettings(d, self.falloff, self.rule, self.nodes, self.compensation)
+                          for d in self.more_deltas]
 
     def settings(self, scene_delta: float | None = None) -> BakeSettings:
         """The frozen ``BakeSettings`` with this δ, else ``scene_delta`` (raises SettingsError)."""
