@@ -144,8 +144,6 @@ def options(args) -> tuple[KernelOptions, object]:
                         "targets, not --target vertex (yet)")
     if args.target == "camera":
         return kernel, _camera_target(args)
-    if args.check_cycles or args.error_map:
-        raise BakeError(f"--check-cycles compares the camera target; not --target {args.target} (yet)")
     if args.width is not None or args.height is not None or args.camera is not None:
         raise BakeError(f"--width, --height and --camera are for the camera target, not --target {args.target}")
     objects = tuple(_names(args.objects))
@@ -165,16 +163,19 @@ def _camera_target(args) -> CameraTarget:
     if args.width is not None:
         check_resolution(args.width, args.height)
     check_sparse(args.sparse, args.width or 1 << 20, args.height or 1 << 20)
-    error_map = None
+    check = _check_samples(args)
+    return CameraTarget(camera=args.camera, width=args.width, height=args.height, sparse=args.sparse,
+                        out=args.out, preview=args.preview, check_cycles=check,
+                        error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None)
+
+
+def _check_samples(args) -> int:
+    """--check-cycles' samples (0: no check), checked."""
     if args.check_cycles is not None and args.check_cycles < 2:
         raise BakeError(f"--check-cycles needs at least 2 samples a pixel (two half renders), got {args.check_cycles}")
-    if args.check_cycles:
-        error_map = args.error_map or _beside(args.out, "_cycles_error")
-    elif args.error_map:
+    if args.error_map and not args.check_cycles:
         raise BakeError("--error-map goes with --check-cycles SPP")
-    return CameraTarget(camera=args.camera, width=args.width, height=args.height, sparse=args.sparse,
-                        out=args.out, preview=args.preview, check_cycles=args.check_cycles or 0,
-                        error_map=error_map)
+    return args.check_cycles or 0
 
 
 def _beside(path: str, tag: str) -> str:
@@ -192,9 +193,12 @@ def _vertex_target(args, objects) -> VertexTarget:
     for flag in ("out", "preview", "uv", "size", "image"):
         if getattr(args, flag) is not None:
             raise BakeError(f"--{flag} is for the camera and texture targets, not --target vertex")
+    if args.error_map:
+        raise BakeError("--error-map is an image of the camera or texture check; a vertex check reports "
+                        "its numbers only")
     return VertexTarget(objects=objects, attribute=args.attribute or "AOV", domain=args.domain or "POINT",
                         mode=args.vertex_mode or "point", data_type=args.color_type or "FLOAT_COLOR",
-                        replace=args.replace, save=args.save)
+                        replace=args.replace, save=args.save, check_cycles=_check_samples(args))
 
 
 def _texture_target(args, objects) -> TextureTarget:
@@ -208,9 +212,11 @@ def _texture_target(args, objects) -> TextureTarget:
     if args.image is not None and args.save is None:
         raise BakeError("--image names the Blender image of the saved scene: give --save OUT.blend too")
     image = (args.image or f"AOV_{objects[0]}") if args.save is not None else None
+    check = _check_samples(args)
     return TextureTarget(objects=objects, uv=args.uv or "", size=args.size, margin=margin,
                          supersample=args.supersample or 1, out=args.out, preview=args.preview,
-                         image=image, replace=args.replace, save=args.save)
+                         image=image, replace=args.replace, save=args.save, check_cycles=check,
+                         error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None)
 
 
 def _names(values) -> list[str]:

@@ -18,6 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import bpy
+import numpy as np
 
 from ..core import image_io
 from ..core.errors import BakeError
@@ -194,15 +195,43 @@ def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, prog
             bpy.data.images[target.image].use_fake_user = True  # else dropped on save: nothing uses it yet
         save_blend(target.save)
     report = _report(job, stats, target, settings, time.perf_counter() - start, gl_renderer)
-    if getattr(target, "check_cycles", 0):
-        report["check_cycles"] = check_against_cycles(scene, target, settings, stats["result"], report)
+    if target.check_cycles:
+        check = {"camera": check_against_cycles, "vertex": _check_vertex, "texture": _check_texture}[target.kind]
+        report["check_cycles"] = check(scene, target, settings, stats, report)
     return report
 
 
-def check_against_cycles(scene, target: CameraTarget, settings: BakeSettings, result, report: dict) -> dict:
-    """The command line's ``--check-cycles``: the comparison's stats, and its error map written
-    to ``target.error_map``."""
-    stats, error_map = compare_with_cycles(scene, target, settings, result, target.check_cycles)
+def _check_vertex(scene, target, settings: BakeSettings, stats: dict, report: dict) -> dict:
+    """``--check-cycles`` of a vertex bake: Cycles' own AO bake of the same meshes, per vertex."""
+    from ..core.metrics import error_stats
+    from .cycles_bake import vertex_truth
+
+    a, b, seconds = vertex_truth(scene, stats["objects"], settings, target.check_cycles)
+    values = stats["point_values"]
+    result = error_stats(values, a, b, np.ones(len(values), dtype=bool))
+    return {"samples": int(target.check_cycles), **result, "cycles_seconds": round(seconds, 6),
+            "aov_seconds": report["seconds"]}
+
+
+def _check_texture(scene, target, settings: BakeSettings, stats: dict, report: dict) -> dict:
+    """``--check-cycles`` of a texture bake: Cycles' own AO bake into an image of the same UV maps."""
+    from .cycles_bake import texture_truth
+    from .cycles_check import compare
+
+    result = stats["result"]
+    a, b, covered, seconds = texture_truth(scene, stats["objects"], stats["uv"], result.accessibility.shape[0],
+                                           settings, target.check_cycles)
+    check, error_map = compare(result.accessibility[::-1], result.coverage[::-1], a, b, covered)
+    images.write_exr(target.error_map, error_map, images.bake_attributes(
+        settings, check="cycles", samples=target.check_cycles))
+    return {"samples": int(target.check_cycles), **check, "cycles_seconds": round(seconds, 6),
+            "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
+
+
+def check_against_cycles(scene, target: CameraTarget, settings: BakeSettings, applied: dict, report: dict) -> dict:
+    """The command line's ``--check-cycles`` of a camera bake: the comparison's stats, and its
+    error map written to ``target.error_map``."""
+    stats, error_map = compare_with_cycles(scene, target, settings, applied["result"], target.check_cycles)
     images.write_exr(target.error_map, error_map, images.bake_attributes(
         settings, check="cycles", samples=target.check_cycles))
     return {**stats, "aov_seconds": report["seconds"], "error_map": str(target.error_map)}

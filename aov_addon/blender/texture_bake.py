@@ -114,7 +114,7 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
             report["union"] = json_report({})
         if len(every) > 1:
             report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
-        return {**stats, "report": report}
+        return {**stats, "report": report, "result": result, "objects": objects}
 
     return PreparedBake("texture", make_steps, apply, triangles=int(soup.valid.sum()),
                         receivers=size * size * supersample * supersample,

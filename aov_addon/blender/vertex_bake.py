@@ -163,7 +163,8 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
                 "corners": int(stats["corners"]), "occluders": int(len(occluders)),
                 "not_receiving": report["not_receiving"], "mean_accessibility": report["mean_accessibility"],
                 "gather": {k: v for k, v in stats.items() if not k.startswith("seconds")},
-                "timings": timings, "report": report}
+                "timings": timings, "report": report, "objects": objects,
+                "point_values": np.concatenate([r.values("POINT") for r in results]) if results else np.ones(0)}
 
     report = {"objects": names, "attribute": attribute, "domain": domain, "vertex_mode": target.mode,
               "color_type": data_type}

@@ -71,6 +71,7 @@ class VertexTarget:
     area_samples: int = 6
     replace: bool = False               # replace an existing attribute of that name
     save: Path | None = None            # write the baked scene to this new .blend
+    check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
     kind = "vertex"
 
 
@@ -86,6 +87,8 @@ class TextureTarget:
     image: str | None = None            # a Blender image of that name
     replace: bool = False
     save: Path | None = None
+    check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
+    error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     kind = "texture"
 
 
