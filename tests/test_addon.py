@@ -492,3 +492,20 @@ def test_more_distances_pack_into_the_image_channels(boxes):
     for i, single in enumerate(singles):
         assert np.array_equal(packed[..., i], single[..., 0]), i
     assert np.array_equal(packed[..., 3], singles[0][..., 3]) and not np.array_equal(packed[..., 0], packed[..., 1])
+
+
+def test_check_against_cycles_of_a_vertex_bake(boxes):
+    """Check against Cycles with the vertex target: the selected meshes baked as Bake to Vertex
+    Colours does, and compared with Cycles' own AO bake of them per vertex; the check's
+    temporary attribute is gone afterwards."""
+    from aov_addon.blender import operators
+    scene = boxes
+    scene.aov.target, scene.aov.check_samples, scene.aov.falloff = "VERTEX", 64, "step"
+    floor = bpy.data.objects["Floor"]
+    for obj in scene.objects:
+        obj.select_set(obj is floor)
+    assert bpy.ops.aov.check_cycles("EXEC_DEFAULT", True) == {"FINISHED"}
+    check = dict(operators.last_check)
+    assert check["samples"] == 64 and check["pixels"] == len(floor.data.vertices)
+    assert check["rmse"] <= 0.05 and check["cycles_seconds"] > 0
+    assert "AOV" in floor.data.color_attributes and len(floor.data.color_attributes) == 1

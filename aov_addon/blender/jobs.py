@@ -202,30 +202,40 @@ def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, prog
 
 
 def _check_vertex(scene, target, settings: BakeSettings, stats: dict, report: dict) -> dict:
-    """``--check-cycles`` of a vertex bake: Cycles' own AO bake of the same meshes, per vertex."""
-    from ..core.metrics import error_stats
-    from .cycles_bake import vertex_truth
-
-    a, b, seconds = vertex_truth(scene, stats["objects"], settings, target.check_cycles)
-    values = stats["point_values"]
-    result = error_stats(values, a, b, np.ones(len(values), dtype=bool))
-    return {"samples": int(target.check_cycles), **result, "cycles_seconds": round(seconds, 6),
-            "aov_seconds": report["seconds"]}
+    """``--check-cycles`` of a vertex bake (numbers only)."""
+    return {**vertex_check(scene, settings, stats, target.check_cycles), "aov_seconds": report["seconds"]}
 
 
 def _check_texture(scene, target, settings: BakeSettings, stats: dict, report: dict) -> dict:
-    """``--check-cycles`` of a texture bake: Cycles' own AO bake into an image of the same UV maps."""
+    """``--check-cycles`` of a texture bake; its error map written to ``target.error_map``."""
+    check, error_map = texture_check(scene, settings, stats, target.check_cycles)
+    images.write_exr(target.error_map, error_map, images.bake_attributes(
+        settings, check="cycles", samples=target.check_cycles))
+    return {**check, "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
+
+
+def vertex_check(scene, settings: BakeSettings, stats: dict, samples: int) -> dict:
+    """A vertex bake's applied ``stats`` against Cycles' own AO bake of the same meshes, per vertex."""
+    from ..core.metrics import error_stats
+    from .cycles_bake import vertex_truth
+
+    a, b, seconds = vertex_truth(scene, stats["objects"], settings, samples)
+    values = stats["point_values"]
+    return {"samples": int(samples), **error_stats(values, a, b, np.ones(len(values), dtype=bool)),
+            "cycles_seconds": round(seconds, 6)}
+
+
+def texture_check(scene, settings: BakeSettings, stats: dict, samples: int):
+    """(stats, error map) of a texture bake's applied ``stats`` against Cycles' own AO bake into
+    an image of the same UV maps, over the texels both cover."""
     from .cycles_bake import texture_truth
     from .cycles_check import compare
 
     result = stats["result"]
     a, b, covered, seconds = texture_truth(scene, stats["objects"], stats["uv"], result.accessibility.shape[0],
-                                           settings, target.check_cycles)
+                                           settings, samples)
     check, error_map = compare(result.accessibility[::-1], result.coverage[::-1], a, b, covered)
-    images.write_exr(target.error_map, error_map, images.bake_attributes(
-        settings, check="cycles", samples=target.check_cycles))
-    return {"samples": int(target.check_cycles), **check, "cycles_seconds": round(seconds, 6),
-            "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
+    return {"samples": int(samples), **check, "cycles_seconds": round(seconds, 6)}, error_map
 
 
 def check_against_cycles(scene, target: CameraTarget, settings: BakeSettings, applied: dict, report: dict) -> dict:

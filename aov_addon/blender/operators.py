@@ -207,34 +207,45 @@ CHECK_BAKE_IMAGE = "AOV Cycles Check"
 
 
 class AOV_OT_check_cycles(_BakeOperator, bpy.types.Operator):
-    """Bake the camera pass, render Cycles AO of the same view at the Cycles Samples, and report how
+    """Bake the target, render or bake Cycles AO of the same at the Cycles Samples, and report how
     far apart they are (RMSE with Cycles' noise taken out, bias, both times), with an error map
-    image: R = AOV − Cycles, G = Cycles, B = AOV"""
+    image for the camera and texture targets: R = AOV − Cycles, G = Cycles, B = AOV"""
     bl_idname = "aov.check_cycles"
     bl_label = "Check against Cycles"
 
     @staticmethod
     def prepare(context, memory_limit: int):
-        # the check's own images (replaced each time); the panel's Image and File are left alone
-        target = replace(camera_view_from_scene(context), image=CHECK_BAKE_IMAGE, replace=True)
+        kind = context.scene.aov.target.lower()
+        if kind == "camera":
+            # the check's own image (replaced each time); the panel's Image and File are left alone
+            target = replace(camera_view_from_scene(context), image=CHECK_BAKE_IMAGE, replace=True)
+        else:   # the vertex and texture bakes go where the panel says, as their Bake buttons do
+            target = target_from_scene(context, kind)
         job = jobs.prepare(context, target, settings_from_scene(context.scene), memory_limit)
-        job.label = "check"
+        job.label = f"{kind} check"
         return job
 
     def _after_apply(self, context, job, stats) -> None:
         from . import images
-        scene = context.scene
-        target = camera_view_from_scene(context)
+        scene, samples = context.scene, context.scene.aov.check_samples
+        settings = settings_from_scene(scene)
         t0 = time.perf_counter()
-        check, error_map = jobs.compare_with_cycles(scene, target, settings_from_scene(scene), stats["result"],
-                                                    scene.aov.check_samples)
-        images.store_image(CHECK_IMAGE, error_map, "check", overwrite=True)
+        error_map = None
+        if scene.aov.target == "CAMERA":
+            check, error_map = jobs.compare_with_cycles(scene, camera_view_from_scene(context), settings,
+                                                        stats["result"], samples)
+        elif scene.aov.target == "TEXTURE":
+            check, error_map = jobs.texture_check(scene, settings, stats, samples)
+        else:
+            check = jobs.vertex_check(scene, settings, stats, samples)
+        if error_map is not None:
+            images.store_image(CHECK_IMAGE, error_map, "check", overwrite=True)
         check["aov_seconds"] = round(t0 - self._t0, 6)
         last_check.clear()
         last_check.update(check)
         self.report({"INFO"}, f"AOV against Cycles at {check['samples']} samples: RMSE {check['rmse']:.4f} "
                     f"(raw {check['rmse_raw']:.4f}), bias {check['bias']:+.4f}; AOV {check['aov_seconds']:.2f} s, "
-                    f"Cycles {check['cycles_seconds']:.2f} s → image '{CHECK_IMAGE}'")
+                    f"Cycles {check['cycles_seconds']:.2f} s" + (f" → image '{CHECK_IMAGE}'" if error_map is not None else ""))
 
 
 def stop_all():

@@ -55,15 +55,15 @@ def draw_scene_settings(layout, context):
     label = {"CAMERA": "Bake Camera Pass", "VERTEX": "Bake to Vertex Colours",
              "TEXTURE": "Bake to Texture"}[aov.target]
     row.operator(OPERATOR_OF_TARGET[aov.target], text=label, icon="RENDER_STILL")
-    if aov.target == "CAMERA":
-        row = layout.row(align=True)
-        row.enabled = not bake_running()
-        row.prop(aov, "check_samples", text="Samples")
-        row.operator("aov.check_cycles", icon="SHADERFX")
-        if last_check:
-            layout.label(text=f"Cycles {last_check['samples']} spp: RMSE {last_check['rmse']:.4f}, "
-                         f"bias {last_check['bias']:+.4f}, AOV {last_check['aov_seconds']:.1f} s, "
-                         f"Cycles {last_check['cycles_seconds']:.1f} s", icon="INFO")
+    # every target: Check against Cycles, and its last numbers
+    row = layout.row(align=True)
+    row.enabled = not bake_running()
+    row.prop(aov, "check_samples", text="Samples")
+    row.operator("aov.check_cycles", icon="SHADERFX")
+    if last_check:
+        layout.label(text=f"Cycles {last_check['samples']} spp: RMSE {last_check['rmse']:.4f}, "
+                     f"bias {last_check['bias']:+.4f}, AOV {last_check['aov_seconds']:.1f} s, "
+                     f"Cycles {last_check['cycles_seconds']:.1f} s", icon="INFO")
 
 
 def draw_advanced(layout, context):
