@@ -113,7 +113,9 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         s.set(r, "filepath", filepath)
 
         im = r.image_settings
-        s.set_group(im, {"file_format": "OPEN_EXR_MULTILAYER", "color_depth": "32",
+        # Blender 5 picks the multilayer EXR through the media type first; 4.x has no media type
+        media = {"media_type": "MULTI_LAYER_IMAGE"} if hasattr(im, "media_type") else {}
+        s.set_group(im, {**media, "file_format": "OPEN_EXR_MULTILAYER", "color_depth": "32",
                          "exr_codec": "ZIP"})
 
         c = scene.cycles
@@ -258,7 +260,10 @@ def render(scene=None, *, distance: float, samples: int, seed: int, width: int |
         if len(files) != 1:
             raise RuntimeError(f"expected one EXR in {tmp}, found {files}")
         ch = _read_multilayer_exr(files[0])
-    ao = _find_channel(ch, layer_name, "AO", "R")
+    try:
+        ao = _find_channel(ch, layer_name, "AO", "R")
+    except KeyError:  # Blender 5 names the pass in full
+        ao = _find_channel(ch, layer_name, "Ambient Occlusion", "R")
     alpha = _find_channel(ch, layer_name, "Combined", "A")
     return RenderResult(ao=ao.astype(np.float32), alpha=alpha.astype(np.float32),
                         seconds=seconds, channels=sorted(ch))
