@@ -348,3 +348,22 @@ def test_the_openjd_job_runs_with_blender(installed):
     assert sorted(outs["blender"]) == ["boxes_0001.exr", "boxes_0002.exr", "boxes_0003.exr"] == sorted(outs["python"])
     for name, image in outs["blender"].items():
         assert np.abs(image - outs["python"][name]).max() <= TOLERANCE, name
+
+
+def test_check_against_cycles_in_this_blender(installed):
+    """`-c aov bake --check-cycles`: this Blender renders Cycles AO of the view and compares, where
+    it can read Cycles' multilayer EXR (OpenImageIO in its Python); where it cannot (a distribution
+    build without it), one clear line after the bake, which is kept."""
+    out = WORK / "check.exr"
+    proc = in_root("blender", "-b", SAMPLES / "boxes.blend", "-c", "aov", "bake", "--delta", "1.0", "--falloff", "step",
+                   "--width", "48", "--height", "27", "--out", out, "--check-cycles", "32", "--quiet", check=False)
+    has_oiio = in_root("blender", "-b", "--python-expr",
+                       "import sys, bpy\ntry:\n    bpy.utils.expose_bundled_modules()\nexcept AttributeError:\n    pass\n"
+                       "try:\n    import OpenImageIO\nexcept ImportError:\n    sys.exit(3)\n", check=False).returncode == 0
+    if has_oiio:
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        check = json.loads(proc.stdout.strip().splitlines()[-1])["check_cycles"]
+        assert check["samples"] == 32 and check["rmse"] <= 0.02 and Path(check["error_map"]).is_file()
+    else:
+        assert proc.returncode == 1 and "needs OpenImageIO" in proc.stderr, proc.stdout + proc.stderr
+        assert out.is_file()

@@ -126,8 +126,9 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         s.set(c, "seed", int(seed))
         s.set(c, "use_animated_seed", False)
         s.set(c, "time_limit", 0.0)
-        s.set(c, "use_sample_subset", False)
-        s.set(c, "sample_offset", 0)
+        if hasattr(c, "use_sample_subset"):     # Blender 4.4+; 4.3 always uses every sample
+            s.set(c, "use_sample_subset", False)
+            s.set(c, "sample_offset", 0)
         s.set(c, "filter_width", 0.01)
         s.set(c, "pixel_filter_type", "BLACKMAN_HARRIS")
         s.set(c, "use_layer_samples", "IGNORE")
@@ -139,7 +140,7 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         s.set(c, "use_fast_gi", False)
 
         last_settings.clear()
-        last_settings.update({k: getattr(c, k) for k in RECORDED})
+        last_settings.update({k: getattr(c, k, None) for k in RECORDED})
         layer = _view_layer(scene)
         s.set(layer, "use", True)
         s.set(layer, "use_pass_ambient_occlusion", True)
