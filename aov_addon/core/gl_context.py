@@ -24,7 +24,12 @@ def create_context(backend: str | None = None):
     try:
         import moderngl
     except ImportError as error:  # optional dependency: fail only when used
-        raise GLUnavailable(f"moderngl is not installed: {error}") from error
+        import sys
+        py = f"{sys.version_info[0]}.{sys.version_info[1]}"
+        raise GLUnavailable(
+            f"moderngl is not installed for this Python ({py}: {error}); install the AOV extension "
+            f"zip of Python {py} (bash scripts/build_extension.sh --python {py} --blender-min 4.2.0 "
+            "builds it; README › Install), or pip install moderngl") from error
     backend = backend or os.environ.get("AOV_GL_BACKEND", "egl")
     kwargs = {"require": REQUIRED_GL}
     if backend and backend != "default":
