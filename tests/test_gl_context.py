@@ -8,12 +8,9 @@ from aov_addon.core.errors import AOVError
 from aov_addon.core.gl_context import REQUIRED_GL, GLUnavailable, create_context
 
 
-def test_a_context_of_the_required_version():
-    ctx = create_context()
-    try:
-        assert ctx.version_code >= REQUIRED_GL
-    finally:
-        ctx.release()
+def test_a_context_of_the_required_version(gl_renderer):
+    # the session's own context (a second one made here would leave none current after its release)
+    assert gl_renderer.ctx.version_code >= REQUIRED_GL
 
 
 def test_without_moderngl_it_names_the_zip_of_this_python(monkeypatch):
