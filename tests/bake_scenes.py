@@ -105,10 +105,10 @@ def prepare(name: str) -> BakeScene:
 
 def corner_to_point(values: np.ndarray, corner_vertex: np.ndarray, vertices: int) -> np.ndarray:
     """(v,) mean over each vertex's corners of per-corner values (l,): what a POINT-domain colour
-    attribute holds after a per-corner bake (Cycles averages the corners of a vertex)."""
-    total = np.bincount(corner_vertex, weights=values, minlength=vertices)
-    count = np.bincount(corner_vertex, minlength=vertices)
-    return np.where(count > 0, total / np.maximum(count, 1), 1.0)
+    attribute holds after a per-corner bake (Cycles averages the corners of a vertex); the
+    add-on's own (its Cycles check uses it too)."""
+    from aov_addon.blender.cycles_bake import corner_to_point as add_on
+    return add_on(values, corner_vertex, vertices)
 
 
 def aov_vertex_values(info: BakeScene, settings, ctx=None, mode: str = "point") -> tuple[np.ndarray, dict]:

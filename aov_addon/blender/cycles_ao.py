@@ -76,6 +76,34 @@ RECORDED = ("device", "samples", "use_adaptive_sampling", "use_denoising", "seed
 last_settings: dict = {}
 
 
+def _ao_world(s: _Settings, scene, distance: float):
+    """The world's AO distance set to ``distance`` (a temporary world where the scene has none,
+    returned for ``_drop_world``)."""
+    created = None
+    if scene.world is None:
+        created = bpy.data.worlds.new(".aov-cycles-ao")
+        s.set(scene, "world", created)
+    s.set(scene.world.light_settings, "distance", float(distance))
+    return created
+
+
+def _drop_world(created) -> None:
+    if created is not None:
+        bpy.data.worlds.remove(created)
+
+
+def _plain_sampling(s: _Settings, c, samples: int, seed: int) -> None:
+    """CPU, ``samples`` a pixel with a fixed ``seed``: no adaptive sampling, denoising, time limit
+    or sample subset (the last is Blender 4.4+; 4.3 always uses every sample)."""
+    for attr, value in (("device", "CPU"), ("samples", int(samples)), ("use_adaptive_sampling", False),
+                        ("use_denoising", False), ("seed", int(seed)), ("use_animated_seed", False),
+                        ("time_limit", 0.0)):
+        s.set(c, attr, value)
+    if hasattr(c, "use_sample_subset"):
+        s.set(c, "use_sample_subset", False)
+        s.set(c, "sample_offset", 0)
+
+
 @contextlib.contextmanager
 def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override_materials,
               filepath, film_transparent=True, extra_settings=None,
@@ -84,11 +112,7 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
     created_world = None
     override_mat = None
     try:
-        if scene.world is None:
-            created_world = bpy.data.worlds.new("cycles_reference_world")
-            s.set(scene, "world", created_world)
-        world = scene.world
-        s.set(world.light_settings, "distance", float(distance))
+        created_world = _ao_world(s, scene, distance)
 
         if camera is not None:
             s.set(scene, "camera", camera)
@@ -119,16 +143,7 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
                          "exr_codec": "ZIP"})
 
         c = scene.cycles
-        s.set(c, "device", "CPU")
-        s.set(c, "samples", int(samples))
-        s.set(c, "use_adaptive_sampling", False)
-        s.set(c, "use_denoising", False)
-        s.set(c, "seed", int(seed))
-        s.set(c, "use_animated_seed", False)
-        s.set(c, "time_limit", 0.0)
-        if hasattr(c, "use_sample_subset"):     # Blender 4.4+; 4.3 always uses every sample
-            s.set(c, "use_sample_subset", False)
-            s.set(c, "sample_offset", 0)
+        _plain_sampling(s, c, samples, seed)
         s.set(c, "filter_width", 0.01)
         s.set(c, "pixel_filter_type", "BLACKMAN_HARRIS")
         s.set(c, "use_layer_samples", "IGNORE")
@@ -179,8 +194,7 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         finally:
             if override_mat is not None:
                 bpy.data.materials.remove(override_mat)
-            if created_world is not None:
-                bpy.data.worlds.remove(created_world)
+            _drop_world(created_world)
 
 
 # ----------------------------------------------------------------------------- EXR reading

@@ -12,7 +12,8 @@ import time
 import bpy
 import numpy as np
 
-from .cycles_ao import _Settings
+from .cycles_ao import _ao_world, _drop_world, _linear_seed, _plain_sampling, _Settings
+from .cycles_check import truth_distances
 
 ATTRIBUTE = ".aov-cycles-check"
 IMAGE = ".aov-cycles-check"
@@ -24,16 +25,9 @@ def _baking(scene, objects, samples: int, seed: int, distance: float):
     s = _Settings()
     created_world = None
     try:
-        if scene.world is None:
-            created_world = bpy.data.worlds.new(".aov-cycles-check")
-            s.set(scene, "world", created_world)
-        s.set(scene.world.light_settings, "distance", float(distance))
+        created_world = _ao_world(s, scene, distance)
         s.set(scene.render, "engine", "CYCLES")
-        c = scene.cycles
-        for attr, value in (("device", "CPU"), ("samples", int(samples)), ("use_adaptive_sampling", False),
-                            ("use_denoising", False), ("seed", int(seed)), ("use_animated_seed", False),
-                            ("time_limit", 0.0)):
-            s.set(c, attr, value)
+        _plain_sampling(s, scene.cycles, samples, seed)
         for ob in scene.objects:
             if getattr(ob, "shadow_terminator_geometry_offset", 0.0) != 0.0:
                 s.set(ob, "shadow_terminator_geometry_offset", 0.0)
@@ -57,22 +51,10 @@ def _baking(scene, objects, samples: int, seed: int, distance: float):
         try:
             s.restore()
         finally:
-            if created_world is not None:
-                bpy.data.worlds.remove(created_world)
+            _drop_world(created_world)
 
 
-def _distances(settings, samples: int) -> tuple[list, int]:
-    """The AO distances of a falloff's truth and the samples each (cycles_check's rule)."""
-    from .cycles_ao import linear_distances
-    from .cycles_check import MAX_DISTANCES
-    half = samples // 2
-    if settings.falloff == "step":
-        return [settings.delta], half
-    k = min(MAX_DISTANCES, half)
-    return list(linear_distances(settings.delta, k)), half // k
-
-
-def _corner_to_point(values, corner_vertex, vertices: int) -> np.ndarray:
+def corner_to_point(values, corner_vertex, vertices: int) -> np.ndarray:
     """(v,) the mean over each vertex's corners (what a POINT attribute gets from a corner bake)."""
     total = np.bincount(corner_vertex, weights=values, minlength=vertices)
     count = np.bincount(corner_vertex, minlength=vertices)
@@ -88,14 +70,14 @@ def _vertex_pass(objects) -> np.ndarray:
         attr.data.foreach_get("color", rgba)
         corner_vertex = np.empty(len(me.loops), dtype=np.int32)
         me.loops.foreach_get("vertex_index", corner_vertex)
-        out.append(_corner_to_point(rgba.reshape(-1, 4)[:, 0].astype(np.float64), corner_vertex, len(me.vertices)))
+        out.append(corner_to_point(rgba.reshape(-1, 4)[:, 0].astype(np.float64), corner_vertex, len(me.vertices)))
     return np.concatenate(out)
 
 
 def vertex_truth(scene, objects, settings, samples: int):
     """(a, b, seconds): Cycles' per-vertex AO of ``objects`` (their vertices in order), in two
     half bakes with other seeds."""
-    distances, per = _distances(settings, samples)
+    distances, per = truth_distances(settings, samples)
     actives = {}
     for ob in objects:
         me = ob.data
@@ -108,7 +90,7 @@ def vertex_truth(scene, objects, settings, samples: int):
         for seed in (1, 2):
             total = 0.0
             for i, distance in enumerate(distances):
-                with _baking(scene, objects, per, seed * len(distances) + i, distance):
+                with _baking(scene, objects, per, _linear_seed(seed, i, len(distances)), distance):
                     bpy.ops.object.bake(type="AO", target="VERTEX_COLORS")
                 total = total + _vertex_pass(objects)
             truths.append(total / len(distances))
@@ -156,7 +138,7 @@ def _image_target(objects, size: int, uv_names):
 def texture_truth(scene, objects, uv_names, size: int, settings, samples: int):
     """(a, b, covered, seconds): Cycles' AO texture (size², rows top to bottom) of ``objects``
     through their UV maps, in two half bakes; ``covered``: the texels a face covers."""
-    distances, per = _distances(settings, samples)
+    distances, per = truth_distances(settings, samples)
     t0 = time.perf_counter()
     truths, covered = [], None
     with _image_target(objects, size, uv_names) as image:
@@ -164,7 +146,7 @@ def texture_truth(scene, objects, uv_names, size: int, settings, samples: int):
             total = 0.0
             for i, distance in enumerate(distances):
                 image.pixels.foreach_set(np.full(size * size * 4, -1.0, dtype=np.float32))
-                with _baking(scene, objects, per, seed * len(distances) + i, distance):
+                with _baking(scene, objects, per, _linear_seed(seed, i, len(distances)), distance):
                     bpy.ops.object.bake(type="AO", target="IMAGE_TEXTURES", margin=0, use_clear=False)
                 px = np.empty(size * size * 4, dtype=np.float32)
                 image.pixels.foreach_get(px)

@@ -24,16 +24,21 @@ from . import cycles_ao
 MAX_DISTANCES = 16
 
 
-def cycles_truth(scene, camera, width: int, height: int, settings, samples: int):
-    """(a, b, coverage (H, W) bool, seconds): two Cycles truths of the view, samples/2 each."""
+def truth_distances(settings, samples: int) -> tuple[list, int]:
+    """(the AO distances of the falloff's truth, the samples of each) for ``samples`` a pixel in
+    two halves (the camera check and the bake targets' alike)."""
     if samples < 2:
         raise BakeError(f"--check-cycles needs at least 2 samples a pixel (two half renders), got {samples}")
     half = samples // 2
     if settings.falloff == "step":
-        distances, per = [settings.delta], half
-    else:
-        k = min(MAX_DISTANCES, half)
-        distances, per = list(cycles_ao.linear_distances(settings.delta, k)), half // k
+        return [settings.delta], half
+    k = min(MAX_DISTANCES, half)
+    return list(cycles_ao.linear_distances(settings.delta, k)), half // k
+
+
+def cycles_truth(scene, camera, width: int, height: int, settings, samples: int):
+    """(a, b, coverage (H, W) bool, seconds): two Cycles truths of the view, samples/2 each."""
+    distances, per = truth_distances(settings, samples)
     t0 = time.perf_counter()
     truths, alpha = [], None
     for seed in (1, 2):
