@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .core.errors import AOVError, BakeError
 from .core.kernel import DEFAULT_NODES, FALLOFFS
-from .core.options import TARGETS, CameraTarget, KernelOptions, TextureTarget, VertexTarget
+from .core.options import DEVICES, TARGETS, CameraTarget, KernelOptions, TextureTarget, VertexTarget
 from .core.progress import Progress
 from .core.settings import COMPENSATIONS, DEFAULT_COMPENSATION, RULES, check_resolution
 
@@ -81,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("--report", help="also write this bake's JSON report (a batch's: every bake, "
                       "and which failed) to this file, whole or not at all, on success and on failure "
                       "(for farm engines; see aov collect)")
+    bake.add_argument("--device", choices=DEVICES, default="auto",
+                      help="the GL path: gpu (Blender's own gpu module: the UI, or Blender 5.x in "
+                      "background; no wheels), moderngl (a standalone context; Blender 4.2-4.5, pip "
+                      "bpy) or auto (default: moderngl where installed, else gpu); the JSON's gl_path "
+                      "says which ran")
     bake.add_argument("--quiet", action="store_true",
                       help="no progress on stderr (by default: a bar on a terminal, a line every "
                       "few seconds in a log); stdout's last line is the JSON report either way")
@@ -299,7 +304,7 @@ def bake_all(args, log=print) -> dict:
     try:
         for job in jobs:
             failed = {"scene": str(job.scene), "frame": job.frame, "error": "interrupted"}
-            report = _bake_one(bake_file, job, kernel, args.quiet)
+            report = _bake_one(bake_file, job, kernel, args.quiet, args.device)
             failed = None
             if len(jobs) > 1:
                 log(json.dumps(report, allow_nan=False))
@@ -315,11 +320,11 @@ def bake_all(args, log=print) -> dict:
     return reports[0] if len(jobs) == 1 else batch.summary(reports)
 
 
-def _bake_one(bake_file, job, kernel, quiet: bool) -> dict:
+def _bake_one(bake_file, job, kernel, quiet: bool, device: str = "auto") -> dict:
     label = Path(job.scene).name + (f" frame {job.frame}" if job.frame is not None else "")
     progress = None if quiet else Progress(label)
     try:
-        report = bake_file(Path(job.scene), job.frame, kernel, job.target, progress)
+        report = bake_file(Path(job.scene), job.frame, kernel, job.target, progress, device)
     finally:
         if progress is not None:
             progress.close()

@@ -11,7 +11,7 @@ if [ "$SUITE" = trixie ]; then
 else
     ROOT=${AOV_BLENDER_ROOT:-/var/cache/aov-blender-root-$SUITE}
 fi
-STAMP="$ROOT/.aov-ready"
+STAMP="$ROOT/.aov-ready-2"  # its number grows with the package list: a cached root installs the new ones
 log() { echo "blender_root: $*" >&2; }
 
 if [ "$(id -u)" != 0 ]; then
@@ -41,8 +41,9 @@ bind() {  # bind SRC DEST unless DEST is already a mount point
 
 # sid's Blender 5.2 imports cattrs and requests when its extension manager registers, without
 # depending on them
+# depending on them; mesa-vulkan-drivers (lavapipe) for its Vulkan backend (--gpu-backend vulkan)
 EXTRA=""
-[ "$SUITE" = trixie ] || EXTRA="python3-cattr python3-requests python3-urllib3"
+[ "$SUITE" = trixie ] || EXTRA="python3-cattr python3-requests python3-urllib3 mesa-vulkan-drivers"
 
 if [ ! -f "$STAMP" ]; then
     if [ ! -x "$ROOT/usr/bin/apt-get" ]; then

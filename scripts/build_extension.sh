@@ -7,9 +7,12 @@
 #   dist/aov-VERSION-python3.13.zip   Blender 5.1 and later, and distribution builds on 3.13 (Debian 13's 4.3)
 #   dist/aov-VERSION-python3.14.zip   distribution builds on 3.14 (Debian sid's 5.2); no macOS x86_64
 #                                     (moderngl has no cp314 wheel there)
+#   dist/aov-VERSION-gpu.zip          no wheels, any Python and platform: Blender 5.2 and later, which
+#                                     bakes on its own gpu module (also in background: gpu.init())
 # Options (for distribution builds of Blender that run the system's Python, such as Debian's 4.3
 # with Python 3.13, which the end-to-end tests use):
 #   --python X.Y --blender-min A.B.C [--blender-max A.B.C]   build that one zip instead
+#                                                            (--python none: the wheel-free one)
 #   --out DIR                                                where zips go (default dist/)
 # Blender: $BLENDER, else `blender` on PATH, else the pip bpy's bundled copy of the same command
 # (bl_pkg's `extension` handler, what `blender --command extension` runs). Prints the zips' paths.
@@ -79,14 +82,17 @@ fetch_wheels() {  # fetch_wheels PY DEST: the wheels of one Python line, cached 
     done
 }
 
-build_line() {  # build_line PY MIN MAX NAME
+build_line() {  # build_line PY MIN MAX NAME (PY "none": no wheels, every platform)
     local py=$1 min=$2 max=$3 name=$4 stage="build/extension/$4"
     rm -rf "$stage"
     mkdir -p "$stage"
     cp -r __init__.py blender_manifest.toml aov_addon shaders "$stage/"
     find "$stage" -name __pycache__ -type d -prune -exec rm -rf {} +
-    local platforms
-    platforms=$(fetch_wheels "$py" "$stage/wheels" | paste -sd, -)
+    local platforms=""
+    mkdir -p "$stage/wheels"
+    if [ "$py" != none ]; then
+        platforms=$(fetch_wheels "$py" "$stage/wheels" | paste -sd, -)
+    fi
     .venv/bin/python - "$stage/blender_manifest.toml" "$min" "$max" "$platforms" <<'PY'
 import os, re, sys
 path, vmin, vmax, platforms = sys.argv[1:5]
@@ -95,8 +101,9 @@ text = re.sub(r'(?m)^blender_version_min = .*$', f'blender_version_min = "{vmin}
 text = re.sub(r'(?m)^blender_version_max = .*\n', "", text)
 extra = f'blender_version_max = "{vmax}"\n' if vmax else ""
 wheels = sorted(os.listdir(os.path.join(os.path.dirname(path), "wheels")))
-extra += "platforms = [" + ", ".join(f"\"{p}\"" for p in platforms.split(",")) + "]\n"
-extra += "wheels = [\n" + "".join(f'  "./wheels/{w}",\n' for w in wheels) + "]\n"
+if platforms:  # else: no wheels, every platform (the gpu-module zip)
+    extra += "platforms = [" + ", ".join(f"\"{p}\"" for p in platforms.split(",")) + "]\n"
+    extra += "wheels = [\n" + "".join(f'  "./wheels/{w}",\n' for w in wheels) + "]\n"
 text = text.replace('\nlicense = ', "\n" + extra + "\nlicense = ", 1)
 open(path, "w", encoding="utf-8").write(text)
 PY
@@ -111,9 +118,11 @@ PY
 
 VERSION=$(sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml)
 if [ -n "$CUSTOM_PY" ]; then
-    build_line "$CUSTOM_PY" "$CUSTOM_MIN" "$CUSTOM_MAX" "aov-$VERSION-python$CUSTOM_PY-blender$CUSTOM_MIN"
+    if [ "$CUSTOM_PY" = none ]; then name="aov-$VERSION-gpu-blender$CUSTOM_MIN"; else name="aov-$VERSION-python$CUSTOM_PY-blender$CUSTOM_MIN"; fi
+    build_line "$CUSTOM_PY" "$CUSTOM_MIN" "$CUSTOM_MAX" "$name"
 else
     build_line 3.11 4.2.0 5.1.0 "aov-$VERSION-python3.11"
     build_line 3.13 4.2.0 "" "aov-$VERSION-python3.13"
     build_line 3.14 4.2.0 "" "aov-$VERSION-python3.14"
+    build_line none 5.2.0 "" "aov-$VERSION-gpu"
 fi

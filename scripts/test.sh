@@ -25,4 +25,4 @@ AOV_STRICT=0 AOV_SKIPPED_LOG="" PYTHONPATH=tests/without_bpy \
     .venv/bin/python -m pytest -q tests -m "not e2e and not slow" -p no:cacheprovider "$@"
 .venv/bin/python -m pytest -q tests -m e2e "$@"
 bash scripts/setup_venv313.sh
-.venv313/bin/python -m pytest -q tests/test_addon.py tests/test_extract.py tests/test_batch.py "$@"
+.venv313/bin/python -m pytest -q tests/test_addon.py tests/test_extract.py tests/test_batch.py tests/test_gpu_path.py "$@"

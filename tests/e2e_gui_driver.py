@@ -82,8 +82,11 @@ def setup_camera():
 
 
 def check_camera():
+    import importlib
     assert "AOV Camera" in bpy.data.images, "no camera image"
     save_image("AOV Camera", WORK / "gui_camera.npy")
+    prefs = importlib.import_module(report["addon_module"][0] + ".aov_addon.blender.preferences")
+    report["camera_backend"] = prefs.last_renderer["backend"]  # "gpu": Blender's gpu module ran it
 
 
 def setup_cancel():

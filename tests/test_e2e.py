@@ -248,18 +248,17 @@ def start_xvfb():
         return xvfb, ":" + pipe.readline().strip()
 
 
-def test_gui_modal_bakes_cancel_and_screenshot(installed):
-    from aov_addon.core import image_io
-
+def run_gui_driver(gui_dir: Path, env=None) -> tuple:
+    """(the driver's report, Blender's output, the screenshot's xwd process) of
+    tests/e2e_gui_driver.py in this Blender's UI under Xvfb."""
     xvfb, display = start_xvfb()
-    gui_dir = WORK / "gui"
     shutil.rmtree(gui_dir, ignore_errors=True)
     gui_dir.mkdir(parents=True)
     blender = None
     try:
         blender = in_root("blender", "--enable-event-simulate", "-p", "0", "0", "1600", "900",
                           SAMPLES / "boxes.blend", "--python", ROOT / "tests" / "e2e_gui_driver.py", "--",
-                          gui_dir, env={"DISPLAY": display}, background=True)
+                          gui_dir, env={"DISPLAY": display, **(env or {})}, background=True)
         deadline = time.time() + 900
         while not (gui_dir / "gui.json").exists():
             assert blender.poll() is None, blender.stdout.read()
@@ -274,8 +273,16 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
             blender.kill()
         xvfb.terminate()
         xvfb.wait(30)
-    report = json.loads((gui_dir / "gui.json").read_text())
+    return json.loads((gui_dir / "gui.json").read_text()), output, shot
+
+
+def test_gui_modal_bakes_cancel_and_screenshot(installed):
+    from aov_addon.core import image_io
+
+    gui_dir = WORK / "gui"
+    report, output, shot = run_gui_driver(gui_dir)
     assert report["errors"] == [], "\n".join(report["errors"]) + output[-6000:]
+    assert report["camera_backend"] != "gpu"  # the zip with wheels: moderngl (--device auto)
     assert not python_errors(output), output
     steps = {s["label"]: s for s in report["steps"]}
     assert steps["camera"]["invoke"] == ["RUNNING_MODAL"] and steps["cancel"]["invoke"] == ["RUNNING_MODAL"]
@@ -299,8 +306,83 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
         shutil.copyfile(gui_dir / "panel.png", docs / "panel.png")
 
 
+GPU_HOME = HOME + "-gpu"  # the wheel-free zip's own preferences and extensions
+
+
+def test_the_wheel_free_zip_bakes_on_blenders_gpu_module(installed, blender_root):
+    """sid's Blender 5.2 (gpu.init() in background): the wheel-free zip installs, each target's
+    `-b -c aov bake` runs on Blender's gpu module (gl_path), on its OpenGL and its Vulkan backend
+    (lavapipe), and equals the pip bpy's moderngl bake, and the UI's modal bakes run there too. trixie's 4.3 (no gpu.init()): --device gpu says why in
+    one line and writes nothing."""
+    if _suite["name"] == "trixie":
+        proc = in_root("blender", "-b", SAMPLES / "boxes.blend", "-c", "aov", "bake", "--device", "gpu",
+                       "--width", "8", "--height", "8", "--out", WORK / "gpu.exr", check=False)
+        assert proc.returncode == 2 and not (WORK / "gpu.exr").exists()
+        assert "aov: error: --device gpu cannot run here: Blender 4.3" in proc.stderr.strip().splitlines()[-1]
+        return
+    home = blender_root / GPU_HOME.lstrip("/")
+    shutil.rmtree(home, ignore_errors=True)
+    home.mkdir(parents=True)
+    env = {"AOV_HOME": GPU_HOME}
+    try:
+        build = subprocess.run(["bash", str(ROOT / "scripts" / "build_extension.sh"), "--python", "none",
+                                "--blender-min", "5.2.0", "--out", str(WORK)], cwd=ROOT,
+                               capture_output=True, text=True, timeout=900)
+        assert build.returncode == 0, build.stderr[-4000:]
+        zip_path = Path(build.stdout.strip().splitlines()[-1])
+        proc = in_root("blender", "-b", "--command", "extension", "install-file", "--enable",
+                       "-r", "user_default", zip_path, env=env)
+        assert "Installed" in proc.stdout + proc.stderr
+        scene = WORK / "uv_scene_gpu.blend"
+        subprocess.run([sys.executable, "-c", UV_SCENE, str(scene)], check=True, capture_output=True, timeout=300)
+        for name, args in (("camera", ["--delta", "1.0", "--width", "48", "--height", "32"]),
+                           ("texture", ["--delta", "1.0", "--target", "texture", "--objects", "Box", "--size", "32"])):
+            pip_bake(WORK / f"pip_gpu_{name}.exr", scene, *args)
+            expected = read_image(WORK / f"pip_gpu_{name}.exr")
+            images = {}
+            for backend in ("opengl", "vulkan"):  # Blender's GPU backends (Vulkan: Mesa's lavapipe)
+                out = WORK / f"gpu_{name}_{backend}.exr"
+                proc = in_root("blender", "-b", "--gpu-backend", backend, scene, "-c", "aov", "bake", *args,
+                               "--out", out, env=env)
+                assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
+                report = json.loads(proc.stdout.strip().splitlines()[-1])
+                assert report["gl_path"] == "gpu" and f"(Blender gpu module, {backend.upper()})" in report["gl_renderer"]
+                images[backend] = got = read_image(out)
+                assert got.shape == expected.shape and np.abs(got - expected).max() <= TOLERANCE, (name, backend)
+            assert np.abs(images["vulkan"] - images["opengl"]).max() <= claims.limit("gpu_path_vulkan"), name
+        vert_args = ["--delta", "1.0", "--target", "vertex", "--objects", "Floor,Box"]
+        for backend in ("opengl", "vulkan"):
+            proc = in_root("blender", "-b", "--gpu-backend", backend, scene, "-c", "aov", "bake", *vert_args,
+                           "--save", WORK / f"gpu_vertex_{backend}.blend", env=env)
+            assert json.loads(proc.stdout.strip().splitlines()[-1])["gl_path"] == "gpu"
+        subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(scene), *vert_args, "--save",
+                        str(WORK / "pip_gpu_vertex.blend")], cwd=ROOT, check=True, capture_output=True, timeout=600)
+        dump = WORK / "gpu_vertex.npz"
+        subprocess.run([sys.executable, "-c", DUMP_ATTRIBUTE, "--", *(str(WORK / f"{who}_vertex{tail}.blend")
+                        for who, tail in (("gpu", "_opengl"), ("gpu", "_vulkan"), ("pip_gpu", ""))), str(dump)],
+                       check=True, capture_output=True, timeout=300)
+        values = np.load(dump)
+        for name in ("Floor", "Box"):
+            gl, vk, pip = (values[f"{i}_{name}"] for i in range(3))
+            assert np.abs(gl - pip).max() <= TOLERANCE and np.abs(vk - gl).max() <= claims.limit("gpu_path_vulkan")
+        # the UI: the modal bakes on the gpu module (steps on the main thread between redraws)
+        gui, output, _shot = run_gui_driver(WORK / "gui_gpu", env=env)
+        assert gui["errors"] == [], "\n".join(gui["errors"]) + output[-6000:]
+        assert not python_errors(output), output
+        assert gui["camera_backend"] == "gpu"
+        steps = {s["label"]: s for s in gui["steps"]}
+        assert steps["cancel"]["invoke"] == ["RUNNING_MODAL"] and "seconds" in steps["cancel"]
+        reference = WORK / "pip_gui_camera_gpu.exr"
+        pip_bake(reference, SAMPLES / "boxes.blend", "--delta", "1.0", "--falloff", "linear",
+                 "--width", "64", "--height", "36")
+        assert np.abs(np.load(WORK / "gui_gpu" / "gui_camera.npy") - read_image(reference)).max() <= TOLERANCE
+    finally:
+        shutil.rmtree(home, ignore_errors=True)
+
+
 def test_every_python_line_has_a_validated_zip(tmp_path):
-    """scripts/build_extension.sh with no arguments: the 3.11, 3.13 and 3.14 zips, each validated
+    """scripts/build_extension.sh with no arguments: the 3.11, 3.13 and 3.14 zips and the wheel-free
+    one, each validated
     by Blender's `extension validate`, with wheels of its own Python for every platform it lists
     (3.14 lists no macOS x86_64: moderngl has no cp314 wheel there)."""
     import zipfile
@@ -308,7 +390,13 @@ def test_every_python_line_has_a_validated_zip(tmp_path):
                            cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert build.returncode == 0, build.stderr[-4000:]
     zips = [Path(line) for line in build.stdout.split()]
-    assert [z.name.rsplit("-", 1)[-1] for z in zips] == ["python3.11.zip", "python3.13.zip", "python3.14.zip"]
+    assert [z.name.rsplit("-", 1)[-1] for z in zips] == ["python3.11.zip", "python3.13.zip", "python3.14.zip",
+                                                         "gpu.zip"]
+    with zipfile.ZipFile(zips.pop()) as archive:  # the wheel-free one: every platform, Blender 5.2+
+        manifest = archive.read("blender_manifest.toml").decode()
+        assert not [n for n in archive.namelist() if n.endswith(".whl")]
+    assert "platforms" not in manifest and "wheels" not in manifest
+    assert 'blender_version_min = "5.2.0"' in manifest
     tags = {"linux-x64": "x86_64", "windows-x64": "win_amd64", "macos-arm64": "arm64", "macos-x64": "macosx_10"}
     for z in zips:
         with zipfile.ZipFile(z) as archive:

@@ -36,45 +36,13 @@ import numpy as np
 from mathutils import Matrix
 
 from ..core import gpu_preview as core
-from ..core import shader_source, upsample
+from . import gpu_gl
+from ..core import upsample
 from ..core.tolerance import TOL
 
-TYPES = {"float": "FLOAT", "vec2": "VEC2", "vec3": "VEC3", "vec4": "VEC4", "mat3": "MAT3",
-         "mat4": "MAT4", "int": "INT", "ivec2": "IVEC2", "ivec3": "IVEC3", "ivec4": "IVEC4",
-         "uint": "UINT", "bool": "BOOL"}
-INTERPOLATION = {"smooth": "smooth", "flat": "flat", "noperspective": "no_perspective"}
-
-
 def create_shader(name: str, vertex: str, fragment: str):
-    """A GPUShader from two #version-free sources whose interface is declared in the GLSL."""
-    vbody, vdecl = shader_source.split_interface(vertex)
-    fbody, fdecl = shader_source.split_interface(fragment)
-    info = gpu.types.GPUShaderCreateInfo()
-    samplers, constants = [], set()
-    for d in vdecl + fdecl:
-        if d.kind == "sampler" and d.name not in samplers:
-            if d.type != "sampler2D":
-                raise shader_source.ShaderSourceError(f"{name}: sampler type {d.type} not handled")
-            info.sampler(len(samplers), "FLOAT_2D", d.name)
-            samplers.append(d.name)
-        elif d.kind == "uniform" and d.name not in constants:
-            info.push_constant(TYPES[d.type], d.name, d.size)
-            constants.add(d.name)
-    for slot, d in enumerate(x for x in vdecl if x.kind == "in"):
-        info.vertex_in(slot, TYPES[d.type], d.name)
-    varyings = [d for d in vdecl if d.kind == "out"]
-    interface = None
-    if varyings:
-        interface = gpu.types.GPUStageInterfaceInfo(f"aov_{name}_iface")
-        for d in varyings:
-            getattr(interface, INTERPOLATION[d.interpolation])(TYPES[d.type], d.name)
-        info.vertex_out(interface)
-    for d in fdecl:
-        if d.kind == "out":
-            info.fragment_out(d.location or 0, TYPES[d.type], d.name)
-    info.vertex_source(vbody)
-    info.fragment_source(fbody)
-    return gpu.shader.create_from_info(info)
+    """A GPUShader of two #version-free sources (``gpu_gl.create_shader``)."""
+    return gpu_gl.create_shader(name, vertex, fragment)[0]
 
 
 def _texture(size, fmt, data=None):

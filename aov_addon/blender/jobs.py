@@ -175,21 +175,26 @@ def open_scene(path: Path, frame: int | None):
     return scene
 
 
-def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, progress=None) -> dict:
-    """The command line's bake of one scene file and frame; returns the JSON report."""
-    from ..core.gl_context import create_context, renderer_string
+def bake_file(path: Path, frame: int | None, kernel: KernelOptions, target, progress=None,
+              device: str = "auto") -> dict:
+    """The command line's bake of one scene file and frame on the GL path ``device`` chooses
+    (``gl_device.resolve``); returns the JSON report."""
+    from ..core.gl_context import renderer_string
+    from . import gl_device
 
     scene = open_scene(path, frame)
     start = time.perf_counter()
     every = kernel.every_settings(scene_delta(scene) if kernel.delta is None else None)
     settings = every[0]
+    path_name = gl_device.resolve(device, target.kind, settings.compensation)
     job = prepare(bpy.context, target, every if len(every) > 1 else settings)
-    ctx = create_context()
+    ctx = gl_device.create(path_name)
     try:
         stats = run(job, ctx, progress)
         gl_renderer = renderer_string(ctx)
     finally:
         ctx.release()
+    job.report["gl_path"] = path_name
     if getattr(target, "save", None) is not None:
         if target.kind == "texture" and target.image is not None:
             bpy.data.images[target.image].use_fake_user = True  # else dropped on save: nothing uses it yet

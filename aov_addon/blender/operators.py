@@ -7,7 +7,8 @@ background mode (and from scripts with EXEC) the same operator blocks.
 
 The bake's three parts (``core.prepared``): ``prepare`` on the main thread reads the panel's
 properties once (``scene_options``) and Blender data, and checks everything; ``make_steps(ctx)``
-runs on ``core.worker.BakeWorker``'s thread with its own GL context; ``apply(result)`` on the main
+runs on ``core.worker.BakeWorker``'s thread with its own GL context (moderngl), or on the main
+thread in slices from the timer (``SteppedBake``: Blender's gpu module, ``gl_device``); ``apply(result)`` on the main
 thread is the only part that changes Blender data, so a cancelled or failed bake leaves the scene
 as it was, and the one undo step the operator pushes on FINISHED holds the whole result.
 """
@@ -19,13 +20,15 @@ from dataclasses import replace
 import bpy
 
 from ..core.errors import AOVError, BakeCancelled
-from ..core.worker import BakeWorker
-from . import jobs
-from .preferences import last_renderer, preferences
+from ..core.worker import BakeWorker, SteppedBake
+from . import gl_device, jobs
+from .preferences import device_preference, last_renderer, preferences
 from .scene_options import camera_view_from_scene, every_settings_from_scene, settings_from_scene, target_from_scene
 
 # the workers of running bakes, so that unregister can stop them
 _running: set = set()
+# seconds of a gpu-module bake's steps per timer event (0.1 s apart): the UI stays responsive
+TIMER_BUDGET = 0.05
 
 
 def bake_running() -> bool:
@@ -68,8 +71,17 @@ class _BakeOperator:
         except AOVError as error:  # settings, targets, images, the scene's data: one sentence
             self.report({"ERROR"}, _sentence(error))
             return False
-        self._backend = backend
-        self._worker = BakeWorker(self._job.make_steps, backend=backend).start()
+        try:
+            path = gl_device.resolve(device_preference(context), self._job.label,
+                                     settings_from_scene(context.scene).compensation)
+        except AOVError as error:
+            self.report({"ERROR"}, _sentence(error))
+            return False
+        self._backend = backend if path == "moderngl" else "gpu"
+        if path == "gpu":  # Blender's gpu module: the steps run on this (the main) thread
+            self._worker = SteppedBake(self._job.make_steps, lambda: gl_device.create("gpu")).start()
+        else:
+            self._worker = BakeWorker(self._job.make_steps, backend=backend).start()
         _running.add(self._worker)
         return True
 
@@ -144,6 +156,7 @@ class _BakeOperator:
             self.report({"WARNING"}, f"AOV {self._job.label} bake cancelled; nothing was changed")
             return {"CANCELLED"}
         if event.type == "TIMER":
+            self._worker.advance(TIMER_BUDGET)
             if self._worker.done:
                 self._end_modal(context)
                 return self._finish(context)

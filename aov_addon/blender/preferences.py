@@ -36,8 +36,21 @@ def backend_name(choice: str) -> str:
     return choice
 
 
+DEVICE_ITEMS = [
+    ("AUTO", "Automatic", "moderngl where this install has it (the zips with wheels), else Blender's "
+     "own gpu module"),
+    ("GPU", "Blender GPU Module", "Blender's own GPU context (no wheels); the bake's steps run on the "
+     "main thread between redraws; the Union rule's camera pass goes through the gather"),
+    ("MODERNGL", "moderngl", "A standalone OpenGL 4.1 context on a thread of the bake's own"),
+]
+
+
 class AOVPreferences(bpy.types.AddonPreferences):
     bl_idname = ADDON_ID
+
+    device: EnumProperty(
+        name="Bake Device", items=DEVICE_ITEMS, default="AUTO",
+        description="Which GL path bakes run on (the command line's --device)")
 
     backend: EnumProperty(
         name="GL Context", items=backend_items(),
@@ -51,6 +64,7 @@ class AOVPreferences(bpy.types.AddonPreferences):
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
+        layout.prop(self, "device")
         layout.prop(self, "backend")
         layout.prop(self, "memory_limit_mb")
         row = layout.row()
@@ -70,6 +84,14 @@ def preferences(context=None):
     return backend_name(prefs.backend), int(prefs.memory_limit_mb) * 2**20
 
 
+def device_preference(context=None) -> str:
+    """'auto', 'gpu' or 'moderngl' (``gl_device.resolve``), 'auto' without the add-on's preferences."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(ADDON_ID)
+    prefs = addon.preferences if addon is not None else None
+    return "auto" if prefs is None else prefs.device.lower()
+
+
 class AOV_OT_check_gpu(bpy.types.Operator):
     """Create a GL context the way bakes do and show its renderer"""
     bl_idname = "aov.check_gpu"
@@ -77,9 +99,19 @@ class AOV_OT_check_gpu(bpy.types.Operator):
     bl_options = {"INTERNAL"}
 
     def execute(self, context):
-        from ..core.worker import BakeWorker
+        from ..core.worker import BakeWorker, SteppedBake
+        from . import gl_device
         backend, _limit = preferences(context)
-        worker = BakeWorker(lambda ctx: iter(()), backend=backend, name="aov-check-gpu").start()
+        try:
+            path = gl_device.resolve(device_preference(context))
+        except gl_device.DeviceError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        if path == "gpu":
+            backend = "gpu"
+            worker = SteppedBake(lambda ctx: iter(()), lambda: gl_device.create("gpu")).start()
+        else:
+            worker = BakeWorker(lambda ctx: iter(()), backend=backend, name="aov-check-gpu").start()
         try:
             worker.wait()
         except Exception as error:

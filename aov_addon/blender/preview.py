@@ -257,6 +257,27 @@ def _camera(context, region, rv3d):
                                 region.width, region.height, clip_end=_clip_end(context, rv3d))
 
 
+def _gather_preview(context, region, rv3d, soup, settings):
+    """(R32F GPUTexture in GL row order, stats) of the view by the camera bake's pass on Blender's
+    gpu module (``gpu_gl``: its G-buffer's receivers through the gather), every pixel computed:
+    the Union preview where moderngl is not installed."""
+    import gpu
+
+    from ..core.camera_pass import CameraPassRenderer
+    from .gpu_gl import GpuContext, float_buffer
+    t0 = time.perf_counter()
+    cam = _camera(context, region, rv3d)
+    ctx = GpuContext()
+    try:
+        result = CameraPassRenderer(ctx).render(soup, cam, settings)
+    finally:
+        ctx.release()
+    rows = np.ascontiguousarray(result.accessibility[::-1], dtype=np.float32)
+    texture = gpu.types.GPUTexture((region.width, region.height), format="R32F", data=float_buffer(rows))
+    return texture, {"seconds": time.perf_counter() - t0, "path": "gpu-gather",
+                     "pixels": region.width * region.height}
+
+
 def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
     """Compute the view through the gpu module into state; False where the gpu path cannot run
     (the reason printed once, then the worker computes it)."""
@@ -265,7 +286,9 @@ def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
     if context.scene.aov.preview_path != "GPU" or _gpu_failed:
         return False
     why = core_gpu.supported(settings)
-    if why:
+    from . import gl_device
+    by_gather = bool(why) and not gl_device.has_moderngl()
+    if why and not by_gather:
         if stats["gpu_fallback"] != why:
             stats["gpu_fallback"] = why
             print(f"AOV preview: {why}")
@@ -278,10 +301,13 @@ def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
         soup = _scene_soup(context)
         # a δ far beyond the scene runs as the camera pass runs it (settings.for_extent)
         settings = for_extent(settings, extent_of(soup.positions[soup.valid]))
-        frame = core_gpu.prepare(soup, np.array(rv3d.view_matrix),
-                                 np.array(rv3d.window_matrix), region.width, region.height, settings,
-                                 clip_end=_clip_end(context, rv3d))
-        texture, result_stats = _gpu_renderer.render(frame, settings, scale)
+        if by_gather:  # no moderngl (the wheel-free zip): the bake's camera pass on the gpu module
+            texture, result_stats = _gather_preview(context, region, rv3d, soup, settings)
+        else:
+            frame = core_gpu.prepare(soup, np.array(rv3d.view_matrix),
+                                     np.array(rv3d.window_matrix), region.width, region.height, settings,
+                                     clip_end=_clip_end(context, rv3d))
+            texture, result_stats = _gpu_renderer.render(frame, settings, scale)
     except Exception as error:  # e.g. a shader this GPU backend does not build: use the worker
         _gpu_failed = f"{type(error).__name__}: {error}"
         stats["gpu_fallback"] = _gpu_failed

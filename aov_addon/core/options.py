@@ -20,6 +20,9 @@ from .kernel import DEFAULT_NODES
 from .settings import DEFAULT_COMPENSATION, BakeSettings
 
 TARGETS = ("camera", "vertex", "texture")
+# the GL paths a bake can run on (blender/gl_device.py): Blender's gpu module, a standalone
+# moderngl context, or auto (moderngl where installed, else gpu)
+DEVICES = ("auto", "gpu", "moderngl")
 
 
 @dataclass(frozen=True)

@@ -138,7 +138,7 @@ def split_interface(source: str) -> tuple[str, list[Declaration]]:
         size = found.group("size") or "0"
         size = int(defined.get(size, size)) if not size.isdigit() else int(size)
         kind = qualifier[-1]
-        if kind == "uniform" and found.group("type").startswith("sampler"):
+        if kind == "uniform" and re.match(r"[iu]?sampler", found.group("type")):
             kind = "sampler"
         location = found.group("location")
         decls.append(Declaration(kind, found.group("type"), found.group("name"),

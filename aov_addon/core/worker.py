@@ -20,7 +20,7 @@ from .gl_context import create_context, renderer_string
 from .progress import eta_text
 from .steps import drive
 
-__all__ = ["BakeCancelled", "BakeWorker"]
+__all__ = ["BakeCancelled", "BakeWorker", "SteppedBake"]
 
 
 class BakeWorker:
@@ -59,6 +59,9 @@ class BakeWorker:
     def _set_progress(self, fraction, text):
         with self._lock:
             self.fraction, self.text = float(fraction), str(text)
+
+    def advance(self, _budget: float = 0.0) -> None:
+        """Nothing: the worker's thread advances the work (``SteppedBake`` shares this interface)."""
 
     # -- the caller's thread -----------------------------------------------------------------
     def start(self) -> "BakeWorker":
@@ -106,3 +109,83 @@ class BakeWorker:
         if self.cancelled:
             raise BakeCancelled("the bake was cancelled")
         return self.result
+
+
+class SteppedBake:
+    """``BakeWorker``'s interface for work that must run on the caller's thread (Blender's gpu
+    module belongs to its main thread): ``advance(budget)`` runs steps for about ``budget``
+    seconds (a modal operator's timer calls it), ``join`` runs them to the end. ``make_context()``
+    gives the GL context, released at the end in every case."""
+
+    def __init__(self, make_steps, make_context, renderer_string=renderer_string):
+        self._make_steps, self._make_context = make_steps, make_context
+        self._renderer_string = renderer_string
+        self._ctx = self._steps = None
+        self.fraction, self.text = 0.0, "starting"
+        self.result = None
+        self.error: BaseException | None = None
+        self.cancelled = False
+        self.done = False
+        self.gl_renderer = ""
+        self.started_at = 0.0
+        self.seconds = 0.0
+
+    def start(self) -> "SteppedBake":
+        self.started_at = time.perf_counter()
+        try:
+            self._ctx = self._make_context()
+            self.gl_renderer = self._renderer_string(self._ctx)
+            self._steps = self._make_steps(self._ctx)
+        except BaseException as error:
+            self._end(error=error)
+        return self
+
+    def advance(self, budget: float = 0.05) -> None:
+        """Run steps until ``budget`` seconds have passed or the work ends."""
+        until = time.perf_counter() + budget
+        while not self.done:
+            try:
+                self.fraction, self.text = next(self._steps)
+            except StopIteration as stop:
+                self.result = stop.value
+                self._end()
+            except BaseException as error:
+                self._end(error=error)
+            if time.perf_counter() >= until:
+                return
+
+    def _end(self, error: BaseException | None = None, cancelled: bool = False) -> None:
+        self.error, self.cancelled = error, cancelled
+        try:
+            if self._steps is not None:
+                self._steps.close()  # a generator closed early releases what it made
+        finally:
+            self._steps = None
+            if self._ctx is not None:
+                self._ctx.release()
+                self._ctx = None
+            self.done = True
+            self.seconds = time.perf_counter() - self.started_at
+
+    def progress(self) -> tuple[float, str]:
+        return self.fraction, self.text
+
+    def status_text(self) -> str:
+        return BakeWorker.status_text(self)
+
+    def cancel(self, timeout: float | None = None) -> None:
+        if not self.done:
+            self._end(cancelled=True)
+
+    def join(self, timeout: float | None = None) -> None:
+        while not self.done:
+            self.advance(1.0)
+
+    def wait(self, progress=None, interval: float = 0.05):
+        while not self.done:
+            self.advance(interval)
+            if progress is not None:
+                progress(*self.progress())
+        return self.outcome()
+
+    outcome = BakeWorker.outcome

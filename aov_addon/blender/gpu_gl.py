@@ -1,0 +1,462 @@
+"""A moderngl-shaped GL context over Blender's ``gpu`` module: the bake's renderers run on it
+unchanged (the gather, the texel G-buffer, the camera pass's G-buffer), on Blender's own GPU
+context, with no compiled wheels.
+
+Only what those renderers call exists here (programs, vertex buffers, float and integer textures,
+framebuffers, depth test, the two blend modes they use, scissor); anything else raises
+``GpuPathUnsupported`` with the reason. What the gpu module lacks, and how each use is met:
+
+- No integer texture uploads (``GPUTexture`` takes only FLOAT buffers): an integer table's bits
+  are uploaded as an RGBA32F texture and copied into the integer texture by a draw that reads
+  them back as ints (``floatBitsToInt``); bits, NaN patterns included, survive both steps.
+- No image atomics with memory barriers, no depth clamp, no per-instance attributes: the camera
+  pass sees ``version_code`` 410 and sends its G-buffer's receivers through the gather, as it
+  does on GL 4.1 (``camera_pass.UNION_ATOMICS_GL``); its prism pass is not available here.
+- Declarations come from the GLSL (``shader_source.split_interface``) and go to
+  ``GPUShaderCreateInfo``; a program's uniforms are set at draw time (push constants).
+
+Every object's GPU memory is Blender's; ``release`` drops the references. Runs on Blender's main
+thread only (the gpu module's context is the UI's, or the one ``gpu.init()`` makes in background).
+"""
+from __future__ import annotations
+
+import re
+import struct
+
+import gpu
+import numpy as np
+
+from ..core import shader_source
+from ..core.errors import AOVError
+
+TYPES = {"float": "FLOAT", "vec2": "VEC2", "vec3": "VEC3", "vec4": "VEC4", "mat3": "MAT3",
+         "mat4": "MAT4", "int": "INT", "ivec2": "IVEC2", "ivec3": "IVEC3", "ivec4": "IVEC4",
+         "uint": "UINT", "uvec2": "UVEC2", "uvec3": "UVEC3", "uvec4": "UVEC4", "bool": "BOOL"}
+SAMPLERS = {"sampler2D": "FLOAT_2D", "isampler2D": "INT_2D", "usampler2D": "UINT_2D",
+            "sampler2DArray": "FLOAT_2D_ARRAY", "usampler2DArray": "UINT_2D_ARRAY"}
+INTERPOLATION = {"smooth": "smooth", "flat": "flat", "noperspective": "no_perspective"}
+FORMATS = {("f4", 1): "R32F", ("f4", 2): "RG32F", ("f4", 4): "RGBA32F", ("i4", 1): "R32I",
+           ("i4", 2): "RG32I", ("i4", 4): "RGBA32I", ("u4", 1): "R32UI", ("u4", 2): "RG32UI",
+           ("u4", 4): "RGBA32UI"}
+DEPTH_TESTS = {"<": "LESS", "<=": "LESS_EQUAL", ">": "GREATER", ">=": "GREATER_EQUAL"}
+
+
+class GpuPathUnsupported(AOVError, RuntimeError):
+    """What a bake asked of the gpu module that it cannot do (the moderngl path can)."""
+
+
+def create_shader(name: str, vertex: str, fragment: str):
+    """A GPUShader from two sources (``shader_source.load``; any #version is dropped) whose
+    interface is declared in the GLSL. Returns (shader, the vertex stage's declarations, the
+    fragment stage's)."""
+    vbody, vdecl = shader_source.split_interface(vertex)
+    fbody, fdecl = shader_source.split_interface(fragment)
+    info = gpu.types.GPUShaderCreateInfo()
+    samplers, constants = [], set()
+    for d in vdecl + fdecl:
+        if d.kind == "sampler" and d.name not in samplers:
+            if d.type not in SAMPLERS:
+                raise shader_source.ShaderSourceError(f"{name}: sampler type {d.type} not handled")
+            info.sampler(len(samplers), SAMPLERS[d.type], d.name)
+            samplers.append(d.name)
+        elif d.kind == "uniform" and d.name not in constants:
+            info.push_constant(TYPES[d.type], d.name, d.size)
+            constants.add(d.name)
+    for slot, d in enumerate(x for x in vdecl if x.kind == "in"):
+        info.vertex_in(slot, TYPES[d.type], d.name)
+    varyings = [d for d in vdecl if d.kind == "out"]
+    if varyings:
+        interface = gpu.types.GPUStageInterfaceInfo(f"aov_{name}_iface")
+        for d in varyings:
+            getattr(interface, INTERPOLATION[d.interpolation])(TYPES[d.type], d.name)
+        info.vertex_out(interface)
+    for d in fdecl:
+        if d.kind == "out":
+            info.fragment_out(d.location or 0, TYPES[d.type], d.name)
+    info.vertex_source(vbody)
+    info.fragment_source(fbody)
+    return gpu.shader.create_from_info(info), vdecl, fdecl
+
+
+def float_buffer(values) -> "gpu.types.Buffer":
+    """A FLOAT gpu Buffer of ``values``' bytes (any 4-byte dtype: its bits, unchanged)."""
+    flat = np.ascontiguousarray(values).reshape(-1)
+    if flat.dtype.itemsize != 4:
+        raise ValueError(f"4-byte values expected, got {flat.dtype}")
+    flat = flat.view(np.float32)
+    return gpu.types.Buffer("FLOAT", flat.size, flat)
+
+
+class _Uniform:
+    """``program[name]``: ``.value`` (a number, a tuple, a sampler's unit) or ``.write(bytes)``."""
+
+    def __init__(self, program: "Program", declaration):
+        self._program, self.declaration = program, declaration
+
+    @property
+    def value(self):
+        return self._program.values.get(self.declaration.name)
+
+    @value.setter
+    def value(self, value):
+        self._program.values[self.declaration.name] = value
+
+    def write(self, data: bytes) -> None:
+        kind = "i" if self.declaration.type.startswith(("int", "ivec", "bool")) else "f"
+        self._program.values[self.declaration.name] = struct.unpack(f"{len(data) // 4}{kind}", data)
+
+
+class Program:
+    """A GPUShader and the values of its uniforms (applied when a vertex array draws)."""
+
+    def __init__(self, vertex: str, fragment: str, name: str = "aov"):
+        self.shader, vdecl, fdecl = create_shader(name, vertex, fragment)
+        self._declared = {d.name: d for d in vdecl + fdecl if d.kind in ("uniform", "sampler")}
+        self.inputs = [d for d in vdecl if d.kind == "in"]
+        self.values: dict = {}
+
+    def __getitem__(self, name: str) -> _Uniform:
+        if name not in self._declared:
+            raise KeyError(name)
+        return _Uniform(self, self._declared[name])
+
+    def get(self, name: str, default=None):
+        return self[name] if name in self._declared else default
+
+    def apply(self, units: dict) -> None:
+        """Bind the shader and set every uniform given a value (samplers: the texture on their unit)."""
+        shader = self.shader
+        shader.bind()
+        for name, value in self.values.items():
+            d = self._declared[name]
+            if d.kind == "sampler":
+                if value not in units:
+                    raise GpuPathUnsupported(f"no texture on unit {value} for sampler {name}")
+                shader.uniform_sampler(name, units[value].gpu)
+            elif d.size:
+                values = np.asarray(value, dtype=np.float32).reshape(-1)
+                shader.uniform_vector_float(shader.uniform_from_name(name), float_buffer(values), 1, len(values))
+            elif d.type.startswith(("int", "ivec", "bool", "uint", "uvec")):
+                shader.uniform_int(name, value if np.ndim(value) == 0 else tuple(int(v) for v in value))
+            else:
+                shader.uniform_float(name, float(value) if np.ndim(value) == 0 else tuple(float(v) for v in value))
+
+    def release(self) -> None:
+        self.shader = None
+
+
+class Buffer:
+    """Vertex data: the bytes, turned into a GPUVertBuf by the vertex array that reads them."""
+
+    def __init__(self, data: bytes):
+        self.data = bytes(data)
+
+    def release(self) -> None:
+        self.data = b""
+
+
+_LAYOUT = re.compile(r"^(\d+)([fx])(4)?$")
+
+
+def _parse_layout(layout: str) -> list:
+    """[(components, is_padding)] of a moderngl layout of 4-byte floats ('3f 3f 1f', '2f 5x4')."""
+    out = []
+    for part in layout.split():
+        found = _LAYOUT.match(part)
+        if not found:
+            raise GpuPathUnsupported(f"vertex layout {layout!r}: only float attributes (and padding) "
+                                     "are drawn on Blender's gpu module (per-instance data is not)")
+        count, kind = int(found.group(1)), found.group(2)
+        out.append((count if kind == "f" else int(found.group(1)), kind == "x"))
+    return out
+
+
+class VertexArray:
+    """A batch of TRIS from one interleaved float buffer (or no buffer: a full-screen triangle)."""
+
+    def __init__(self, ctx: "GpuContext", program: Program, content: list):
+        self._ctx, self.program = ctx, program
+        if not content:
+            fmt = gpu.types.GPUVertFormat()
+            fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
+            vbo = gpu.types.GPUVertBuf(fmt, 3)
+            vbo.attr_fill("aov_unused", [0.0, 0.0, 0.0])
+            self._batch, self.vertices = gpu.types.GPUBatch(type="TRIS", buf=vbo), 3
+            return
+        if len(content) != 1:
+            raise GpuPathUnsupported("one vertex buffer per vertex array on Blender's gpu module")
+        buffer, layout, *names = content[0]
+        parts = _parse_layout(layout)
+        stride = sum(count for count, _pad in parts)
+        data = np.frombuffer(buffer.data, dtype=np.float32).reshape(-1, stride)
+        declared = {d.name for d in program.inputs}
+        fmt, columns, at = gpu.types.GPUVertFormat(), [], 0
+        names = iter(names)
+        for count, pad in parts:
+            if not pad:
+                name = next(names)
+                if name in declared:
+                    fmt.attr_add(id=name, comp_type="F32", len=count, fetch_mode="FLOAT")
+                    columns.append((name, at, count))
+            at += count
+        self.vertices = len(data)
+        vbo = gpu.types.GPUVertBuf(fmt, max(1, len(data)))
+        for name, start, count in columns:
+            column = np.ascontiguousarray(data[:, start:start + count])
+            vbo.attr_fill(name, column if count > 1 else column.reshape(-1))
+        self._batch = gpu.types.GPUBatch(type="TRIS", buf=vbo)
+
+    def render(self, mode=None, vertices: int | None = None, instances: int = 1) -> None:
+        if instances != 1:
+            raise GpuPathUnsupported("instanced draws are not available on Blender's gpu module path")
+        if self.vertices:
+            self._ctx.draw(self.program, self._batch)
+
+    def release(self) -> None:
+        self._batch = None
+
+
+class Texture:
+    """A GPUTexture; ``read()`` gives its texels' bytes (rows bottom to top), as moderngl does."""
+
+    def __init__(self, ctx: "GpuContext", gpu_texture, size: tuple, components: int, dtype: str):
+        self._ctx = ctx
+        self.gpu, self.size, self.components, self.dtype = gpu_texture, tuple(size), components, dtype
+        self.filter = None
+
+    def use(self, location: int = 0) -> None:
+        self._ctx.units[location] = self
+
+    def read(self) -> bytes:
+        w, h = self.size
+        if self.dtype in ("i4", "u4"):  # the gpu module reads integer textures wrongly: via floats
+            return self._ctx.read_bits(self)
+        data = np.asarray(self.gpu.read(), dtype=np.float32)
+        return np.ascontiguousarray(data).reshape(h, w, -1).tobytes()
+
+    def release(self) -> None:
+        self.gpu = None
+
+
+class Framebuffer:
+    """A GPUFrameBuffer with moderngl's per-framebuffer state (viewport, scissor, depth mask)."""
+
+    def __init__(self, ctx: "GpuContext", colors: list, depth: Texture | None):
+        self._ctx, self.colors, self.depth = ctx, colors, depth
+        self.gpu = gpu.types.GPUFrameBuffer(depth_slot=depth.gpu if depth else None,
+                                            color_slots=tuple(t.gpu for t in colors))
+        size = (colors or [depth])[0].size
+        self.viewport = (0, 0, *size)
+        self.scissor = None
+        self.depth_mask = True
+
+    def use(self) -> None:
+        self._ctx.bound = self
+
+    def clear(self, red=0.0, green=0.0, blue=0.0, alpha=0.0, depth=None, viewport=None) -> None:
+        with self.gpu.bind():
+            gpu.state.viewport_set(*(viewport or self.viewport))
+            kwargs = {"color": (red, green, blue, alpha)} if self.colors else {}
+            if depth is not None and self.depth is not None:
+                gpu.state.depth_mask_set(True)
+                kwargs["depth"] = float(depth)
+            if viewport is not None:
+                gpu.state.scissor_test_set(True)
+                gpu.state.scissor_set(*viewport)
+            self.gpu.clear(**kwargs)
+            gpu.state.scissor_test_set(False)
+
+    def release(self) -> None:
+        self.gpu = None
+
+
+class GpuContext:
+    """The context the renderers are given (``ctx``): makes the objects above and draws them."""
+
+    TRIANGLES = "TRIS"
+    NEAREST, LINEAR = "nearest", "linear"
+    DEPTH_TEST, CULL_FACE, BLEND = 1, 2, 4
+    ZERO, ONE, SRC_COLOR = "zero", "one", "src_color"
+    FUNC_ADD = "add"
+    # below camera_pass.UNION_ATOMICS_GL: the union rule's camera pass runs through the gather
+    version_code = 410
+
+    def __init__(self):
+        self.units: dict = {}
+        self.bound: Framebuffer | None = None
+        self._flags = 0
+        self.blend_func = (self.ONE, self.ONE)
+        self.blend_equation = self.FUNC_ADD
+        self.depth_func = "<"
+        self.cull_face = "back"
+        self.front_face = "ccw"
+        self._programs: dict = {}
+        self._fullscreen = None
+
+    @property
+    def info(self) -> dict:
+        return {"GL_RENDERER": gpu.platform.renderer_get(),
+                "GL_VERSION": f"{gpu.platform.version_get()} (Blender gpu module, "
+                              f"{gpu.platform.backend_type_get()})"}
+
+    error = "GL_NO_ERROR"  # a failed gpu call raises in Python instead
+
+    def enable(self, flags: int) -> None:
+        self._flags |= flags
+
+    def disable(self, flags: int) -> None:
+        self._flags &= ~flags
+
+    def enable_direct(self, _name) -> None:
+        raise GpuPathUnsupported("depth clamp is not available on Blender's gpu module")
+
+    disable_direct = enable_direct
+
+    def memory_barrier(self, *_args) -> None:
+        raise GpuPathUnsupported("memory barriers are not available on Blender's gpu module")
+
+    def texture_array(self, *_args, **_kwargs):
+        raise GpuPathUnsupported("the union rule's image atomics are not available on Blender's gpu module")
+
+    def program(self, vertex_shader: str, fragment_shader: str) -> Program:
+        key = (vertex_shader, fragment_shader)
+        if key not in self._programs:  # Blender compiles slowly; the renderers ask once per bake
+            self._programs[key] = Program(vertex_shader, fragment_shader)
+        return self._programs[key]
+
+    def buffer(self, data: bytes) -> Buffer:
+        return Buffer(data)
+
+    def vertex_array(self, program: Program, content: list, index_buffer=None, **_kwargs) -> VertexArray:
+        if index_buffer is not None:
+            raise GpuPathUnsupported("indexed draws are not used on Blender's gpu module path")
+        return VertexArray(self, program, content)
+
+    def texture(self, size: tuple, components: int, data: bytes | None = None, dtype: str = "f4") -> Texture:
+        fmt = FORMATS.get((dtype, components))
+        if fmt is None:
+            raise GpuPathUnsupported(f"no {components}-component {dtype} texture on Blender's gpu module")
+        size = (int(size[0]), int(size[1]))
+        if dtype == "f4":
+            values = None if data is None else float_buffer(np.frombuffer(data, dtype=np.float32))
+            return Texture(self, _gpu_texture(size, fmt, values), size, components, dtype)
+        tex = Texture(self, gpu.types.GPUTexture(size, format=fmt), size, components, dtype)
+        if data is not None:
+            self._copy_bits(tex, data)
+        return tex
+
+    def depth_texture(self, size: tuple) -> Texture:
+        return Texture(self, gpu.types.GPUTexture(tuple(size), format="DEPTH_COMPONENT32F"), size, 1, "depth")
+
+    def renderbuffer(self, size: tuple) -> Texture:
+        return Texture(self, gpu.types.GPUTexture(tuple(size), format="RGBA8"), size, 4, "u1")
+
+    def framebuffer(self, color_attachments=(), depth_attachment=None) -> Framebuffer:
+        return Framebuffer(self, list(color_attachments), depth_attachment)
+
+    def finish(self) -> None:
+        """Wait for the GPU: one texel of the framebuffer drawn last is read back (all of its
+        channels: Blender's Vulkan backend copies whole texels into the buffer it is given)."""
+        fbo = self.bound
+        if fbo is not None and fbo.gpu is not None and fbo.colors and fbo.colors[0].dtype == "f4":
+            with fbo.gpu.bind():
+                fbo.gpu.read_color(0, 0, 1, 1, fbo.colors[0].components, 0, "FLOAT")
+
+    def release(self) -> None:
+        self._programs.clear()
+        self.units.clear()
+
+    # -- drawing -----------------------------------------------------------------------------
+    def draw(self, program: Program, batch) -> None:
+        """Draw ``batch`` with ``program`` into the current framebuffer under moderngl's state."""
+        fbo = self.bound
+        if fbo is None:
+            raise GpuPathUnsupported("no framebuffer bound")
+        saved = gpu.state.blend_get(), gpu.state.depth_test_get(), gpu.state.depth_mask_get()
+        with fbo.gpu.bind():
+            try:
+                gpu.state.viewport_set(*fbo.viewport)
+                if fbo.scissor is not None:
+                    gpu.state.scissor_test_set(True)
+                    gpu.state.scissor_set(*fbo.scissor)
+                depth = bool(self._flags & self.DEPTH_TEST)
+                gpu.state.depth_test_set(DEPTH_TESTS[self.depth_func] if depth else "NONE")
+                gpu.state.depth_mask_set(bool(depth and fbo.depth_mask and fbo.depth is not None))
+                gpu.state.blend_set(self._blend() if self._flags & self.BLEND else "NONE")
+                gpu.state.face_culling_set(self.cull_face.upper() if self._flags & self.CULL_FACE else "NONE")
+                program.apply(self.units)
+                batch.draw(program.shader)
+            finally:
+                gpu.state.scissor_test_set(False)
+                gpu.state.face_culling_set("NONE")
+                gpu.state.blend_set(saved[0])
+                gpu.state.depth_test_set(saved[1])
+                gpu.state.depth_mask_set(saved[2])
+
+    def _blend(self) -> str:
+        modes = {(self.ONE, self.ONE): "ADDITIVE_PREMULT", (self.ZERO, self.SRC_COLOR): "MULTIPLY"}
+        mode = modes.get(tuple(self.blend_func))
+        if mode is None or self.blend_equation != self.FUNC_ADD:
+            raise GpuPathUnsupported(f"blend {self.blend_func} is not available on Blender's gpu module")
+        return mode
+
+    def read_bits(self, source: Texture) -> bytes:
+        """An integer texture's texels' bytes: a draw writes their bits out as floats, read back."""
+        w, h = source.size
+        c = source.components
+        target = Texture(self, gpu.types.GPUTexture((w, h), format="RGBA32F"), (w, h), 4, "f4")
+        sampler = "isampler2D" if source.dtype == "i4" else "usampler2D"
+        fragment = (f"uniform {sampler} values;\nlayout(location = 0) out vec4 bits;\n"
+                    "void main() { bits = "
+                    f"{'int' if source.dtype == 'i4' else 'uint'}BitsToFloat("
+                    "texelFetch(values, ivec2(gl_FragCoord.xy), 0)); }\n")
+        self._draw_once(fragment, "values", source, target)
+        data = np.asarray(target.gpu.read(), dtype=np.float32).reshape(h, w, 4)[:, :, :c]
+        return np.ascontiguousarray(data).tobytes()
+
+    def _draw_once(self, fragment: str, sampler: str, source: Texture, target: Texture) -> None:
+        """One full-screen draw of ``fragment`` reading ``source`` through ``sampler`` into ``target``."""
+        program = self.program(shader_source.load("fullscreen.vert"), fragment)
+        program.values[sampler] = -1
+        fbo = Framebuffer(self, [target], None)
+        with fbo.gpu.bind():
+            gpu.state.viewport_set(0, 0, *target.size)
+            program.apply({-1: source})
+            self._fullscreen_batch().draw(program.shader)
+
+    def _fullscreen_batch(self):
+        if self._fullscreen is None:
+            self._fullscreen = VertexArray(self, None, [])._batch
+        return self._fullscreen
+
+    def _copy_bits(self, target: Texture, data: bytes) -> None:
+        """Fill an integer texture with ``data``'s ints: their bits go up as floats and a draw
+        writes them out as ints (the gpu module uploads FLOAT buffers only)."""
+        w, h = target.size
+        c = target.components
+        values = np.zeros((h, w, 4), dtype=np.uint32)
+        values[:, :, :c] = np.frombuffer(data, dtype=np.uint32).reshape(h, w, c)
+        source = Texture(self, _gpu_texture((w, h), "RGBA32F", float_buffer(values)), (w, h), 4, "f4")
+        kind = "int" if target.dtype == "i4" else "uint"
+        out_type = {("int", 1): "int", ("uint", 1): "uint"}.get((kind, c), f"{kind[0]}vec{c}")
+        swizzle = "xyzw"[:c]
+        fragment = (f"uniform sampler2D bits;\nlayout(location = 0) out {out_type} value;\n"
+                    f"void main() {{ value = floatBitsTo{'Int' if kind == 'int' else 'Uint'}("
+                    f"texelFetch(bits, ivec2(gl_FragCoord.xy), 0).{swizzle}); }}\n")
+        self._draw_once(fragment, "bits", source, target)
+
+
+def _gpu_texture(size: tuple, fmt: str, data):
+    if data is None:
+        return gpu.types.GPUTexture(size, format=fmt)
+    return gpu.types.GPUTexture(size, format=fmt, data=data)
+
+
+def available() -> str:
+    """'' when Blender's gpu module can run the bake here, else why not."""
+    try:
+        if not gpu.platform.backend_type_get():
+            return "Blender's gpu module has no GPU backend here"
+    except Exception as error:  # no context in background without gpu.init()
+        return f"Blender's gpu module cannot run here ({error})"
+    return ""
