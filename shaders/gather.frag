@@ -26,7 +26,8 @@
 // block counted with repeats (B) until the walk ends, two RGBA32UI targets the OR of their ray masks
 // (mask0: words 0-3, mask1: 4-7), and the result is 1 − min(1, S·U/B) (aov_mask.glsl).
 // Defines: the kernel's (camera_pass.kernel_defines), AOV_GATHER_WIDTH, AOV_GATHER_STEPS,
-// AOV_COMPENSATION_OBJECTS, AOV_UNION, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD
+// AOV_COMPENSATION_OBJECTS, AOV_UNION, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD,
+// AOV_GATHER_EYE with AOV_EYE_COPLANAR_PER_DISTANCE (receivers from a camera's G-buffer)
 // (aov_addon/core/enclosure.py), AOV_CONTACT (units of δ: a receiver this close to another object's
 // face is in contact with it).
 #include "aov_kernel.glsl"
@@ -49,6 +50,9 @@ uniform sampler2D state1_in;
 uniform int first_draw;        // 1: start from scratch (the state inputs are not read)
 uniform float inv_delta;
 uniform int receiver_count;
+#ifdef AOV_GATHER_EYE
+uniform vec3 eye;              // the camera's eye relative to the chunk origin (G-buffer receivers)
+#endif
 layout(location = 0) out vec4 state0_out;
 layout(location = 1) out vec4 state1_out;
 
@@ -93,6 +97,11 @@ void main() {
     float own = normal.w - 3.0;
     // float32 positions relative to the chunk origin are good to a few ulps of that distance
     float coplanar = aov_coplanar_threshold(length(x), inv_delta);
+#ifdef AOV_GATHER_EYE
+    // a camera G-buffer's receiver is only as good as the camera pass's own threshold at its
+    // distance from the eye (interpolated in float32 camera space)
+    coplanar = max(coplanar, AOV_EYE_COPLANAR_PER_DISTANCE * length(x - eye) * inv_delta);
+#endif
     ivec2 cell = texelFetch(cells, aov_at(int(position.w)), 0).xy;
     int end = cell.x + cell.y;
 

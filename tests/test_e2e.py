@@ -282,7 +282,7 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
     gui_dir = WORK / "gui"
     report, output, shot = run_gui_driver(gui_dir)
     assert report["errors"] == [], "\n".join(report["errors"]) + output[-6000:]
-    assert report["camera_backend"] != "gpu"  # the zip with wheels: moderngl (--device auto)
+    assert report["camera_backend"] == "gpu"  # --device auto in the UI: Blender's gpu module
     assert not python_errors(output), output
     steps = {s["label"]: s for s in report["steps"]}
     assert steps["camera"]["invoke"] == ["RUNNING_MODAL"] and steps["cancel"]["invoke"] == ["RUNNING_MODAL"]

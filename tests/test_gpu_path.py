@@ -171,6 +171,12 @@ def test_without_moderngl_auto_runs_on_the_gpu_module(tmp_path):
 
 
 def test_per_object_camera_bake_on_the_gpu_module_is_refused_in_one_line(tmp_path):
+    """--device gpu refuses the Per object rule's camera bake; auto runs it on moderngl, and every
+    Union bake on the gpu module."""
+    auto = _bake(ROOM, "--width", 8, "--height", 8, "--out", tmp_path / "a.exr", "--compensation", "objects",
+                 device="auto")
+    union = _bake(ROOM, "--width", 8, "--height", 8, "--out", tmp_path / "u.exr", device="auto")
+    assert auto["gl_path"] == "moderngl" and union["gl_path"] == "gpu"
     proc = subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(ROOM), "--width", "8", "--height", "8",
                            "--out", str(tmp_path / "o.exr"), "--device", "gpu", "--compensation", "objects",
                            "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=120)

@@ -365,9 +365,14 @@ SHEET_VIEWS = {"above": ((2.5, -2.0, 2.2), (0.0, 0.0, 0.4)),
 
 
 def view_of(scene):
-    """(soup, camera): the boxes, or the folded sheet from above or from under it."""
+    """(soup, camera): the boxes (``far``: from 60× as far, through a 60× longer lens), or the
+    folded sheet from above or from under it."""
     if scene == "boxes":
         return boxes_soup(), boxes_camera(40, 24)
+    if scene == "far":
+        eye = np.array([4.0, -5.0, 4.0]) * 60.0
+        return boxes_soup(), CameraParams(look_at(eye, (0.0, 0.0, 0.3)), lens=3000.0, width=40, height=24,
+                                          clip_start=1.0, clip_end=2000.0)
     eye, target = SHEET_VIEWS[scene]
     return folded_sheet(), CameraParams(look_at(eye, target), width=36, height=24, clip_start=0.02)
 
@@ -570,10 +575,13 @@ def test_edge_table_changes_no_bit_of_the_pass(renderer):
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])
-@pytest.mark.parametrize("scene", ["boxes", "under"])
+@pytest.mark.parametrize("scene", ["boxes", "under", "far"])
 def test_union_without_image_atomics_runs_through_the_gather(renderer, scene, falloff):
-    """On a context without image atomics (GL 4.1: macOS) the union camera pass sends its
-    G-buffer's receivers through the gather; here both paths run on one context and agree."""
+    """On a context without image atomics (GL 4.1: macOS; Blender's gpu module) the union camera
+    pass sends its G-buffer's receivers through the gather; here both paths run on one context and
+    agree. ``far``: seen from 450 δ, a G-buffer receiver is off its own triangle by ulps of that
+    distance, which the gather's own edge-on threshold (ulps of the distance from its chunk's
+    origin) must not take for a triangle covering its hemisphere."""
     soup, cam = view_of(scene)
     settings = BakeSettings(1.0, falloff)
     atomics = renderer.render(soup, cam, settings, PassOptions(union_path="atomics"))

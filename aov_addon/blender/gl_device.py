@@ -7,11 +7,15 @@
   moderngl (their prism pass uses depth clamp and per-instance data).
 - ``moderngl``: ``core.gl_context.create_context`` on a thread of the bake's own (Blender 4.2–4.5,
   pip ``bpy`` 4.5; the faster camera pass, with image atomics).
-- ``auto``: moderngl where it is installed (the extension zips with wheels), else the gpu module.
+- ``auto``: the gpu module wherever it can run the bake (the UI; background mode where
+  ``gpu.init()`` exists), moderngl elsewhere (and for the Per object and Sum rules' camera bake).
+  ``AOV_DEVICE`` (auto, gpu, moderngl) sets what auto means for a process.
 
 bpy is imported by the callers; this module imports ``gpu`` only when asked for it.
 """
 from __future__ import annotations
+
+import os
 
 import bpy
 
@@ -32,25 +36,34 @@ def has_moderngl() -> bool:
     return True
 
 
+def _probe(gpu) -> str:
+    """'' when the gpu module can make a texture here (it has a GPU context), else why not."""
+    try:
+        gpu.types.GPUTexture((1, 1), format="R32F")
+    except Exception as error:  # SystemError: "not available in background mode"
+        return str(error).strip() or type(error).__name__
+    return ""
+
+
 def gpu_module_reason() -> str:
-    """'' when Blender's gpu module can run a bake in this process, else why not."""
+    """'' when Blender's gpu module can run a bake in this process, else why not. Where it has no
+    context yet and offers ``gpu.init()`` (background mode of Blender 5.2, pip bpy 5.3), that is
+    called once."""
     try:
         import gpu
     except ImportError as error:
         return f"this Blender has no gpu module ({error})"
-    if bpy.app.background:
-        if not hasattr(gpu, "init"):
-            return (f"Blender {bpy.app.version_string} has no GPU context in background mode "
-                    "(its gpu module has no init())")
+    reason = _probe(gpu)
+    if reason and hasattr(gpu, "init"):
         try:
             gpu.init()
         except Exception as error:  # no display, no driver
             return f"gpu.init() failed: {error}"
-    try:
-        gpu.platform.backend_type_get()
-    except Exception as error:
-        return f"Blender's gpu module has no GPU context here ({error})"
-    return ""
+        reason = _probe(gpu)
+    elif reason:
+        return (f"Blender {bpy.app.version_string} has no GPU context here ({reason}; its gpu module "
+                "has no init())")
+    return f"Blender's gpu module has no GPU context here ({reason})" if reason else ""
 
 
 def resolve(device: str, target_kind: str = "", compensation: str = "union") -> str:
@@ -59,15 +72,25 @@ def resolve(device: str, target_kind: str = "", compensation: str = "union") -> 
     if device not in DEVICES:
         raise DeviceError(f"--device must be one of {', '.join(DEVICES)}, got {device!r}")
     camera_prisms = target_kind == "camera" and compensation != "union"
-    if device == "moderngl" or (device == "auto" and has_moderngl()):
+    if device == "auto":
+        device = os.environ.get("AOV_DEVICE", "auto").lower()
+        if device not in DEVICES:
+            raise DeviceError(f"AOV_DEVICE must be one of {', '.join(DEVICES)}, got {device!r}")
+    if device == "auto":
+        reason = "the camera bake of this overlap rule needs moderngl" if camera_prisms else gpu_module_reason()
+        if not reason:
+            return "gpu"
+        if has_moderngl():
+            return "moderngl"
+        raise DeviceError(f"no GL path can run the bake: moderngl is not installed and {reason}")
+    if device == "moderngl":
         if not has_moderngl():
             raise DeviceError("the moderngl path needs moderngl, which this Python lacks; install the "
                               "AOV zip with wheels for this Python, or use --device gpu")
         return "moderngl"
     reason = gpu_module_reason()
     if reason:
-        raise DeviceError(f"no GL path can run the bake: moderngl is not installed and {reason}"
-                          if device == "auto" else f"--device gpu cannot run here: {reason}")
+        raise DeviceError(f"--device gpu cannot run here: {reason}")
     if camera_prisms:
         raise DeviceError(f"the {compensation!r} overlap rule's camera bake needs the moderngl path "
                           "(depth clamp and per-instance data); use the Union rule, or install the AOV "

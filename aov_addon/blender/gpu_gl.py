@@ -87,6 +87,16 @@ def float_buffer(values) -> "gpu.types.Buffer":
     return gpu.types.Buffer("FLOAT", flat.size, flat)
 
 
+def buffer_array(buffer) -> np.ndarray:
+    """A FLOAT gpu Buffer's values as a float32 array in their logical order. Blender 4.x's Buffer
+    reports strides that are not its memory's order (numpy would read it scrambled): there the
+    values go through ``to_list``."""
+    view = memoryview(buffer)
+    if view.c_contiguous:
+        return np.frombuffer(view, dtype=np.float32).reshape(view.shape).copy()
+    return np.array(buffer.to_list(), dtype=np.float32)
+
+
 class _Uniform:
     """``program[name]``: ``.value`` (a number, a tuple, a sampler's unit) or ``.write(bytes)``."""
 
@@ -176,6 +186,7 @@ class VertexArray:
 
     def __init__(self, ctx: "GpuContext", program: Program, content: list):
         self._ctx, self.program = ctx, program
+        self.fullscreen = not content
         if not content:
             fmt = gpu.types.GPUVertFormat()
             fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
@@ -210,7 +221,7 @@ class VertexArray:
         if instances != 1:
             raise GpuPathUnsupported("instanced draws are not available on Blender's gpu module path")
         if self.vertices:
-            self._ctx.draw(self.program, self._batch)
+            self._ctx.draw(self.program, self._batch, self.fullscreen)
 
     def release(self) -> None:
         self._batch = None
@@ -231,8 +242,11 @@ class Texture:
         w, h = self.size
         if self.dtype in ("i4", "u4"):  # the gpu module reads integer textures wrongly: via floats
             return self._ctx.read_bits(self)
-        data = np.asarray(self.gpu.read(), dtype=np.float32)
-        return np.ascontiguousarray(data).reshape(h, w, -1).tobytes()
+        # through a framebuffer, every channel: GPUTexture.read() gives one channel in Blender 4.x
+        fbo = gpu.types.GPUFrameBuffer(color_slots=(self.gpu,))
+        with fbo.bind():
+            data = fbo.read_color(0, 0, w, h, self.components, 0, "FLOAT")
+        return buffer_array(data).reshape(h, w, -1).tobytes()
 
     def release(self) -> None:
         self.gpu = None
@@ -245,8 +259,8 @@ class Framebuffer:
         self._ctx, self.colors, self.depth = ctx, colors, depth
         self.gpu = gpu.types.GPUFrameBuffer(depth_slot=depth.gpu if depth else None,
                                             color_slots=tuple(t.gpu for t in colors))
-        size = (colors or [depth])[0].size
-        self.viewport = (0, 0, *size)
+        self.size = (colors or [depth])[0].size
+        self.viewport = (0, 0, *self.size)
         self.scissor = None
         self.depth_mask = True
 
@@ -367,18 +381,29 @@ class GpuContext:
         self.units.clear()
 
     # -- drawing -----------------------------------------------------------------------------
-    def draw(self, program: Program, batch) -> None:
-        """Draw ``batch`` with ``program`` into the current framebuffer under moderngl's state."""
+    def draw(self, program: Program, batch, fullscreen: bool = False) -> None:
+        """Draw ``batch`` with ``program`` into the current framebuffer under moderngl's state.
+        A full-screen triangle limited by a scissor is drawn into a viewport of the scissor's
+        rectangle instead (the same fragments: gl_FragCoord is in framebuffer pixels), so that
+        the gather's bands leave no scissor state behind in Blender's context."""
         fbo = self.bound
         if fbo is None:
             raise GpuPathUnsupported("no framebuffer bound")
         saved = gpu.state.blend_get(), gpu.state.depth_test_get(), gpu.state.depth_mask_get()
         with fbo.gpu.bind():
             try:
-                gpu.state.viewport_set(*fbo.viewport)
-                if fbo.scissor is not None:
+                if fbo.scissor is not None and fullscreen:
+                    x, y, w, h = fbo.viewport
+                    sx, sy, sw, sh = fbo.scissor
+                    if (x, y, w, h) != (0, 0, *fbo.size):
+                        raise GpuPathUnsupported("a scissor within a partial viewport")
+                    gpu.state.viewport_set(sx, sy, sw, sh)
+                elif fbo.scissor is not None:
+                    gpu.state.viewport_set(*fbo.viewport)
                     gpu.state.scissor_test_set(True)
                     gpu.state.scissor_set(*fbo.scissor)
+                else:
+                    gpu.state.viewport_set(*fbo.viewport)
                 depth = bool(self._flags & self.DEPTH_TEST)
                 gpu.state.depth_test_set(DEPTH_TESTS[self.depth_func] if depth else "NONE")
                 gpu.state.depth_mask_set(bool(depth and fbo.depth_mask and fbo.depth is not None))
@@ -411,7 +436,7 @@ class GpuContext:
                     f"{'int' if source.dtype == 'i4' else 'uint'}BitsToFloat("
                     "texelFetch(values, ivec2(gl_FragCoord.xy), 0)); }\n")
         self._draw_once(fragment, "values", source, target)
-        data = np.asarray(target.gpu.read(), dtype=np.float32).reshape(h, w, 4)[:, :, :c]
+        data = np.frombuffer(target.read(), dtype=np.float32).reshape(h, w, 4)[:, :, :c]
         return np.ascontiguousarray(data).tobytes()
 
     def _draw_once(self, fragment: str, sampler: str, source: Texture, target: Texture) -> None:

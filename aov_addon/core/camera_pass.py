@@ -301,7 +301,7 @@ class CameraPassRenderer(GLRenderer):
         receivers = pos[live][:, :3].astype(np.float64) @ rot.T + eye
         normals = nrm[live][:, :3].astype(np.float64) @ rot.T
         steps = self._gather.steps(receivers, normals, Occluders.from_soup(soup, run.settings), run.settings,
-                                   inside_test=False)
+                                   inside_test=False, eye=eye)
         result = yield from rescaled(steps, 0.05, 0.95)
         run.stats["union_gather"] = {k: result.stats[k] for k in ("chunks", "draws", "pairs", "gpu_bytes_peak")}
         acc = np.ones(pos.shape[:2], dtype=np.float32)

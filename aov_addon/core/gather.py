@@ -143,7 +143,8 @@ def _table(ctx, values: np.ndarray, components: int, dtype: str):
 class _Bake:
     """What every chunk of one gather reads: receivers (pos, nrm (r, 3) float64; own (r,) their
     object, or None), the occluders, settings (δ as used), the program and its vertex array, the
-    draw limits, how many receivers are live, and the stats it adds to."""
+    draw limits, how many receivers are live, the stats it adds to, and the eye of a camera's
+    G-buffer receivers (or None)."""
 
     pos: np.ndarray
     nrm: np.ndarray
@@ -156,6 +157,7 @@ class _Bake:
     max_work: int
     live: int
     stats: dict
+    eye: np.ndarray | None = None
 
 
 class GatherRenderer(GLRenderer):
@@ -166,8 +168,9 @@ class GatherRenderer(GLRenderer):
         self._programs: dict = {}
         self._vaos: dict = {}
 
-    def _gather_program(self, settings: BakeSettings, inside_test: bool):
-        """(program, its vertex array) of gather.frag for these settings, with its uniforms set."""
+    def _gather_program(self, settings: BakeSettings, inside_test: bool, eye: bool = False):
+        """(program, its vertex array) of gather.frag for these settings, with its uniforms set;
+        eye: the receivers come from a camera's G-buffer (the camera pass's edge-on threshold)."""
         defines = dict(kernel_defines(settings))
         defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
         defines["AOV_GATHER_WIDTH"] = GATHER_WIDTH
@@ -178,6 +181,8 @@ class GatherRenderer(GLRenderer):
         defines["AOV_INSIDE_TEST"] = bool(inside_test)
         defines["AOV_INSIDE_OFFSET"] = float(TOL.inside_offset)
         defines["AOV_INSIDE_THRESHOLD"] = float(TOL.inside_threshold)
+        defines["AOV_GATHER_EYE"] = bool(eye)
+        defines["AOV_EYE_COPLANAR_PER_DISTANCE"] = float(TOL.coplanar_per_distance)
         key = tuple(sorted(defines.items()))
         if key not in self._programs:
             prog = self.ctx.program(vertex_shader=shader_source.load("fullscreen.vert"),
@@ -197,22 +202,24 @@ class GatherRenderer(GLRenderer):
         return prog, self._vaos[key]
 
     def run(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
-            inside_test: bool = True, progress=None, receiver_object=None, **limits) -> GatherResult:
+            inside_test: bool = True, progress=None, receiver_object=None, eye=None, **limits) -> GatherResult:
         """The whole gather (``steps``), blocking; ``progress(fraction, text)`` between steps."""
         return drive(self.steps(positions, normals, occluders, settings, active, inside_test,
-                                receiver_object=receiver_object, **limits), progress)
+                                receiver_object=receiver_object, eye=eye, **limits), progress)
 
     def steps(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
               inside_test: bool = True, max_receivers: int = MAX_CHUNK_RECEIVERS,
               max_refs: int = MAX_CHUNK_REFS, max_work: int = MAX_DRAW_WORK,
               cell_factor: float = CELL_FACTOR, max_bytes: int = MAX_CHUNK_BYTES,
-              receiver_object=None):
+              receiver_object=None, eye=None):
         """The gather as a generator: yields (fraction, text) after each draw, returns a
         ``GatherResult``. positions : (r, 3) float64 world; normals : (r, 3) unit shading normals;
         active : optional (r,) bool (False: accessibility 1, e.g. objects that do not receive);
         receiver_object : optional (r,) int, the occluders' object index each receiver belongs to
         (−1: none): a receiver lying on a face of *another* object is fully occluded by it (None:
-        no such rule, e.g. for camera G-buffer receivers). The chunk limits go to
+        no such rule, e.g. for camera G-buffer receivers); eye : optional (3,) world position of
+        the camera whose G-buffer the receivers come from (float32 interpolated there: the camera
+        pass's edge-on threshold at their distance from it applies). The chunk limits go to
         ``gather_plan.plan_chunks``; max_work bounds the pairs of one draw.
         Closing it early releases every GL object it made."""
         t0 = time.perf_counter()
@@ -232,8 +239,9 @@ class GatherRenderer(GLRenderer):
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact)
-        prog, vao = self._gather_program(settings, inside_test)
-        bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats)
+        prog, vao = self._gather_program(settings, inside_test, eye is not None)
+        bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
+                     None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
         used = np.zeros(len(occluders), dtype=bool)
         done = 0
         yield 0.0, "gather: binning occluders"
@@ -279,6 +287,8 @@ class GatherRenderer(GLRenderer):
             if union:
                 self.edge_table().use(9)
             bake.program["receiver_count"].value = r
+            if bake.eye is not None:
+                bake.program["eye"].value = tuple(float(v) for v in bake.eye - chunk.origin)
             ctx.disable(ctx.DEPTH_TEST | ctx.BLEND | ctx.CULL_FACE)
             # steps each receiver's walk takes (a head per run, its entries, again for the
             # solid angle of one-sided runs, one to finish), and the draws that makes

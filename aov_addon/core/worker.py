@@ -157,8 +157,9 @@ class SteppedBake:
     def _end(self, error: BaseException | None = None, cancelled: bool = False) -> None:
         self.error, self.cancelled = error, cancelled
         try:
-            if self._steps is not None:
-                self._steps.close()  # a generator closed early releases what it made
+            close = getattr(self._steps, "close", None)
+            if close is not None:
+                close()  # a generator closed early releases what it made
         finally:
             self._steps = None
             if self._ctx is not None:
