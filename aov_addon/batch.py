@@ -21,7 +21,8 @@ from pathlib import Path
 from .core.errors import AOVError
 
 # argument name -> the extension a folder output gets
-PATH_ARGS = {"out": ".exr", "preview": ".png", "save": ".blend", "error_map": "_cycles_error.exr"}
+PATH_ARGS = {"out": ".exr", "preview": ".png", "save": ".blend", "error_map": "_cycles_error.exr",
+             "bent_normals": "_bent.exr"}
 MAX_FRAMES = 100000
 
 

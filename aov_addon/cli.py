@@ -78,6 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
                       "check_cycles in the JSON, with an error map")
     bake.add_argument("--error-map", help="with --check-cycles: the error map's OpenEXR (R = AOV − "
                       "Cycles, G = Cycles, B = AOV, A = compared; default OUT_cycles_error.exr)")
+    bake.add_argument("--bent-normals", nargs="?", const="", metavar="OUT_bent.exr",
+                      help="camera, texture: also write the bent normals (the mean unoccluded "
+                      "direction, cosine-weighted, world space: RGB = xyz, A = covered) to this "
+                      "OpenEXR (default: beside --out, OUT_bent.exr); needs the union rule")
+    bake.add_argument("--bent-attribute", type=_name, help="vertex: also bake the bent normals (world "
+                      "space xyz in RGB) into this colour attribute; needs the union rule")
     bake.add_argument("--report", help="also write this bake's JSON report (a batch's: every bake, "
                       "and which failed) to this file, whole or not at all, on success and on failure "
                       "(for farm engines; see aov collect)")
@@ -171,7 +177,21 @@ def _camera_target(args) -> CameraTarget:
     check = _check_samples(args)
     return CameraTarget(camera=args.camera, width=args.width, height=args.height, sparse=args.sparse,
                         out=args.out, preview=args.preview, check_cycles=check,
-                        error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None)
+                        error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None,
+                        bent_normals=_bent_path(args))
+
+
+def _bent_path(args):
+    """--bent-normals' file (None: not asked; '' given alone: OUT_bent.exr beside --out)."""
+    if args.bent_attribute is not None:
+        raise BakeError("--bent-attribute is for --target vertex; the camera and texture targets take "
+                        "--bent-normals [FILE]")
+    if args.bent_normals is None:
+        return None
+    if args.compensation != "union":
+        raise BakeError("bent normals come from the union rule's ray masks: drop --compensation "
+                        f"{args.compensation}")
+    return args.bent_normals or _beside(args.out, "_bent")
 
 
 def _check_samples(args) -> int:
@@ -195,15 +215,19 @@ def _vertex_target(args, objects) -> VertexTarget:
     if args.save is None:
         raise BakeError("--target vertex writes colour attributes into the scene: give --save OUT.blend "
                         "(SCENE.blend itself is never written)")
-    for flag in ("out", "preview", "uv", "size", "image"):
+    for flag in ("out", "preview", "uv", "size", "image", "bent_normals"):
         if getattr(args, flag) is not None:
-            raise BakeError(f"--{flag} is for the camera and texture targets, not --target vertex")
+            raise BakeError(f"--{flag.replace('_', '-')} is for the camera and texture targets, not --target vertex")
+    if args.bent_attribute is not None and args.compensation != "union":
+        raise BakeError("bent normals come from the union rule's ray masks: drop --compensation "
+                        f"{args.compensation}")
     if args.error_map:
         raise BakeError("--error-map is an image of the camera or texture check; a vertex check reports "
                         "its numbers only")
     return VertexTarget(objects=objects, attribute=args.attribute or "AOV", domain=args.domain or "POINT",
                         mode=args.vertex_mode or "point", data_type=args.color_type or "FLOAT_COLOR",
-                        replace=args.replace, save=args.save, check_cycles=_check_samples(args))
+                        replace=args.replace, save=args.save, check_cycles=_check_samples(args),
+                        bent_attribute=args.bent_attribute)
 
 
 def _texture_target(args, objects) -> TextureTarget:
@@ -221,7 +245,8 @@ def _texture_target(args, objects) -> TextureTarget:
     return TextureTarget(objects=objects, uv=args.uv or "", size=args.size, margin=margin,
                          supersample=args.supersample or 1, out=args.out, preview=args.preview,
                          image=image, replace=args.replace, save=args.save, check_cycles=check,
-                         error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None)
+                         error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None,
+                         bent_normals=_bent_path(args))
 
 
 def _names(values) -> list[str]:
@@ -253,9 +278,12 @@ def checked(job):
     if getattr(target, "error_map", None) is not None:
         paths["error_map"] = image_io.check_output(target.error_map, "--error-map", {".exr": "float32 OpenEXR"},
                                                    [scene])
+    if getattr(target, "bent_normals", None) is not None:
+        paths["bent_normals"] = image_io.check_output(target.bent_normals, "--bent-normals",
+                                                      {".exr": "float32 OpenEXR"}, [scene])
     resolved = [p.resolve() for p in paths.values()]
     if len(set(resolved)) != len(resolved):
-        raise BakeError("--out, --preview, --error-map and --save must be different files")
+        raise BakeError("--out, --preview, --error-map, --bent-normals and --save must be different files")
     return replace(job, target=replace(target, **paths))
 
 

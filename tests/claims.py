@@ -63,6 +63,18 @@ CLAIMS: dict[str, Claim] = {
                              "tests/test_e2e.py::test_the_wheel_free_zip_bakes_on_blenders_gpu_module",
                              "two Vulkan and OpenGL drivers of one Mesa; 1e-5 is the float32 room the "
                              "issue allows between paths, the measurement is a few ulps"),
+    # -- bent normals (README › Bent normals)
+    "bent.half_space_degrees": Claim("within 0.05° of the exact direction beside an infinite wall (0.028°)", 0.05,
+                                     0.028, "tests/test_bent_normals.py::test_open_hemisphere_gives_the_normal_and_a_wall_bends_it_away"),
+    "bent.twin_p99_degrees": Claim("the GL masks' bent normals equal the float64 masks' (0.00° measured, 0.01° asserted)",
+                                   0.01, 0.0, "tests/test_bent_normals.py::test_camera_pass_bent_normals_equal_the_float64_masks",
+                                   "the masks are equal bit for bit; the limit is float32 rounding of the directions"),
+    "bent.bvh_median_degrees": Claim("against Blender's BVH ray tracer (2,048 rays a pixel): median 1.3°, 90th "
+                                     "percentile 2.2°", 3.0, 1.33,
+                                     "tests/test_bent_normals_blender.py::test_bent_normals_match_blenders_ray_tracer"),
+    "bent.bvh_p90_degrees": Claim("against Blender's BVH ray tracer (2,048 rays a pixel): median 1.3°, 90th "
+                                  "percentile 2.2°", 5.0, 2.16,
+                                  "tests/test_bent_normals_blender.py::test_bent_normals_match_blenders_ray_tracer"),
     # -- fuzzing: |GL − twin| over 10⁶ cases a falloff (docs/design.md: What it computes)
     "fuzz.random.step": Claim("2.7e-6 / 4.3e-5 random", 7e-6, 2.65e-6, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.random.linear": Claim("2.7e-6 / 4.3e-5 random", 1e-4, 4.30e-5, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),

@@ -319,11 +319,19 @@ def test_glsl_kernel_on_the_mpmath_cases(gl_renderer, falloff):
 def union_emulation(result, soup, cam, settings):
     """The float64 emulation of the whole union camera pass at each covered pixel: the kernel and
     the masks of every casting triangle (no culling, no prisms), combined by raymask."""
+    out = np.ones(result.coverage.shape)
+    for y, x, occ, masks in pixel_masks(result, soup, cam, settings):
+        out[y, x] = 1 - min(1.0, raymask.union_occlusion(occ, masks, settings.falloff))
+    return out
+
+
+def pixel_masks(result, soup, cam, settings):
+    """Yield (y, x, occlusions (k,), masks (k, words)) of every covered pixel's occluders that
+    occlude it (float64 kernel, every casting triangle, no culling, no prisms)."""
     view = to_camera_space(soup, cam)
     tris = view.positions[view.casts].astype(np.float64)
     two = view.two_sided[view.casts]
     rot = camera_model.normalized_world_from_camera(cam)[:3, :3]
-    out = np.ones(result.coverage.shape)
     for y, x in zip(*np.nonzero(result.coverage)):
         rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
         p = (tris - rx) / settings.delta
@@ -331,9 +339,7 @@ def union_emulation(result, soup, cam, settings):
         occ = kernel.occlusion(p, nn, two, settings.falloff, settings.rule, settings.nodes,
                                kernel.coplanar_threshold(np.linalg.norm(rx), settings.delta))
         live = occ > 0
-        masks = raymask.polygon_masks(p[live], nn[live], settings.falloff, to_world=rot)
-        out[y, x] = 1 - min(1.0, raymask.union_occlusion(occ[live], masks, settings.falloff))
-    return out
+        yield y, x, occ[live], raymask.polygon_masks(p[live], nn[live], settings.falloff, to_world=rot)
 
 
 def folded_sheet() -> TriangleSoup:

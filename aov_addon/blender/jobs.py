@@ -20,6 +20,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from ..core import camera as camera_model
 from ..core import image_io
 from ..core.errors import BakeError
 from ..core.options import CameraTarget, KernelOptions
@@ -107,11 +108,17 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
     chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake")
 
     settings = every[0]
+    bent = target.bent_normals is not None
+    if bent:
+        check_bent(settings)
+        if sparse > 1 or len(every) > 1:
+            raise BakeError("bent normals are baked at every pixel and one distance: drop --sparse and "
+                            "the more distances")
 
     def one_pass(ctx, settings):
         if sparse > 1:
             return sparse_steps(CameraPassRenderer(ctx), soup, cam, settings, sparse)
-        return CameraPassRenderer(ctx).steps(soup, cam, settings, PassOptions(chunk=chunk))
+        return CameraPassRenderer(ctx).steps(soup, cam, settings, PassOptions(chunk=chunk, bent=bent))
 
     def make_steps(ctx):
         if len(every) == 1:
@@ -126,11 +133,44 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
         report = _camera_report(result, settings)
         if len(every) > 1:
             report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
+        if bent:
+            world = result.normal.reshape(-1, 3) @ camera_model.normalized_world_from_camera(cam)[:3, :3].T
+            normals = bent_normals(result.unblocked.reshape(-1, 3), world).reshape(h, w, 3)
+            report["bent_normals"] = write_bent_normals(target.bent_normals, normals, result.coverage,
+                                                        world.reshape(h, w, 3), settings)
+            where.append(f"bent normals {target.bent_normals}")
         return {"where": where, "prisms": result.stats.get("prisms", 0), "report": report, "result": result}
 
     report = {"width": int(w), "height": int(h), "sparse": int(sparse)}
     return PreparedBake("camera", make_steps, apply, triangles=int(soup.valid.sum()), receivers=w * h,
                         stats={"size": f"{w}×{h}"}, report=report)
+
+
+def check_bent(settings: BakeSettings) -> None:
+    if settings.compensation != "union":
+        raise BakeError("bent normals come from the union rule's ray masks; set the overlap rule to Union")
+
+
+def bent_normals(unblocked, normals):
+    """(k, 3) float32 unit world bent normals (``raymask.bent_normals``)."""
+    from ..core.raymask import bent_normals as from_masks
+    return from_masks(unblocked, normals)
+
+
+def write_bent_normals(path, normals, covered, shading, settings: BakeSettings) -> dict:
+    """Write (H, W, 3) bent normals (rows top to bottom) as an OpenEXR, RGB = xyz, A = covered
+    (uncovered: 0); returns the JSON's ``bent_normals``: file, space and, given the shading normals
+    (H, W, 3), the bent normals' mean tilt from them in degrees."""
+    rgba = np.zeros(normals.shape[:2] + (4,), dtype=np.float32)
+    rgba[covered, :3] = normals[covered]
+    rgba[..., 3] = covered
+    images.write_exr(path, rgba, images.bake_attributes(settings, **{"pass": "bent normals", "space": "world"}))
+    report = {"out": str(path), "space": "world"}
+    if shading is not None and covered.any():
+        n = shading[covered] / np.maximum(np.linalg.norm(shading[covered], axis=1), 1e-30)[:, None]
+        tilt = np.degrees(np.arccos(np.clip(np.sum(normals[covered] * n, axis=1), -1.0, 1.0)))
+        report["mean_tilt_degrees"] = round(float(tilt.mean()), 4)
+    return report
 
 
 def _camera_report(result, settings: BakeSettings) -> dict:

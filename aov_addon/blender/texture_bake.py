@@ -80,9 +80,16 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
     uv_label = repr(uv_names[0]) if len(set(uv_names)) == 1 else "the UV maps"
     names = [o.name for o in objects]
 
+    bent = target.bent_normals is not None
+    if bent:
+        from .jobs import check_bent
+        check_bent(settings)
+        if len(every) > 1:
+            raise TargetError("bent normals are baked at one distance: drop the more distances")
+
     def one_pass(ctx, i):
         return texture_bake_steps(GatherRenderer(ctx), UVRasterizer(ctx), meshes, occluders[i], every[i],
-                                  size, supersample, margin, uv_name=uv_label, tile=tile, **limits)
+                                  size, supersample, margin, uv_name=uv_label, tile=tile, bent=bent, **limits)
 
     def make_steps(ctx):
         if len(every) == 1:
@@ -114,6 +121,14 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
             report["union"] = json_report({})
         if len(every) > 1:
             report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
+        if bent:
+            from ..core.raymask import bent_normals
+            from .jobs import write_bent_normals
+            mean = result.unblocked[::-1].reshape(-1, 3)     # rows top to bottom, as the EXR
+            normals = bent_normals(mean, mean).reshape(size, size, 3)
+            report["bent_normals"] = write_bent_normals(target.bent_normals, normals, result.filled[::-1],
+                                                        None, settings)
+            stats["where"].append(f"bent normals {target.bent_normals}")
         return {**stats, "report": report, "result": result, "objects": objects}
 
     return PreparedBake("texture", make_steps, apply, triangles=int(soup.valid.sum()),

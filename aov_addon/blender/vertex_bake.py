@@ -85,7 +85,10 @@ def write_attributes(objects, results, attribute: str, domain: str, color_type: 
             attr = me.color_attributes.new(temp, color_type, domain)
             made.append((me, temp))
             rgba = np.ones((len(values), 4), dtype=np.float32)
-            rgba[:, :3] = np.nan_to_num(values, nan=1.0).clip(0.0, 1.0)[:, None]
+            if np.ndim(values) == 2:   # vectors (bent normals): xyz in RGB
+                rgba[:, :3] = np.nan_to_num(values, nan=0.0).clip(-1.0, 1.0)
+            else:
+                rgba[:, :3] = np.nan_to_num(values, nan=1.0).clip(0.0, 1.0)[:, None]
             attr.data.foreach_set("color", rgba.ravel())
     except BaseException:
         for me, temp in made:
@@ -132,6 +135,13 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
         raise TargetError(f"area samples must be one of {AREA_SAMPLES}, got {target.area_samples!r}")
     attribute, domain, data_type, overwrite = target.attribute, target.domain, target.data_type, target.replace
     check_target(objects, attribute, domain, data_type, overwrite)
+    bent = target.bent_attribute
+    if bent is not None:
+        from .jobs import check_bent
+        check_bent(settings)
+        if bent == attribute:
+            raise TargetError(f"the bent normals need an attribute of their own, not {attribute!r}")
+        check_target(objects, bent, domain, "FLOAT_COLOR", overwrite)
     meshes = read_vertex_receivers(depsgraph, objects)
     if soup is None:
         soup = extract_soup(depsgraph)
@@ -142,7 +152,7 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
 
     def make_steps(ctx):
         return vertex_bake_steps(GatherRenderer(ctx), meshes, occluders, settings, target.mode,
-                                 target.area_samples, **limits)
+                                 target.area_samples, bent=bent is not None, **limits)
 
     def apply(result):
         results, stats = result
@@ -150,6 +160,8 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
         if len(live) != len(objects):
             raise TargetError("a receiver object was removed while baking; bake again")
         write_attributes(objects, results, attribute, domain, data_type, overwrite)
+        if bent is not None:
+            write_attributes(objects, [r.bent for r in results], bent, domain, "FLOAT_COLOR", overwrite)
         values = np.concatenate([r.values(domain) for r in results]) if results else np.ones(1)
         timings = {k: v for k, v in stats.items() if k.startswith("seconds")}
         report = {"occluders": int(len(occluders)), "mean_accessibility": float(values.mean()),
@@ -158,7 +170,12 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
                   "vertices": int(stats["vertices"]), "corners": int(stats["corners"])}
         if settings.compensation == "union":
             report["union"] = json_report({})
-        return {"where": [f"attribute '{attribute}' of {', '.join(names)}"],
+        if bent is not None:
+            report["bent_normals"] = {"attribute": bent, "space": "world"}
+        where = [f"attribute '{attribute}' of {', '.join(names)}"]
+        if bent is not None:
+            where.append(f"bent normals in attribute '{bent}'")
+        return {"where": where,
                 "receivers": int(stats["receivers"]), "vertices": int(stats["vertices"]),
                 "corners": int(stats["corners"]), "occluders": int(len(occluders)),
                 "not_receiving": report["not_receiving"], "mean_accessibility": report["mean_accessibility"],

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import raymask
 from .dilate import extend
 from .gather import GatherRenderer, Occluders
 from .settings import BakeSettings, SettingsError
@@ -279,11 +280,13 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
 
 @dataclass
 class VertexBakeResult:
-    """name; corner : (l,) float32 per face corner; point : (v,) float32 per vertex."""
+    """name; corner : (l,) float32 per face corner; point : (v,) float32 per vertex; bent : the
+    bent normals as a VertexBakeResult of (l, 3) and (v, 3) unit world vectors (``bent=True``)."""
 
     name: str
     corner: np.ndarray
     point: np.ndarray
+    bent: "VertexBakeResult | None" = None
 
     def values(self, domain: str) -> np.ndarray:
         if domain not in DOMAINS:
@@ -292,8 +295,10 @@ class VertexBakeResult:
 
 
 def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occluders: Occluders,
-                      settings: BakeSettings, mode: str = "point", area_samples: int = 6, **limits):
-    """Generator: yields (fraction, text), returns (list[VertexBakeResult], stats)."""
+                      settings: BakeSettings, mode: str = "point", area_samples: int = 6, bent: bool = False,
+                      **limits):
+    """Generator: yields (fraction, text), returns (list[VertexBakeResult], stats); ``bent``: with
+    their bent normals."""
     t0 = time.perf_counter()
     inset = TOL.corner_inset * settings.delta
     parts = [vertex_receivers(m, mode, area_samples, inset) for m in meshes]
@@ -309,7 +314,7 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
     t1 = time.perf_counter()
     two = mode == "point"
     result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active,
-                                              receiver_object=own, **limits),
+                                              receiver_object=own, bent=bent, **limits),
                                  0.0, 0.9 if two else 1.0, "vertices")
     # point mode, pass 2: the corners of flat vertices in contact with another object's face, each
     # moved TOL.corner_inset·δ into its face (crease corners are inset already; elsewhere the
@@ -328,18 +333,26 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
         act2 = np.concatenate([np.full(len(c), m.receives) for m, c in zip(meshes, refine)])
         own2 = np.concatenate([np.full(len(c), m.object_index) for m, c in zip(meshes, refine)])
         refined = yield from rescaled(gather.steps(pos2, nrm2, occluders, settings, act2,
-                                                   receiver_object=own2, **limits),
+                                                   receiver_object=own2, bent=bent, **limits),
                                       0.9, 1.0, "contact corners")
     out, at = [], 0
     for i, (p, m) in enumerate(zip(parts, meshes)):
-        acc = result.accessibility[starts[i]:starts[i] + len(p.positions)]
-        if refined is not None and len(refine[i]):
-            values = refined.accessibility[at:at + len(refine[i])]
-            at += len(refine[i])
-            corner, point = p.assemble(acc, refine[i], values)
-        else:
-            corner, point = p.assemble(acc)
+        here = slice(starts[i], starts[i] + len(p.positions))
+        again = slice(at, at + len(refine[i])) if refined is not None and len(refine[i]) else None
+        at += len(refine[i]) if again is not None else 0
+
+        def assembled(values, values2):
+            return p.assemble(values) if again is None else p.assemble(values, refine[i], values2)
+
+        corner, point = assembled(result.accessibility[here], None if again is None else refined.accessibility[again])
         out.append(VertexBakeResult(m.name, corner, point))
+        if bent:
+            parts_c, parts_p = zip(*(assembled(result.unblocked[here, c],
+                                               None if again is None else refined.unblocked[again, c])
+                                     for c in range(3)))
+            mean_c, mean_p = np.stack(parts_c, axis=1), np.stack(parts_p, axis=1)
+            out[-1].bent = VertexBakeResult(m.name, raymask.bent_normals(mean_c, mean_c),
+                                            raymask.bent_normals(mean_p, mean_p))
     stats = dict(result.stats)
     stats["contact_corners"] = int(sum(len(c) for c in refine))
     if refined is not None:
@@ -358,13 +371,15 @@ class TextureResult:
     """accessibility : (N, N) float32, rows bottom to top (v up, Blender's order), covered texels'
     values, the margin extended from them, 1 beyond; coverage : (N, N) bool texels whose (super)
     samples a face covers, before the margin; filled : (N, N) bool coverage plus margin;
-    warnings : sentences for the user; stats."""
+    warnings : sentences for the user; stats; unblocked : (N, N, 3) float64 texels' mean of their
+    samples' ``raymask.mean_unblocked`` (world), the margin extended as the values are (``bent``)."""
 
     accessibility: np.ndarray
     coverage: np.ndarray
     filled: np.ndarray
     warnings: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    unblocked: np.ndarray | None = None
 
     def rgba(self) -> np.ndarray:
         """(N, N, 4) float32 rows top to bottom (as images are viewed, the EXR layout): RGB =
@@ -392,10 +407,10 @@ def check_texture(size, supersample, margin) -> tuple[int, int, int]:
 
 def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occluders: Occluders,
                        settings: BakeSettings, size: int, supersample: int = 1, margin: int = 16,
-                       uv_name: str = "the UV map", tile: int | None = None, **limits):
+                       uv_name: str = "the UV map", tile: int | None = None, bent: bool = False, **limits):
     """Generator: yields (fraction, text), returns a ``TextureResult``: ``meshes`` (a ReceiverMesh
     or a list of them, all with ``uv``) baked through their UVs into one size² image (several
-    meshes share the UV square, as in an atlas)."""
+    meshes share the UV square, as in an atlas); ``bent``: with the bent normals' sums too."""
     size, supersample, margin = check_texture(size, supersample, margin)
     meshes = [meshes] if isinstance(meshes, ReceiverMesh) else list(meshes)
     for mesh in meshes:
@@ -421,6 +436,7 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
                         f"square of {uv_name}; only their part inside it is baked")
     total = np.zeros(size * size)
     count = np.zeros(size * size)
+    open_sum = np.zeros((size * size, 3)) if bent else None
     overlap = 0
     receivers = 0
     stats: dict = {"seconds_gather": 0.0, "chunks": 0, "draws": 0, "pairs": 0, "gpu_bytes_peak": 0}
@@ -436,7 +452,7 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
         active = receives[tile_data.triangle[ys, xs]]
         own = owner[tile_data.triangle[ys, xs]]
         result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active,
-                                                  receiver_object=own, **limits),
+                                                  receiver_object=own, bent=bent, **limits),
                                      number / len(tiles), (number + 1) / len(tiles),
                                      f"texture: tile {number + 1}/{len(tiles)}")
         for key in ("chunks", "draws", "pairs"):
@@ -446,6 +462,9 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
         texel = ((ys + tile_data.y0) // supersample) * size + (xs + tile_data.x0) // supersample
         total += np.bincount(texel, weights=result.accessibility.astype(np.float64), minlength=size * size)
         count += np.bincount(texel, minlength=size * size)
+        if bent:
+            for c in range(3):
+                open_sum[:, c] += np.bincount(texel, weights=result.unblocked[:, c], minlength=size * size)
     if overlap:
         warnings.append(f"{names}: {overlap} texel samples are covered by more than one face in "
                         f"{uv_name} (overlapping UVs); each takes the last face's value")
@@ -455,8 +474,14 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
     acc = np.clip(acc, 0.0, 1.0).reshape(size, size)
     covered = covered.reshape(size, size)
     out, filled = extend(acc, covered, margin, background=1.0)
+    unblocked = None
+    if bent:
+        flat = covered.reshape(-1)
+        mean = np.zeros((size * size, 3))
+        mean[flat] = open_sum[flat] / count[flat][:, None]
+        unblocked = extend(mean.reshape(size, size, 3), covered, margin, background=0.0)[0].astype(np.float64)
     stats.update({"receivers": receivers, "texels_covered": int(covered.sum()), "size": size,
                   "supersample": supersample, "margin": margin, "overlapping_samples": overlap,
                   "zero_area_triangles": int(zero.sum()), "seconds": time.perf_counter() - t0})
-    return TextureResult(out, covered, filled, warnings, stats)
+    return TextureResult(out, covered, filled, warnings, stats, unblocked)
 

@@ -51,13 +51,15 @@ UNION_ATOMICS_GL = 420
 class CameraResult:
     """accessibility : (H, W) float32 in [0, 1], rows top to bottom; coverage : (H, W) bool;
     position, normal : (H, W, 3) float32 camera-space G-buffer (rows top to bottom);
-    stats : timings (seconds) and counts."""
+    stats : timings (seconds) and counts; unblocked : (H, W, 3) float64 world-space
+    ``raymask.mean_unblocked`` of each pixel's union mask (``PassOptions.bent``; else None)."""
 
     accessibility: np.ndarray
     coverage: np.ndarray
     position: np.ndarray
     normal: np.ndarray
     stats: dict = field(default_factory=dict)
+    unblocked: np.ndarray | None = None
 
 
 def union_bands(width: int, height: int, max_bytes: int | None = None) -> list:
@@ -88,6 +90,7 @@ class _Pass:
     prepared: PreparedView
     eye_inside: np.ndarray
     stats: dict
+    masks: np.ndarray | None = None   # (H, W, words) uint32 rows in GL order (``PassOptions.bent``)
 
 
 class CameraPassRenderer(GLRenderer):
@@ -239,6 +242,8 @@ class CameraPassRenderer(GLRenderer):
                options: PassOptions) -> _Pass:
         """Stage 0: δ as used for the scene's extent, the prepared view and its stats."""
         size = check_resolution(cam.width, cam.height)
+        if options.bent and settings.compensation != "union":
+            raise ValueError("bent normals come from the union rule's ray masks")
         stats: dict = {}
         used = for_extent(settings, extent_of(soup.positions[soup.valid]))
         if used != settings:
@@ -286,7 +291,24 @@ class CameraPassRenderer(GLRenderer):
         run.stats["gpu_bytes_kept"] = self._kept_bytes
         run.stats["pixels"] = run.size[0] * run.size[1]
         return CameraResult(accessibility, coverage, np.ascontiguousarray(pos[:, :, :3]),
-                            np.ascontiguousarray(nrm[:, :, :3]), run.stats)
+                            np.ascontiguousarray(nrm[:, :, :3]), run.stats, self._unblocked(run, nrm))
+
+    def _unblocked(self, run: _Pass, nrm: np.ndarray):
+        """(H, W, 3) world ``raymask.mean_unblocked`` of the atomics route's masks (rows top to
+        bottom; pixels without a receiver: their normal), or what the gather route left, or None."""
+        if not run.options.bent:
+            return None
+        rot = camera_model.normalized_world_from_camera(run.cam)[:3, :3]
+        if run.masks is None:  # the gather route filled it in already
+            return run.stats.pop("_unblocked")
+        masks = run.masks[::-1].reshape(-1, raymask.WORDS)
+        n = nrm[:, :, :3].reshape(-1, 3).astype(np.float64)
+        length = np.linalg.norm(n, axis=1)
+        live = length > 0.5
+        out = np.zeros_like(n)
+        out[live] = raymask.mean_unblocked(masks[live], n[live] / length[live, None], rot) @ rot.T
+        out[~live] = n[~live] @ rot.T
+        return out.reshape(nrm.shape[:2] + (3,))
 
     def _union_by_gather(self, soup: TriangleSoup, run: _Pass, pos, nrm):
         """The union rule's pass without image atomics, a generator like ``steps``: every covered,
@@ -301,11 +323,15 @@ class CameraPassRenderer(GLRenderer):
         receivers = pos[live][:, :3].astype(np.float64) @ rot.T + eye
         normals = nrm[live][:, :3].astype(np.float64) @ rot.T
         steps = self._gather.steps(receivers, normals, Occluders.from_soup(soup, run.settings), run.settings,
-                                   inside_test=False, eye=eye)
+                                   inside_test=False, eye=eye, bent=run.options.bent)
         result = yield from rescaled(steps, 0.05, 0.95)
         run.stats["union_gather"] = {k: result.stats[k] for k in ("chunks", "draws", "pairs", "gpu_bytes_peak")}
         acc = np.ones(pos.shape[:2], dtype=np.float32)
         acc[live] = result.accessibility
+        if run.options.bent:
+            unblocked = nrm[:, :, :3].astype(np.float64) @ rot.T
+            unblocked[live] = result.unblocked
+            run.stats["_unblocked"] = unblocked
         return acc
 
     # -- stage 1 ---------------------------------------------------------------------------
@@ -402,11 +428,22 @@ class CameraPassRenderer(GLRenderer):
                         ctx.finish()
                         yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
                 self._resolve_group(resolve, masks, sum_tex, acc_fbo)
+                if union and run.options.bent:
+                    self._keep_masks(run, masks, y0, y1)
                 if len(group) <= chunk:
                     yield 0.05 + 0.9 * done / total, f"occlusion volumes {done}/{total}"
         sum_fbo.scissor = acc_fbo.scissor = None
         ctx.finish()
         return acc_tex
+
+    def _keep_masks(self, run: _Pass, masks, y0: int, y1: int) -> None:
+        """The band's masks (rows y0..y1, GL order) into ``run.masks`` (bent normals)."""
+        w, h = run.size
+        if run.masks is None:
+            run.masks = np.zeros((h, w, raymask.WORDS), dtype=np.uint32)
+        rows = masks.size[1]
+        layers = np.frombuffer(masks.read(), dtype=np.uint32).reshape(raymask.WORDS, rows, w)
+        run.masks[y0:y1] = np.moveaxis(layers[:, :y1 - y0], 0, -1)
 
     def _union_masks(self, run: _Pass, bands: list, resolve, made: list):
         """The union rule's ray masks of one band of rows (a texture array in ``made``), bound to

@@ -109,11 +109,14 @@ def _row_bands(walk: np.ndarray, work: np.ndarray, rows: int, steps_per_draw: in
 @dataclass
 class GatherResult:
     """accessibility : (r,) float32 in [0, 1] per receiver; contact : (r,) bool, the receiver is
-    within CONTACT·δ of another object's face (only with ``receiver_object``); stats."""
+    within CONTACT·δ of another object's face (only with ``receiver_object``); unblocked : (r, 3)
+    float64 ``raymask.mean_unblocked`` of each receiver's union mask in world space (only with
+    ``bent=True``; receivers that do not receive: their normal); stats."""
 
     accessibility: np.ndarray
     stats: dict = field(default_factory=dict)
     contact: np.ndarray | None = None
+    unblocked: np.ndarray | None = None
 
 
 def _valid_receivers(positions, normals, active):
@@ -202,16 +205,17 @@ class GatherRenderer(GLRenderer):
         return prog, self._vaos[key]
 
     def run(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
-            inside_test: bool = True, progress=None, receiver_object=None, eye=None, **limits) -> GatherResult:
+            inside_test: bool = True, progress=None, receiver_object=None, eye=None, bent: bool = False,
+            **limits) -> GatherResult:
         """The whole gather (``steps``), blocking; ``progress(fraction, text)`` between steps."""
         return drive(self.steps(positions, normals, occluders, settings, active, inside_test,
-                                receiver_object=receiver_object, eye=eye, **limits), progress)
+                                receiver_object=receiver_object, eye=eye, bent=bent, **limits), progress)
 
     def steps(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
               inside_test: bool = True, max_receivers: int = MAX_CHUNK_RECEIVERS,
               max_refs: int = MAX_CHUNK_REFS, max_work: int = MAX_DRAW_WORK,
               cell_factor: float = CELL_FACTOR, max_bytes: int = MAX_CHUNK_BYTES,
-              receiver_object=None, eye=None):
+              receiver_object=None, eye=None, bent: bool = False):
         """The gather as a generator: yields (fraction, text) after each draw, returns a
         ``GatherResult``. positions : (r, 3) float64 world; normals : (r, 3) unit shading normals;
         active : optional (r,) bool (False: accessibility 1, e.g. objects that do not receive);
@@ -219,15 +223,19 @@ class GatherRenderer(GLRenderer):
         (−1: none): a receiver lying on a face of *another* object is fully occluded by it (None:
         no such rule, e.g. for camera G-buffer receivers); eye : optional (3,) world position of
         the camera whose G-buffer the receivers come from (float32 interpolated there: the camera
-        pass's edge-on threshold at their distance from it applies). The chunk limits go to
+        pass's edge-on threshold at their distance from it applies); bent : the union rule's masks
+        come back as ``GatherResult.unblocked`` (bent normals). The chunk limits go to
         ``gather_plan.plan_chunks``; max_work bounds the pairs of one draw.
         Closing it early releases every GL object it made."""
         t0 = time.perf_counter()
         pos, nrm, ok = _valid_receivers(positions, normals, active)
         own = (None if receiver_object is None
                else np.asarray(receiver_object, dtype=np.int64).reshape(len(pos)))
+        if bent and settings.compensation != "union":
+            raise ValueError("bent normals come from the union rule's ray masks")
         out = np.ones(len(pos), dtype=np.float32)
         contact = np.zeros(len(pos), dtype=bool)
+        masks = np.zeros((len(pos), raymask.WORDS), dtype=np.uint32) if bent else None
         stats = {"receivers": int(len(pos)), "receivers_active": int(ok.sum()), "chunks": 0,
                  "draws": 0, "refs": 0, "cells": 0, "pairs": 0, "gpu_bytes_peak": 0,
                  "occluders": int(len(occluders)), "occluders_used": 0}
@@ -238,7 +246,7 @@ class GatherRenderer(GLRenderer):
             settings = used
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
-            return GatherResult(out, stats, contact)
+            return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
         prog, vao = self._gather_program(settings, inside_test, eye is not None)
         bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
                      None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
@@ -256,20 +264,22 @@ class GatherRenderer(GLRenderer):
             used[chunk.sources] = True
             stats["pairs"] += chunk.work
             if len(chunk.refs):  # else nothing is within reach of any receiver of the chunk
-                acc, touch = yield from self._chunk_steps(bake, chunk, rows_idx, done)
+                acc, touch, chunk_masks = yield from self._chunk_steps(bake, chunk, rows_idx, done, bent)
                 out[rows_idx] = acc
                 contact[rows_idx] = touch > 0.5
+                if bent:
+                    masks[rows_idx] = chunk_masks
             done += len(rows_idx)
         check_errors(self.ctx, "after the gather pass")
         stats["occluders_used"] = int(used.sum())
         out = np.where(np.isfinite(out), out, 1.0).clip(0.0, 1.0).astype(np.float32)
         stats["seconds_gather"] = time.perf_counter() - t0
-        return GatherResult(out, stats, contact)
+        return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
 
-    def _chunk_steps(self, bake: _Bake, chunk: GatherChunk, rows_idx: np.ndarray, done: int):
+    def _chunk_steps(self, bake: _Bake, chunk: GatherChunk, rows_idx: np.ndarray, done: int, bent: bool = False):
         """One chunk's tables uploaded, its bands of rows drawn (a step each draw), read back:
-        returns (accessibility (r,), contact flags (r,)). Its GL objects are released when it ends
-        or is closed."""
+        returns (accessibility (r,), contact flags (r,), union masks (r, words) or None without
+        ``bent``). Its GL objects are released when it ends or is closed."""
         ctx = self.ctx
         r = len(rows_idx)
         made = []
@@ -303,7 +313,8 @@ class GatherRenderer(GLRenderer):
                     yield (done + part) / bake.live, f"gather: {done + part}/{bake.live} receivers"
                 final[y0:y1] = draws % 2
                 fbos[draws % 2].scissor = None
-            return _read_states(states, final, r)
+            acc, touch = _read_states(states, final, r)
+            return acc, touch, (_read_masks(states, final, r) if bent else None)
         finally:
             self.release(made)
 
@@ -379,6 +390,27 @@ def _read_states(states: list, final: np.ndarray, r: int):
     if not (phase == 3).all():
         raise RuntimeError(f"gather: {(phase != 3).sum()} receivers did not finish their walk")
     return acc, touch
+
+
+def _read_masks(states: list, final: np.ndarray, r: int) -> np.ndarray:
+    """(r, words) uint32: each receiver's union mask from its row's final state set."""
+    rows = len(final)
+    words = [np.concatenate([np.frombuffer(states[i][j].read(), dtype=np.uint32).reshape(rows, GATHER_WIDTH, 4)
+                             for j in (2, 3)], axis=-1) for i in range(2)]
+    pick = (final == 1)[:, None, None]
+    return np.where(pick, words[1], words[0]).reshape(-1, raymask.WORDS)[:r]
+
+
+def _unblocked(masks, normals: np.ndarray, ok: np.ndarray):
+    """``raymask.mean_unblocked`` of the gather's masks (None where none were asked for); receivers
+    that are not valid get their normal (nothing blocked is not claimed for them)."""
+    if masks is None:
+        return None
+    out = np.zeros((len(normals), 3))
+    if ok.any():
+        out[ok] = raymask.mean_unblocked(masks[ok], normals[ok])
+    out[~ok] = normals[~ok]
+    return out
 
 
 def _face_distance(p: np.ndarray) -> np.ndarray:

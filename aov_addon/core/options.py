@@ -61,6 +61,7 @@ class CameraTarget:
     replace: bool = False               # replace an existing image of that name
     check_cycles: int = 0               # > 0: also render Cycles AO at that many samples and compare
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
+    bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
     kind = "camera"
 
 
@@ -75,6 +76,7 @@ class VertexTarget:
     replace: bool = False               # replace an existing attribute of that name
     save: Path | None = None            # write the baked scene to this new .blend
     check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
+    bent_attribute: str | None = None   # a colour attribute of the bent normals (world space; union rule)
     kind = "vertex"
 
 
@@ -92,6 +94,7 @@ class TextureTarget:
     save: Path | None = None
     check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
+    bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
     kind = "texture"
 
 

@@ -40,6 +40,8 @@ class PassOptions:
     """True: only the prisms within reach of the visible receivers' bounds are drawn"""
     mask_direct: bool = False
     """True: the union rule tests every ray for its masks (no edge table; the same bits, slower)"""
+    bent: bool = False
+    """True: the union rule's ray masks come back too, as ``CameraResult.unblocked`` (bent normals)"""
     union_path: str | None = None
     """how the union rule runs: 'atomics' (masks ORed by image atomics, GL 4.2) or 'gather' (the
     G-buffer's receivers through the gather); None: atomics where the context has them"""

@@ -245,6 +245,36 @@ def pack(bits: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(packed).view("<u4")
 
 
+def unpack(masks: np.ndarray) -> np.ndarray:
+    """(..., words) uint32 → (..., rays) bool, ray 32 w + b from bit b of word w (``pack``'s inverse)."""
+    m = np.ascontiguousarray(masks, dtype="<u4")
+    return np.unpackbits(m.view(np.uint8), axis=-1, bitorder="little").astype(bool)
+
+
+def mean_unblocked(masks: np.ndarray, n: np.ndarray, to_world=None) -> np.ndarray:
+    """(k, 3) float64: Σ d_j / count over the rays j that the masks (k, words) leave open, in the
+    frame of the unit normals n (k, 3) (``to_world`` as in ``tangent_frame``). The rays are
+    cosine-distributed, so this is the cosine-weighted mean unoccluded direction times the open
+    fraction; it averages linearly over samples (a texel's, a vertex's)."""
+    masks = np.asarray(masks).reshape(len(n), -1)
+    count = 32 * masks.shape[1]
+    dirs, _lengths = ray_set(count)
+    n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
+    t, b = tangent_frame(n, to_world)
+    local = (~unpack(masks)).astype(np.float64) @ dirs / count        # (k, 3) in (t, b, n)
+    return local[:, :1] * t + local[:, 1:2] * b + local[:, 2:3] * n
+
+
+def bent_normals(mean: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """(k, 3) float32 unit bent normals from ``mean_unblocked`` sums (k, 3): their direction, or
+    the normal n (k, 3) where no ray is open (a fully enclosed receiver: no direction to bend to)."""
+    mean = np.asarray(mean, dtype=np.float64).reshape(-1, 3)
+    n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
+    length = np.linalg.norm(mean, axis=1)
+    out = np.where((length > 1e-12)[:, None], mean / np.maximum(length, 1e-300)[:, None], n)
+    return out.astype(np.float32)
+
+
 def popcount(masks: np.ndarray) -> np.ndarray:
     """(...,) the set bits of masks (..., words) uint32."""
     m = np.ascontiguousarray(masks, dtype="<u4")
