@@ -75,6 +75,8 @@ CLAIMS: dict[str, Claim] = {
     "bent.bvh_p90_degrees": Claim("against Blender's BVH ray tracer (2,048 rays a pixel): median 1.3°, 90th "
                                   "percentile 2.2°", 5.0, 2.16,
                                   "tests/test_bent_normals_blender.py::test_bent_normals_match_blenders_ray_tracer"),
+    "bent.paths_degrees": Claim("the two GL paths' bent normals agree within 0.08° (0.028° on the room)", 0.08, 0.028,
+                                "tests/test_e2e.py::test_gui_modal_bakes_cancel_and_screenshot"),
     # -- fuzzing: |GL − twin| over 10⁶ cases a falloff (docs/design.md: What it computes)
     "fuzz.random.step": Claim("2.7e-6 / 4.3e-5 random", 7e-6, 2.65e-6, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.random.linear": Claim("2.7e-6 / 4.3e-5 random", 1e-4, 4.30e-5, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),

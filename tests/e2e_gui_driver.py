@@ -78,13 +78,16 @@ def setup_camera():
     aov.use_scene_resolution = False
     aov.width, aov.height = 64, 36
     aov.image_name, aov.overwrite, aov.falloff = "AOV Camera", False, "linear"
+    aov.bent_normals = True
     aov.target = "CAMERA"
 
 
 def check_camera():
     import importlib
     assert "AOV Camera" in bpy.data.images, "no camera image"
+    assert "AOV Camera Bent" in bpy.data.images, "no bent normals image"
     save_image("AOV Camera", WORK / "gui_camera.npy")
+    save_image("AOV Camera Bent", WORK / "gui_camera_bent.npy")
     prefs = importlib.import_module(report["addon_module"][0] + ".aov_addon.blender.preferences")
     report["camera_backend"] = prefs.last_renderer["backend"]  # "gpu": Blender's gpu module ran it
 
@@ -97,6 +100,7 @@ def setup_cancel():
 
 def check_cancel():
     assert "AOV Cancelled" not in bpy.data.images, "the cancelled bake left an image"
+    assert "AOV Cancelled Bent" not in bpy.data.images, "the cancelled bake left a bent normals image"
 
 
 def selected_meshes():
@@ -113,6 +117,7 @@ def setup_vertex():
 def check_vertex():
     meshes = [o for o in bpy.context.scene.objects if o.type == "MESH"]
     assert all("AOV" in o.data.color_attributes for o in meshes), "no colour attribute"
+    assert all("AOV_Bent" in o.data.color_attributes for o in meshes), "no bent normals attribute"
     values = {}
     for o in meshes:
         attr = o.data.color_attributes["AOV"]

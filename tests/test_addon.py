@@ -204,6 +204,32 @@ def test_bake_camera_image_equals_the_command_line(boxes, tmp_path):
     assert np.array_equal(read_image(tmp_path / "op.exr"), expected)
 
 
+def test_bent_normals_from_the_panel_equal_the_command_line(boxes, tmp_path):
+    """*Bent Normals*: the camera bake also fills the image 'AOV Bent' and OUT_bent.exr, equal to
+    the command line's --bent-normals; the vertex bake an attribute 'AOV_Bent' of unit vectors."""
+    scene = boxes
+    scene.aov.bent_normals = True
+    scene.aov.filepath = str(tmp_path / "op.exr")
+    assert bpy.ops.aov.bake_camera() == {"FINISHED"}
+    got = pixels(bpy.data.images["AOV Bent"])
+    scene.aov.target = "VERTEX"
+    for obj in scene.objects:
+        obj.select_set(obj.type == "MESH")
+    assert bpy.ops.aov.bake_vertex() == {"FINISHED"}
+    mesh = bpy.data.objects["Floor"].data
+    attr = mesh.color_attributes["AOV_Bent"]
+    values = np.empty(len(attr.data) * 4, dtype=np.float32)
+    attr.data.foreach_get("color", values)
+    assert np.abs(np.linalg.norm(values.reshape(-1, 4)[:, :3], axis=1) - 1.0).max() < 1e-5
+    out = tmp_path / "cli.exr"
+    assert cli.main(["bake", str(BOXES), "--delta", "1.0", "--width", "64", "--height", "36", "--out", str(out),
+                     "--bent-normals"]) == 0
+    expected = read_image(tmp_path / "cli_bent.exr")
+    assert np.array_equal(got, expected) and np.array_equal(read_image(tmp_path / "op_bent.exr"), expected)
+    covered = expected[..., 3] > 0.5
+    assert np.abs(np.linalg.norm(expected[covered, :3], axis=1) - 1.0).max() < 1e-5
+
+
 def test_sparse_camera_bake_equals_the_command_line(boxes, tmp_path):
     scene = boxes
     scene.aov.sparse = 2

@@ -294,6 +294,14 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
              "--width", "64", "--height", "36")
     gui = np.load(gui_dir / "gui_camera.npy")
     assert np.abs(gui - read_image(reference)).max() <= TOLERANCE
+    # the panel's Bent Normals: the image equals the pip bpy's --bent-normals (its other GL path)
+    pip_bake(WORK / "pip_gui.exr", SAMPLES / "boxes.blend", "--delta", "1.0", "--falloff", "linear",
+             "--width", "64", "--height", "36", "--bent-normals")
+    bent, want = np.load(gui_dir / "gui_camera_bent.npy"), read_image(WORK / "pip_gui_bent.exr")
+    covered = want[..., 3] > 0.5
+    assert np.array_equal(bent[..., 3] > 0.5, covered)
+    cosine = np.clip(np.sum(bent[covered, :3] * want[covered, :3], axis=1), -1.0, 1.0)
+    assert np.degrees(np.arccos(cosine)).max() <= claims.limit("bent.paths_degrees")
 
     assert shot.returncode == 0, shot.stderr
     rgb = xwd_to_rgb(shot.stdout)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -108,7 +109,8 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
     chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake")
 
     settings = every[0]
-    bent = target.bent_normals is not None
+    bent_where = bent_target(target)
+    bent = bent_where is not None
     if bent:
         check_bent(settings)
         if sparse > 1 or len(every) > 1:
@@ -136,9 +138,9 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
         if bent:
             world = result.normal.reshape(-1, 3) @ camera_model.normalized_world_from_camera(cam)[:3, :3].T
             normals = bent_normals(result.unblocked.reshape(-1, 3), world).reshape(h, w, 3)
-            report["bent_normals"] = write_bent_normals(target.bent_normals, normals, result.coverage,
+            report["bent_normals"] = write_bent_normals(bent_where, normals, result.coverage,
                                                         world.reshape(h, w, 3), settings)
-            where.append(f"bent normals {target.bent_normals}")
+            where += [f"bent normals {w}" for w in report["bent_normals"]["where"]]
         return {"where": where, "prisms": result.stats.get("prisms", 0), "report": report, "result": result}
 
     report = {"width": int(w), "height": int(h), "sparse": int(sparse)}
@@ -157,15 +159,27 @@ def bent_normals(unblocked, normals):
     return from_masks(unblocked, normals)
 
 
-def write_bent_normals(path, normals, covered, shading, settings: BakeSettings) -> dict:
-    """Write (H, W, 3) bent normals (rows top to bottom) as an OpenEXR, RGB = xyz, A = covered
-    (uncovered: 0); returns the JSON's ``bent_normals``: file, space and, given the shading normals
-    (H, W, 3), the bent normals' mean tilt from them in degrees."""
+def bent_target(target):
+    """Where a camera or texture target's bent normals go (``images.write_outputs``' target), or
+    None; their Blender image checked now, before the bake."""
+    if target.bent_normals is None and target.bent_image is None:
+        return None
+    if target.bent_image is not None:
+        images.check_image_target(target.bent_image, target.replace)
+    return SimpleNamespace(out=target.bent_normals, preview=None, image=target.bent_image, replace=target.replace)
+
+
+def write_bent_normals(where, normals, covered, shading, settings: BakeSettings) -> dict:
+    """Write (H, W, 3) bent normals (rows top to bottom) where ``bent_target`` says: RGB = xyz,
+    A = covered (uncovered: 0); returns the JSON's ``bent_normals``: where, space and, given the
+    shading normals (H, W, 3), the bent normals' mean tilt from them in degrees."""
     rgba = np.zeros(normals.shape[:2] + (4,), dtype=np.float32)
     rgba[covered, :3] = normals[covered]
     rgba[..., 3] = covered
-    images.write_exr(path, rgba, images.bake_attributes(settings, **{"pass": "bent normals", "space": "world"}))
-    report = {"out": str(path), "space": "world"}
+    attributes = images.bake_attributes(settings, **{"pass": "bent normals", "space": "world"})
+    report = {"where": images.write_outputs(rgba, where, attributes, "bent normals"), "space": "world"}
+    if where.out is not None:
+        report["out"] = str(where.out)
     if shading is not None and covered.any():
         n = shading[covered] / np.maximum(np.linalg.norm(shading[covered], axis=1), 1e-30)[:, None]
         tilt = np.degrees(np.arccos(np.clip(np.sum(normals[covered] * n, axis=1), -1.0, 1.0)))

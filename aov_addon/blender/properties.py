@@ -226,6 +226,11 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                ("MODERNGL", "Standalone GL", "The bake's camera pass on a standalone OpenGL "
                 "context on a worker thread, its result uploaded (the UI never waits)")],
         description="Where the preview's kernel runs")
+    bent_normals: BoolProperty(
+        name="Bent Normals", default=False,
+        description="Also bake the bent normals (the mean unoccluded direction, cosine-weighted, world "
+        "space, RGB = xyz): camera and texture into the image '<Image> Bent' and a file "
+        "'<File>_bent.exr', vertex colours into the attribute '<Attribute>_Bent'. Needs the Union rule")
     preview_intensity: FloatProperty(
         name="Intensity", default=1.0, min=0.0, max=1.0, subtype="FACTOR", update=_preview_changed,
         description="How strongly the preview darkens the viewport (1: by the accessibility itself)")

@@ -3,6 +3,7 @@ read once when an operator starts or the preview redraws; nothing below reads pr
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import bpy
 
@@ -38,6 +39,17 @@ def _output_file(aov):
         raise BakeError(f"{error}; change the File path") from None
 
 
+def _bent_file(out, overwrite: bool):
+    """The bent normals' file beside the panel's File (OUT_bent.exr), checked writable, or None."""
+    if out is None:
+        return None
+    path = Path(out).with_name(Path(out).stem + "_bent.exr")
+    try:
+        return image_io.check_writable(path, overwrite=overwrite)
+    except OSError as error:
+        raise BakeError(f"{error}; change the File path") from None
+
+
 def _selected_meshes(context) -> tuple:
     objects = tuple(o for o in context.selected_objects if o.type == "MESH")
     if not objects:
@@ -55,13 +67,18 @@ def camera_view_from_scene(context) -> CameraTarget:
 def target_from_scene(context, kind: str):
     """The target of the panel's bake ``kind`` ("camera", "vertex", "texture")."""
     aov = context.scene.aov
-    if kind == "camera":
-        return replace(camera_view_from_scene(context), out=_output_file(aov),
-                       image=aov.image_name if aov.use_image else None, replace=aov.overwrite)
     if kind == "vertex":
         return VertexTarget(objects=_selected_meshes(context), attribute=aov.attribute, domain=aov.domain,
-                            mode=aov.vertex_mode, data_type=aov.data_type, replace=aov.overwrite)
-    objects = _selected_meshes(context)
-    return TextureTarget(objects=objects, uv=aov.uv_map, size=aov.texture_size, margin=aov.margin,
-                         supersample=aov.supersample, out=_output_file(aov),
-                         image=aov.image_name if aov.use_image else None, replace=aov.overwrite)
+                            mode=aov.vertex_mode, data_type=aov.data_type, replace=aov.overwrite,
+                            bent_attribute=f"{aov.attribute}_Bent" if aov.bent_normals else None)
+    out = _output_file(aov)
+    image = aov.image_name if aov.use_image else None
+    bent = {}
+    if aov.bent_normals:
+        bent = {"bent_image": f"{image} Bent" if image else None,
+                "bent_normals": _bent_file(out, aov.overwrite)}
+    if kind == "camera":
+        return replace(camera_view_from_scene(context), out=out, image=image, replace=aov.overwrite, **bent)
+    return TextureTarget(objects=_selected_meshes(context), uv=aov.uv_map, size=aov.texture_size,
+                         margin=aov.margin, supersample=aov.supersample, out=out, image=image,
+                         replace=aov.overwrite, **bent)

@@ -80,9 +80,10 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
     uv_label = repr(uv_names[0]) if len(set(uv_names)) == 1 else "the UV maps"
     names = [o.name for o in objects]
 
-    bent = target.bent_normals is not None
+    from .jobs import bent_target, check_bent
+    bent_where = bent_target(target)
+    bent = bent_where is not None
     if bent:
-        from .jobs import check_bent
         check_bent(settings)
         if len(every) > 1:
             raise TargetError("bent normals are baked at one distance: drop the more distances")
@@ -126,9 +127,8 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
             from .jobs import write_bent_normals
             mean = result.unblocked[::-1].reshape(-1, 3)     # rows top to bottom, as the EXR
             normals = bent_normals(mean, mean).reshape(size, size, 3)
-            report["bent_normals"] = write_bent_normals(target.bent_normals, normals, result.filled[::-1],
-                                                        None, settings)
-            stats["where"].append(f"bent normals {target.bent_normals}")
+            report["bent_normals"] = write_bent_normals(bent_where, normals, result.filled[::-1], None, settings)
+            stats["where"] += [f"bent normals {w}" for w in report["bent_normals"]["where"]]
         return {**stats, "report": report, "result": result, "objects": objects}
 
     return PreparedBake("texture", make_steps, apply, triangles=int(soup.valid.sum()),

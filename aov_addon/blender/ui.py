@@ -48,6 +48,7 @@ def draw_scene_settings(layout, context):
         sub.prop(aov, "image_name", text="")
         out.prop(aov, "filepath")
     layout.prop(aov, "overwrite")
+    layout.prop(aov, "bent_normals")
 
     row = layout.row()
     row.scale_y = 1.4

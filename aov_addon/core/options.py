@@ -62,6 +62,7 @@ class CameraTarget:
     check_cycles: int = 0               # > 0: also render Cycles AO at that many samples and compare
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
+    bent_image: str | None = None       # a Blender float image of them (the panel's Bent Normals)
     kind = "camera"
 
 
@@ -95,6 +96,7 @@ class TextureTarget:
     check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
+    bent_image: str | None = None       # a Blender float image of them (the panel's Bent Normals)
     kind = "texture"
 
 
