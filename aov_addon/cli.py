@@ -78,6 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
                       "check_cycles in the JSON, with an error map")
     bake.add_argument("--error-map", help="with --check-cycles: the error map's OpenEXR (R = AOV − "
                       "Cycles, G = Cycles, B = AOV, A = compared; default OUT_cycles_error.exr)")
+    bake.add_argument("--intensity", type=float, default=1.0,
+                      help="grade what the bake writes: the occlusion times this (default 1; 2: twice as "
+                      "dark, clamped at black); the JSON's numbers stay the ungraded ones")
+    bake.add_argument("--contrast", type=float, default=1.0,
+                      help="grade what the bake writes: the accessibility to this power (default 1; "
+                      "above 1: darker mid-tones, open areas stay white)")
     bake.add_argument("--bent-normals", nargs="?", const="", metavar="OUT_bent.exr",
                       help="camera, texture: also write the bent normals (the mean unoccluded "
                       "direction, cosine-weighted, world space: RGB = xyz, A = covered) to this "
@@ -153,16 +159,18 @@ def options(args) -> tuple[KernelOptions, object]:
     if more and args.target == "vertex":
         raise BakeError("several distances pack into an image's channels: the camera and texture "
                         "targets, not --target vertex (yet)")
+    from .core.grading import check_grading
+    grading = dict(zip(("intensity", "contrast"), check_grading(args.intensity, args.contrast)))
     if args.target == "camera":
-        return kernel, _camera_target(args)
+        return kernel, replace(_camera_target(args), **grading)
     if args.width is not None or args.height is not None or args.camera is not None:
         raise BakeError(f"--width, --height and --camera are for the camera target, not --target {args.target}")
     objects = tuple(_names(args.objects))
     if not objects:
         raise BakeError(f"--target {args.target} needs --objects NAME[,NAME…], the meshes that receive the bake")
     if args.target == "vertex":
-        return kernel, _vertex_target(args, objects)
-    return kernel, _texture_target(args, objects)
+        return kernel, replace(_vertex_target(args, objects), **grading)
+    return kernel, replace(_texture_target(args, objects), **grading)
 
 
 def _camera_target(args) -> CameraTarget:

@@ -212,15 +212,9 @@ def test_bent_normals_from_the_panel_equal_the_command_line(boxes, tmp_path):
     scene.aov.filepath = str(tmp_path / "op.exr")
     assert bpy.ops.aov.bake_camera() == {"FINISHED"}
     got = pixels(bpy.data.images["AOV Bent"])
-    scene.aov.target = "VERTEX"
-    for obj in scene.objects:
-        obj.select_set(obj.type == "MESH")
-    assert bpy.ops.aov.bake_vertex() == {"FINISHED"}
-    mesh = bpy.data.objects["Floor"].data
-    attr = mesh.color_attributes["AOV_Bent"]
-    values = np.empty(len(attr.data) * 4, dtype=np.float32)
-    attr.data.foreach_get("color", values)
-    assert np.abs(np.linalg.norm(values.reshape(-1, 4)[:, :3], axis=1) - 1.0).max() < 1e-5
+    bake_vertex_colours(scene)
+    values = attribute_values(bpy.data.objects["Floor"], "AOV_Bent", channels=3)
+    assert np.abs(np.linalg.norm(values, axis=1) - 1.0).max() < 1e-5
     out = tmp_path / "cli.exr"
     assert cli.main(["bake", str(BOXES), "--delta", "1.0", "--width", "64", "--height", "36", "--out", str(out),
                      "--bent-normals"]) == 0
@@ -228,6 +222,46 @@ def test_bent_normals_from_the_panel_equal_the_command_line(boxes, tmp_path):
     assert np.array_equal(got, expected) and np.array_equal(read_image(tmp_path / "op_bent.exr"), expected)
     covered = expected[..., 3] > 0.5
     assert np.abs(np.linalg.norm(expected[covered, :3], axis=1) - 1.0).max() < 1e-5
+
+
+def test_intensity_and_contrast_from_the_panel_equal_the_command_line(boxes, tmp_path):
+    """The panel's Intensity and Contrast grade the camera image as --intensity/--contrast do, and
+    the vertex colours by the same formula (core/grading.py)."""
+    from aov_addon.core.grading import grade
+    scene = boxes
+    scene.aov.intensity, scene.aov.contrast = 1.8, 1.3
+    assert bpy.ops.aov.bake_camera() == {"FINISHED"}
+    got = pixels(bpy.data.images["AOV"])
+    bake_vertex_colours(scene)
+    meshes = [o for o in scene.objects if o.type == "MESH"]
+    graded = np.concatenate([attribute_values(o, "AOV") for o in meshes])
+    scene.aov.intensity, scene.aov.contrast = 1.0, 1.0
+    scene.aov.attribute = "Plain"
+    bake_vertex_colours(scene)
+    plain = np.concatenate([attribute_values(o, "Plain") for o in meshes])
+    assert np.abs(graded - grade(plain, 1.8, 1.3)).max() <= 1e-6 and (graded < plain - 0.02).any()
+    out = tmp_path / "cli.exr"
+    assert cli.main(["bake", str(BOXES), "--delta", "1.0", "--width", "64", "--height", "36", "--out", str(out),
+                     "--intensity", "1.8", "--contrast", "1.3"]) == 0
+    # the panel's 1.8 is a float32 property: one ulp apart at most
+    assert np.abs(got - read_image(out)).max() <= 1.2e-7
+
+
+def bake_vertex_colours(scene) -> None:
+    """The panel's vertex bake of every mesh of ``scene``."""
+    scene.aov.target = "VERTEX"
+    for obj in scene.objects:
+        obj.select_set(obj.type == "MESH")
+    assert bpy.ops.aov.bake_vertex() == {"FINISHED"}
+
+
+def attribute_values(obj, name, channels=1) -> np.ndarray:
+    """(n,) red or (n, channels) of the colour attribute ``name`` of ``obj``."""
+    attr = obj.data.color_attributes[name]
+    values = np.empty(len(attr.data) * 4, dtype=np.float32)
+    attr.data.foreach_get("color", values)
+    values = values.reshape(-1, 4)
+    return values[:, 0] if channels == 1 else values[:, :channels]
 
 
 def test_sparse_camera_bake_equals_the_command_line(boxes, tmp_path):

@@ -24,6 +24,8 @@ import numpy as np
 from ..core import camera as camera_model
 from ..core import image_io
 from ..core.errors import BakeError
+from ..core.grading import grade
+from ..core.grading import report as grading_report
 from ..core.options import CameraTarget, KernelOptions
 from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.pass_options import PRISM_CHUNK, PassOptions
@@ -130,9 +132,10 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
     def apply(result):
         results = result if isinstance(result, list) else [result]
         result = results[0]
-        rgba = image_io.packed_rgba([r.accessibility for r in results], result.coverage)
+        rgba = image_io.packed_rgba([grade(r.accessibility, target.intensity, target.contrast) for r in results],
+                                    result.coverage)
         where = images.write_outputs(rgba, target, images.bake_attributes(settings, **delta_attributes(every)), "camera")
-        report = _camera_report(result, settings)
+        report = {**_camera_report(result, settings), **grading_report(target.intensity, target.contrast)}
         if len(every) > 1:
             report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
         if bent:

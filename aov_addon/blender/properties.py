@@ -226,6 +226,14 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                ("MODERNGL", "Standalone GL", "The bake's camera pass on a standalone OpenGL "
                 "context on a worker thread, its result uploaded (the UI never waits)")],
         description="Where the preview's kernel runs")
+    intensity: FloatProperty(
+        name="Intensity", default=1.0, min=0.0, max=16.0, soft_max=4.0,
+        description="Grades what the bake writes: the occlusion times this (2: twice as dark, clamped "
+        "at black). The reported numbers and the check against Cycles stay ungraded")
+    contrast: FloatProperty(
+        name="Contrast", default=1.0, min=0.05, max=16.0, soft_max=4.0,
+        description="Grades what the bake writes: the accessibility to this power (above 1: darker "
+        "mid-tones, open areas stay white)")
     bent_normals: BoolProperty(
         name="Bent Normals", default=False,
         description="Also bake the bent normals (the mean unoccluded direction, cosine-weighted, world "

@@ -9,6 +9,7 @@ import bpy
 
 from ..core import image_io
 from ..core.errors import BakeError
+from ..core.grading import check_grading
 from ..core.options import CameraTarget, TextureTarget, VertexTarget
 from ..core.settings import BakeSettings
 
@@ -67,10 +68,12 @@ def camera_view_from_scene(context) -> CameraTarget:
 def target_from_scene(context, kind: str):
     """The target of the panel's bake ``kind`` ("camera", "vertex", "texture")."""
     aov = context.scene.aov
+    intensity, contrast = check_grading(aov.intensity, aov.contrast)
+    grading = {"intensity": intensity, "contrast": contrast}
     if kind == "vertex":
         return VertexTarget(objects=_selected_meshes(context), attribute=aov.attribute, domain=aov.domain,
                             mode=aov.vertex_mode, data_type=aov.data_type, replace=aov.overwrite,
-                            bent_attribute=f"{aov.attribute}_Bent" if aov.bent_normals else None)
+                            bent_attribute=f"{aov.attribute}_Bent" if aov.bent_normals else None, **grading)
     out = _output_file(aov)
     image = aov.image_name if aov.use_image else None
     bent = {}
@@ -78,7 +81,8 @@ def target_from_scene(context, kind: str):
         bent = {"bent_image": f"{image} Bent" if image else None,
                 "bent_normals": _bent_file(out, aov.overwrite)}
     if kind == "camera":
-        return replace(camera_view_from_scene(context), out=out, image=image, replace=aov.overwrite, **bent)
+        return replace(camera_view_from_scene(context), out=out, image=image, replace=aov.overwrite, **bent,
+                       **grading)
     return TextureTarget(objects=_selected_meshes(context), uv=aov.uv_map, size=aov.texture_size,
                          margin=aov.margin, supersample=aov.supersample, out=out, image=image,
-                         replace=aov.overwrite, **bent)
+                         replace=aov.overwrite, **bent, **grading)

@@ -15,6 +15,8 @@ from __future__ import annotations
 from ..core.bake_targets import check_texture, texture_bake_steps
 from ..core.gather import GatherRenderer, limits_for_memory
 from ..core.gather_plan import Occluders
+from ..core.grading import grade
+from ..core.grading import report as grading_report
 from ..core.image_io import packed_rgba
 from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.options import TextureTarget
@@ -100,9 +102,8 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
     def apply(result):
         results = result if isinstance(result, list) else [result]
         result = results[0]
-        rgba = result.rgba()
-        if len(results) > 1:   # rows top to bottom, as rgba()
-            rgba = packed_rgba([r.accessibility[::-1] for r in results], result.coverage[::-1])
+        rgba = packed_rgba([grade(r.accessibility[::-1], target.intensity, target.contrast) for r in results],
+                           result.coverage[::-1])   # rows top to bottom, as the EXR
         where = images.write_outputs(rgba, target, images.bake_attributes(
             settings, target="texture", objects=",".join(names), uv=",".join(uv_names), **delta_attributes(every)),
             "texture")
@@ -116,6 +117,7 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
                  "gather": {k: v for k, v in result.stats.items() if not k.startswith("seconds")},
                  "timings": {k: v for k, v in result.stats.items() if k.startswith("seconds")}}
         report = {k: stats[k] for k in ("occluders", "mean_accessibility", "not_receiving", "uv")}
+        report.update(grading_report(target.intensity, target.contrast))
         report.update({"timings": {k: round(float(v), 6) for k, v in stats["timings"].items()},
                        "covered_texels": stats["texels_covered"]})
         if settings.compensation == "union":

@@ -48,6 +48,9 @@ def draw_scene_settings(layout, context):
         sub.prop(aov, "image_name", text="")
         out.prop(aov, "filepath")
     layout.prop(aov, "overwrite")
+    col = layout.column(align=True)
+    col.prop(aov, "intensity")
+    col.prop(aov, "contrast")
     layout.prop(aov, "bent_normals")
 
     row = layout.row()

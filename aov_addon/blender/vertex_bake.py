@@ -21,11 +21,15 @@ names them (never a silent wrong result); a texture bake handles them.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, vertex_bake_steps
 from ..core.gather import GatherRenderer, limits_for_memory
 from ..core.gather_plan import Occluders
+from ..core.grading import grade
+from ..core.grading import report as grading_report
 from ..core.options import VertexTarget
 from ..core.prepared import PreparedBake
 from ..core.raymask import json_report
@@ -159,7 +163,9 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
         live = [o for o in objects if o.name in names]
         if len(live) != len(objects):
             raise TargetError("a receiver object was removed while baking; bake again")
-        write_attributes(objects, results, attribute, domain, data_type, overwrite)
+        graded = [replace(r, corner=grade(r.corner, target.intensity, target.contrast),
+                          point=grade(r.point, target.intensity, target.contrast)) for r in results]
+        write_attributes(objects, graded, attribute, domain, data_type, overwrite)
         if bent is not None:
             write_attributes(objects, [r.bent for r in results], bent, domain, "FLOAT_COLOR", overwrite)
         values = np.concatenate([r.values(domain) for r in results]) if results else np.ones(1)
@@ -167,7 +173,8 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
         report = {"occluders": int(len(occluders)), "mean_accessibility": float(values.mean()),
                   "not_receiving": [m.name for m in meshes if not m.receives],
                   "timings": {k: round(float(v), 6) for k, v in timings.items()},
-                  "vertices": int(stats["vertices"]), "corners": int(stats["corners"])}
+                  "vertices": int(stats["vertices"]), "corners": int(stats["corners"]),
+                  **grading_report(target.intensity, target.contrast)}
         if settings.compensation == "union":
             report["union"] = json_report({})
         if bent is not None:

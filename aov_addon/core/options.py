@@ -63,6 +63,8 @@ class CameraTarget:
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
     bent_image: str | None = None       # a Blender float image of them (the panel's Bent Normals)
+    intensity: float = 1.0              # the occlusion scaled by this (core/grading.py)
+    contrast: float = 1.0               # the graded accessibility to this power
     kind = "camera"
 
 
@@ -78,6 +80,8 @@ class VertexTarget:
     save: Path | None = None            # write the baked scene to this new .blend
     check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
     bent_attribute: str | None = None   # a colour attribute of the bent normals (world space; union rule)
+    intensity: float = 1.0              # the occlusion scaled by this (core/grading.py)
+    contrast: float = 1.0               # the graded accessibility to this power
     kind = "vertex"
 
 
@@ -97,6 +101,8 @@ class TextureTarget:
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
     bent_image: str | None = None       # a Blender float image of them (the panel's Bent Normals)
+    intensity: float = 1.0              # the occlusion scaled by this (core/grading.py)
+    contrast: float = 1.0               # the graded accessibility to this power
     kind = "texture"
 
 
