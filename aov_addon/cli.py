@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="camera, texture: also write the bent normals (the mean unoccluded "
                       "direction, cosine-weighted, world space: RGB = xyz, A = covered) to this "
                       "OpenEXR (default: beside --out, OUT_bent.exr); needs the union rule")
+    bake.add_argument("--bent-space", choices=("world", "tangent"), default="world",
+                      help="texture: the bent normals in world space (default) or in each texel's "
+                      "tangent frame (the UV map's MikkTSpace tangents, as Blender's normal maps)")
     bake.add_argument("--bent-attribute", type=_name, help="vertex: also bake the bent normals (world "
                       "space xyz in RGB) into this colour attribute; needs the union rule")
     bake.add_argument("--report", help="also write this bake's JSON report (a batch's: every bake, "
@@ -161,6 +164,9 @@ def options(args) -> tuple[KernelOptions, object]:
                         "targets, not --target vertex (yet)")
     from .core.grading import check_grading
     grading = dict(zip(("intensity", "contrast"), check_grading(args.intensity, args.contrast)))
+    if args.bent_space != "world" and args.target != "texture":
+        raise BakeError("--bent-space tangent is for --target texture (its UV map's tangents); the camera "
+                        "and vertex bent normals are in world space")
     if args.target == "camera":
         return kernel, replace(_camera_target(args), **grading)
     if args.width is not None or args.height is not None or args.camera is not None:
@@ -254,7 +260,7 @@ def _texture_target(args, objects) -> TextureTarget:
                          supersample=args.supersample or 1, out=args.out, preview=args.preview,
                          image=image, replace=args.replace, save=args.save, check_cycles=check,
                          error_map=(args.error_map or _beside(args.out, "_cycles_error")) if check else None,
-                         bent_normals=_bent_path(args))
+                         bent_normals=_bent_path(args), bent_space=args.bent_space)
 
 
 def _names(values) -> list[str]:

@@ -77,6 +77,9 @@ CLAIMS: dict[str, Claim] = {
                                   "tests/test_bent_normals_blender.py::test_bent_normals_match_blenders_ray_tracer"),
     "bent.paths_degrees": Claim("the two GL paths' bent normals agree within 0.08° (0.028° on the room)", 0.08, 0.028,
                                 "tests/test_e2e.py::test_gui_modal_bakes_cancel_and_screenshot"),
+    "bent.tangent_frame": Claim("tangent space equals the world vectors in the UV map's frame within 1e-6", 1e-6,
+                                0.0, "tests/test_bent_normals_blender.py::test_tangent_space_bent_normals_follow_the_uv_frame",
+                                "a plane's MikkTSpace tangents are exact (0 measured); the limit is float32 rounding"),
     # -- fuzzing: |GL − twin| over 10⁶ cases a falloff (docs/design.md: What it computes)
     "fuzz.random.step": Claim("2.7e-6 / 4.3e-5 random", 7e-6, 2.65e-6, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.random.linear": Claim("2.7e-6 / 4.3e-5 random", 1e-4, 4.30e-5, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),

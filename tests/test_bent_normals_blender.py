@@ -134,3 +134,45 @@ def test_vertex_and_texture_bent_normals_and_their_errors(tmp_path):
         proc = _cli(ROOM, "--width", 16, "--height", 9, "--out", out, *args)
         assert proc.returncode == 2 and not out.exists() and not (tmp_path / "x_bent.exr").exists()
         assert words in proc.stderr.strip().splitlines()[-1], proc.stderr
+
+
+ROTATED_UV_SCENE = """
+import bpy, sys
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene["aov_delta"] = 1.0
+me = bpy.data.meshes.new("Plane")
+me.from_pydata([(-2, -2, 0), (2, -2, 0), (2, 2, 0), (-2, 2, 0)], [], [(0, 1, 2, 3)])
+uv = me.uv_layers.new(name="UVMap")
+# u = (y + 2) / 4, v = (2 - x) / 4: the tangent is +y, the bitangent −x
+for loop in me.loops:
+    x, y, _z = me.vertices[loop.vertex_index].co
+    uv.data[loop.index].uv = ((y + 2) / 4, (2 - x) / 4)
+plane = bpy.data.objects.new("Plane", me)
+scene.collection.objects.link(plane)
+bpy.ops.mesh.primitive_cube_add(size=1, location=(0.8, 0.3, 0.5))
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[-1])
+"""
+
+
+def test_tangent_space_bent_normals_follow_the_uv_frame(tmp_path):
+    """A plane whose UV map's tangent is +y and bitangent −x: its tangent-space bent normals are the
+    world ones as (w·T, w·B, w·N) = (w_y, −w_x, w_z), texel for texel; the JSON says the space."""
+    scene = tmp_path / "rotated.blend"
+    subprocess.run([sys.executable, "-c", ROTATED_UV_SCENE, str(scene)], check=True, capture_output=True,
+                   timeout=300)
+    got = {}
+    for space in ("world", "tangent"):
+        out = tmp_path / f"{space}.exr"
+        proc = _cli(scene, "--target", "texture", "--objects", "Plane", "--size", 32, "--delta", "1.0", "--out", out,
+                    "--bent-normals", "--bent-space", space)
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads(proc.stdout.strip().splitlines()[-1])["bent_normals"]["space"] == space
+        got[space] = read_image(tmp_path / f"{space}_bent.exr")
+    world, tangent = got["world"], got["tangent"]
+    covered = world[..., 3] > 0.5
+    want = np.stack([world[..., 1], -world[..., 0], world[..., 2]], axis=-1)
+    assert np.abs(tangent[..., :3] - want)[covered].max() < claims.limit("bent.tangent_frame")
+    assert (np.abs(world[covered, 0]) > 0.2).sum() > 20     # the cube bends them: the test can tell
+    proc = _cli(ROOM, "--width", 8, "--height", 8, "--out", tmp_path / "c.exr", "--bent-normals", "--bent-space", "tangent")
+    assert proc.returncode == 2 and "--bent-space tangent is for --target texture" in proc.stderr

@@ -172,15 +172,15 @@ def bent_target(target):
     return SimpleNamespace(out=target.bent_normals, preview=None, image=target.bent_image, replace=target.replace)
 
 
-def write_bent_normals(where, normals, covered, shading, settings: BakeSettings) -> dict:
+def write_bent_normals(where, normals, covered, shading, settings: BakeSettings, space: str = "world") -> dict:
     """Write (H, W, 3) bent normals (rows top to bottom) where ``bent_target`` says: RGB = xyz,
     A = covered (uncovered: 0); returns the JSON's ``bent_normals``: where, space and, given the
     shading normals (H, W, 3), the bent normals' mean tilt from them in degrees."""
     rgba = np.zeros(normals.shape[:2] + (4,), dtype=np.float32)
     rgba[covered, :3] = normals[covered]
     rgba[..., 3] = covered
-    attributes = images.bake_attributes(settings, **{"pass": "bent normals", "space": "world"})
-    report = {"where": images.write_outputs(rgba, where, attributes, "bent normals"), "space": "world"}
+    attributes = images.bake_attributes(settings, **{"pass": "bent normals", "space": space})
+    report = {"where": images.write_outputs(rgba, where, attributes, "bent normals"), "space": space}
     if where.out is not None:
         report["out"] = str(where.out)
     if shading is not None and covered.any():

@@ -239,6 +239,12 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
         description="Also bake the bent normals (the mean unoccluded direction, cosine-weighted, world "
         "space, RGB = xyz): camera and texture into the image '<Image> Bent' and a file "
         "'<File>_bent.exr', vertex colours into the attribute '<Attribute>_Bent'. Needs the Union rule")
+    bent_space: EnumProperty(
+        name="Bent Space", default="WORLD",
+        items=[("WORLD", "World", "World-space directions"),
+               ("TANGENT", "Tangent", "Texture bakes: each texel's frame from the UV map's tangents "
+                "(MikkTSpace, as Blender's normal maps)")],
+        description="The space of the texture target's bent normals")
     preview_intensity: FloatProperty(
         name="Intensity", default=1.0, min=0.0, max=1.0, subtype="FACTOR", update=_preview_changed,
         description="How strongly the preview darkens the viewport (1: by the accessibility itself)")

@@ -74,25 +74,48 @@ def read_uv(mesh, uv_name: str, object_name: str) -> np.ndarray:
     return uv.reshape(-1, 2)
 
 
-def read_receiver(obj, depsgraph, uv_name: str | None = None):
-    """(ReceiverMesh of the evaluated object in world space, its evaluated arrays dict)."""
+def read_receiver(obj, depsgraph, uv_name: str | None = None, tangents: bool = False):
+    """(ReceiverMesh of the evaluated object in world space, its evaluated arrays dict);
+    ``tangents``: with its corner tangents of ``uv_name`` (Blender's MikkTSpace, as its normal maps use)."""
     obj_eval = obj.evaluated_get(depsgraph)
     mesh = obj_eval.to_mesh()
     try:
         arrays = mesh_arrays(mesh)
         uv = read_uv(mesh, uv_name, obj.name) if uv_name is not None else None
+        corner_tangents = _tangents(mesh, uv_name, obj.name) if tangents else None
     finally:
         obj_eval.to_mesh_clear()
     m = _matrix(obj_eval)
     a, t = m[:3, :3], m[:3, 3]
     positions = arrays["co"].astype(np.float64) @ a.T + t
-    normals = arrays["corner_normals"].astype(np.float64) @ normal_matrix(a)[0].T
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    normals = _unit(arrays["corner_normals"].astype(np.float64) @ normal_matrix(a)[0].T)
+    if corner_tangents is not None:   # a surface direction: it moves with the matrix itself
+        sign = corner_tangents[:, 3] * np.sign(np.linalg.det(a) or 1.0)
+        corner_tangents = np.c_[_unit(corner_tangents[:, :3] @ a.T), sign].astype(np.float32)
     _, _, receives = object_settings(obj)
     receiver = ReceiverMesh(obj.name, positions, arrays["corner_vertex"], normals.astype(np.float32),
-                            arrays["triangles"], uv, receives)
+                            arrays["triangles"], uv, receives, corner_tangents=corner_tangents)
     return receiver, arrays
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    length = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
+
+
+def _tangents(mesh, uv_name: str, name: str) -> np.ndarray:
+    """(l, 4) float64 object-space MikkTSpace tangents (xyz, bitangent sign) of the UV map."""
+    try:
+        mesh.calc_tangents(uvmap=uv_name)
+    except RuntimeError as error:   # n-gons: MikkTSpace takes triangles and quads
+        raise TargetError(f"object {name!r}: no tangents for its UV map {uv_name!r} ({str(error).strip()}); "
+                          "triangulate its n-gons, or bake the bent normals in world space") from None
+    n = len(mesh.loops)
+    tangent = np.empty(n * 3, dtype=np.float32)
+    sign = np.empty(n, dtype=np.float32)
+    mesh.loops.foreach_get("tangent", tangent)
+    mesh.loops.foreach_get("bitangent_sign", sign)
+    return np.c_[tangent.reshape(n, 3).astype(np.float64), sign]
 
 
 def topology_matches(obj, arrays: dict) -> bool:

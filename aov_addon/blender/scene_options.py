@@ -85,4 +85,4 @@ def target_from_scene(context, kind: str):
                        **grading)
     return TextureTarget(objects=_selected_meshes(context), uv=aov.uv_map, size=aov.texture_size,
                          margin=aov.margin, supersample=aov.supersample, out=out, image=image,
-                         replace=aov.overwrite, **bent, **grading)
+                         replace=aov.overwrite, bent_space=aov.bent_space.lower(), **bent, **grading)

@@ -68,8 +68,11 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
         images.check_image_target(target.image, target.replace)
     uv_names = [uv_map_name(obj, target.uv) for obj in objects]
     meshes = []
+    tangent = target.bent_space == "tangent" and (target.bent_normals is not None or target.bent_image is not None)
+    if target.bent_space not in ("world", "tangent"):
+        raise TargetError(f"the bent normals' space must be world or tangent, got {target.bent_space!r}")
     for obj, name in zip(objects, uv_names):
-        receiver, _ = read_receiver(obj, depsgraph, uv_name=name)
+        receiver, _ = read_receiver(obj, depsgraph, uv_name=name, tangents=tangent)
         if len(receiver.triangles) == 0:
             raise TargetError(f"object {obj.name!r} has no faces to bake")
         meshes.append(receiver)
@@ -92,7 +95,8 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
 
     def one_pass(ctx, i):
         return texture_bake_steps(GatherRenderer(ctx), UVRasterizer(ctx), meshes, occluders[i], every[i],
-                                  size, supersample, margin, uv_name=uv_label, tile=tile, bent=bent, **limits)
+                                  size, supersample, margin, uv_name=uv_label, tile=tile, bent=bent,
+                                  bent_space=target.bent_space, **limits)
 
     def make_steps(ctx):
         if len(every) == 1:
@@ -129,7 +133,8 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
             from .jobs import write_bent_normals
             mean = result.unblocked[::-1].reshape(-1, 3)     # rows top to bottom, as the EXR
             normals = bent_normals(mean, mean).reshape(size, size, 3)
-            report["bent_normals"] = write_bent_normals(bent_where, normals, result.filled[::-1], None, settings)
+            report["bent_normals"] = write_bent_normals(bent_where, normals, result.filled[::-1], None, settings,
+                                                        target.bent_space)
             stats["where"] += [f"bent normals {w}" for w in report["bent_normals"]["where"]]
         return {**stats, "report": report, "result": result, "objects": objects}
 

@@ -51,7 +51,11 @@ def draw_scene_settings(layout, context):
     col = layout.column(align=True)
     col.prop(aov, "intensity")
     col.prop(aov, "contrast")
-    layout.prop(aov, "bent_normals")
+    row = layout.row(heading="Bent Normals")
+    row.prop(aov, "bent_normals", text="")
+    sub = row.row()
+    sub.active = aov.bent_normals and aov.target == "TEXTURE"
+    sub.prop(aov, "bent_space", text="")
 
     row = layout.row()
     row.scale_y = 1.4

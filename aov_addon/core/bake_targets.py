@@ -74,6 +74,7 @@ class ReceiverMesh:
     uv: np.ndarray | None = None
     receives: bool = True
     object_index: int = -1
+    corner_tangents: np.ndarray | None = None   # (l, 4) float32 world tangent xyz, bitangent sign
 
     def __post_init__(self):
         self.vertex_positions = np.asarray(self.vertex_positions, dtype=np.float64).reshape(-1, 3)
@@ -82,6 +83,12 @@ class ReceiverMesh:
         self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
         if self.uv is not None:
             self.uv = np.asarray(self.uv, dtype=np.float32).reshape(-1, 2)
+
+    def triangle_tangents(self) -> np.ndarray:
+        """(t, 3, 4) float64 corner tangents of the loop triangles (xyz, bitangent sign)."""
+        if self.corner_tangents is None:
+            raise SettingsError(f"object {self.name!r} has no tangents for tangent-space bent normals")
+        return np.asarray(self.corner_tangents, dtype=np.float64)[self.triangles]
 
     def triangle_positions(self) -> np.ndarray:
         """(t, 3, 3) float64 world corners of the loop triangles."""
@@ -390,6 +397,23 @@ class TextureResult:
         return out[::-1].copy()
 
 
+def tangent_space(vectors: np.ndarray, normals: np.ndarray, tangents: np.ndarray, signs: np.ndarray) -> np.ndarray:
+    """(q, 3) ``vectors`` (world) in each receiver's tangent frame: T the tangent (q, 3) made
+    orthogonal to the unit normal N (q, 3), B = sign · N × T, as a renderer's normal mapping
+    builds it from interpolated MikkTSpace tangents; components (v·T, v·B, v·N)."""
+    n = np.asarray(normals, dtype=np.float64)
+    t = np.asarray(tangents, dtype=np.float64)
+    t = t - n * np.sum(t * n, axis=1, keepdims=True)
+    length = np.linalg.norm(t, axis=1, keepdims=True)
+    # a degenerate tangent (no UV area): any direction in the tangent plane
+    fallback = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t = np.where(length > 1e-12, t / np.maximum(length, 1e-300), fallback / np.linalg.norm(fallback, axis=1,
+                                                                                            keepdims=True))
+    b = np.where(np.asarray(signs)[:, None] < 0, -1.0, 1.0) * np.cross(n, t)
+    v = np.asarray(vectors, dtype=np.float64)
+    return np.stack([np.sum(v * t, axis=1), np.sum(v * b, axis=1), np.sum(v * n, axis=1)], axis=1)
+
+
 def check_texture(size, supersample, margin) -> tuple[int, int, int]:
     try:
         size, supersample, margin = int(size), int(supersample), int(margin)
@@ -407,10 +431,13 @@ def check_texture(size, supersample, margin) -> tuple[int, int, int]:
 
 def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occluders: Occluders,
                        settings: BakeSettings, size: int, supersample: int = 1, margin: int = 16,
-                       uv_name: str = "the UV map", tile: int | None = None, bent: bool = False, **limits):
+                       uv_name: str = "the UV map", tile: int | None = None, bent: bool = False,
+                       bent_space: str = "world", **limits):
     """Generator: yields (fraction, text), returns a ``TextureResult``: ``meshes`` (a ReceiverMesh
     or a list of them, all with ``uv``) baked through their UVs into one size² image (several
-    meshes share the UV square, as in an atlas); ``bent``: with the bent normals' sums too."""
+    meshes share the UV square, as in an atlas); ``bent``: with the bent normals' sums too, in
+    ``bent_space`` ('world', or 'tangent': each sample's frame from the meshes' corner tangents,
+    ``tangent_space``)."""
     size, supersample, margin = check_texture(size, supersample, margin)
     meshes = [meshes] if isinstance(meshes, ReceiverMesh) else list(meshes)
     for mesh in meshes:
@@ -420,6 +447,7 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
     uv = np.concatenate([m.uv[m.triangles] for m in meshes]).astype(np.float64)   # (t, 3, 2)
     P = np.concatenate([m.triangle_positions() for m in meshes])
     N = np.concatenate([m.triangle_normals() for m in meshes])
+    T = np.concatenate([m.triangle_tangents() for m in meshes]) if bent and bent_space == "tangent" else None
     receives = np.concatenate([np.full(len(m.triangles), bool(m.receives)) for m in meshes])
     owner = np.concatenate([np.full(len(m.triangles), m.object_index) for m in meshes])
     names = ", ".join(m.name for m in meshes)
@@ -463,8 +491,13 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
         total += np.bincount(texel, weights=result.accessibility.astype(np.float64), minlength=size * size)
         count += np.bincount(texel, minlength=size * size)
         if bent:
+            unblocked = result.unblocked
+            if T is not None:
+                t = tile_data.triangle[ys, xs]
+                unblocked = tangent_space(unblocked, nrm, np.einsum("qk,qkj->qj", tile_data.barycentric[ys, xs],
+                                                                    T[t, :, :3]), T[t, 0, 3])
             for c in range(3):
-                open_sum[:, c] += np.bincount(texel, weights=result.unblocked[:, c], minlength=size * size)
+                open_sum[:, c] += np.bincount(texel, weights=unblocked[:, c], minlength=size * size)
     if overlap:
         warnings.append(f"{names}: {overlap} texel samples are covered by more than one face in "
                         f"{uv_name} (overlapping UVs); each takes the last face's value")

@@ -101,6 +101,7 @@ class TextureTarget:
     error_map: Path | None = None       # where that comparison's error map goes (an OpenEXR)
     bent_normals: Path | None = None    # an OpenEXR of the bent normals (world space; the union rule)
     bent_image: str | None = None       # a Blender float image of them (the panel's Bent Normals)
+    bent_space: str = "world"           # or "tangent": each texel's frame from the UV map's tangents
     intensity: float = 1.0              # the occlusion scaled by this (core/grading.py)
     contrast: float = 1.0               # the graded accessibility to this power
     kind = "texture"
