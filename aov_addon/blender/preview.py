@@ -74,6 +74,8 @@ void main()
 {
     float a = texture(occlusion, uv).r;
     if (holds_accessibility != 0) a = 1.0 - a;
+    // the bake's grading (core/grading.py), so that the preview shows what a bake writes
+    a = 1.0 - pow(clamp(1.0 - min(1.0, grade_intensity * a), 0.0, 1.0), grade_contrast);
     FragColor = vec4(0.0, 0.0, 0.0, clamp(intensity * a, 0.0, 1.0));
 }
 """
@@ -92,6 +94,8 @@ def _get_shader():
         info.vertex_out(iface)
         info.sampler(0, "FLOAT_2D", "occlusion")
         info.push_constant("FLOAT", "intensity")
+        info.push_constant("FLOAT", "grade_intensity")
+        info.push_constant("FLOAT", "grade_contrast")
         info.push_constant("INT", "holds_accessibility")
         info.fragment_out(0, "VEC4", "FragColor")
         info.vertex_source(VERTEX)
@@ -393,6 +397,8 @@ def _draw_region(context):
         shader.bind()
         shader.uniform_sampler("occlusion", state.texture)
         shader.uniform_float("intensity", float(aov.preview_intensity))
+        shader.uniform_float("grade_intensity", float(aov.intensity))
+        shader.uniform_float("grade_contrast", float(aov.contrast))
         shader.uniform_int("holds_accessibility", int(state.accessibility))
         batch.draw(shader)
     finally:

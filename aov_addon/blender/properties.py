@@ -227,11 +227,11 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                 "context on a worker thread, its result uploaded (the UI never waits)")],
         description="Where the preview's kernel runs")
     intensity: FloatProperty(
-        name="Intensity", default=1.0, min=0.0, max=16.0, soft_max=4.0,
+        name="Intensity", default=1.0, min=0.0, max=16.0, soft_max=4.0, update=_preview_changed,
         description="Grades what the bake writes: the occlusion times this (2: twice as dark, clamped "
         "at black). The reported numbers and the check against Cycles stay ungraded")
     contrast: FloatProperty(
-        name="Contrast", default=1.0, min=0.05, max=16.0, soft_max=4.0,
+        name="Contrast", default=1.0, min=0.05, max=16.0, soft_max=4.0, update=_preview_changed,
         description="Grades what the bake writes: the accessibility to this power (above 1: darker "
         "mid-tones, open areas stay white)")
     bent_normals: BoolProperty(
