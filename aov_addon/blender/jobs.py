@@ -16,7 +16,6 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -33,6 +32,7 @@ from ..core.prepared import PreparedBake, run
 from ..core.settings import BakeSettings, check_resolution
 from ..core.soup import dropped
 from . import images
+from .bent_outputs import bent_normals, bent_target, check_bent, write_bent_normals
 from .blend_files import save_blend
 from .extract import as_rendered, camera_params, extract_soup, missing_libraries
 
@@ -149,45 +149,6 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
     report = {"width": int(w), "height": int(h), "sparse": int(sparse)}
     return PreparedBake("camera", make_steps, apply, triangles=int(soup.valid.sum()), receivers=w * h,
                         stats={"size": f"{w}×{h}"}, report=report)
-
-
-def check_bent(settings: BakeSettings) -> None:
-    if settings.compensation != "union":
-        raise BakeError("bent normals come from the union rule's ray masks; set the overlap rule to Union")
-
-
-def bent_normals(unblocked, normals):
-    """(k, 3) float32 unit world bent normals (``raymask.bent_normals``)."""
-    from ..core.raymask import bent_normals as from_masks
-    return from_masks(unblocked, normals)
-
-
-def bent_target(target):
-    """Where a camera or texture target's bent normals go (``images.write_outputs``' target), or
-    None; their Blender image checked now, before the bake."""
-    if target.bent_normals is None and target.bent_image is None:
-        return None
-    if target.bent_image is not None:
-        images.check_image_target(target.bent_image, target.replace)
-    return SimpleNamespace(out=target.bent_normals, preview=None, image=target.bent_image, replace=target.replace)
-
-
-def write_bent_normals(where, normals, covered, shading, settings: BakeSettings, space: str = "world") -> dict:
-    """Write (H, W, 3) bent normals (rows top to bottom) where ``bent_target`` says: RGB = xyz,
-    A = covered (uncovered: 0); returns the JSON's ``bent_normals``: where, space and, given the
-    shading normals (H, W, 3), the bent normals' mean tilt from them in degrees."""
-    rgba = np.zeros(normals.shape[:2] + (4,), dtype=np.float32)
-    rgba[covered, :3] = normals[covered]
-    rgba[..., 3] = covered
-    attributes = images.bake_attributes(settings, **{"pass": "bent normals", "space": space})
-    report = {"where": images.write_outputs(rgba, where, attributes, "bent normals"), "space": space}
-    if where.out is not None:
-        report["out"] = str(where.out)
-    if shading is not None and covered.any():
-        n = shading[covered] / np.maximum(np.linalg.norm(shading[covered], axis=1), 1e-30)[:, None]
-        tilt = np.degrees(np.arccos(np.clip(np.sum(normals[covered] * n, axis=1), -1.0, 1.0)))
-        report["mean_tilt_degrees"] = round(float(tilt.mean()), 4)
-    return report
 
 
 def _camera_report(result, settings: BakeSettings) -> dict:

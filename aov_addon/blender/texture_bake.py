@@ -24,6 +24,7 @@ from ..core.prepared import PreparedBake
 from ..core.raymask import json_report
 from ..core.uv_raster import MAX_TILE, UVRasterizer
 from . import images
+from .bent_outputs import bent_normals, bent_target, check_bent, write_bent_normals
 from .extract import extract_soup
 from .receivers import TargetError, find_objects, link_to_soup, read_receiver
 
@@ -85,7 +86,6 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
     uv_label = repr(uv_names[0]) if len(set(uv_names)) == 1 else "the UV maps"
     names = [o.name for o in objects]
 
-    from .jobs import bent_target, check_bent
     bent_where = bent_target(target)
     bent = bent_where is not None
     if bent:
@@ -129,8 +129,6 @@ def prepare_texture_bake(depsgraph, target: TextureTarget, settings,
         if len(every) > 1:
             report.update(packed_report(every, [r.accessibility[r.coverage] for r in results]))
         if bent:
-            from ..core.raymask import bent_normals
-            from .jobs import write_bent_normals
             mean = result.unblocked[::-1].reshape(-1, 3)     # rows top to bottom, as the EXR
             normals = bent_normals(mean, mean).reshape(size, size, 3)
             report["bent_normals"] = write_bent_normals(bent_where, normals, result.filled[::-1], None, settings,

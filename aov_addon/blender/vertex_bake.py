@@ -34,6 +34,7 @@ from ..core.options import VertexTarget
 from ..core.prepared import PreparedBake
 from ..core.raymask import json_report
 from ..core.settings import BakeSettings
+from .bent_outputs import check_bent
 from .extract import extract_soup
 from .receivers import TargetError, find_objects, link_to_soup, read_receiver, topology_matches, topology_message
 
@@ -141,7 +142,6 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
     check_target(objects, attribute, domain, data_type, overwrite)
     bent = target.bent_attribute
     if bent is not None:
-        from .jobs import check_bent
         check_bent(settings)
         if bent == attribute:
             raise TargetError(f"the bent normals need an attribute of their own, not {attribute!r}")
