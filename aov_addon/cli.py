@@ -89,8 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
                       "direction, cosine-weighted, world space: RGB = xyz, A = covered) to this "
                       "OpenEXR (default: beside --out, OUT_bent.exr); needs the union rule")
     bake.add_argument("--bent-space", choices=("world", "tangent"), default="world",
-                      help="texture: the bent normals in world space (default) or in each texel's "
-                      "tangent frame (the UV map's MikkTSpace tangents, as Blender's normal maps)")
+                      help="texture, vertex (CORNER domain): the bent normals in world space (default) or "
+                      "in each texel's or corner's tangent frame (the UV map's MikkTSpace tangents, as "
+                      "Blender's normal maps; vertex: --uv names the map)")
     bake.add_argument("--bent-attribute", type=_name, help="vertex: also bake the bent normals (world "
                       "space xyz in RGB) into this colour attribute; needs the union rule")
     bake.add_argument("--report", help="also write this bake's JSON report (a batch's: every bake, "
@@ -164,9 +165,9 @@ def options(args) -> tuple[KernelOptions, object]:
                         "targets, not --target vertex (yet)")
     from .core.grading import check_grading
     grading = dict(zip(("intensity", "contrast"), check_grading(args.intensity, args.contrast)))
-    if args.bent_space != "world" and args.target != "texture":
-        raise BakeError("--bent-space tangent is for --target texture (its UV map's tangents); the camera "
-                        "and vertex bent normals are in world space")
+    if args.bent_space != "world" and args.target == "camera":
+        raise BakeError("--bent-space tangent is for the texture and vertex targets (a UV map's tangents); "
+                        "the camera's bent normals are in world space")
     if args.target == "camera":
         return kernel, replace(_camera_target(args), **grading)
     if args.width is not None or args.height is not None or args.camera is not None:
@@ -229,9 +230,11 @@ def _vertex_target(args, objects) -> VertexTarget:
     if args.save is None:
         raise BakeError("--target vertex writes colour attributes into the scene: give --save OUT.blend "
                         "(SCENE.blend itself is never written)")
-    for flag in ("out", "preview", "uv", "size", "image", "bent_normals"):
+    for flag in ("out", "preview", "size", "image", "bent_normals"):
         if getattr(args, flag) is not None:
             raise BakeError(f"--{flag.replace('_', '-')} is for the camera and texture targets, not --target vertex")
+    if args.uv is not None and not (args.bent_attribute and args.bent_space == "tangent"):
+        raise BakeError("--uv is for the texture target (and a vertex bake's tangent-space bent normals)")
     if args.bent_attribute is not None and args.compensation != "union":
         raise BakeError("bent normals come from the union rule's ray masks: drop --compensation "
                         f"{args.compensation}")
@@ -241,7 +244,7 @@ def _vertex_target(args, objects) -> VertexTarget:
     return VertexTarget(objects=objects, attribute=args.attribute or "AOV", domain=args.domain or "POINT",
                         mode=args.vertex_mode or "point", data_type=args.color_type or "FLOAT_COLOR",
                         replace=args.replace, save=args.save, check_cycles=_check_samples(args),
-                        bent_attribute=args.bent_attribute)
+                        bent_attribute=args.bent_attribute, bent_space=args.bent_space, bent_uv=args.uv or "")
 
 
 def _texture_target(args, objects) -> TextureTarget:

@@ -175,4 +175,51 @@ def test_tangent_space_bent_normals_follow_the_uv_frame(tmp_path):
     assert np.abs(tangent[..., :3] - want)[covered].max() < claims.limit("bent.tangent_frame")
     assert (np.abs(world[covered, 0]) > 0.2).sum() > 20     # the cube bends them: the test can tell
     proc = _cli(ROOM, "--width", 8, "--height", 8, "--out", tmp_path / "c.exr", "--bent-normals", "--bent-space", "tangent")
-    assert proc.returncode == 2 and "--bent-space tangent is for --target texture" in proc.stderr
+    assert proc.returncode == 2 and "--bent-space tangent is for the texture and vertex targets" in proc.stderr
+
+
+ROTATED_UV_GRID = """
+import bpy, sys
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene["aov_delta"] = 1.0
+n = 8
+verts = [(-2 + 4 * i / n, -2 + 4 * j / n, 0) for j in range(n + 1) for i in range(n + 1)]
+faces = [(j * (n + 1) + i, j * (n + 1) + i + 1, (j + 1) * (n + 1) + i + 1, (j + 1) * (n + 1) + i)
+         for j in range(n) for i in range(n)]
+me = bpy.data.meshes.new("Grid")
+me.from_pydata(verts, [], faces)
+uv = me.uv_layers.new(name="UVMap")
+for loop in me.loops:   # the tangent +y, the bitangent −x
+    x, y, _z = me.vertices[loop.vertex_index].co
+    uv.data[loop.index].uv = ((y + 2) / 4, (2 - x) / 4)
+scene.collection.objects.link(bpy.data.objects.new("Grid", me))
+bpy.ops.mesh.primitive_cube_add(size=1, location=(0.8, 0.3, 0.5))
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[-1])
+"""
+
+
+def test_vertex_tangent_space_bent_normals_are_per_corner(tmp_path):
+    """Corner-domain bent normals in tangent space are the world ones in each corner's UV frame
+    ((w_y, −w_x, w_z) on a grid whose tangent is +y); the POINT domain refuses tangent space."""
+    scene = tmp_path / "grid.blend"
+    subprocess.run([sys.executable, "-c", ROTATED_UV_GRID, str(scene)], check=True, capture_output=True, timeout=300)
+    got = {}
+    for space in ("world", "tangent"):
+        saved = tmp_path / f"{space}.blend"
+        proc = _cli(scene, "--target", "vertex", "--objects", "Grid", "--domain", "CORNER", "--delta", "1.0",
+                    "--save", saved, "--bent-attribute", "Bent", "--bent-space", space)
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads(proc.stdout.strip().splitlines()[-1])["bent_normals"]["space"] == space
+        bpy.ops.wm.open_mainfile(filepath=str(saved))
+        attr = bpy.data.objects["Grid"].data.color_attributes["Bent"]
+        values = np.empty(len(attr.data) * 4, dtype=np.float32)
+        attr.data.foreach_get("color", values)
+        got[space] = values.reshape(-1, 4)[:, :3]
+    world, tangent = got["world"], got["tangent"]
+    want = np.stack([world[:, 1], -world[:, 0], world[:, 2]], axis=1)
+    assert np.abs(tangent - want).max() < claims.limit("bent.tangent_frame")
+    assert (np.abs(world[:, 0]) > 0.2).sum() > 8      # the cube bends them: the test can tell
+    proc = _cli(scene, "--target", "vertex", "--objects", "Grid", "--save", tmp_path / "p.blend",
+                "--bent-attribute", "Bent", "--bent-space", "tangent")
+    assert proc.returncode == 2 and "bake them to the CORNER domain" in proc.stderr

@@ -242,9 +242,9 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
     bent_space: EnumProperty(
         name="Bent Space", default="WORLD",
         items=[("WORLD", "World", "World-space directions"),
-               ("TANGENT", "Tangent", "Texture bakes: each texel's frame from the UV map's tangents "
-                "(MikkTSpace, as Blender's normal maps)")],
-        description="The space of the texture target's bent normals")
+               ("TANGENT", "Tangent", "Texture bakes and vertex bakes to face corners: each texel's or "
+                "corner's frame from the UV map's tangents (MikkTSpace, as Blender's normal maps)")],
+        description="The space of the texture and corner targets' bent normals")
     preview_intensity: FloatProperty(
         name="Intensity", default=1.0, min=0.0, max=1.0, subtype="FACTOR", update=_preview_changed,
         description="How strongly the preview darkens the viewport (1: by the accessibility itself)")

@@ -73,7 +73,8 @@ def target_from_scene(context, kind: str):
     if kind == "vertex":
         return VertexTarget(objects=_selected_meshes(context), attribute=aov.attribute, domain=aov.domain,
                             mode=aov.vertex_mode, data_type=aov.data_type, replace=aov.overwrite,
-                            bent_attribute=f"{aov.attribute}_Bent" if aov.bent_normals else None, **grading)
+                            bent_attribute=f"{aov.attribute}_Bent" if aov.bent_normals else None,
+                            bent_space=aov.bent_space.lower() if aov.domain == "CORNER" else "world", **grading)
     out = _output_file(aov)
     image = aov.image_name if aov.use_image else None
     bent = {}

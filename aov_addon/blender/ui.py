@@ -54,7 +54,7 @@ def draw_scene_settings(layout, context):
     row = layout.row(heading="Bent Normals")
     row.prop(aov, "bent_normals", text="")
     sub = row.row()
-    sub.active = aov.bent_normals and aov.target == "TEXTURE"
+    sub.active = aov.bent_normals and (aov.target == "TEXTURE" or (aov.target == "VERTEX" and aov.domain == "CORNER"))
     sub.prop(aov, "bent_space", text="")
 
     row = layout.row()

@@ -25,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, vertex_bake_steps
+from ..core.bake_targets import AREA_SAMPLES, DOMAINS, VERTEX_MODES, tangent_space, vertex_bake_steps
 from ..core.gather import GatherRenderer, limits_for_memory
 from ..core.gather_plan import Occluders
 from ..core.grading import grade
@@ -36,6 +36,7 @@ from ..core.raymask import json_report
 from ..core.settings import BakeSettings
 from .bent_outputs import check_bent
 from .extract import extract_soup
+from .texture_bake import uv_map_name
 from .receivers import TargetError, find_objects, link_to_soup, read_receiver, topology_matches, topology_message
 
 COLOR_TYPES = ("FLOAT_COLOR", "BYTE_COLOR")
@@ -110,11 +111,24 @@ def write_attributes(objects, results, attribute: str, domain: str, color_type: 
         me.update()
 
 
-def read_vertex_receivers(depsgraph, objects):
-    """ReceiverMeshes of ``objects`` whose topology maps back to the original mesh."""
+def corner_tangent_space(vectors: np.ndarray, mesh) -> np.ndarray:
+    """(l, 3) float32 unit world vectors per corner in each corner's tangent frame (its MikkTSpace
+    tangent, ``core.bake_targets.tangent_space``)."""
+    t = np.asarray(mesh.corner_tangents, dtype=np.float64)
+    out = tangent_space(vectors, mesh.corner_normals.astype(np.float64), t[:, :3], t[:, 3])
+    length = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.divide(out, length, out=np.zeros_like(out), where=length > 0).astype(np.float32)
+
+
+def read_vertex_receivers(depsgraph, objects, tangent_uv: str | None = None):
+    """ReceiverMeshes of ``objects`` whose topology maps back to the original mesh; with
+    ``tangent_uv`` (a UV map name, "": each one's active render UV map) their corner tangents."""
     meshes = []
     for obj in objects:
-        receiver, arrays = read_receiver(obj, depsgraph)
+        if tangent_uv is None:
+            receiver, arrays = read_receiver(obj, depsgraph)
+        else:
+            receiver, arrays = read_receiver(obj, depsgraph, uv_name=uv_map_name(obj, tangent_uv), tangents=True)
         if not topology_matches(obj, arrays):
             raise TargetError(topology_message(obj, arrays))
         meshes.append(receiver)
@@ -146,7 +160,11 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
         if bent == attribute:
             raise TargetError(f"the bent normals need an attribute of their own, not {attribute!r}")
         check_target(objects, bent, domain, "FLOAT_COLOR", overwrite)
-    meshes = read_vertex_receivers(depsgraph, objects)
+    tangent = bent is not None and target.bent_space == "tangent"
+    if tangent and domain != "CORNER":
+        raise TargetError("tangent-space bent normals are per face corner (each corner has its own "
+                          "tangent frame): bake them to the CORNER domain")
+    meshes = read_vertex_receivers(depsgraph, objects, target.bent_uv if tangent else None)
     if soup is None:
         soup = extract_soup(depsgraph)
     link_to_soup(meshes, soup)
@@ -167,7 +185,10 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
                           point=grade(r.point, target.intensity, target.contrast)) for r in results]
         write_attributes(objects, graded, attribute, domain, data_type, overwrite)
         if bent is not None:
-            write_attributes(objects, [r.bent for r in results], bent, domain, "FLOAT_COLOR", overwrite)
+            vectors = [r.bent for r in results]
+            if tangent:
+                vectors = [replace(v, corner=corner_tangent_space(v.corner, m)) for v, m in zip(vectors, meshes)]
+            write_attributes(objects, vectors, bent, domain, "FLOAT_COLOR", overwrite)
         values = np.concatenate([r.values(domain) for r in results]) if results else np.ones(1)
         timings = {k: v for k, v in stats.items() if k.startswith("seconds")}
         report = {"occluders": int(len(occluders)), "mean_accessibility": float(values.mean()),
@@ -178,7 +199,7 @@ def prepare_vertex_bake(depsgraph, target: VertexTarget, settings: BakeSettings,
         if settings.compensation == "union":
             report["union"] = json_report({})
         if bent is not None:
-            report["bent_normals"] = {"attribute": bent, "space": "world"}
+            report["bent_normals"] = {"attribute": bent, "space": target.bent_space if tangent else "world"}
         where = [f"attribute '{attribute}' of {', '.join(names)}"]
         if bent is not None:
             where.append(f"bent normals in attribute '{bent}'")

@@ -80,6 +80,8 @@ class VertexTarget:
     save: Path | None = None            # write the baked scene to this new .blend
     check_cycles: int = 0               # > 0: also bake Cycles AO at that many samples and compare
     bent_attribute: str | None = None   # a colour attribute of the bent normals (world space; union rule)
+    bent_space: str = "world"           # or "tangent" (CORNER domain): each corner's frame from a UV map
+    bent_uv: str = ""                   # that UV map ("": each object's active render UV map)
     intensity: float = 1.0              # the occlusion scaled by this (core/grading.py)
     contrast: float = 1.0               # the graded accessibility to this power
     kind = "vertex"
