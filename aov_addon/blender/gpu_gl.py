@@ -12,6 +12,10 @@ framebuffers, depth test, the two blend modes they use, scissor); anything else 
 - No image atomics with memory barriers, no depth clamp, no per-instance attributes: the camera
   pass sees ``version_code`` 410 and sends its G-buffer's receivers through the gather, as it
   does on GL 4.1 (``camera_pass.UNION_ATOMICS_GL``); its prism pass is not available here.
+- Integer textures read back wrongly, Blender 4.x's Buffers report strides that are not their
+  memory's order, and Vulkan copies whole texels into a read's buffer: every read goes through a
+  framebuffer's ``read_color`` of all channels (integers: drawn out as float bits first) and
+  ``buffer_array``.
 - Declarations come from the GLSL (``shader_source.split_interface``) and go to
   ``GPUShaderCreateInfo``; a program's uniforms are set at draw time (push constants).
 
@@ -475,13 +479,3 @@ def _gpu_texture(size: tuple, fmt: str, data):
     if data is None:
         return gpu.types.GPUTexture(size, format=fmt)
     return gpu.types.GPUTexture(size, format=fmt, data=data)
-
-
-def available() -> str:
-    """'' when Blender's gpu module can run the bake here, else why not."""
-    try:
-        if not gpu.platform.backend_type_get():
-            return "Blender's gpu module has no GPU backend here"
-    except Exception as error:  # no context in background without gpu.init()
-        return f"Blender's gpu module cannot run here ({error})"
-    return ""
