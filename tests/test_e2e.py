@@ -320,7 +320,8 @@ GPU_HOME = HOME + "-gpu"  # the wheel-free zip's own preferences and extensions
 def test_the_wheel_free_zip_bakes_on_blenders_gpu_module(installed, blender_root):
     """sid's Blender 5.2 (gpu.init() in background): the wheel-free zip installs, each target's
     `-b -c aov bake` runs on Blender's gpu module (gl_path), on its OpenGL and its Vulkan backend
-    (lavapipe), and equals the pip bpy's moderngl bake, and the UI's modal bakes run there too. trixie's 4.3 (no gpu.init()): --device gpu says why in
+    (lavapipe), and equals the pip bpy's moderngl bake, and the UI's modal bakes run there too, and
+    its viewport preview of the Union rule (the camera pass on the gpu module). trixie's 4.3 (no gpu.init()): --device gpu says why in
     one line and writes nothing."""
     if _suite["name"] == "trixie":
         proc = in_root("blender", "-b", SAMPLES / "boxes.blend", "-c", "aov", "bake", "--device", "gpu",
@@ -380,6 +381,18 @@ def test_the_wheel_free_zip_bakes_on_blenders_gpu_module(installed, blender_root
         assert gui["camera_backend"] == "gpu"
         steps = {s["label"]: s for s in gui["steps"]}
         assert steps["cancel"]["invoke"] == ["RUNNING_MODAL"] and "seconds" in steps["cancel"]
+        # the Union preview without moderngl: the camera pass on the gpu module, in the viewport
+        xvfb, display = start_xvfb()
+        try:
+            proc = in_root("blender", "-p", "0", "0", "1600", "900", SAMPLES / "boxes.blend", "--python",
+                           ROOT / "tests" / "e2e_wheel_free_preview_driver.py", "--", WORK / "preview.json",
+                           env={**env, "DISPLAY": display}, timeout=600, check=False)
+        finally:
+            xvfb.terminate()
+            xvfb.wait(30)
+        assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
+        preview = json.loads((WORK / "preview.json").read_text())
+        assert preview["results"] >= 1 and preview["last_path"] == "gpu-gather" and not preview["last_error"], preview
         reference = WORK / "pip_gui_camera_gpu.exr"
         pip_bake(reference, SAMPLES / "boxes.blend", "--delta", "1.0", "--falloff", "linear",
                  "--width", "64", "--height", "36")

@@ -324,7 +324,7 @@ def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
     stats["results"] += 1
     stats["last_seconds"] = result_stats["seconds"]
     stats["last_stats"] = result_stats
-    stats["last_path"] = "gpu"
+    stats["last_path"] = result_stats.get("path", "gpu")
     stats["last_error"] = ""
     return True
 
