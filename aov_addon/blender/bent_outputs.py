@@ -10,7 +10,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..core import raymask
 from ..core.errors import BakeError
 from ..core.settings import BakeSettings
 from . import images
@@ -19,11 +18,6 @@ from . import images
 def check_bent(settings: BakeSettings) -> None:
     if settings.compensation != "union":
         raise BakeError("bent normals come from the union rule's ray masks; set the overlap rule to Union")
-
-
-def bent_normals(unblocked, normals):
-    """(k, 3) float32 unit world bent normals (``raymask.bent_normals``)."""
-    return raymask.bent_normals(unblocked, normals)
 
 
 def bent_target(target):

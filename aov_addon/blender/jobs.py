@@ -29,10 +29,11 @@ from ..core.options import CameraTarget, KernelOptions
 from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.pass_options import PRISM_CHUNK, PassOptions
 from ..core.prepared import PreparedBake, run
+from ..core.raymask import bent_normals
 from ..core.settings import BakeSettings, check_resolution
 from ..core.soup import dropped
 from . import images
-from .bent_outputs import bent_normals, bent_target, check_bent, write_bent_normals
+from .bent_outputs import bent_target, check_bent, write_bent_normals
 from .blend_files import save_blend
 from .extract import as_rendered, camera_params, extract_soup, missing_libraries
 

@@ -41,6 +41,7 @@ _worker = None
 _shader = None
 _batch = None
 _gpu_renderer = None
+_gather_renderer = None      # the Union preview without moderngl: the bake's camera pass on the gpu module
 _gpu_failed = ""             # why the gpu path is off for this session ('' while it works)
 _version = 0
 _soup = None                 # (version, TriangleSoup)
@@ -265,17 +266,15 @@ def _gather_preview(context, region, rv3d, soup, settings):
     """(R32F GPUTexture in GL row order, stats) of the view by the camera bake's pass on Blender's
     gpu module (``gpu_gl``: its G-buffer's receivers through the gather), every pixel computed:
     the Union preview where moderngl is not installed."""
+    global _gather_renderer
     import gpu
 
     from ..core.camera_pass import CameraPassRenderer
     from .gpu_gl import GpuContext, float_buffer
     t0 = time.perf_counter()
-    cam = _camera(context, region, rv3d)
-    ctx = GpuContext()
-    try:
-        result = CameraPassRenderer(ctx).render(soup, cam, settings)
-    finally:
-        ctx.release()
+    if _gather_renderer is None:   # kept: its programs and the view's buffers serve the next update
+        _gather_renderer = CameraPassRenderer(GpuContext())
+    result = _gather_renderer.render(soup, _camera(context, region, rv3d), settings)
     rows = np.ascontiguousarray(result.accessibility[::-1], dtype=np.float32)
     texture = gpu.types.GPUTexture((region.width, region.height), format="R32F", data=float_buffer(rows))
     return texture, {"seconds": time.perf_counter() - t0, "path": "gpu-gather",
@@ -428,7 +427,7 @@ def register():
 
 
 def unregister():
-    global _worker, _shader, _batch, _soup, _timer_registered, _gpu_renderer, _gpu_failed
+    global _worker, _shader, _batch, _soup, _timer_registered, _gpu_renderer, _gpu_failed, _gather_renderer
     for name, handler in HANDLERS:
         handlers = getattr(bpy.app.handlers, name)
         while handler in handlers:
@@ -445,6 +444,6 @@ def unregister():
     if _worker is not None:
         _worker.stop()
         _worker = None
-    _shader = _batch = _gpu_renderer = None
+    _shader = _batch = _gpu_renderer = _gather_renderer = None
     _gpu_failed = ""
     _soup = None

@@ -21,10 +21,10 @@ from ..core.image_io import packed_rgba
 from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.options import TextureTarget
 from ..core.prepared import PreparedBake
-from ..core.raymask import json_report
+from ..core.raymask import bent_normals, json_report
 from ..core.uv_raster import MAX_TILE, UVRasterizer
 from . import images
-from .bent_outputs import bent_normals, bent_target, check_bent, write_bent_normals
+from .bent_outputs import bent_target, check_bent, write_bent_normals
 from .extract import extract_soup
 from .receivers import TargetError, find_objects, link_to_soup, read_receiver
 

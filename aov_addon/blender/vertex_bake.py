@@ -32,7 +32,7 @@ from ..core.grading import grade
 from ..core.grading import report as grading_report
 from ..core.options import VertexTarget
 from ..core.prepared import PreparedBake
-from ..core.raymask import json_report
+from ..core.raymask import bent_normals, json_report
 from ..core.settings import BakeSettings
 from .bent_outputs import check_bent
 from .extract import extract_soup
@@ -116,8 +116,7 @@ def corner_tangent_space(vectors: np.ndarray, mesh) -> np.ndarray:
     tangent, ``core.bake_targets.tangent_space``)."""
     t = np.asarray(mesh.corner_tangents, dtype=np.float64)
     out = tangent_space(vectors, mesh.corner_normals.astype(np.float64), t[:, :3], t[:, 3])
-    length = np.linalg.norm(out, axis=1, keepdims=True)
-    return np.divide(out, length, out=np.zeros_like(out), where=length > 0).astype(np.float32)
+    return bent_normals(out, out)
 
 
 def read_vertex_receivers(depsgraph, objects, tangent_uv: str | None = None):

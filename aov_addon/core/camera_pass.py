@@ -91,6 +91,7 @@ class _Pass:
     eye_inside: np.ndarray
     stats: dict
     masks: np.ndarray | None = None   # (H, W, words) uint32 rows in GL order (``PassOptions.bent``)
+    unblocked: np.ndarray | None = None  # (H, W, 3) the gather route's ``CameraResult.unblocked``
 
 
 class CameraPassRenderer(GLRenderer):
@@ -296,11 +297,9 @@ class CameraPassRenderer(GLRenderer):
     def _unblocked(self, run: _Pass, nrm: np.ndarray):
         """(H, W, 3) world ``raymask.mean_unblocked`` of the atomics route's masks (rows top to
         bottom; pixels without a receiver: their normal), or what the gather route left, or None."""
-        if not run.options.bent:
-            return None
+        if not run.options.bent or run.masks is None:  # the gather route filled it in already
+            return run.unblocked
         rot = camera_model.normalized_world_from_camera(run.cam)[:3, :3]
-        if run.masks is None:  # the gather route filled it in already
-            return run.stats.pop("_unblocked")
         masks = run.masks[::-1].reshape(-1, raymask.WORDS)
         n = nrm[:, :, :3].reshape(-1, 3).astype(np.float64)
         length = np.linalg.norm(n, axis=1)
@@ -331,7 +330,7 @@ class CameraPassRenderer(GLRenderer):
         if run.options.bent:
             unblocked = nrm[:, :, :3].astype(np.float64) @ rot.T
             unblocked[live] = result.unblocked
-            run.stats["_unblocked"] = unblocked
+            run.unblocked = unblocked
         return acc
 
     # -- stage 1 ---------------------------------------------------------------------------
