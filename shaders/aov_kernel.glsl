@@ -171,8 +171,9 @@ float aov_asinh(float x) {
 }
 
 // kernel.linear_ball_terms: pi * (linear occlusion) over Q = polygon ∩ unit ball,
-// = |n.V|/2 - |h| J with V the contour of aov_ball_contour and J = ∫_Q (n.y)/|y|^3 dA.
-float aov_linear_ball(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n) {
+// = |n.V|/2 - |h| J with V the contour of aov_ball_contour and J = ∫_Q (n.y)/|y|^3 dA; radius:
+// the polygon was scaled by 1/radius (kernel.occlusion's radius), the falloff stays delta's.
+float aov_linear_ball(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float radius) {
     float rho2 = max(1.0 - h * h, 0.0);
     float hh = abs(h);
     float sgn = h < 0.0 ? -1.0 : 1.0;
@@ -202,7 +203,7 @@ float aov_linear_ball(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n) {
     omega += (1.0 - hh) * dphi;
     boundary += dot(n, cross(m, chord));
     float j = sgn * dot(n, m) * abs(omega) + boundary;
-    return abs(0.5 * dot(n, total)) - hh * j;
+    return abs(0.5 * dot(n, total)) - radius * hh * j;
 }
 
 vec3 aov_polygon_contour(vec3 poly[AOV_POLY_N]) {
@@ -226,8 +227,9 @@ bool aov_beyond(vec3 a, vec3 b, vec3 c, vec3 d) {
 }
 
 // The occlusion of the clipped polygon (plane: unit normal m, offset h), by the compiled rule.
-// near_whole: the distance to the unclipped polygon (only the paper rule reads it).
-float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float near_whole) {
+// near_whole: the distance to the unclipped polygon (only the paper rule reads it); radius: see
+// aov_linear_ball.
+float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float near_whole, float radius) {
     // nearest point and farthest corner of the clipped polygon
     float near = aov_polygon_near(poly, m, h);
     if (near >= 1.0) return 0.0;
@@ -248,7 +250,7 @@ float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float ne
 #elif defined(AOV_FALLOFF_STEP)
     value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
 #elif defined(AOV_RULE_EXACT)
-    value = aov_linear_ball(poly, m, h, n) / AOV_PI;
+    value = aov_linear_ball(poly, m, h, n, radius) / AOV_PI;
 #else
     // see kernel.linear_nodes: log-spaced on [near, mid], linear on [mid, upper]
     float upper = min(far, 1.0);
@@ -270,7 +272,13 @@ float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float ne
 #ifndef AOV_QUAD
 // Occlusion of a receiver at the origin with unit normal n by the triangle (p0, p1, p2), in [0, 1].
 // coplanar: the plane distance under which the triangle is seen edge-on (see coplanar_threshold).
-float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float coplanar) {
+// radius (the exact rule, in (0, 1]): only directions that meet it within that distance count
+// (kernel.occlusion's radius: the triangle scaled by 1/radius, its thresholds with it). With 1.0
+// every scaling is exact, so aov_occlusion is the kernel without a radius bit for bit.
+float aov_occlusion_within(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float coplanar, float radius) {
+    p0 = p0 / radius;
+    p1 = p1 / radius;
+    p2 = p2 / radius;
     if (aov_beyond(p0, p1, p2)) return 0.0;  // e.g. the corners of its box
     vec3 c = cross(p1 - p0, p2 - p0);
     float area2 = length(c);
@@ -279,7 +287,8 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
     float h = aov_plane_offset(m, p0, p1, p2, p2);
-    if (abs(h) <= max(coplanar, aov_edge_on_floor(longest2)) || abs(h) >= 1.0) return 0.0;
+    float edge_on = max(coplanar, aov_edge_on_floor(longest2 * radius * radius)) / radius;
+    if (abs(h) <= edge_on || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
     // clip to n.y >= 0 (Sutherland-Hodgman's polygon, in closed form): rotate the corners so that
@@ -312,13 +321,22 @@ float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float cop
 #if defined(AOV_RULE_PAPER)
     near_whole = aov_polygon_near(vec3[4](p0, p1, p2, p2), m, h);
 #endif
-    return aov_clipped_value(poly, m, h, n, near_whole);
+    return aov_clipped_value(poly, m, h, n, near_whole, radius);
+}
+
+float aov_occlusion(vec3 p0, vec3 p1, vec3 p2, vec3 n, bool two_sided, float coplanar) {
+    return aov_occlusion_within(p0, p1, p2, n, two_sided, coplanar, 1.0);
 }
 #else
 // Occlusion by the convex planar quad (p0, p1, p2, p3) (two coplanar triangles sharing the
 // diagonal p0-p2 or p1-p3): exactly the sum of the two triangles' occlusions, as each term is an
 // integral over the polygon, with one prism, one prologue and 5 contour edges instead of 2 x 4.
-float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_sided, float coplanar) {
+float aov_occlusion_quad_within(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_sided, float coplanar,
+                                float radius) {
+    p0 = p0 / radius;
+    p1 = p1 / radius;
+    p2 = p2 / radius;
+    p3 = p3 / radius;
     if (aov_beyond(p0, p1, p2, p3)) return 0.0;
     vec3 c = cross(p2 - p0, p3 - p1);
     float area2 = length(c);
@@ -327,7 +345,8 @@ float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_si
     if (!(area2 > AOV_DEGENERATE_AREA * longest2)) return 0.0;
     vec3 m = c / max(area2, AOV_CROSS_FLOOR);
     float h = aov_plane_offset(m, p0, p1, p2, p3);
-    if (abs(h) <= max(coplanar, aov_edge_on_floor(longest2)) || abs(h) >= 1.0) return 0.0;
+    float edge_on = max(coplanar, aov_edge_on_floor(longest2 * radius * radius)) / radius;
+    if (abs(h) <= edge_on || abs(h) >= 1.0) return 0.0;
     if (!two_sided && h >= 0.0) return 0.0;
 
     // the triangle's closed-form clip with four corners: the kept corners of a convex polygon are
@@ -362,7 +381,11 @@ float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_si
 #if defined(AOV_RULE_PAPER)
     near_whole = aov_polygon_near(vec3[5](p0, p1, p2, p3, p3), m, h);
 #endif
-    return aov_clipped_value(poly, m, h, n, near_whole);
+    return aov_clipped_value(poly, m, h, n, near_whole, radius);
+}
+
+float aov_occlusion_quad(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n, bool two_sided, float coplanar) {
+    return aov_occlusion_quad_within(p0, p1, p2, p3, n, two_sided, coplanar, 1.0);
 }
 #endif
 

@@ -62,12 +62,27 @@ struct AovMaskShape {
     vec3 mt; float ah;
 };
 
+#ifdef AOV_LOD
+// the distances [x, y) (units of delta) of the level of detail being drawn (lod.py): its polygon
+// blocks the rays that meet it there (raymask.polygon_masks' shell)
+vec2 aov_shell = vec2(0.0, 1.0);
+#endif
+
 // Whether the ray (xyz direction, w linear length) meets the polygon within its length (step: 1)
 bool aov_ray_blocked(vec4 ray, AovMaskShape shape) {
     bool inside = aov_inside_plane(ray.xyz, shape.e0) && aov_inside_plane(ray.xyz, shape.e1)
                   && aov_inside_plane(ray.xyz, shape.e2);
 #ifdef AOV_QUAD
     inside = inside && aov_inside_plane(ray.xyz, shape.e3);
+#endif
+#ifdef AOV_LOD
+    float along = abs(dot(ray.xyz, shape.mt));
+#ifdef AOV_FALLOFF_LINEAR
+    float length_here = min(ray.w, aov_shell.y);
+#else
+    float length_here = aov_shell.y;
+#endif
+    return inside && shape.ah < length_here * along && shape.ah >= aov_shell.x * along;
 #endif
 #ifdef AOV_FALLOFF_LINEAR
     return inside && shape.ah < ray.w * abs(dot(ray.xyz, shape.mt));

@@ -16,7 +16,9 @@
 //   refs               RG32I    (triangle index, end of its run): sorted per cell by (object,
 //                               surface, triangle); a run is the entries of one (object, surface),
 //                               its end the index one past its last entry
-//   triangles          RGBA32F  3 entries per triangle: (p0, two_sided), (p1, object), (p2, surface)
+//   triangles          RGBA32F  3 entries per triangle: (p0, two_sided), (p1, object), (p2, surface);
+//                               AOV_LOD: p0's w = two_sided + 2 (8 i + j), the triangle's shell
+//                               [edge i, edge j + 1) of AOV_LOD_RADII (lod.shell_codes)
 // State (two RGBA32F targets, same layout as the receivers):
 //   state0 = (accessibility so far, sum of the current object, current object, next entry k)
 //   state1 = (solid angle of the current run, its first entry, flags, contact)
@@ -29,7 +31,8 @@
 // AOV_COMPENSATION_OBJECTS, AOV_UNION, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD,
 // AOV_GATHER_EYE with AOV_EYE_COPLANAR_PER_DISTANCE (receivers from a camera's G-buffer)
 // (aov_addon/core/enclosure.py), AOV_CONTACT (units of δ: a receiver this close to another object's
-// face is in contact with it).
+// face is in contact with it), AOV_LOD with AOV_LOD_EDGES and AOV_LOD_RADII (levels of detail: each
+// triangle stands for the directions that meet it within its shell, kernel.shell_occlusion).
 #include "aov_kernel.glsl"
 #include "aov_inside.glsl"
 #ifdef AOV_UNION
@@ -59,6 +62,24 @@ layout(location = 1) out vec4 state1_out;
 ivec2 aov_at(int i) {
     return ivec2(i % AOV_GATHER_WIDTH, i / AOV_GATHER_WIDTH);
 }
+
+#ifdef AOV_LOD
+const float aov_lod_radii[AOV_LOD_EDGES] = AOV_LOD_RADII;
+
+// a triangle table entry's w: whether it is two-sided, and its shell
+bool aov_lod_two_sided(float w) {
+    return (int(w + 0.5) & 1) != 0;
+}
+
+vec2 aov_lod_shell(float w) {
+    int code = int(w + 0.5) >> 1;
+    return vec2(aov_lod_radii[code >> 3], aov_lod_radii[(code & 7) + 1]);
+}
+#else
+bool aov_lod_two_sided(float w) {
+    return w > 0.5;
+}
+#endif
 
 // How far the receiver (origin) is from lying on the triangle: the larger of its distance to the
 // plane and of how far its foot is outside the extent (0 inside). A receiver on another object's
@@ -151,7 +172,12 @@ void main() {
                 break;
             }
             int head = texelFetch(refs, aov_at(k), 0).x;
-            bool head_two_sided = texelFetch(triangles, aov_at(3 * head), 0).w > 0.5;
+            float head_w = texelFetch(triangles, aov_at(3 * head), 0).w;
+            bool head_two_sided = aov_lod_two_sided(head_w);
+#ifdef AOV_LOD
+            // a level's triangles are no closed surface's: no inside test
+            head_two_sided = head_two_sided || aov_lod_shell(head_w).x > 0.0;
+#endif
             float head_object = texelFetch(triangles, aov_at(3 * head + 1), 0).w;
 #if defined(AOV_COMPENSATION_OBJECTS)
             if (head_object != object) {
@@ -196,18 +222,34 @@ void main() {
         vec3 b = (c1.xyz - x) * inv_delta;
         vec3 c = (c2.xyz - x) * inv_delta;
         if (!aov_beyond(a, b, c)) {
-            if (own_known && object != own) {
+#ifdef AOV_LOD
+            vec2 shell = aov_lod_shell(c0.w);
+            bool exact = shell.x == 0.0;   // a level's triangle is never a face a receiver lies on
+#else
+            bool exact = true;
+#endif
+            if (own_known && object != own && exact) {
                 float away = aov_face_distance(a, b, c);
                 blocked = blocked || away <= max(coplanar, AOV_COPLANAR);
                 contact = contact || away <= AOV_CONTACT;
             }
             // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes
             vec3 second = flip ? c : b, third = flip ? b : c;
-            float value = aov_occlusion(a, second, third, n, !flip && c0.w > 0.5, coplanar);
+            bool two_sided = !flip && aov_lod_two_sided(c0.w);
+#ifdef AOV_LOD
+            float value = aov_occlusion_within(a, second, third, n, two_sided, coplanar, shell.y);
+            if (shell.x > 0.0) value = max(value - aov_occlusion_within(a, second, third, n, two_sided,
+                                                                         coplanar, shell.x), 0.0);
+#else
+            float value = aov_occlusion(a, second, third, n, two_sided, coplanar);
+#endif
             sum += value;
 #ifdef AOV_UNION
             if (value > 0.0) {
                 uvec4 lo, hi;
+#ifdef AOV_LOD
+                aov_shell = shell;
+#endif
                 aov_mask(a, second, third, n, AOV_FRAME_ROTATION, lo, hi);
                 mask0 |= lo;
                 mask1 |= hi;

@@ -21,6 +21,9 @@ flat in vec3 f_c;
 flat in vec3 f_d;
 #endif
 flat in float f_two_sided;
+#ifdef AOV_LOD
+flat in vec2 f_shell;  // the distances [inner, outer) it stands for (kernel.shell_occlusion)
+#endif
 layout(location = 0) out vec4 out_occlusion;
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
@@ -32,15 +35,32 @@ void main() {
     vec3 pa = (f_a - x) * inv_delta, pb = (f_b - x) * inv_delta, pc = (f_c - x) * inv_delta;
 #ifdef AOV_QUAD
     vec3 pd = (f_d - x) * inv_delta;
+#ifdef AOV_LOD
+    float occlusion = aov_occlusion_quad_within(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5, coplanar, f_shell.y);
+    if (f_shell.x > 0.0)
+        occlusion = max(occlusion - aov_occlusion_quad_within(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5,
+                                                              coplanar, f_shell.x), 0.0);
+#else
     float occlusion = aov_occlusion_quad(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5, coplanar);
+#endif
     vec3 face = cross(f_c - f_a, f_d - f_b);
 #else
+#ifdef AOV_LOD
+    float occlusion = aov_occlusion_within(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar, f_shell.y);
+    if (f_shell.x > 0.0)
+        occlusion = max(occlusion - aov_occlusion_within(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar,
+                                                         f_shell.x), 0.0);
+#else
     float occlusion = aov_occlusion(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar);
+#endif
     vec3 face = cross(f_b - f_a, f_c - f_a);
 #endif
     if (occlusion <= 0.0) discard;
 #ifdef AOV_UNION
     uvec4 lo, hi;
+#ifdef AOV_LOD
+    aov_shell = f_shell;
+#endif
 #ifdef AOV_QUAD
     aov_mask(pa, pb, pc, pd, normal.xyz, view_to_frame, lo, hi);
 #else

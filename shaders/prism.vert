@@ -13,6 +13,10 @@ in vec3 tri_d;
 flat out vec3 f_d;
 #endif
 in float tri_two_sided;
+#ifdef AOV_LOD
+in vec2 tri_shell;       // the distances (inner, outer), units of delta, the instance stands for
+flat out vec2 f_shell;
+#endif
 flat out vec3 f_a;
 flat out vec3 f_b;
 flat out vec3 f_c;
@@ -22,12 +26,18 @@ void main() {
     f_b = tri_b;
     f_c = tri_c;
     f_two_sided = tri_two_sided;
+#ifdef AOV_LOD
+    f_shell = tri_shell;
+    float box_reach = reach * tri_shell.y;
+#else
+    float box_reach = reach;
+#endif
 #ifdef AOV_QUAD
     f_d = tri_d;
-    vec3 corner = aov_prism_corner_quad(tri_a, tri_b, tri_c, tri_d, reach, tri_two_sided > 0.5,
+    vec3 corner = aov_prism_corner_quad(tri_a, tri_b, tri_c, tri_d, box_reach, tri_two_sided > 0.5,
                                          gl_VertexID);
 #else
-    vec3 corner = aov_prism_corner(tri_a, tri_b, tri_c, reach, tri_two_sided > 0.5, gl_VertexID);
+    vec3 corner = aov_prism_corner(tri_a, tri_b, tri_c, box_reach, tri_two_sided > 0.5, gl_VertexID);
 #endif
     gl_Position = projection * vec4(corner, 1.0);
 }

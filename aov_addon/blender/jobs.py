@@ -167,6 +167,7 @@ def _camera_report(result, settings: BakeSettings) -> dict:
         report["settings_used"] = stats["settings_used"]
     if settings.compensation == "union":
         report["union"] = json_report(stats)
+    report["lod"] = stats.get("lod", False)
     return report
 
 

@@ -135,6 +135,12 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                 "product over objects of (1 − their occlusion); within one object a sum"),
                ("none", "Sum", "The plain sum over all triangles, clamped")],
         default=DEFAULT_COMPENSATION)
+    lod: BoolProperty(
+        name="Levels of Detail",
+        description="Triangles under δ/8 stand for the nearest directions only and coarser "
+        "clusters of them for the farther ones: faster on finely tessellated meshes, within a few "
+        "thousandths of the exact result (Exact rule, Union overlap)",
+        default=False)
     target: EnumProperty(
         name="Target", description="What the Bake button bakes",
         items=[("CAMERA", "Camera", "The camera's view, one value per pixel, into an image"),

@@ -17,14 +17,15 @@ from ..core.settings import BakeSettings
 def settings_from_scene(scene) -> BakeSettings:
     """The scene's AOV settings as the frozen ``BakeSettings`` (raises ``SettingsError``)."""
     aov = scene.aov
-    return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation)
+    return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation,
+                        aov.lod)
 
 
 def every_settings_from_scene(scene) -> list[BakeSettings]:
     """``settings_from_scene`` at Distance δ and at each non-zero of More Distances (packed into
     the image's channels)."""
     first = settings_from_scene(scene)
-    return [first] + [BakeSettings(d, first.falloff, first.rule, first.nodes, first.compensation)
+    return [first] + [BakeSettings(d, first.falloff, first.rule, first.nodes, first.compensation, first.lod)
                       for d in scene.aov.more_deltas if d > 0]
 
 

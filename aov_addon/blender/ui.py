@@ -16,6 +16,7 @@ def draw_scene_settings(layout, context):
     col.prop(aov, "delta")
     col.prop(aov, "falloff")
     col.prop(aov, "compensation")
+    col.prop(aov, "lod")
     col.prop(aov, "target")
 
     box = layout.column(heading="")

@@ -272,6 +272,11 @@ class CameraPassRenderer(GLRenderer):
         stats["gpu_bytes"] = int(size[0] * size[1] * BYTES_PER_PIXEL + max(
             120 * min(int(prepared.drawn.sum()), GBUFFER_CHUNK), 52 * min(len(prisms), options.chunk)))
         stats["groups"] = len(prisms.groups)
+        if prisms.shell is not None:
+            whole = (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
+            stats["lod"] = {"prisms_whole": int(whole.sum()),
+                            "prisms_exact_nearer": int((~whole & (prisms.shell[:, 0] == 0.0)).sum()),
+                            "prisms_levels": int((prisms.shell[:, 0] > 0.0).sum())}
         return _Pass(settings, options, cam, camera_model.projection_matrix(cam), size, prepared,
                      eye_inside, stats)
 
@@ -464,17 +469,23 @@ class CameraPassRenderer(GLRenderer):
         triangles then quads. where: (bounds, group, first) of their kept buffers' keys; masks:
         the union rule's (see ``accumulate_volumes``), or None."""
         options, prisms = run.options, run.prepared.prisms
+        # with levels of detail, the prisms of whole shells [0, 1] go through the plain program
+        whole = np.ones(len(prisms), dtype=bool) if prisms.shell is None else \
+            (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
         for entry in (True, False):
             for quad in (False, True):
-                drawn = rows[(run.eye_inside[rows] != entry) & (prisms.is_quad[rows] == quad)]
-                key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
-                       entry, quad)
-                self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
-                                        prisms.two_sided[drawn], run.projection, run.settings, entry,
-                                        keep=(run.prepared.view, key) if options.keep_buffers else None,
-                                        back_face_culling=options.back_face_culling,
-                                        masks=masks,
-                                        mask_direct=options.mask_direct)
+                for plain in (True, False):
+                    drawn = rows[(run.eye_inside[rows] != entry) & (prisms.is_quad[rows] == quad)
+                                 & (whole[rows] == plain)]
+                    key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
+                           entry, quad, plain)
+                    self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
+                                            prisms.two_sided[drawn], run.projection, run.settings, entry,
+                                            keep=(run.prepared.view, key) if options.keep_buffers else None,
+                                            back_face_culling=options.back_face_culling,
+                                            masks=masks,
+                                            mask_direct=options.mask_direct,
+                                            shell=None if plain or prisms.shell is None else prisms.shell[drawn])
 
     def _resolve_group(self, resolve, masks, sum_tex, acc_fbo) -> None:
         """Multiply the accessibility by one group's 1 − min(1, sum) (the union rule's: its masks)."""
@@ -492,7 +503,8 @@ class CameraPassRenderer(GLRenderer):
     def accumulate_volumes(self, target_fbo, pos_tex, nrm_tex, positions: np.ndarray,
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
                            entry: bool = False, keep: tuple | None = None,
-                           back_face_culling: bool = True, masks=None, mask_direct: bool = False) -> int:
+                           back_face_culling: bool = True, masks=None, mask_direct: bool = False,
+                           shell: np.ndarray | None = None) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
         planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
         attachment. entry=False: the back faces of each prism
@@ -505,12 +517,14 @@ class CameraPassRenderer(GLRenderer):
         before); masks: (texture array, y0, view_to_world) of the union rule: the ray masks of the
         band of rows from y0, and the camera's (3, 3) rotation to world space, whose normal frames
         the rays (the sums' channels are then S and the masks' ray count B); mask_direct: test
-        every ray for the masks instead of the edge table's candidates (the benchmark's before)."""
+        every ray for the masks instead of the edge table's candidates (the benchmark's before);
+        shell (k, 2) float32: the distances (inner, outer) in units of δ each stands for (levels of
+        detail, ``lod``), None: all of (0, δ]."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
         corners = positions.shape[1]
-        prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct)
+        prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct, shell is not None)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(prism_reach(settings))
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -518,10 +532,14 @@ class CameraPassRenderer(GLRenderer):
         prog["gbuffer_normal"].value = 1
         set_kernel_uniforms(prog, settings)
 
+        extra = 0 if shell is None else 2
+
         def instances():
-            inst = np.empty((len(positions), 3 * corners + 1), dtype=np.float32)
-            inst[:, :-1] = positions.reshape(len(positions), -1)
-            inst[:, -1] = two_sided
+            inst = np.empty((len(positions), 3 * corners + 1 + extra), dtype=np.float32)
+            inst[:, :3 * corners] = positions.reshape(len(positions), -1)
+            inst[:, 3 * corners] = two_sided
+            if shell is not None:
+                inst[:, 3 * corners + 1:] = shell
             return inst.tobytes()
 
         if keep is None:
@@ -529,8 +547,9 @@ class CameraPassRenderer(GLRenderer):
         else:
             vbo, kept = self._vertex_buffer(keep[0], keep[1], instances)
         names = ("tri_a", "tri_b", "tri_c", "tri_d")[:corners]
-        vao = ctx.vertex_array(prog, [(vbo, "3f " * corners + "1f/i", *names, "tri_two_sided")],
-                               index_buffer=self._box, index_element_size=4)
+        layout = (vbo, "3f " * corners + "1f/i", *names, "tri_two_sided") if shell is None else \
+            (vbo, "3f " * corners + "1f 2f/i", *names, "tri_two_sided", "tri_shell")
+        vao = ctx.vertex_array(prog, [layout], index_buffer=self._box, index_element_size=4)
         pos_tex.use(0)
         nrm_tex.use(1)
         target_fbo.use()
@@ -550,12 +569,13 @@ class CameraPassRenderer(GLRenderer):
         return len(positions)
 
     def _prism_program(self, settings: BakeSettings, corners: int, back_face_culling: bool, masks,
-                       mask_direct: bool):
+                       mask_direct: bool, shells: bool = False):
         """The prisms' program for triangles (corners 3) or quads (4), with the union rule's masks
-        bound where ``masks`` (see ``accumulate_volumes``) are given."""
+        bound where ``masks`` (see ``accumulate_volumes``) are given; shells: each instance has
+        its shell (levels of detail)."""
         defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
                    "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None,
-                   "AOV_MASK_DIRECT": masks is not None and mask_direct}
+                   "AOV_MASK_DIRECT": masks is not None and mask_direct, "AOV_LOD": shells}
         prog = self.program("prism.vert", "prism.frag", defines)
         if masks is not None and prog.get("aov_edge_table", None) is not None:
             self.edge_table().use(4)

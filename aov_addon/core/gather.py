@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel as kernel_np
-from . import raymask, shader_source
+from . import lod, raymask, shader_source
 from .enclosure import ball_solid_angle
 from .errors import GPUMemoryError
 from .gather_plan import (CELL_FACTOR, GATHER_WIDTH, MAX_CHUNK_BYTES, MAX_CHUNK_RECEIVERS, MAX_CHUNK_REFS,
@@ -171,10 +171,14 @@ class GatherRenderer(GLRenderer):
         self._programs: dict = {}
         self._vaos: dict = {}
 
-    def _gather_program(self, settings: BakeSettings, inside_test: bool, eye: bool = False):
+    def _gather_program(self, settings: BakeSettings, inside_test: bool, eye: bool = False,
+                        shells: bool = False):
         """(program, its vertex array) of gather.frag for these settings, with its uniforms set;
-        eye: the receivers come from a camera's G-buffer (the camera pass's edge-on threshold)."""
+        eye: the receivers come from a camera's G-buffer (the camera pass's edge-on threshold);
+        shells: the occluders have levels of detail (``lod``)."""
         defines = dict(kernel_defines(settings))
+        if shells:
+            defines.update(lod.glsl_defines())
         defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
         defines["AOV_GATHER_WIDTH"] = GATHER_WIDTH
         defines["AOV_CONTACT"] = float(CONTACT)
@@ -247,7 +251,7 @@ class GatherRenderer(GLRenderer):
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
-        prog, vao = self._gather_program(settings, inside_test, eye is not None)
+        prog, vao = self._gather_program(settings, inside_test, eye is not None, occluders.shell is not None)
         bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
                      None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
         used = np.zeros(len(occluders), dtype=bool)
@@ -329,6 +333,8 @@ class GatherRenderer(GLRenderer):
         tri = np.empty((len(sources), 3, 4), dtype=np.float32)
         tri[:, :, :3] = np.concatenate([occ.positions[chunk.triangles], chunk.pieces]) - chunk.origin
         tri[:, 0, 3] = occ.two_sided[sources]
+        if occ.shell is not None:  # the shell beside the sidedness (gather.frag, AOV_LOD)
+            tri[:, 0, 3] += 2.0 * lod.shell_codes(occ.shell[sources])
         objects, local_obj = np.unique(occ.object_index[sources], return_inverse=True)
         rn = np.empty((r, 4), dtype=np.float32)
         rn[:, :3] = bake.nrm[rows_idx]
@@ -430,6 +436,28 @@ def _face_distance(p: np.ndarray) -> np.ndarray:
     return np.where(length > 0, out, np.inf)
 
 
+def _shell_occlusion(q, n, two_sided, falloff: str, shell, shells: list) -> np.ndarray:
+    """(k,) the exact rule's occlusion of each triangle q (k, 3, 3) for its own shell (k, 2)."""
+    out = np.zeros(len(q))
+    for inner, outer in shells:
+        rows = (shell[:, 0] == inner) & (shell[:, 1] == outer)
+        out[rows] = kernel_np.shell_occlusion(q[rows], np.broadcast_to(n, (int(rows.sum()), 3)), two_sided[rows],
+                                              falloff, 0.0, inner, outer)
+    return out
+
+
+def _masks(q, n, live, falloff: str, shell, shells) -> np.ndarray:
+    """The ray masks of the triangles q[live], each for its shell (without levels: all of δ)."""
+    if shells is None:
+        return raymask.polygon_masks(q[live], np.broadcast_to(n, (int(live.sum()), 3)), falloff)
+    out = np.zeros((len(q), raymask.WORDS), np.uint32)
+    for inner, outer in shells:
+        rows = live & (shell[:, 0] == inner) & (shell[:, 1] == outer)
+        out[rows] = raymask.polygon_masks(q[rows], np.broadcast_to(n, (int(rows.sum()), 3)), falloff,
+                                          shell=(inner, outer))
+    return out[live]
+
+
 def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
                  inside_test: bool = True, receiver_object=None, return_contact: bool = False):
     """(r,) float64 accessibility by the float64 kernel, brute force over every occluder: the
@@ -448,6 +476,7 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     tri = occluders.positions
     objects = np.unique(occluders.object_index)
     surfaces = np.unique(occluders.surface[occluders.surface >= 0])
+    shells = None if occluders.shell is None else sorted(set(map(tuple, occluders.shell.tolist())))
     for i in np.nonzero(ok)[0]:
         x, n = pos[i], nrm[i]
         p = (tri - x) / settings.delta
@@ -460,18 +489,23 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
                 if omega[member].sum() > TOL.inside_threshold * 4.0 * np.pi:
                     flip |= member
         q = np.where(flip[:, None, None], p[:, [0, 2, 1]], p)
-        occ = kernel_np.occlusion(q, np.broadcast_to(n, (len(p), 3)), occluders.two_sided & ~flip,
-                                  settings.falloff, {"split": "paper"}.get(settings.rule, settings.rule),
-                                  settings.nodes)
+        if shells is None:
+            occ = kernel_np.occlusion(q, np.broadcast_to(n, (len(p), 3)), occluders.two_sided & ~flip,
+                                      settings.falloff, {"split": "paper"}.get(settings.rule, settings.rule),
+                                      settings.nodes)
+        else:
+            occ = _shell_occlusion(q, n, occluders.two_sided & ~flip, settings.falloff, occluders.shell, shells)
         if own is None:
             on = np.zeros(len(p), bool)
         else:
-            away = np.where(occluders.object_index != own[i], _face_distance(p), np.inf)
+            # a level's triangle is an approximation, never a face a receiver lies on
+            exact = np.ones(len(p), bool) if shells is None else occluders.shell[:, 0] == 0.0
+            away = np.where((occluders.object_index != own[i]) & exact, _face_distance(p), np.inf)
             on = away <= TOL.coplanar
             contact[i] = bool((away <= CONTACT).any())
         if settings.compensation == "union":
             live = occ > 0.0
-            masks = raymask.polygon_masks(q[live], np.broadcast_to(n, (int(live.sum()), 3)), settings.falloff)
+            masks = _masks(q, n, live, settings.falloff, occluders.shell, shells)
             acc = 0.0 if on.any() else 1.0 - min(1.0, raymask.union_occlusion(occ[live], masks, settings.falloff))
         elif settings.compensation == "objects":
             acc = 1.0

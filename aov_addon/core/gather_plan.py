@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import precision
+from . import lod, precision
 from .cache import BoundedCache
 from .digest import digest
 from .enclosure import surface_labels
@@ -43,13 +43,16 @@ class Occluders:
     """Triangles that occlude, world space.
 
     positions : (k, 3, 3) float64; two_sided : (k,) bool; object_index : (k,) int32;
-    surface : (k,) int64 connected closed surface of a one-sided triangle, −1 for two-sided ones.
+    surface : (k,) int64 connected closed surface of a one-sided triangle, −1 for two-sided ones
+    (and for levels of detail); shell : (k, 2) float32 the distances (inner, outer) in units of δ
+    each stands for with levels of detail (``lod``), None without.
     """
 
     positions: np.ndarray
     two_sided: np.ndarray
     object_index: np.ndarray
     surface: np.ndarray
+    shell: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -66,8 +69,27 @@ class Occluders:
         if settings is not None and settings.rule == "split":
             positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
             two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
+        shell = None
+        if settings is not None and settings.lod:
+            levels = lod.levels_of(soup, settings.delta)
+            shell = np.zeros((len(keep), 2), np.float32)
+            shell[:, 1] = levels.exact_outer[keep]
+            positions = np.concatenate([positions, levels.positions])
+            two_sided = np.concatenate([two_sided, levels.two_sided])
+            obj = np.concatenate([obj, levels.object_index])
+            surface = np.concatenate([surface, np.full(len(levels), -1, np.int64)])
+            shell = np.concatenate([shell, levels.shell])
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
-                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64))
+                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell)
+
+    def reach_scale(self) -> np.ndarray:
+        """(k,) how far each triangle is looked for, in units of ``reach``: its shell's outer
+        distance, but a whole δ for the exact one-sided triangles, whose closed surface's solid
+        angle within δ the inside test sums (ones without levels)."""
+        if self.shell is None:
+            return np.ones(len(self))
+        exact_one_sided = ~self.two_sided & (self.shell[:, 0] == 0.0)
+        return np.where(exact_one_sided, 1.0, self.shell[:, 1].astype(np.float64))
 
 
 def reach(settings: BakeSettings) -> float:
@@ -144,7 +166,7 @@ def kept_plan_chunks(receiver_positions, occ: Occluders, settings: BakeSettings,
     receivers (the other falloff, a re-bake) skips the binning; a plan over the budget is made
     lazily and not kept."""
     key = digest(receiver_positions, occ.positions, occ.two_sided, occ.object_index, occ.surface,
-                 (float(settings.delta), limits))
+                 np.zeros(0) if occ.shell is None else occ.shell, (float(settings.delta), limits))
     kept = _PLANS.get(key)
     if kept is not None:
         return iter(kept), True
@@ -222,7 +244,7 @@ class _Planner:
     def __init__(self, pos: np.ndarray, occ: Occluders, settings: BakeSettings, size: float, limits: tuple):
         self.pos, self.occ, self.size = pos, occ, size
         self.max_receivers, self.max_refs, self.max_bytes = limits
-        self.grow = reach(settings)
+        self.grow = reach(settings) * occ.reach_scale()   # (k,) per triangle
         self.lo = pos.min(axis=0)
         rc = np.floor((pos - self.lo) / size).astype(np.int64)
         self.dims = rc.max(axis=0) + 1
@@ -237,8 +259,9 @@ class _Planner:
 
     def _bound_triangles(self, settings: BakeSettings) -> None:
         tri = self.occ.positions
-        self.tlo = np.floor((tri.min(axis=1) - self.grow - self.lo) / self.size).astype(np.int64)
-        self.thi = np.floor((tri.max(axis=1) + self.grow - self.lo) / self.size).astype(np.int64)
+        grow = self.grow[:, None]
+        self.tlo = np.floor((tri.min(axis=1) - grow - self.lo) / self.size).astype(np.int64)
+        self.thi = np.floor((tri.max(axis=1) + grow - self.lo) / self.size).astype(np.int64)
         keep = np.all((self.thi >= 0) & (self.tlo < self.dims), axis=1)
         # the plane of each triangle: unit normal and offset, for the slab test
         nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -332,8 +355,9 @@ class _Planner:
         if not big.any():
             return cell, tri_idx, np.zeros((0, 3, 3)), np.zeros(0, np.int64)
         bc, bt = cell[big], tri_idx[big]
-        box_lo = self.lo + self.cell_xyz[c0 + bc] * self.size - self.grow
-        pc, valid = precision.clip_to_boxes(self.occ.positions[bt], box_lo, box_lo + self.size + 2 * self.grow)
+        grow = self.grow[bt][:, None]
+        box_lo = self.lo + self.cell_xyz[c0 + bc] * self.size - grow
+        pc, valid = precision.clip_to_boxes(self.occ.positions[bt], box_lo, box_lo + self.size + 2 * grow)
         which, slot = np.nonzero(valid)
         pieces = pc[which, slot]
         ids = len(self.occ) + np.arange(len(pieces))
@@ -411,6 +435,6 @@ class _Planner:
         """The pairs whose triangle's plane passes within the reach of the cell's box (the slab)."""
         centre = self.lo + (coords[cell] + 0.5) * self.size
         m = self.nrm[tri_idx]
-        slab = self.grow + 0.5 * self.size * np.abs(m).sum(axis=1)
+        slab = self.grow[tri_idx] + 0.5 * self.size * np.abs(m).sum(axis=1)
         near = np.abs(np.einsum("ij,ij->i", m, centre) - self.off[tri_idx]) <= slab
         return cell[near], tri_idx[near]

@@ -310,26 +310,35 @@ def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
 
 
 def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",
-              nodes: int = DEFAULT_NODES, coplanar=0.0) -> np.ndarray:
+              nodes: int = DEFAULT_NODES, coplanar=0.0, radius=1.0) -> np.ndarray:
     """Occlusion of receivers at the origin by triangles ``p`` (already relative and in δ units).
 
     p : (k, 3, 3) float, n : (k, 3) float unit normals, two_sided : (k,) bool or scalar,
     coplanar : (k,) or scalar, the plane distance (units of δ) under which a triangle is seen
     edge-on (``coplanar_threshold`` gives it for a receiver from its distance to the camera; never
-    below ``edge_on_floor``).
+    below ``edge_on_floor``). radius (scalar in (0, 1], the exact rule): only the directions that
+    meet the triangle within that distance count, the falloff staying that of δ (``shell_occlusion``).
     Returns (k,) float64 in [0, 1].
+
+    The radius is a change of scale: directions do not change when the triangle is scaled by 1/r,
+    and the distances scale with it, so step clipped to r is step of p/r, and linear clipped to r
+    is ½|n·V'| − r|h'|J' of p/r (``linear_ball_terms``: (1 − t) = (1 − r t') with t' = t/r).
     """
     if falloff not in FALLOFFS or rule not in RULES:
         raise ValueError(f"unknown falloff {falloff!r} or rule {rule!r}")
-    p = np.asarray(p, dtype=np.float64).reshape(-1, 3, 3)
+    radius = float(radius)
+    if not 0.0 < radius <= 1.0 or (radius < 1.0 and rule != "exact"):
+        raise ValueError(f"a radius of {radius} needs 0 < radius <= 1 and the exact rule")
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3, 3) / radius
     k = len(p)
     n = np.broadcast_to(np.asarray(n, dtype=np.float64), (k, 3))
     two_sided = np.broadcast_to(np.asarray(two_sided, dtype=bool), (k,))
     m, h, area2 = _plane(p)
     longest2 = np.max(_dot(p - p[:, [1, 2, 0]], p - p[:, [1, 2, 0]]), axis=1)
     alive = area2 > TOL.degenerate_area_rel * longest2
+    # the thresholds are lengths of δ's scale: in the scaled frame they are divided by the radius
     alive &= np.abs(h) > np.maximum(np.broadcast_to(np.asarray(coplanar, dtype=np.float64), (k,)),
-                                    edge_on_floor(longest2))
+                                    edge_on_floor(longest2 * radius * radius)) / radius
     alive &= two_sided | (h < 0.0)  # one-sided: the receiver must be in front (m·(0 − p₀) > 0)
     alive &= np.abs(h) < 1.0
     alive &= np.all(np.isfinite(p), axis=(1, 2))
@@ -360,13 +369,25 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
         value = step_at(np.ones(len(idx)))
     elif rule == "exact":
         contour, j = linear_ball_terms(P, M, H, N)
-        value = (np.abs(0.5 * _dot(N, contour)) - np.abs(H) * j) / np.pi
+        value = (np.abs(0.5 * _dot(N, contour)) - radius * np.abs(H) * j) / np.pi
     else:
         value = np.maximum(1.0 - far, 0.0) * full
         for s_k, w_k in linear_nodes(near, far, nodes):
             value += w_k * step_at(s_k)
     out[idx] = np.clip(value, 0.0, 1.0)
     return out
+
+
+def shell_occlusion(p, n, two_sided=True, falloff: str = "linear", coplanar=0.0, inner=0.0,
+                    outer=1.0) -> np.ndarray:
+    """The exact rule's occlusion by triangles ``p`` through the directions that meet them at a
+    distance in [inner, outer) (units of δ, 0 ≤ inner < outer ≤ 1), the falloff that of δ: the
+    part one level of detail stands for (``lod``). occlusion(outer) − occlusion(inner), (k,) in
+    [0, 1]; the shells [0, r₁), [r₁, r₂) … [r_K, 1) of one triangle add up to its occlusion."""
+    value = occlusion(p, n, two_sided, falloff, "exact", DEFAULT_NODES, coplanar, outer)
+    if inner > 0.0:
+        value = value - occlusion(p, n, two_sided, falloff, "exact", DEFAULT_NODES, coplanar, inner)
+    return np.maximum(value, 0.0)
 
 
 def quad_occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact",

@@ -1,7 +1,8 @@
 """What a bake is asked to do, as frozen plain objects: made once at the edge (the command line's
 arguments, the panel's properties) and handed down to the job layer (``blender/jobs.py``).
 
-* ``KernelOptions``: δ (None: the scene's own), falloff, rule, quadrature nodes, compensation; the
+* ``KernelOptions``: δ (None: the scene's own), falloff, rule, quadrature nodes, compensation,
+  levels of detail; the
   ``BakeSettings`` once δ is known.
 * one target each: ``CameraTarget``, ``VertexTarget``, ``TextureTarget``. Outputs are files
   (``out``, ``preview``, ``save``) or Blender data (``image``, the vertex ``attribute``); ``replace``
@@ -33,11 +34,12 @@ class KernelOptions:
     nodes: int = DEFAULT_NODES
     compensation: str = DEFAULT_COMPENSATION
     more_deltas: tuple = ()             # up to three more δ, packed into G, B, A (camera, texture)
+    lod: bool = False                   # occluder levels of detail (core/lod.py; the camera target)
 
     def every_settings(self, scene_delta: float | None = None) -> list[BakeSettings]:
         """``settings`` at δ and at each of ``more_deltas``."""
         first = self.settings(scene_delta)
-        return [first] + [BakeSettings(d, self.falloff, self.rule, self.nodes, self.compensation)
+        return [first] + [BakeSettings(d, self.falloff, self.rule, self.nodes, self.compensation, self.lod)
                           for d in self.more_deltas]
 
     def settings(self, scene_delta: float | None = None) -> BakeSettings:
@@ -46,7 +48,7 @@ class KernelOptions:
         delta = self.delta if self.delta is not None else scene_delta
         if delta is None:
             raise BakeError("no --delta given and the scene has no AOV distance set; pass --delta in scene units")
-        return BakeSettings(delta, self.falloff, self.rule, self.nodes, self.compensation)
+        return BakeSettings(delta, self.falloff, self.rule, self.nodes, self.compensation, self.lod)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import camera as camera_model
-from . import precision, quads
+from . import lod, precision, quads
 from .cache import BoundedCache
 from .digest import digest
 from .pass_options import PassOptions
@@ -59,7 +59,7 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
             options: PassOptions = PassOptions()) -> tuple[PreparedView, bool]:
     """The CPU side of a camera pass, and whether it was reused: kept by the soup's digest, the
     camera (its matrix, projection and frustum, not its pixel count, so a sparse pass's coarse and
-    fine cameras share one) and δ, rule and compensation. Of ``options``: frustum_culling, reuse,
+    fine cameras share one) and the settings. Of ``options``: frustum_culling, reuse,
     and quad_pairs (coplanar triangle pairs as one quad prism, ``quads``; the exact rule only, the
     others are studies of the paper's triangles)."""
     key = None
@@ -69,7 +69,8 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         frustum = camera_model.frustum_planes(cam) if options.frustum_culling else None
         key = (soup_key, np.asarray(cam.world_from_camera, np.float64).tobytes(),
                cam.projection, None if frustum is None else np.round(frustum, 12).tobytes(),
-               float(settings.delta), settings.rule, settings.nodes, settings.compensation, quad_pairs)
+               float(settings.delta), settings.rule, settings.nodes, settings.compensation, quad_pairs,
+               settings.lod)
         kept = _PREPARED.get(key)
         if kept is not None:
             return kept, True
@@ -82,7 +83,11 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         drawn, occluders = cull_for_camera(view, cam, settings.delta)
     else:
         drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
-    prisms = view_prisms(soup, view, occluders, settings, cam.projection, soup_key if quad_pairs else None)
+    levels = None
+    if settings.lod:
+        levels = lod.levels_of(soup, settings.delta)
+    prisms = view_prisms(soup, view, occluders, settings, cam.projection, soup_key if quad_pairs else None,
+                         levels, cam)
     prepared = PreparedView(view, drawn, occluders, prisms)
     if key is not None:
         _PREPARED.put(key, prepared, prepared.nbytes)
@@ -93,3 +98,4 @@ def clear_prepared() -> None:
     """Forget every kept PreparedView and the soups' quad pairs (benchmarks time cold passes)."""
     _PREPARED.clear()
     quads.clear_pairs()
+    lod.clear_levels()

@@ -40,7 +40,9 @@ class Prisms:
     """The prisms of one view: positions (k, 4, 3) float32 camera space (a quad's corners, or a
     triangle's with its last corner repeated); two_sided (k,) bool; object_index (k,); is_quad (k,)
     bool; eye_inside (k,) bool, drawn by their exit faces (``prisms_containing_eye``); groups, the
-    index arrays of the compensation's groups (one per object for 'objects', else one)."""
+    index arrays of the compensation's groups (one per object for 'objects', else one); shell
+    (k, 2) float32, the distances (inner, outer) in units of δ each stands for with levels of
+    detail (``lod``; its box reaches outer·δ), None without."""
 
     positions: np.ndarray
     two_sided: np.ndarray
@@ -48,6 +50,7 @@ class Prisms:
     is_quad: np.ndarray
     eye_inside: np.ndarray
     groups: list
+    shell: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -55,6 +58,7 @@ class Prisms:
     @property
     def nbytes(self) -> int:
         arrays = [self.positions, self.two_sided, self.object_index, self.eye_inside, self.is_quad]
+        arrays += [] if self.shell is None else [self.shell]
         return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
 
     def corners(self, rows: np.ndarray, quad: bool) -> np.ndarray:
@@ -63,25 +67,60 @@ class Prisms:
 
 
 def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, settings: BakeSettings,
-                projection: str, digest: bytes | None) -> Prisms:
+                projection: str, digest: bytes | None, levels=None, cam=None) -> Prisms:
     """The prisms of the ``occluders`` (n,) bool of ``view`` (of ``soup``, whose ``digest`` keys its
-    quad pairs; None: no quads, every triangle its own prism), for a camera of ``projection``."""
+    quad pairs; None: no quads, every triangle its own prism), for a camera of ``projection``;
+    with ``levels`` (``lod.Levels`` of the soup) and the camera ``cam``: the triangles for their
+    exact shells and the levels' triangles that reach the view, each with its shell."""
     reach = prism_reach(settings)
+    outer = None if levels is None else levels.exact_outer[view.source_index]
     if digest is not None:
-        quad_pos, quad_rows, covered = quad_prisms(soup, view, occluders, digest)
+        quad_pos, quad_rows, covered = quad_prisms(soup, view, occluders, digest, outer)
     else:
         quad_pos, quad_rows, covered = np.zeros((0, 4, 3), np.float32), np.zeros(0, np.int64), None
-    tri_pos, tri_two, tri_obj = occluder_arrays(
-        view, occluders if covered is None else occluders & ~covered, settings)
+    tri_occ = occluders if covered is None else occluders & ~covered
+    tri_pos, tri_two, tri_obj = occluder_arrays(view, tri_occ, settings)
+    tri_pos = tri_pos.astype(np.float32)
+    tri_shell = quad_shell = None
+    if levels is not None:
+        tri_shell = _shells(np.float32(0.0), outer[np.nonzero(tri_occ)[0]])
+        quad_shell = _shells(np.float32(0.0), outer[quad_rows])
+        lod_pos, lod_two, lod_obj, lod_shell = level_arrays(levels, cam, settings.delta)
+        tri_pos = np.concatenate([tri_pos, lod_pos])
+        tri_two = np.concatenate([tri_two, lod_two])
+        tri_obj = np.concatenate([tri_obj, lod_obj])
+        tri_shell = np.concatenate([tri_shell, lod_shell])
     positions = np.concatenate([tri_pos[:, [0, 1, 2, 2]], quad_pos]).astype(np.float32)
     two_sided = np.concatenate([tri_two, view.two_sided[quad_rows]])
     objects = np.concatenate([tri_obj, view.object_index[quad_rows]])
     is_quad = np.arange(len(positions)) >= len(tri_pos)
-    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reach, projection, tri_two),
-                                 prisms_containing_eye(quad_pos, reach, projection,
+    tri_reach = reach if tri_shell is None else reach * tri_shell[:, 1].astype(np.float64)
+    quad_reach = reach if quad_shell is None else reach * quad_shell[:, 1].astype(np.float64)
+    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, tri_reach, projection, tri_two),
+                                 prisms_containing_eye(quad_pos, quad_reach, projection,
                                                        view.two_sided[quad_rows])])
+    shell = None if levels is None else np.concatenate([tri_shell, quad_shell])
     return Prisms(positions, two_sided, objects, is_quad, eye_inside,
-                  compensation_groups(objects, settings))
+                  compensation_groups(objects, settings), shell)
+
+
+def _shells(inner, outer: np.ndarray) -> np.ndarray:
+    """(k, 2) float32 shells (inner, outer) from outer (k,)."""
+    return np.stack([np.full(len(outer), inner, np.float32), outer.astype(np.float32)], axis=1)
+
+
+def level_arrays(levels, cam, delta: float):
+    """The levels' triangles that reach the view of ``cam`` (their prisms within δ of its
+    frustum), camera space: (positions (q, 3, 3) float32, two_sided, object_index, shell (q, 2))."""
+    from . import camera as camera_model
+    from .view import outside_frustum
+    m = camera_model.camera_from_world(cam)
+    pos = (levels.positions.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]).reshape(-1, 3, 3)
+    planes = camera_model.frustum_planes(cam)
+    scale = (float(np.abs(pos).max()) if len(pos) else 0.0) + float(np.abs(planes[:, 3]).max())
+    keep = ~outside_frustum(pos, planes, delta + 1e-6 * scale)
+    return (pos[keep].astype(np.float32), levels.two_sided[keep], levels.object_index[keep],
+            levels.shell[keep])
 
 
 def compensation_groups(objects: np.ndarray, settings: BakeSettings) -> list:
@@ -105,16 +144,20 @@ def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSet
     return positions, view.two_sided[idx], view.object_index[idx]
 
 
-def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, digest: bytes):
+def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, digest: bytes,
+                outer: np.ndarray | None = None):
     """The soup's coplanar pairs (``quads.soup_pairs``) with a triangle among the occluders, as
     quads of the view: (corners (q, 4, 3) float32, view rows (q,) of their first triangles, mask
-    (n,) of the view rows they cover)."""
+    (n,) of the view rows they cover). outer (n,): the view rows' exact shells (``lod``); a pair
+    is only made of two triangles with the same one."""
     pairs = quads.soup_pairs(soup, digest)
     row_of = np.full(len(soup), -1, np.int64)
     row_of[view.source_index] = np.arange(len(view.source_index))
     first, second = row_of[pairs.first], row_of[pairs.second]
     use = (first >= 0) & (second >= 0)
     use[use] = occluders[first[use]] | occluders[second[use]]
+    if outer is not None:
+        use[use] = outer[first[use]] == outer[second[use]]
     used = quads.QuadPairs(pairs.first[use], pairs.second[use], pairs.edge[use], pairs.apex[use])
     corners = quads.quad_corners(view.positions, used, first[use], second[use])
     covered = np.zeros(len(view.positions), dtype=bool)
@@ -123,11 +166,11 @@ def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, d
     return corners.astype(np.float32), first[use], covered
 
 
-def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str,
+def prisms_containing_eye(positions: np.ndarray, reach, projection: str,
                           two_sided: np.ndarray | None = None, widen: float = 0.0) -> np.ndarray:
     """(k,) bool: the prisms (oriented boxes of prism_box.glsl around triangles (k, 3, 3) or convex
     quads (k, 4, 3), camera space; two_sided (k,) bool, None: all, one-sided boxes stop behind the
-    plane), grown by ``widen`` on every side, that may contain a perspective camera's eye, in
+    plane; reach: scalar or (k,)), grown by ``widen`` on every side, that may contain a perspective camera's eye, in
     float64 with a margin for the shader's float32 box. Those are drawn by their exit faces; every
     other prism by its entry faces, so that the depth test rejects the receivers in front of it (the
     eye outside, each view ray enters the box through a face that faces the camera; depth clamp
@@ -144,7 +187,8 @@ def prisms_containing_eye(positions: np.ndarray, reach: float, projection: str,
     near = np.nonzero((first[:, 0] ** 2).sum(axis=1) <= bound ** 2)[0]
     if len(near) == 0:
         return inside
-    inside[near] = _eye_in_boxes(positions[near], reach, None if two_sided is None else two_sided[near],
+    reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (len(positions),))
+    inside[near] = _eye_in_boxes(positions[near], reach[near], None if two_sided is None else two_sided[near],
                                  widen)
     return inside
 

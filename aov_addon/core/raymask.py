@@ -141,11 +141,14 @@ def edge_normals(p: np.ndarray) -> np.ndarray:
     return e.reshape(k, c, 3)
 
 
-def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS, to_world=None) -> np.ndarray:
+def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS, to_world=None,
+                  shell=(0.0, 1.0)) -> np.ndarray:
     """(k, count / 32) uint32: the rays of the receiver at the origin with unit normal n (k, 3) that
     meet the convex planar polygon p (k, c, 3) (units of δ) within their length (step: within 1).
     to_world: the (3, 3) rotation from the inputs' frame (camera space) to the world's, whose normal
-    frames the rays (None: the inputs are in world space). Degenerate polygons block nothing."""
+    frames the rays (None: the inputs are in world space). shell (inner, outer): only hits at a
+    distance in [inner, outer) count (a level of detail's, ``lod``). Degenerate polygons block
+    nothing."""
     p = np.asarray(p, dtype=np.float64)
     n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
     k, c = p.shape[:2]
@@ -169,7 +172,9 @@ def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS, to_world=Non
     tie = _positive(e.reshape(-1, 3)).reshape(k, c)
     inside = np.all((s > 0.0) | ((s == 0.0) & tie[:, :, None]), axis=1)
     md = np.einsum("ki,ri->kr", m_t, dirs)
-    near = np.abs(h)[:, None] < lengths[None, :] * np.abs(md)
+    near = np.abs(h)[:, None] < np.minimum(lengths, shell[1])[None, :] * np.abs(md)
+    if shell[0] > 0.0:
+        near &= np.abs(h)[:, None] >= shell[0] * np.abs(md)
     hit = inside & near & (np.abs(h) > 0.0)[:, None]
     return pack(hit)
 

@@ -34,6 +34,7 @@ class BakeSettings:
     rule: str = "exact"
     nodes: int = DEFAULT_NODES
     compensation: str = DEFAULT_COMPENSATION
+    lod: bool = False  # occluder levels of detail (core/lod.py): the exact rule and the union only
 
     def __post_init__(self):
         try:
@@ -48,6 +49,9 @@ class BakeSettings:
             raise SettingsError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         if self.compensation not in COMPENSATIONS:
             raise SettingsError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {self.compensation!r}")
+        if self.lod and (self.rule != "exact" or self.compensation != "union"):
+            raise SettingsError(f"levels of detail need the exact rule and the union compensation, got rule "
+                                f"{self.rule!r} and compensation {self.compensation!r}")
         if not MIN_NODES <= int(self.nodes) <= 16:
             raise SettingsError(f"nodes must be between {MIN_NODES} and 16, got {self.nodes!r}")
 

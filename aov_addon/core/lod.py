@@ -1,0 +1,211 @@
+"""Occluder levels of detail: a finely tessellated surface costs what its shape needs.
+
+bpy cannot be imported here. A triangle's volume holds every receiver within δ, so a surface of
+triangles much smaller than δ puts (δ / size)² prisms on each receiver. Seen from farther away,
+fewer, larger triangles give nearly the same occlusion. So the distances (0, δ] are cut into shells
+[0, r₀), [r₀, r₁) … [r_{K−1}, 1) (units of δ, ``RADII``): the exact triangles stand for the
+directions that meet them nearer than r₀, and level k, the surface clustered on a grid of cells
+``CELL``·r_{k−1}·δ, for the directions that meet it at a distance in [r_{k−1}, r_k). Each shell's
+kernel is exact for its geometry (``kernel.shell_occlusion``; the union rule's masks keep only the
+hits in the shell, ``raymask.polygon_masks``), and the shells of one triangle add up to its
+occlusion, so where a level's surface is the exact one (a plane) nothing changes; elsewhere the
+error is the surface's displacement seen from at least r_{k−1}·δ.
+
+A triangle larger than a level's cells (``BIG``·cell) is not clustered there: it stays exact up to
+the first level whose cells are larger than it, as one shell [0, r) (``Levels.exact_outer``), and
+only triangles under ``SMALL``·δ take part at all, so the large triangles of walls and floors are
+drawn as without levels.
+
+Clustering (Lindstrom's vertex clustering with quadrics): the corners of a level's triangles are
+binned into grid cells, each cell's corners move to the point that minimises the squared distances
+to the planes of its triangles (area-weighted quadric, pseudo-inverse truncated to the directions
+the planes constrain, about the corners' mean), and triangles with two corners in one cell vanish.
+Cells of one-sided and two-sided triangles are kept apart. Built once per soup and δ and kept by
+their digest (``levels_of``).
+
+Arrays: ``Levels.positions`` (m, 3, 3) float64 world, ``two_sided`` (m,) bool, ``object_index``
+(m,) int32 (of a source triangle), ``shell`` (m, 2) float32 (inner, outer) in units of δ;
+``exact_outer`` (n,) float32 per soup row.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cache import BoundedCache
+from .digest import digest
+from .soup import TriangleSoup
+
+RADII = (1.0 / 16.0, 1.0 / 8.0, 1.0 / 4.0, 1.0 / 2.0, 1.0)  # shell edges, units of δ
+CELL = 0.5     # a level's cell edge, in units of the inner radius of its shell
+BIG = 1.0      # a triangle whose longest edge is at least this many cells stays exact there
+# only triangles whose longest edge is under this fraction of δ take part: a prism's screen area
+# goes as (size + 2δ)², so a triangle near δ's size gains little from a shorter reach, and the
+# levels' own triangles cost about as much as the ones they replace there (bench/lod.md)
+SMALL = 1.0 / 8.0
+_EIGEN_KEEP = 0.05  # quadric directions weaker than this fraction of the strongest are left free
+LEVELS_KEEP = 2
+LEVELS_MAX_BYTES = 256 << 20
+
+_LEVELS = BoundedCache(LEVELS_KEEP, LEVELS_MAX_BYTES)
+
+
+@dataclass
+class Levels:
+    """The clustered occluders of a soup and the exact shell of its own triangles (module doc)."""
+
+    exact_outer: np.ndarray
+    positions: np.ndarray
+    two_sided: np.ndarray
+    object_index: np.ndarray
+    shell: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(a.nbytes for a in (self.exact_outer, self.positions, self.two_sided,
+                                           self.object_index, self.shell)))
+
+
+def levels_of(soup: TriangleSoup, delta: float) -> Levels:
+    """``build_levels`` of the soup's casting valid triangles, kept by the digest of what they
+    read and δ."""
+    key = (digest(soup.positions, soup.two_sided, soup.object_index, soup.casts, soup.valid), float(delta))
+    kept = _LEVELS.get(key)
+    if kept is None:
+        kept = build_levels(soup.positions, soup.two_sided, soup.object_index,
+                            soup.casts & soup.valid, float(delta))
+        _LEVELS.put(key, kept, kept.nbytes)
+    return kept
+
+
+def clear_levels() -> None:
+    _LEVELS.clear()
+
+
+def shell_codes(shell: np.ndarray) -> np.ndarray:
+    """(k,) int: each shell (k, 2) as 8·i + j with i its inner edge's index in (0,) + RADII and j
+    its outer edge's in RADII (the gather's triangle table packs it beside the sidedness)."""
+    edges = np.asarray((0.0,) + RADII, dtype=np.float32)
+    inner = np.searchsorted(edges, shell[:, 0].astype(np.float32))
+    outer = np.searchsorted(edges, shell[:, 1].astype(np.float32)) - 1
+    return (8 * inner + outer).astype(np.int64)
+
+
+def glsl_defines() -> dict:
+    """The #defines of the shells' edges for the gather (shaders/gather.frag: AOV_LOD)."""
+    edges = ", ".join(repr(float(r)) for r in (0.0,) + RADII)
+    return {"AOV_LOD": True, "AOV_LOD_EDGES": len(RADII) + 1, "AOV_LOD_RADII": f"float[]({edges})"}
+
+
+def longest_edges(p: np.ndarray) -> np.ndarray:
+    """(n,) longest edge of each triangle (n, 3, 3)."""
+    e = p - p[:, [1, 2, 0]]
+    return np.sqrt(np.einsum("nci,nci->nc", e, e).max(axis=1))
+
+
+def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.ndarray,
+                 occludes: np.ndarray, delta: float) -> Levels:
+    """The levels of the triangles ``occludes`` (n,) bool of positions (n, 3, 3) world."""
+    p = np.asarray(positions, dtype=np.float64)
+    n = len(p)
+    radii = np.asarray(RADII, dtype=np.float64)
+    cells = CELL * radii[:-1] * delta                    # level k = 1 … K: cells[k − 1]
+    longest = longest_edges(p) if n else np.zeros(0)
+    # the first level whose cells are larger than the triangle: it is clustered from there on
+    small = longest[:, None] < BIG * cells[None, :]      # (n, K)
+    first = np.where(small.any(axis=1), np.argmax(small, axis=1) + 1, len(radii))
+    first = np.where(occludes & (longest < SMALL * delta), first, len(radii))
+    exact_outer = radii[first - 1].astype(np.float32)
+    parts = []
+    for k in range(1, len(radii)):
+        members = np.nonzero(occludes & (first <= k))[0]
+        if len(members) == 0:
+            continue
+        tri, keep = cluster(p[members], two_sided[members], cells[k - 1])
+        src = members[keep]
+        shell = np.tile(np.array([radii[k - 1], radii[k]], dtype=np.float32), (len(tri), 1))
+        parts.append((tri, two_sided[src], object_index[src], shell))
+    if not parts:
+        return Levels(exact_outer, np.zeros((0, 3, 3)), np.zeros(0, bool), np.zeros(0, np.int32),
+                      np.zeros((0, 2), np.float32))
+    return Levels(exact_outer, *(np.concatenate(a) for a in zip(*parts)))
+
+
+def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float):
+    """Vertex clustering of triangles p (m, 3, 3) on a grid of edge ``cell`` (module doc): (the
+    clustered triangles (q, 3, 3), the rows of p (q,) they come from). Triangles that collapse
+    (two corners in one cell) and repeats of one triangle (the same cells, the same orientation
+    where one-sided) are dropped."""
+    m = len(p)
+    corners = p.reshape(-1, 3)
+    cell_xyz = np.floor(corners / cell).astype(np.int64)
+    side = np.repeat(two_sided.astype(np.int64), 3)
+    keys = np.concatenate([cell_xyz, side[:, None]], axis=1)
+    _, cell_of = _unique_rows(keys)
+    cells = int(cell_of.max()) + 1 if m else 0
+    cell_of = cell_of.reshape(m, 3)
+    points = _cell_points(p, cell_of, cells, cell)
+    a, b, c = cell_of[:, 0], cell_of[:, 1], cell_of[:, 2]
+    alive = np.nonzero((a != b) & (b != c) & (c != a))[0]
+    ids = cell_of[alive]
+    # one copy of each triangle: two-sided ones by their set of cells, one-sided by their cycle
+    rot = np.argmin(ids, axis=1)
+    cyc = np.stack([ids[np.arange(len(ids)), (rot + j) % 3] for j in range(3)], axis=1)
+    canon = np.where(two_sided[alive][:, None], np.sort(ids, axis=1), cyc)
+    first = np.sort(_unique_rows(canon)[0])
+    rows = alive[first]
+    return points[cell_of[rows]], rows
+
+
+def _unique_rows(rows: np.ndarray):
+    """(index of each distinct row's first occurrence, inverse (k,)) of integer rows (k, c): the
+    rows packed into one int64 where their ranges fit (a sort of k numbers, not of k rows)."""
+    lo = rows.min(axis=0) if len(rows) else np.zeros(rows.shape[1], np.int64)
+    span = (rows.max(axis=0) - lo + 1) if len(rows) else np.ones(rows.shape[1], np.int64)
+    if float(np.prod(span.astype(np.float64))) < 2.0 ** 62:
+        packed = np.zeros(len(rows), np.int64)
+        for j in range(rows.shape[1]):
+            packed = packed * span[j] + (rows[:, j] - lo[j])
+        _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
+    else:
+        _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)
+
+
+def _cell_points(p: np.ndarray, cell_of: np.ndarray, cells: int, cell: float) -> np.ndarray:
+    """(cells, 3): each cell's point, the minimiser of its triangles' area-weighted plane quadric
+    about the mean of its corners (directions the planes do not constrain stay at the mean); the
+    mean where the minimiser would leave the cell's neighbourhood."""
+    m = len(p)
+    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])        # length = 2 × area
+    area2 = np.linalg.norm(normal, axis=1)
+    unit = normal / np.maximum(area2, 1e-300)[:, None]
+    offset = np.einsum("mi,mi->m", unit, p[:, 0])
+    flat = cell_of.reshape(-1)
+    corners = p.reshape(-1, 3)
+    count = np.bincount(flat, minlength=cells).astype(np.float64)
+    mean = np.stack([np.bincount(flat, weights=corners[:, i], minlength=cells) for i in range(3)], axis=1)
+    mean /= np.maximum(count, 1.0)[:, None]
+    w = np.repeat(area2, 3)
+    un = np.repeat(unit, 3, axis=0)
+    off = np.repeat(offset, 3)
+    quad = np.zeros((cells, 3, 3))
+    lin = np.zeros((cells, 3))
+    for i in range(3):
+        lin[:, i] = np.bincount(flat, weights=w * un[:, i] * off, minlength=cells)
+        for j in range(i, 3):
+            quad[:, i, j] = quad[:, j, i] = np.bincount(flat, weights=w * un[:, i] * un[:, j], minlength=cells)
+    vals, vecs = np.linalg.eigh(quad)
+    keep = vals > _EIGEN_KEEP * np.maximum(vals[:, -1:], 1e-300)
+    # x = mean + Σ_kept v (v·(b − A mean)) / λ
+    residual = lin - np.einsum("cij,cj->ci", quad, mean)
+    coef = np.einsum("cji,cj->ci", vecs, residual) / np.where(keep, vals, 1.0)
+    coef = np.where(keep, coef, 0.0)
+    point = mean + np.einsum("cij,cj->ci", vecs, coef)
+    far = np.linalg.norm(point - mean, axis=1) > cell
+    point[far] = mean[far]
+    return point

@@ -1,0 +1,218 @@
+"""Levels of detail (core/lod.py) and the kernel's shells they rest on: the kernel clipped to a
+radius against mpmath, the levels' geometry against the exact triangles, and the camera pass with
+levels against the one without."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import claims
+from aov_addon.core import camera as camera_model
+from aov_addon.core import kernel, lod, raymask
+from aov_addon.core.gather import GatherRenderer, gather_numpy
+from aov_addon.core.gather_plan import Occluders
+from aov_addon.core.pass_options import PassOptions
+from aov_addon.core.prepared_view import clear_prepared
+from aov_addon.core.prisms import level_arrays
+from aov_addon.core.settings import BakeSettings, SettingsError
+from aov_addon.core.soup import CameraParams, TriangleSoup
+from aov_addon.core.tolerance import TOL
+from aov_addon.core.view import to_camera_space
+from reference_integrals import reference_occlusion
+
+
+def _random_cases(count, seed):
+    rng = np.random.default_rng(seed)
+    tri = rng.uniform(-0.9, 0.9, (count, 3, 3))
+    n = rng.normal(size=(count, 3))
+    return tri, n / np.linalg.norm(n, axis=1)[:, None]
+
+
+@pytest.mark.parametrize("radius", [0.2, 0.5])
+def test_radius_against_mpmath(radius):
+    """Clipped to r with δ's falloff: step is step with δ = r, linear is (1 − r) step_r + r linear_r
+    (∫_{t<r} (1 − t) = ∫_{t<r} 1 − r ∫_{t<r} t/r), both from mpmath."""
+    tri, n = _random_cases(24, 7)
+    tri = tri * max(radius, 0.5)  # most of them within the radius
+    x = np.zeros(3)
+    for falloff in ("step", "linear"):
+        got = kernel.occlusion(tri, n, True, falloff, radius=radius)
+        want = []
+        for t, nn in zip(tri, n):
+            step = reference_occlusion(x, nn, t, radius, "step")
+            want.append(step if falloff == "step"
+                        else (1 - radius) * step + radius * reference_occlusion(x, nn, t, radius, "linear"))
+        err = np.abs(got - np.array(want)).max()
+        assert err <= claims.limit("lod.radius_kernel"), (falloff, err)
+        assert np.count_nonzero(got) >= 6  # the cases occlude
+
+
+def test_shells_add_up():
+    """The shells of one triangle add up to its occlusion."""
+    tri, n = _random_cases(3000, 8)
+    for falloff in ("step", "linear"):
+        whole = kernel.occlusion(tri, n, True, falloff)
+        edges = (0.0, 0.125, 0.25, 0.5, 1.0)
+        parts = sum(kernel.shell_occlusion(tri, n, True, falloff, inner=a, outer=b)
+                    for a, b in zip(edges[:-1], edges[1:]))
+        assert np.abs(parts - whole).max() <= 1e-12
+
+
+# -- the levels' geometry -----------------------------------------------------------------------
+
+def lod_scene(subdivisions=3, radius=0.5):
+    """A closed one-sided sphere of small triangles (edges about δ/15) resting on a two-sided
+    floor of two large ones, δ = 1, and a camera that sees both."""
+    from geometry import look_at, quad_triangles
+    from test_union import icosphere
+    sphere = icosphere(subdivisions, radius, (0.0, 0.0, radius + 0.02))
+    soup = TriangleSoup.concatenate([
+        TriangleSoup.from_positions(quad_triangles((0, 0, 0), 3.0, 3.0), two_sided=True, names=["floor"]),
+        TriangleSoup.from_positions(sphere, two_sided=False, names=["sphere"])])
+    cam = CameraParams(look_at((1.6, -1.3, 1.1), (0.0, 0.0, 0.35)), width=20, height=14, clip_start=0.05)
+    return soup, cam
+
+
+def test_levels_stay_on_a_smooth_surface():
+    """Every corner of every level of a finely tessellated sphere lies within a tenth of the
+    level's cell of the sphere (the quadric's point of a curved patch: the sagitta of its chord),
+    the level triangles keep their orientation (outward), and they are fewer level by level."""
+    radius = 3.0
+    sphere = icosphere_of(5, radius)
+    levels = lod.build_levels(sphere, np.zeros(len(sphere), bool), np.zeros(len(sphere), np.int32),
+                              np.ones(len(sphere), bool), 1.0)
+    assert (levels.exact_outer < 1.0).all()
+    counts = []
+    for inner in np.unique(levels.shell[:, 0]):
+        tri = levels.positions[levels.shell[:, 0] == inner]
+        cell = lod.CELL * float(inner)
+        off = np.abs(np.linalg.norm(tri, axis=2) - radius).max()
+        assert off <= claims.limit("lod.sphere_offset") * cell, (inner, off / cell)
+        outward = np.einsum("ki,ki->k", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), tri.mean(axis=1))
+        assert (outward > 0).all()
+        counts.append(len(tri))
+    assert len(counts) >= 2 and all(a > b for a, b in zip(counts, counts[1:])), counts
+
+
+def icosphere_of(subdivisions, radius):
+    from test_union import icosphere
+    return icosphere(subdivisions, radius)
+
+
+def test_large_triangles_stay_exact():
+    """Triangles of δ/8 and more take no part: no levels, every exact shell the whole of (0, δ]."""
+    sphere = icosphere_of(2, 3.0)   # edges about 0.6
+    levels = lod.build_levels(sphere, np.ones(len(sphere), bool), np.zeros(len(sphere), np.int32),
+                              np.ones(len(sphere), bool), 1.0)
+    assert len(levels) == 0 and (levels.exact_outer == 1.0).all()
+
+
+# -- the camera pass with levels ----------------------------------------------------------------
+
+def lod_emulation(result, soup, cam, settings):
+    """The float64 emulation of the union camera pass with levels: every exact triangle for its
+    shell [0, r) and every level triangle for its own, kernel and masks, combined by raymask."""
+    levels = lod.build_levels(soup.positions, soup.two_sided, soup.object_index, soup.casts & soup.valid,
+                              settings.delta)
+    view = to_camera_space(soup, cam)
+    occ = view.casts
+    lod_pos, lod_two, _, lod_shell = level_arrays(levels, cam, settings.delta)
+    tris = np.concatenate([view.positions[occ], lod_pos]).astype(np.float64)
+    two = np.concatenate([view.two_sided[occ], lod_two])
+    inner = np.concatenate([np.zeros(int(occ.sum()), np.float32), lod_shell[:, 0]])
+    outer = np.concatenate([levels.exact_outer[view.source_index[occ]], lod_shell[:, 1]])
+    rot = camera_model.normalized_world_from_camera(cam)[:3, :3]
+    out = np.ones(result.coverage.shape)
+    for y, x in zip(*np.nonzero(result.coverage)):
+        rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
+        p = (tris - rx) / settings.delta
+        values, masks = [], []
+        for a, b in sorted(set(zip(inner.tolist(), outer.tolist()))):
+            rows = (inner == a) & (outer == b)
+            nn = np.broadcast_to(rn, (int(rows.sum()), 3))
+            v = kernel.shell_occlusion(p[rows], nn, two[rows], settings.falloff,
+                                       kernel.coplanar_threshold(np.linalg.norm(rx), settings.delta), a, b)
+            live = v > 0
+            values.append(v[live])
+            masks.append(raymask.polygon_masks(p[rows][live], nn[live], settings.falloff, to_world=rot,
+                                               shell=(a, b)))
+        out[y, x] = 1 - min(1.0, raymask.union_occlusion(np.concatenate(values), np.concatenate(masks),
+                                                          settings.falloff))
+    return out
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_lod_camera_pass_matches_float64_emulation(renderer, falloff):
+    soup, cam = lod_scene()
+    settings = BakeSettings(1.0, falloff, lod=True)
+    result = renderer.render(soup, cam, settings)
+    want = lod_emulation(result, soup, cam, settings)
+    diff = np.abs(result.accessibility - want)[result.coverage]
+    assert result.coverage.sum() > 150 and (want[result.coverage] < 0.9).sum() > 20
+    assert result.stats["lod"]["prisms_levels"] > 100
+    assert diff.max() <= TOL.gl_vs_numpy, diff.max()
+
+
+def test_lod_same_bits_twice(renderer):
+    soup, cam = lod_scene()
+    settings = BakeSettings(1.0, "linear", lod=True)
+    first = renderer.render(soup, cam, settings)
+    clear_prepared()
+    again = renderer.render(soup, cam, settings)
+    assert np.array_equal(first.accessibility, again.accessibility)
+    assert np.isfinite(first.accessibility).all()
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_lod_against_exact_on_a_tessellated_sphere(renderer, falloff):
+    """The levels' error: the sphere on its floor with and without levels, every covered pixel."""
+    soup, cam = lod_scene()
+    cam = dataclasses.replace(cam, width=80, height=56)
+    with_levels = renderer.render(soup, cam, BakeSettings(1.0, falloff, lod=True))
+    exact = renderer.render(soup, cam, BakeSettings(1.0, falloff))
+    diff = (with_levels.accessibility - exact.accessibility)[exact.coverage]
+    assert (exact.accessibility[exact.coverage] < 0.9).sum() > 200
+    assert np.sqrt(np.mean(diff ** 2)) <= claims.limit(f"lod.sphere_rmse.{falloff}")
+
+
+def lod_receivers(count=150, seed=3):
+    """Receivers on the floor around the sphere of ``lod_scene`` and on the sphere itself."""
+    rng = np.random.default_rng(seed)
+    floor = np.c_[rng.uniform(-1.0, 1.0, (count, 2)), np.zeros(count)]
+    d = rng.normal(size=(count, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    return (np.concatenate([floor, d * 0.501 + (0.0, 0.0, 0.52)]),
+            np.concatenate([np.tile((0.0, 0.0, 1.0), (count, 1)), d]))
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_lod_gather_matches_float64_emulation(renderer, falloff):
+    """The gather (vertex and texture bakes) with levels against its float64 twin, which takes
+    each triangle for its shell."""
+    soup, _ = lod_scene()
+    settings = BakeSettings(1.0, falloff, lod=True)
+    occ = Occluders.from_soup(soup, settings)
+    pos, nrm = lod_receivers()
+    got = GatherRenderer(renderer.ctx).run(pos, nrm, occ, settings).accessibility
+    want = gather_numpy(pos, nrm, occ, settings)
+    assert (occ.shell[:, 0] > 0).sum() > 100 and (want < 0.9).sum() > 50
+    assert np.abs(got - want).max() <= TOL.gl_vs_numpy
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_lod_camera_routes_agree(renderer, falloff):
+    """With levels the union camera pass through the gather (GL 4.1, Blender's gpu module) gives
+    what the image-atomics route gives."""
+    soup, cam = lod_scene()
+    settings = BakeSettings(1.0, falloff, lod=True)
+    atomics = renderer.render(soup, cam, settings, PassOptions(union_path="atomics"))
+    gather = renderer.render(soup, cam, settings, PassOptions(union_path="gather"))
+    assert gather.stats["union_path"] == "gather"
+    assert np.abs(atomics.accessibility - gather.accessibility).max() <= TOL.gather_vs_camera
+
+
+def test_lod_needs_the_exact_rule_and_the_union():
+    with pytest.raises(SettingsError, match="levels of detail"):
+        BakeSettings(1.0, "linear", "paper", lod=True)
+    with pytest.raises(SettingsError, match="levels of detail"):
+        BakeSettings(1.0, "linear", compensation="objects", lod=True)
