@@ -1,4 +1,4 @@
-"""Occluder levels of detail on and off, every bench scene, both falloffs, one run.
+"""Occluder levels of detail on and off, every bench scene, both falloffs, and the bakes, one run.
 
     .venv/bin/python bench/lod.py          # writes bench/lod.md and bench/lod.json
 
@@ -80,7 +80,51 @@ def scene_rows(renderer, name: str) -> list:
     return rows
 
 
-def markdown(rows: list, missing: list, machine: str) -> str:
+def bake_rows(ctx) -> list:
+    """The vertex and 128² texture bakes of tests/bake_scenes.py (their Cycles references) with and
+    without levels: seconds (after one bake that compiles the programs; cold: no grid or levels
+    kept), receiver–triangle pairs, RMSE."""
+    import bake_scenes
+    from aov_addon.core.gather_plan import clear_plans
+    from aov_addon.core.lod import clear_levels
+    from aov_addon.core.metrics import error_stats
+    from aov_addon.core.settings import BakeSettings
+    rows = []
+    for name in bake_scenes.SCENES:
+        path = ROOT / "tests" / "references" / f"cycles_bake_{name}.npz"
+        if not path.exists():
+            continue
+        ref = np.load(path)
+        meta = json.loads(str(ref["meta"]))
+        info = bake_scenes.prepare(name)
+        part = info.reference_slice(meta["vertex_counts"])
+        for falloff in ("linear", "step"):
+            for lod in (False, True):
+                settings = BakeSettings(info.delta, falloff, lod=lod)
+                bake_scenes.aov_vertex_values(info, settings, ctx)   # compiles its programs
+                for target in ("vertex", "texture"):
+                    clear_plans()
+                    clear_levels()
+                    t0 = time.perf_counter()
+                    if target == "vertex":
+                        values, stats = bake_scenes.aov_vertex_values(info, settings, ctx)
+                        a, b = (ref[f"vertex_{falloff}_{s}"].astype(np.float64)[part] for s in "ab")
+                        mask = np.ones(len(values), bool)
+                    else:
+                        values, covered, stats = bake_scenes.aov_texture_values(info, settings, ctx, 1)
+                        a, b = (ref[f"texture_{falloff}_{s}"].astype(np.float64) for s in "ab")
+                        mask = covered & ref["texture_covered"]
+                    seconds = time.perf_counter() - t0
+                    err = error_stats(values, a, b, mask)
+                    rows.append(dict(scene=name, target=target if target == "vertex" else f"texture {info.size}²",
+                                     falloff=falloff, lod=lod, seconds=seconds, pairs=int(stats["pairs"]),
+                                     rmse=err["rmse"]))
+                    rb.log(f"bake {name} {target} {falloff} lod={lod} {seconds:.3f}s pairs {stats['pairs']} "
+                           f"rmse {err['rmse']:.4f}")
+    return rows
+
+
+def markdown(rows: list, missing: list, machine: str, bakes: list = ()) -> str:
     out = ["# Occluder levels of detail on and off", "",
            f"`.venv/bin/python bench/lod.py` ({time.strftime('%Y-%m-%d', time.gmtime())}, {machine}); "
            f"the camera pass, median of {RUNS} cold runs interleaved on/off; RMSE against the bench's Cycles "
@@ -96,6 +140,18 @@ def markdown(rows: list, missing: list, machine: str) -> str:
                    f"{row['seconds_prepare']:.3f} | {row['seconds_volumes']:.3f} | {row['prisms']:,} ({lodp:,}) | "
                    f"{row['rmse']:.4f} | {row['rmse_trusted']:.4f} | {row['rmse'] - off['rmse']:+.4f} | "
                    f"{row['bias']:+.4f} | {row['max_diff']:.4f} |")
+    if bakes:
+        out += ["", "Vertex and texture bakes (the gather, tests/bake_scenes.py against its Cycles bake "
+                "references; one cold run each, after one that compiles the programs):", "",
+                "| scene | target | falloff | levels | seconds | × without | pairs | pairs ÷ | RMSE | Δ RMSE |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for row in bakes:
+            off = next(r for r in bakes if r["scene"] == row["scene"] and r["target"] == row["target"]
+                       and r["falloff"] == row["falloff"] and not r["lod"])
+            out.append(f"| {row['scene']} | {row['target']} | {row['falloff']} | {'on' if row['lod'] else 'off'} | "
+                       f"{row['seconds']:.3f} | {off['seconds'] / row['seconds']:.2f}× | {row['pairs']:,} | "
+                       f"{off['pairs'] / max(row['pairs'], 1):.2f} | {row['rmse']:.4f} | "
+                       f"{row['rmse'] - off['rmse']:+.4f} |")
     if missing:
         out += ["", "Not in this run (no scene file or reference here): " + ", ".join(missing) + "."]
     return "\n".join(out) + "\n"
@@ -110,9 +166,10 @@ def main() -> int:
             missing.append(name)
             continue
         rows += scene_rows(renderer, name)
-    machine = f"{renderer.ctx.info['GL_RENDERER']}, 2 cores" if rows else ""
-    (BENCH / "lod.json").write_text(json.dumps(dict(rows=rows, missing=missing), indent=1) + "\n")
-    (BENCH / "lod.md").write_text(markdown(rows, missing, machine))
+    bakes = bake_rows(renderer.ctx)
+    machine = f"{renderer.ctx.info['GL_RENDERER']}, 2 cores"
+    (BENCH / "lod.json").write_text(json.dumps(dict(rows=rows, bakes=bakes, missing=missing), indent=1) + "\n")
+    (BENCH / "lod.md").write_text(markdown(rows, missing, machine, bakes))
     return 0
 
 

@@ -210,6 +210,8 @@ def write(results, out: Path):
     limit_section(add, results)
     bakes_section(add, results)
     perf_section(add, results)
+    gl_paths_section(add)
+    lod_section(add)
     add("## On a GPU")
     add("")
     add("Not measured: the `device` tool lent no GPU machine to this task (its status: not drawn), so "
@@ -225,6 +227,45 @@ def write(results, out: Path):
         add("")
     (out / "REPORT.md").write_text("\n".join(lines) + "\n")
     write_plot(results, out / "speed_vs_error.png")
+
+
+def gl_paths_section(add):
+    """Blender's gpu module against moderngl, from bench/gl_paths.json (its own run)."""
+    add("## The two GL paths: Blender's gpu module and moderngl")
+    add("")
+    add("`.venv313/bin/python bench/gl_paths.py` (pip bpy 5.3.1, llvmpipe; 5 runs after one that compiles the "
+        "shaders, median; each path in a process of its own), table in `bench/gl_paths.md`: Sibenik 320×180 "
+        "camera 0.61 s on the gpu module against 0.49 s on moderngl (1.25×: the gpu path's union camera pass "
+        "runs its G-buffer's receivers through the gather, moderngl's ORs masks with image atomics); the "
+        "room's every-vertex bake 0.019 s against 0.022 s and its floor texture at 256² 0.30 s against "
+        "0.32 s (the same gather, the same bits). Against the same route on moderngl the gpu path's camera "
+        "is bit for bit the same; against moderngl's own route 52 of 57,600 Sibenik pixels differ by more "
+        "than 1e-4 (at most 2.0e-3, single rays of the 256-ray mask on the other side of an edge), and both "
+        "routes have the same RMSE against Cycles to four decimals.")
+    add("")
+
+
+def lod_section(add):
+    """Occluder levels of detail on and off, from bench/lod.json (``bench/lod.py``, its own run)."""
+    path = Path(__file__).resolve().parent / "lod.json"
+    if not path.is_file():
+        return
+    data = json.loads(path.read_text())
+    add("## Occluder levels of detail (`--lod`), on and off")
+    add("")
+    add("`.venv/bin/python bench/lod.py` (its own run; the full tables, bakes included, in `bench/lod.md`): "
+        "the camera pass at the method tables' resolution, median of 3 cold runs interleaved on/off, the "
+        "levels' build in the time. *Δ RMSE*: against Cycles, with levels minus without.")
+    add("")
+    add("| scene | falloff | seconds off | seconds on | speed-up | RMSE off | RMSE on | Δ RMSE |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    rows = data["rows"]
+    for on in (r for r in rows if r["lod"]):
+        off = next(r for r in rows if r["scene"] == on["scene"] and r["falloff"] == on["falloff"] and not r["lod"])
+        add(f"| {on['scene']} | {on['falloff']} | {f3(off['seconds'])} | {f3(on['seconds'])} | "
+            f"{off['seconds'] / on['seconds']:.2f}× | {off['rmse']:.4f} | {on['rmse']:.4f} | "
+            f"{on['rmse'] - off['rmse']:+.4f} |")
+    add("")
 
 
 def trusted_text(r):

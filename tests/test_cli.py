@@ -254,3 +254,26 @@ def test_same_bits_in_two_processes(tmp_path):
         assert images[0].tobytes() == images[1].tobytes(), name
         assert (tmp_path / f"{name}_a.exr").read_bytes() == (tmp_path / f"{name}_b.exr").read_bytes(), name
 
+
+
+@needs.bpy
+def test_lod_changes_nothing_without_small_triangles_and_reports_its_prisms(tmp_path):
+    """--lod on the boxes (no triangle under δ/8): the same image bit for bit, and the JSON's lod
+    says so (no level prisms); on a vertex bake it reports true."""
+    outs = {}
+    for flag in ((), ("--lod",)):
+        out = tmp_path / f"boxes{len(flag)}.exr"
+        proc = run_cli("bake", BOXES, "--delta", "1.0", "--width", "64", "--height", "36", "--out", out,
+                       "--quiet", *flag)
+        assert proc.returncode == 0, proc.stderr
+        outs[flag] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    assert np.array_equal(outs[()][0], outs[("--lod",)][0])
+    assert outs[()][1]["lod"] is False
+    assert outs[("--lod",)][1]["lod"]["prisms_levels"] == 0 and outs[("--lod",)][1]["lod"]["prisms_whole"] > 0
+    proc = run_cli("bake", BOXES, "--target", "vertex", "--objects", "Floor", "--delta", "1.0", "--lod",
+                   "--save", tmp_path / "v.blend", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["lod"] is True
+    proc = run_cli("bake", BOXES, "--delta", "1.0", "--lod", "--rule", "paper", "--out", tmp_path / "p.exr")
+    assert proc.returncode == 2 and "levels of detail need the exact rule" in proc.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "p.exr").exists()

@@ -116,10 +116,10 @@ def read_image(path: Path) -> np.ndarray:
         bpy.data.images.remove(image)
 
 
-def _attribute(path: Path, name="AOV") -> np.ndarray:
+def _attribute(path: Path, objects=tuple(MESHES.split(",")), name="AOV") -> np.ndarray:
     bpy.ops.wm.open_mainfile(filepath=str(path))
     out = []
-    for obj in (bpy.data.objects[n] for n in MESHES.split(",")):
+    for obj in (bpy.data.objects[n] for n in objects):
         attr = obj.data.color_attributes[name]
         values = np.empty(len(attr.data) * 4, dtype=np.float32)
         attr.data.foreach_get("color", values)
@@ -183,3 +183,41 @@ def test_per_object_camera_bake_on_the_gpu_module_is_refused_in_one_line(tmp_pat
     assert proc.returncode == 2 and not (tmp_path / "o.exr").exists()
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("aov: error:") and "'objects' overlap rule's camera bake needs the moderngl path" in last
+
+
+def _sphere_scene(path: Path) -> Path:
+    """A finely tessellated icosphere (edges about δ/9) on a plane, with a camera: levels of detail."""
+    _python(f"""
+        import bpy, mathutils
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        scene = bpy.context.scene
+        bpy.ops.mesh.primitive_plane_add(size=4.0)
+        bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=0.5, location=(0, 0, 0.52))
+        bpy.ops.object.camera_add(location=(1.6, -1.3, 1.1))
+        cam = bpy.context.object
+        cam.rotation_euler = (mathutils.Vector((0, 0, 0.35)) - cam.location).to_track_quat('-Z', 'Y').to_euler()
+        scene.camera = cam
+        scene["aov_delta"] = 1.0
+        scene.render.resolution_x, scene.render.resolution_y = 96, 54
+        bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})
+        print("ok")
+    """)
+    return path
+
+
+def test_levels_of_detail_on_the_gpu_module(tmp_path):
+    """--lod on both paths: the vertex bake bit for bit (the same gather with the same levels), the
+    camera within the paths' claim; the JSON reports the levels' prisms."""
+    scene = _sphere_scene(tmp_path / "sphere.blend")
+    images, attributes, reports = {}, {}, {}
+    for device in ("gpu", "moderngl"):
+        cam = tmp_path / f"cam_{device}.exr"
+        saved = tmp_path / f"vertex_{device}.blend"
+        reports[device] = _bake(scene, "--lod", "--out", cam, device=device)
+        _bake(scene, "--lod", "--target", "vertex", "--objects", "Plane,Icosphere", "--save", saved, device=device)
+        images[device] = read_image(cam)[..., 0]
+        attributes[device] = _attribute(saved, ("Plane", "Icosphere"))
+    assert reports["gpu"]["lod"]["prisms_levels"] > 100
+    assert np.abs(images["gpu"] - images["moderngl"]).max() <= claims.limit("gpu_path_camera")
+    assert np.array_equal(attributes["gpu"], attributes["moderngl"])
+    assert 0.3 < attributes["gpu"].mean() < 0.98

@@ -172,7 +172,8 @@ def test_lod_against_exact_on_a_tessellated_sphere(renderer, falloff):
     exact = renderer.render(soup, cam, BakeSettings(1.0, falloff))
     diff = (with_levels.accessibility - exact.accessibility)[exact.coverage]
     assert (exact.accessibility[exact.coverage] < 0.9).sum() > 200
-    assert np.sqrt(np.mean(diff ** 2)) <= claims.limit(f"lod.sphere_rmse.{falloff}")
+    limit = {"linear": claims.limit("lod.sphere_rmse.linear"), "step": claims.limit("lod.sphere_rmse.step")}
+    assert np.sqrt(np.mean(diff ** 2)) <= limit[falloff]
 
 
 def lod_receivers(count=150, seed=3):

@@ -167,7 +167,8 @@ def _camera_report(result, settings: BakeSettings) -> dict:
         report["settings_used"] = stats["settings_used"]
     if settings.compensation == "union":
         report["union"] = json_report(stats)
-    report["lod"] = stats.get("lod", False)
+    if "lod" in stats:  # the levels' prisms of the pass (core/lod.py)
+        report["lod"] = stats["lod"]
     return report
 
 
@@ -293,7 +294,7 @@ def _report(job: PreparedBake, stats: dict, target, settings: BakeSettings, seco
     if target.kind != "camera":
         report["receivers"] = int(stats["receivers"])
     report.update({"delta": settings.delta, "falloff": settings.falloff, "rule": settings.rule,
-                   "compensation": settings.compensation})
+                   "compensation": settings.compensation, "lod": settings.lod})
     report.update(job.report)
     report.update(stats.get("report", {}))
     report["warnings"] = job.warnings + list(stats.get("warnings", []))

@@ -60,7 +60,8 @@ class Occluders:
     @classmethod
     def from_soup(cls, soup: TriangleSoup, settings: BakeSettings | None = None) -> "Occluders":
         """The casting, valid triangles (bisected for the split rule), each with its object and, for
-        one-sided ones, its connected closed surface (``enclosure.surface_labels``)."""
+        one-sided ones, its connected closed surface (``enclosure.surface_labels``); with levels of
+        detail (``settings.lod``) each for its exact shell, and the levels' triangles after them."""
         keep = np.nonzero(soup.casts & soup.valid)[0]
         positions = soup.positions[keep]
         two_sided = soup.two_sided[keep]
@@ -70,8 +71,9 @@ class Occluders:
             positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
             two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
         shell = None
-        if settings is not None and settings.lod:
-            levels = lod.levels_of(soup, settings.delta)
+        levels = lod.levels_of(soup, settings.delta) if settings is not None and settings.lod else None
+        # without a triangle small enough for levels the gather runs its program without them
+        if levels is not None and (len(levels) or (levels.exact_outer[keep] < 1.0).any()):
             shell = np.zeros((len(keep), 2), np.float32)
             shell[:, 1] = levels.exact_outer[keep]
             positions = np.concatenate([positions, levels.positions])
