@@ -80,6 +80,50 @@ def scene_rows(renderer, name: str) -> list:
     return rows
 
 
+def tessellation_rows(renderer, levels=(0, 1, 2)) -> list:
+    """The same surface tessellated finer at fixed δ: the bunny on its floor with a Simple
+    subdivision of each level (69k, 278k, 1.1M triangles; its shape unchanged, so the bench's
+    Cycles reference still holds), the step camera pass at 160 px wide, with and without levels
+    (one run each after one that compiles; without levels only up to 278k: 1.1M takes a minute)."""
+    import bpy
+
+    import scenes
+    from aov_addon.blender.extract import camera_params, extract_soup
+    from aov_addon.core.settings import BakeSettings
+    ref = reference("bunny")
+    rows = []
+    for level in levels:
+        scene = scenes.load_bunny_on_floor()
+        if level:
+            mod = bpy.data.objects["Bunny"].modifiers.new("Subdivision", "SUBSURF")
+            mod.subdivision_type = "SIMPLE"
+            mod.levels = mod.render_levels = level
+        bpy.context.view_layer.update()
+        soup = extract_soup(bpy.context.evaluated_depsgraph_get())
+        cam = camera_params(scene)
+        alignment = rb.align(cam.width, cam.height, 160 / cam.width)
+        view = rb.aligned_camera(cam, alignment)
+        for lod in (False, True) if level < 2 else (True,):
+            settings = BakeSettings(scenes.BUNNY_DELTA, "step", lod=lod)
+            rb.time_aov(renderer, soup, dataclasses.replace(view, width=8, height=8), settings, 1, 1)
+            _, [seconds], result = rb.time_aov(renderer, soup, view, settings, 1, 1)
+            err = rb.aov_error(result, alignment, ref, "step")
+            rows.append(dict(subdivision=level, triangles=int(soup.valid.sum()), lod=lod, seconds=seconds,
+                             seconds_volumes=result.stats["seconds_volumes"], prisms=result.stats["prisms"],
+                             rmse=err["rmse"]))
+            rb.log(f"tessellation {level} {rows[-1]['triangles']} lod={lod} {seconds:.3f}s rmse {err['rmse']:.4f}")
+    return rows
+
+
+def slope(rows: list, lod: bool) -> float | None:
+    """The log-log slope of seconds against triangles of the rows with/without levels."""
+    pts = [(r["triangles"], r["seconds"]) for r in rows if r["lod"] == lod]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
 def bake_rows(ctx) -> list:
     """The vertex and 128² texture bakes of tests/bake_scenes.py (their Cycles references) with and
     without levels: seconds (after one bake that compiles the programs; cold: no grid or levels
@@ -124,14 +168,45 @@ def bake_rows(ctx) -> list:
     return rows
 
 
-def markdown(rows: list, missing: list, machine: str, bakes: list = ()) -> str:
+def _cycles_text(row) -> str:
+    """'seconds | speed-up' of ``against_cycles`` (> where the ladder's top rung does not reach it)."""
+    if row.get("cycles_seconds") is None:
+        return "– | –"
+    mark = {">": "> ", "<=": "≤ "}.get(row["cycles_relation"], "")
+    return f"{mark}{row['cycles_seconds']:.3f} | {mark}{row['speed_up']:.2f}×"
+
+
+def against_cycles(rows: list) -> None:
+    """Adds to each camera row Cycles' seconds at its RMSE and the speed-up (the bench's headline
+    measure), from the Cycles ladders of the bench's last run (bench/results.json, report.py)."""
+    import report
+    path = BENCH / "results.json"
+    results = json.loads(path.read_text()) if path.is_file() else {"scenes": {}}
+    for row in rows:
+        entry = results["scenes"].get(row["scene"])
+        if entry is None:
+            continue
+        trusted = report.uses_trusted(entry, row["falloff"])
+        error = row["rmse_trusted"] if trusted else row["rmse"]
+        seconds, relation, _ = report.time_to_reach(error, report.cycles_curve(entry, row["falloff"]),
+                                                    report.scene_model(results, row["scene"]),
+                                                    row["width"] * row["height"], entry)
+        row["cycles_seconds"], row["cycles_relation"] = seconds, relation
+        row["speed_up"] = None if seconds is None else seconds / row["seconds"]
+        row["bench_date"] = results.get("machine", {}).get("date")
+
+
+def markdown(rows: list, missing: list, machine: str, bakes: list = (), tess: list = ()) -> str:
     out = ["# Occluder levels of detail on and off", "",
            f"`.venv/bin/python bench/lod.py` ({time.strftime('%Y-%m-%d', time.gmtime())}, {machine}); "
            f"the camera pass, median of {RUNS} cold runs interleaved on/off; RMSE against the bench's Cycles "
-           "references (noise removed; ᵗ: the trusted pixels where the scene has a referee).", "",
+           "references (noise removed; ᵗ: the trusted pixels where the scene has a referee). *Cycles s at its "
+           "RMSE* and *speed-up*: the bench's headline measure, Cycles' time for that RMSE (the trusted one where "
+           "there is a referee) from the Cycles ladders of the bench's last run (bench/results.json, "
+           f"{(rows[0].get('bench_date') or '–') if rows else '–'}), over this run's seconds.", "",
            "| scene | triangles | pixels | falloff | levels | seconds | × without | prepare s | volumes s | "
-           "prisms (of them levels) | RMSE | RMSE ᵗ | Δ RMSE | bias | max diff |",
-           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "prisms (of them levels) | RMSE | RMSE ᵗ | Δ RMSE | bias | max diff | Cycles s at its RMSE | speed-up |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for row in rows:
         off = next(r for r in rows if r["scene"] == row["scene"] and r["falloff"] == row["falloff"] and not r["lod"])
         lodp = row["lod_prisms"]["prisms_levels"] if row["lod_prisms"] else 0
@@ -139,7 +214,7 @@ def markdown(rows: list, missing: list, machine: str, bakes: list = ()) -> str:
                    f"{'on' if row['lod'] else 'off'} | {row['seconds']:.3f} | {off['seconds'] / row['seconds']:.2f}× | "
                    f"{row['seconds_prepare']:.3f} | {row['seconds_volumes']:.3f} | {row['prisms']:,} ({lodp:,}) | "
                    f"{row['rmse']:.4f} | {row['rmse_trusted']:.4f} | {row['rmse'] - off['rmse']:+.4f} | "
-                   f"{row['bias']:+.4f} | {row['max_diff']:.4f} |")
+                   f"{row['bias']:+.4f} | {row['max_diff']:.4f} | {_cycles_text(row)} |")
     if bakes:
         out += ["", "Vertex and texture bakes (the gather, tests/bake_scenes.py against its Cycles bake "
                 "references; one cold run each, after one that compiles the programs):", "",
@@ -152,6 +227,16 @@ def markdown(rows: list, missing: list, machine: str, bakes: list = ()) -> str:
                        f"{row['seconds']:.3f} | {off['seconds'] / row['seconds']:.2f}× | {row['pairs']:,} | "
                        f"{off['pairs'] / max(row['pairs'], 1):.2f} | {row['rmse']:.4f} | "
                        f"{row['rmse'] - off['rmse']:+.4f} |")
+    if tess:
+        with_l, without = slope(tess, True), slope(tess, False)
+        out += ["", "The same surface tessellated finer at fixed δ (the bunny with a Simple subdivision, "
+                "step, 160×90, one run each after one that compiles; RMSE against the bench's reference):", "",
+                "| triangles | levels | seconds | volumes s | prisms | RMSE |", "| --- | --- | --- | --- | --- | --- |"]
+        for row in tess:
+            out.append(f"| {row['triangles']:,} | {'on' if row['lod'] else 'off'} | {row['seconds']:.3f} | "
+                       f"{row['seconds_volumes']:.3f} | {row['prisms']:,} | {row['rmse']:.4f} |")
+        out += ["", f"Log-log slope of seconds against triangles: with levels {with_l:.2f}"
+                + ("" if without is None else f", without {without:.2f}") + "."]
     if missing:
         out += ["", "Not in this run (no scene file or reference here): " + ", ".join(missing) + "."]
     return "\n".join(out) + "\n"
@@ -166,10 +251,13 @@ def main() -> int:
             missing.append(name)
             continue
         rows += scene_rows(renderer, name)
+    against_cycles(rows)
     bakes = bake_rows(renderer.ctx)
+    tess = tessellation_rows(renderer) if "bunny" not in missing else []
     machine = f"{renderer.ctx.info['GL_RENDERER']}, 2 cores"
-    (BENCH / "lod.json").write_text(json.dumps(dict(rows=rows, bakes=bakes, missing=missing), indent=1) + "\n")
-    (BENCH / "lod.md").write_text(markdown(rows, missing, machine, bakes))
+    (BENCH / "lod.json").write_text(json.dumps(dict(rows=rows, bakes=bakes, tessellation=tess, missing=missing),
+                                               indent=1) + "\n")
+    (BENCH / "lod.md").write_text(markdown(rows, missing, machine, bakes, tess))
     return 0
 
 

@@ -61,6 +61,8 @@ CLAIMS: dict[str, Claim] = {
                                     "tests/test_lod.py::test_lod_against_exact_on_a_tessellated_sphere"),
     "lod.sphere_rmse.step": Claim("differs from it by an RMSE of 0.0024 (linear) and 0.0032 (step)", 0.006, 0.0032,
                                   "tests/test_lod.py::test_lod_against_exact_on_a_tessellated_sphere"),
+    "lod.bunny_rmse": Claim("the bunny's step pass with levels is within an RMSE of 0.0035 of the one without",
+                            0.006, 0.0035, "tests/test_lod.py::test_lod_on_the_bunny_against_exact"),
     "glsl.mpmath.step": Claim("within 1.1e-5 (step) and 5.1e-5 (linear) of the reference", 3e-5, 1.1e-5,
                               "tests/test_union.py::test_glsl_kernel_on_the_mpmath_cases"),
     "glsl.mpmath.linear": Claim("within 1.1e-5 (step) and 5.1e-5 (linear) of the reference", 1e-4, 5.1e-5,

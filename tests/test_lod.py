@@ -13,7 +13,7 @@ from aov_addon.core.gather import GatherRenderer, gather_numpy
 from aov_addon.core.gather_plan import Occluders
 from aov_addon.core.pass_options import PassOptions
 from aov_addon.core.prepared_view import clear_prepared
-from aov_addon.core.prisms import level_arrays
+from aov_addon.core.prisms import level_arrays, prism_reach, prisms_containing_eye
 from aov_addon.core.settings import BakeSettings, SettingsError
 from aov_addon.core.soup import CameraParams, TriangleSoup
 from aov_addon.core.tolerance import TOL
@@ -217,3 +217,49 @@ def test_lod_needs_the_exact_rule_and_the_union():
         BakeSettings(1.0, "linear", "paper", lod=True)
     with pytest.raises(SettingsError, match="levels of detail"):
         BakeSettings(1.0, "linear", compensation="objects", lod=True)
+
+
+def test_a_shells_box_holds_every_receiver_it_occludes():
+    """The shrunk prisms are safe: for random triangles (slivers and ones larger than δ among
+    them) and receivers, the kernel clipped to a radius r is 0 wherever the receiver lies outside
+    the box of reach r (the float64 twin of prism_box.glsl, ``prisms_containing_eye`` with the
+    receiver as the eye) and the masks block nothing there."""
+    rng = np.random.default_rng(5)
+    k = 20000
+    size = rng.choice([0.05, 0.3, 2.0], k)[:, None, None]
+    tri = rng.normal(size=(k, 3, 3)) * size
+    tri[: k // 10, 2] = tri[: k // 10, 0] + 1e-3 * (tri[: k // 10, 1] - tri[: k // 10, 0])  # slivers
+    n = rng.normal(size=(k, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    spread = rng.normal(size=(k, 3))
+    for radius in (0.125, 0.5):
+        # receivers about each triangle's corners, as far as the radius and beyond
+        x = tri[np.arange(k), rng.integers(0, 3, k)] + spread * radius
+        # the box in the receiver's frame: the eye at the origin, the triangle relative to it
+        rel = (tri - x[:, None, :]).astype(np.float32)
+        inside = prisms_containing_eye(rel, prism_reach(BakeSettings(1.0)) * radius, "PERSP")
+        for falloff in ("linear", "step"):
+            value = kernel.shell_occlusion(tri - x[:, None, :], n, True, falloff, 0.0, 0.0, radius)
+            masks = raymask.polygon_masks(tri - x[:, None, :], n, falloff, shell=(0.0, radius))
+            outside = ~inside
+            assert outside.sum() > 1000 and (value[inside] > 0).sum() > 500
+            assert (value[outside] == 0).all() and not masks[outside].any()
+
+
+def test_lod_on_the_bunny_against_exact(renderer):
+    """The scanned bunny (69k triangles of δ/14) on its floor, step, with and without levels:
+    within the error the bench measures (bench/lod.md), every covered pixel."""
+    import bpy  # noqa: F401  (scenes loads through bpy)
+
+    import needs
+    import scenes
+    from aov_addon.blender.extract import camera_params, extract_soup
+    needs.shared_scene("bunny")
+    scene = scenes.load_bunny_on_floor(96, 54)
+    soup = extract_soup(bpy.context.evaluated_depsgraph_get())
+    cam = camera_params(scene)
+    with_levels = renderer.render(soup, cam, BakeSettings(scenes.BUNNY_DELTA, "step", lod=True))
+    exact = renderer.render(soup, cam, BakeSettings(scenes.BUNNY_DELTA, "step"))
+    diff = (with_levels.accessibility - exact.accessibility)[exact.coverage]
+    assert with_levels.stats["lod"]["prisms_levels"] > 10000
+    assert np.sqrt(np.mean(diff ** 2)) <= claims.limit("lod.bunny_rmse")
