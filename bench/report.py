@@ -257,14 +257,27 @@ def lod_section(add):
         "the camera pass at the method tables' resolution, median of 3 cold runs interleaved on/off, the "
         "levels' build in the time. *Δ RMSE*: against Cycles, with levels minus without.")
     add("")
-    add("| scene | falloff | seconds off | seconds on | speed-up | RMSE off | RMSE on | Δ RMSE |")
-    add("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    add("| scene | falloff | seconds off | seconds on | × | RMSE off | RMSE on | Δ RMSE | "
+        "Cycles at AOV's error ÷ AOV, off | on |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = data["rows"]
+
+    def headline(r):
+        return "–" if r.get("speed_up") is None else ratio_text(r["speed_up"], r["cycles_relation"])
     for on in (r for r in rows if r["lod"]):
         off = next(r for r in rows if r["scene"] == on["scene"] and r["falloff"] == on["falloff"] and not r["lod"])
         add(f"| {on['scene']} | {on['falloff']} | {f3(off['seconds'])} | {f3(on['seconds'])} | "
             f"{off['seconds'] / on['seconds']:.2f}× | {off['rmse']:.4f} | {on['rmse']:.4f} | "
-            f"{on['rmse'] - off['rmse']:+.4f} |")
+            f"{on['rmse'] - off['rmse']:+.4f} | {headline(off)} | {headline(on)} |")
+    add("")
+    add("The last two columns are the headline's measure, with Cycles' times from this report's ladders.")
+    tess = data.get("tessellation") or []
+    if tess:
+        add("")
+        add("The bunny tessellated finer at fixed δ (Simple subdivision; step, 160×90, seconds with the "
+            "levels' build / the volumes alone): "
+            + "; ".join(f"{r['triangles']:,} triangles {'with' if r['lod'] else 'without'} levels "
+                        f"{f3(r['seconds'])} / {f3(r['seconds_volumes'])} s" for r in tess) + ".")
     add("")
 
 
@@ -728,7 +741,14 @@ def perf_section(add, results):
         "linear volumes 2.32 → 2.84 s, slower; the distance to the unclipped polygon tested before the "
         "clip: 2.68 → 3.89 s, slower (llvmpipe pays for every path a SIMD block may take); 8,192, "
         "65,536 or 1,048,576 prisms per draw: the same time (2.56 / 2.64 / 2.57 s), so the finish "
-        "between draws that keeps a cancel responsive costs nothing measurable.")
+        "between draws that keeps a cancel responsive costs nothing measurable; the receiver bounds cull "
+        "on a grid instead of one box (a prism kept where a visible receiver's cell of a grid of half its "
+        "reach, grown by 2 cells, meets its triangle's cells): it culls 10 % of the bunny's prisms "
+        "(38 % with levels of detail), 8–13 % of Sibenik's and the curtains', and saves 1–10 % of the "
+        "volumes' time (the culled prisms are the far sides', whose fragments the entry faces' depth "
+        "test already rejects) for 0.1–1.5 s of CPU: not kept; a quiet fragment shader (an immediate "
+        "discard) on the bunny's 69k prisms still takes 1.9 s of the pass's 2.9 s at δ and 0.11 s at "
+        "δ/250: rasterizing and launching fragments, not the kernel, is most of its time.")
     add("")
 
 

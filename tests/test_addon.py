@@ -180,7 +180,9 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     assert object_settings(obj) == (True, False, True)
     from aov_addon.blender.scene_options import settings_from_scene
     s = settings_from_scene(scene)
-    assert (s.delta, s.falloff, s.rule, s.compensation) == (0.25, "linear", "exact", "union")
+    assert (s.delta, s.falloff, s.rule, s.compensation, s.lod) == (0.25, "linear", "exact", "union", False)
+    scene.aov.lod = True   # the panel's Levels of Detail reaches the bake's settings
+    assert settings_from_scene(scene).lod
 
 
 # -- the camera operator -----------------------------------------------------------------------
