@@ -748,7 +748,12 @@ def perf_section(add, results):
         "volumes' time (the culled prisms are the far sides', whose fragments the entry faces' depth "
         "test already rejects) for 0.1–1.5 s of CPU: not kept; a quiet fragment shader (an immediate "
         "discard) on the bunny's 69k prisms still takes 1.9 s of the pass's 2.9 s at δ and 0.11 s at "
-        "δ/250: rasterizing and launching fragments, not the kernel, is most of its time.")
+        "δ/250: rasterizing and launching fragments, not the kernel, is most of its time; so, again, "
+        "each two-sided prism no larger than its reach drawn as the octagon in the tangent plane of its "
+        "ball that faces the eye (0.57 of the box's screen area on the bunny; the same bits): the bunny's "
+        "volumes 2.56 → 2.26 s (1.02 s with levels of detail, from 1.06), the curtains' 1.14 → 1.22 s "
+        "and Sibenik's 0.43 → 0.49 s, as a tangent plane rejects fewer receivers in front than a box's "
+        "faces: not kept.")
     add("")
 
 
