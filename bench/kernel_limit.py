@@ -134,7 +134,7 @@ def run(renderer: CameraPassRenderer, soup, cam, delta: float, micro, name: str)
                                                pairs_per_second=pairs / seconds)
 
         # -- count pass: the camera pass's prisms, a trivial fragment shader
-        pos, two, _ = occluder_arrays(view, occluders, BakeSettings(delta, "step"))
+        pos, two, _, _ = occluder_arrays(view, occluders, BakeSettings(delta, "step"))
         out["prisms"] = int(len(pos))
         prog = ctx.program(vertex_shader=shader_source.load("prism.vert",
                                                             kernel_defines(BakeSettings(delta, "step"))),

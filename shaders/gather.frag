@@ -16,7 +16,8 @@
 //   refs               RG32I    (triangle index, end of its run): sorted per cell by (object,
 //                               surface, triangle); a run is the entries of one (object, surface),
 //                               its end the index one past its last entry
-//   triangles          RGBA32F  3 entries per triangle: (p0, two_sided), (p1, object), (p2, surface);
+//   triangles          RGBA32F  AOV_TRIANGLE_TEXELS entries per triangle: (p0, two_sided),
+//                               (p1, object), (p2, surface), AOV_SCALE: (its distance scale, 0, 0, 0);
 //                               AOV_LOD: p0's w = two_sided + 2 (8 i + j), the triangle's shell
 //                               [edge i, edge j + 1) of AOV_LOD_RADII (lod.shell_codes)
 // State (two RGBA32F targets, same layout as the receivers):
@@ -172,13 +173,13 @@ void main() {
                 break;
             }
             int head = texelFetch(refs, aov_at(k), 0).x;
-            float head_w = texelFetch(triangles, aov_at(3 * head), 0).w;
+            float head_w = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * head), 0).w;
             bool head_two_sided = aov_lod_two_sided(head_w);
 #ifdef AOV_LOD
             // a level's triangles are no closed surface's: no inside test
             head_two_sided = head_two_sided || aov_lod_shell(head_w).x > 0.0;
 #endif
-            float head_object = texelFetch(triangles, aov_at(3 * head + 1), 0).w;
+            float head_object = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * head + 1), 0).w;
 #if defined(AOV_COMPENSATION_OBJECTS)
             if (head_object != object) {
                 accessibility *= blocked ? 0.0 : 1.0 - min(1.0, sum);
@@ -200,14 +201,22 @@ void main() {
         ivec2 entry = texelFetch(refs, aov_at(k), 0).xy;
         int t = entry.x;
         int run_end = entry.y;
-        vec4 c0 = texelFetch(triangles, aov_at(3 * t), 0);
-        vec4 c1 = texelFetch(triangles, aov_at(3 * t + 1), 0);
-        vec4 c2 = texelFetch(triangles, aov_at(3 * t + 2), 0);
+        vec4 c0 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t), 0);
+        vec4 c1 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 1), 0);
+        vec4 c2 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 2), 0);
+#ifdef AOV_SCALE
+        // in units of its own reach: delta times its object's distance scale
+        float inv_reach = inv_delta / texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 3), 0).x;
+        float edge_on = coplanar * (inv_reach / inv_delta);   // the threshold in those units
+#else
+        float inv_reach = inv_delta;
+        float edge_on = coplanar;
+#endif
         if (phase == 1) {
             // a one-sided run: its closed surface's solid angle within reach decides the side
-            vec3 a = (c0.xyz - xi) * inv_delta;
-            vec3 b = (c1.xyz - xi) * inv_delta;
-            vec3 c = (c2.xyz - xi) * inv_delta;
+            vec3 a = (c0.xyz - xi) * inv_reach;
+            vec3 b = (c1.xyz - xi) * inv_reach;
+            vec3 c = (c2.xyz - xi) * inv_reach;
             if (!aov_beyond(a, b, c)) omega += aov_ball_solid_angle(a, b, c);
             ++k;
             if (k >= run_end) {
@@ -218,9 +227,9 @@ void main() {
             }
             continue;
         }
-        vec3 a = (c0.xyz - x) * inv_delta;
-        vec3 b = (c1.xyz - x) * inv_delta;
-        vec3 c = (c2.xyz - x) * inv_delta;
+        vec3 a = (c0.xyz - x) * inv_reach;
+        vec3 b = (c1.xyz - x) * inv_reach;
+        vec3 c = (c2.xyz - x) * inv_reach;
         if (!aov_beyond(a, b, c)) {
 #ifdef AOV_LOD
             vec2 shell = aov_lod_shell(c0.w);
@@ -230,18 +239,18 @@ void main() {
 #endif
             if (own_known && object != own && exact) {
                 float away = aov_face_distance(a, b, c);
-                blocked = blocked || away <= max(coplanar, AOV_COPLANAR);
+                blocked = blocked || away <= max(edge_on, AOV_COPLANAR);
                 contact = contact || away <= AOV_CONTACT;
             }
             // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes
             vec3 second = flip ? c : b, third = flip ? b : c;
             bool two_sided = !flip && aov_lod_two_sided(c0.w);
 #ifdef AOV_LOD
-            float value = aov_occlusion_within(a, second, third, n, two_sided, coplanar, shell.y);
+            float value = aov_occlusion_within(a, second, third, n, two_sided, edge_on, shell.y);
             if (shell.x > 0.0) value = max(value - aov_occlusion_within(a, second, third, n, two_sided,
-                                                                         coplanar, shell.x), 0.0);
+                                                                         edge_on, shell.x), 0.0);
 #else
-            float value = aov_occlusion(a, second, third, n, two_sided, coplanar);
+            float value = aov_occlusion(a, second, third, n, two_sided, edge_on);
 #endif
             sum += value;
 #ifdef AOV_UNION

@@ -21,6 +21,9 @@ flat in vec3 f_c;
 flat in vec3 f_d;
 #endif
 flat in float f_two_sided;
+#ifdef AOV_SCALE
+flat in float f_scale;  // its object's distance scale: its kernel runs in units of delta times it
+#endif
 #ifdef AOV_LOD
 flat in vec2 f_shell;  // the distances [inner, outer) it stands for (kernel.shell_occlusion)
 #endif
@@ -31,10 +34,15 @@ void main() {
     vec4 position = texelFetch(gbuffer_position, texel, 0);
     if (normal.w == 0.0 || position.w == 0.0) discard;
     vec3 x = position.xyz;
-    float coplanar = aov_coplanar_threshold(length(x), inv_delta);
-    vec3 pa = (f_a - x) * inv_delta, pb = (f_b - x) * inv_delta, pc = (f_c - x) * inv_delta;
+#ifdef AOV_SCALE
+    float inv_reach = inv_delta / f_scale;
+#else
+    float inv_reach = inv_delta;
+#endif
+    float coplanar = aov_coplanar_threshold(length(x), inv_reach);
+    vec3 pa = (f_a - x) * inv_reach, pb = (f_b - x) * inv_reach, pc = (f_c - x) * inv_reach;
 #ifdef AOV_QUAD
-    vec3 pd = (f_d - x) * inv_delta;
+    vec3 pd = (f_d - x) * inv_reach;
 #ifdef AOV_LOD
     float occlusion = aov_occlusion_quad_within(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5, coplanar, f_shell.y);
     if (f_shell.x > 0.0)

@@ -17,6 +17,10 @@ in float tri_two_sided;
 in vec2 tri_shell;       // the distances (inner, outer), units of delta, the instance stands for
 flat out vec2 f_shell;
 #endif
+#ifdef AOV_SCALE
+in float tri_scale;      // its object's distance scale: it occludes within delta times it
+flat out float f_scale;
+#endif
 flat out vec3 f_a;
 flat out vec3 f_b;
 flat out vec3 f_c;
@@ -31,6 +35,10 @@ void main() {
     float box_reach = reach * tri_shell.y;
 #else
     float box_reach = reach;
+#endif
+#ifdef AOV_SCALE
+    f_scale = tri_scale;
+    box_reach *= tri_scale;
 #endif
 #ifdef AOV_QUAD
     f_d = tri_d;

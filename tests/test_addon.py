@@ -176,8 +176,11 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     obj.aov.casts = False
     assert obj["aov_sidedness"] == "TWO"
     assert obj["aov_casts"] in (False, 0) and not isinstance(obj["aov_casts"], str)
-    from aov_addon.blender.extract import object_settings
+    from aov_addon.blender.extract import object_distance_scale, object_settings
     assert object_settings(obj) == (True, False, True)
+    assert object_distance_scale(obj) == 1.0
+    obj.aov.distance_scale = 2.5
+    assert obj["aov_distance_scale"] == 2.5 and object_distance_scale(obj) == 2.5
     from aov_addon.blender.scene_options import settings_from_scene
     s = settings_from_scene(scene)
     assert (s.delta, s.falloff, s.rule, s.compensation, s.lod) == (0.25, "linear", "exact", "union", False)

@@ -277,3 +277,37 @@ def test_lod_changes_nothing_without_small_triangles_and_reports_its_prisms(tmp_
     proc = run_cli("bake", BOXES, "--delta", "1.0", "--lod", "--rule", "paper", "--out", tmp_path / "p.exr")
     assert proc.returncode == 2 and "levels of detail need the exact rule" in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "p.exr").exists()
+
+
+@needs.bpy
+def test_distance_scale_stored_on_an_object(tmp_path):
+    """An object's aov_distance_scale (the panel's Distance Scale) changes the bake, and the JSON
+    lists it; every object at 2 with δ = 0.5 is the bake at δ = 1 bit for bit; a bad value is
+    one line and writes nothing."""
+    def with_scales(path, scales):
+        script = (f"import bpy\nbpy.ops.wm.open_mainfile(filepath={str(BOXES)!r})\n"
+                  + "".join(f"bpy.data.objects[{n!r}]['aov_distance_scale'] = {s!r}\n" for n, s in scales.items())
+                  + f"bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})\n")
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        return path
+
+    import bpy
+    bpy.ops.wm.open_mainfile(filepath=str(BOXES))
+    meshes = [o.name for o in bpy.data.objects if o.type == "MESH"]
+    everyone = with_scales(tmp_path / "all.blend", {n: 2.0 for n in meshes})
+    one = with_scales(tmp_path / "one.blend", {meshes[-1]: 0.25})
+    bad = with_scales(tmp_path / "bad.blend", {meshes[-1]: -1.0})
+    outs = {}
+    for name, scene, delta in (("all", everyone, "0.5"), ("plain", BOXES, "1.0"), ("one", one, "1.0")):
+        out = tmp_path / f"{name}.exr"
+        proc = run_cli("bake", scene, "--delta", delta, "--width", "64", "--height", "36", "--out", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        outs[name] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    assert np.array_equal(outs["all"][0], outs["plain"][0])
+    assert outs["one"][1]["distance_scales"] == {meshes[-1]: 0.25}
+    assert "distance_scales" not in outs["plain"][1]
+    assert np.abs(outs["one"][0] - outs["plain"][0]).max() > 0.02
+    proc = run_cli("bake", bad, "--delta", "1.0", "--out", tmp_path / "bad.exr")
+    assert proc.returncode != 0 and "aov_distance_scale is -1.0" in proc.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "bad.exr").exists()

@@ -113,6 +113,7 @@ class _Placement:
     two_sided: bool | None    # None: AUTO (decided by the mesh's closedness)
     casts: bool
     receives: bool
+    scale: float = 1.0        # its distance scale as an occluder (object_distance_scale)
 
 
 def _read_mesh(mesh) -> _MeshData | None:
@@ -175,6 +176,22 @@ def object_settings(obj) -> tuple[bool | None, bool, bool]:
     receives = bool(obj.get("aov_receives", True)) if receives is None else bool(receives)
     two_sided = None if side == "AUTO" else side == "TWO"
     return two_sided, casts, receives
+
+
+def object_distance_scale(obj) -> float:
+    """An original object's distance scale as an occluder (it occludes within δ times it): the
+    ``aov`` group's *Distance Scale*, else the custom property ``aov_distance_scale`` (1 without)."""
+    value = _prop(getattr(obj, "aov", None), "distance_scale")
+    if value is None:
+        value = obj.get("aov_distance_scale", 1.0)
+    try:
+        scale = float(value)
+    except (TypeError, ValueError):
+        scale = float("nan")
+    if not (np.isfinite(scale) and scale > 0.0):
+        raise BakeError(f"object {obj.name!r}: aov_distance_scale is {value!r}; it must be a number > 0 "
+                         "(1: the scene's Distance δ)")
+    return scale
 
 
 def _place(data: _MeshData, placements: list[_Placement]):
@@ -301,7 +318,7 @@ class _SoupReader:
         name = (orig.name, None, None) if parent is None or self_geometry else \
             (orig.name, parent.as_pointer(), parent.name)
         if orig.as_pointer() not in self.settings:
-            self.settings[orig.as_pointer()] = object_settings(orig)
+            self.settings[orig.as_pointer()] = (*object_settings(orig), object_distance_scale(orig))
         mw = inst.matrix_world  # float32; unpacked flat (np.array(Matrix) is ten times slower)
         placement = _Placement([*mw[0], *mw[1], *mw[2], *mw[3]], len(self.names),
                                *self.settings[orig.as_pointer()])
@@ -347,8 +364,12 @@ class _SoupReader:
         fields[2] = renumber[fields[2]]
         order = np.argsort(fields[2], kind="stable")
         positions, normals, object_index, material, two_sided, casts, receives = [f[order] for f in fields]
+        scales = np.ones(len(self.names))
+        for placements in self.groups.values():
+            for p in placements:
+                scales[p.object_index] = p.scale
         return TriangleSoup(positions, normals, object_index, material, two_sided, casts, receives,
-                            final_names)
+                            final_names, object_scales=scales[keep])
 
 
 def camera_params(scene, camera_object=None) -> CameraParams:

@@ -66,6 +66,9 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
             from .texture_bake import prepare_texture_bake
             job = prepare_texture_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
     job.report["dropped_triangles"], job.warnings = dropped(soup)
+    if soup.object_scales is not None:   # the objects that occlude within a δ of their own
+        job.report["distance_scales"] = {name: float(s) for name, s in zip(soup.object_names, soup.object_scales)
+                                         if s != 1.0}
     job.warnings += missing_libraries()
     return job
 

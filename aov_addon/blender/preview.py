@@ -306,6 +306,12 @@ def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
         settings = for_extent(settings, extent_of(soup.positions[soup.valid]))
         if by_gather:  # no moderngl (the wheel-free zip): the bake's camera pass on the gpu module
             texture, result_stats = _gather_preview(context, region, rv3d, soup, settings)
+        elif soup.object_scales is not None:
+            why = core_gpu.SCALES_UNSUPPORTED
+            if stats["gpu_fallback"] != why:
+                stats["gpu_fallback"] = why
+                print(f"AOV preview: {why}")
+            return False
         else:
             frame = core_gpu.prepare(soup, np.array(rv3d.view_matrix),
                                      np.array(rv3d.window_matrix), region.width, region.height, settings,

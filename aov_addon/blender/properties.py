@@ -3,8 +3,9 @@
 The settings the command line also reads are stored as the ID's own custom properties, so that
 ``python -m aov_addon bake`` (no add-on registered) and ``blender -c aov bake`` (add-on enabled) see
 the same values in a .blend: ``Scene.aov.delta`` is ``scene["aov_delta"]``, and ``Object.aov``'s
-sidedness, casts and receives are ``obj["aov_sidedness"]``, ``obj["aov_casts"]``,
-``obj["aov_receives"]`` (what ``extract.object_settings`` reads). ``scene_options`` turns the
+sidedness, casts, receives and the distance scale are ``obj["aov_sidedness"]``, ``obj["aov_casts"]``,
+``obj["aov_receives"]``, ``obj["aov_distance_scale"]`` (what ``extract.object_settings`` and
+``extract.object_distance_scale`` read). ``scene_options`` turns the
 scene's group into frozen settings and targets once; nothing below the operators reads properties.
 """
 from __future__ import annotations
@@ -48,6 +49,14 @@ def _flag(name):
     return get, set
 
 
+def _get_distance_scale(self):
+    return float(self.id_data.get("aov_distance_scale", 1.0))
+
+
+def _set_distance_scale(self, value):
+    self.id_data["aov_distance_scale"] = float(value)
+
+
 _get_casts, _set_casts = _flag("aov_casts")
 _get_receives, _set_receives = _flag("aov_receives")
 
@@ -82,6 +91,12 @@ class AOVObjectSettings(bpy.types.PropertyGroup):
         name="Receives", description="This object's surface is darkened by occluders within δ; "
         "off: it stays white in camera bakes and is skipped by vertex and texture bakes",
         get=_get_receives, set=_set_receives)
+    distance_scale: FloatProperty(
+        name="Distance Scale",
+        description="This object occludes within δ times this: below 1 a tighter, above 1 a wider "
+        "shadow than the scene's Distance δ (stored as the object's aov_distance_scale)",
+        min=0.01, max=100.0, soft_min=0.1, soft_max=10.0, default=1.0,
+        get=_get_distance_scale, set=_set_distance_scale)
 
     @classmethod
     def register(cls):  # Blender calls this when the class is registered

@@ -92,6 +92,7 @@ def draw_object_settings(layout, obj):
     col = layout.column(heading="Role")
     col.prop(obj.aov, "casts")
     col.prop(obj.aov, "receives")
+    layout.prop(obj.aov, "distance_scale")
 
 
 class VIEW3D_PT_aov(bpy.types.Panel):

@@ -485,7 +485,8 @@ class CameraPassRenderer(GLRenderer):
                                             back_face_culling=options.back_face_culling,
                                             masks=masks,
                                             mask_direct=options.mask_direct,
-                                            shell=None if plain or prisms.shell is None else prisms.shell[drawn])
+                                            shell=None if plain or prisms.shell is None else prisms.shell[drawn],
+                                            scale=None if prisms.scale is None else prisms.scale[drawn])
 
     def _resolve_group(self, resolve, masks, sum_tex, acc_fbo) -> None:
         """Multiply the accessibility by one group's 1 − min(1, sum) (the union rule's: its masks)."""
@@ -504,7 +505,7 @@ class CameraPassRenderer(GLRenderer):
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
                            entry: bool = False, keep: tuple | None = None,
                            back_face_culling: bool = True, masks=None, mask_direct: bool = False,
-                           shell: np.ndarray | None = None) -> int:
+                           shell: np.ndarray | None = None, scale: np.ndarray | None = None) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
         planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
         attachment. entry=False: the back faces of each prism
@@ -519,12 +520,14 @@ class CameraPassRenderer(GLRenderer):
         the rays (the sums' channels are then S and the masks' ray count B); mask_direct: test
         every ray for the masks instead of the edge table's candidates (the benchmark's before);
         shell (k, 2) float32: the distances (inner, outer) in units of δ each stands for (levels of
-        detail, ``lod``), None: all of (0, δ]."""
+        detail, ``lod``), None: all of (0, δ]; scale (k,) float32: each one's distance scale (it
+        occludes within δ times it), None: 1."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
         corners = positions.shape[1]
-        prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct, shell is not None)
+        prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct, shell is not None,
+                                   scale is not None)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(prism_reach(settings))
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -532,14 +535,16 @@ class CameraPassRenderer(GLRenderer):
         prog["gbuffer_normal"].value = 1
         set_kernel_uniforms(prog, settings)
 
-        extra = 0 if shell is None else 2
+        extra = (0 if shell is None else 2) + (0 if scale is None else 1)
 
         def instances():
             inst = np.empty((len(positions), 3 * corners + 1 + extra), dtype=np.float32)
             inst[:, :3 * corners] = positions.reshape(len(positions), -1)
             inst[:, 3 * corners] = two_sided
             if shell is not None:
-                inst[:, 3 * corners + 1:] = shell
+                inst[:, 3 * corners + 1:3 * corners + 3] = shell
+            if scale is not None:
+                inst[:, -1] = scale
             return inst.tobytes()
 
         if keep is None:
@@ -547,8 +552,10 @@ class CameraPassRenderer(GLRenderer):
         else:
             vbo, kept = self._vertex_buffer(keep[0], keep[1], instances)
         names = ("tri_a", "tri_b", "tri_c", "tri_d")[:corners]
-        layout = (vbo, "3f " * corners + "1f/i", *names, "tri_two_sided") if shell is None else \
-            (vbo, "3f " * corners + "1f 2f/i", *names, "tri_two_sided", "tri_shell")
+        formats = "3f " * corners + "1f" + ("" if shell is None else " 2f") + ("" if scale is None else " 1f")
+        attributes = [*names, "tri_two_sided"] + ([] if shell is None else ["tri_shell"]) + \
+            ([] if scale is None else ["tri_scale"])
+        layout = (vbo, formats + "/i", *attributes)
         vao = ctx.vertex_array(prog, [layout], index_buffer=self._box, index_element_size=4)
         pos_tex.use(0)
         nrm_tex.use(1)
@@ -569,13 +576,14 @@ class CameraPassRenderer(GLRenderer):
         return len(positions)
 
     def _prism_program(self, settings: BakeSettings, corners: int, back_face_culling: bool, masks,
-                       mask_direct: bool, shells: bool = False):
+                       mask_direct: bool, shells: bool = False, scales: bool = False):
         """The prisms' program for triangles (corners 3) or quads (4), with the union rule's masks
         bound where ``masks`` (see ``accumulate_volumes``) are given; shells: each instance has
         its shell (levels of detail)."""
         defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
                    "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None,
-                   "AOV_MASK_DIRECT": masks is not None and mask_direct, "AOV_LOD": shells}
+                   "AOV_MASK_DIRECT": masks is not None and mask_direct, "AOV_LOD": shells,
+                   "AOV_SCALE": scales}
         prog = self.program("prism.vert", "prism.frag", defines)
         if masks is not None and prog.get("aov_edge_table", None) is not None:
             self.edge_table().use(4)

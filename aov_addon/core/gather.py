@@ -172,11 +172,13 @@ class GatherRenderer(GLRenderer):
         self._vaos: dict = {}
 
     def _gather_program(self, settings: BakeSettings, inside_test: bool, eye: bool = False,
-                        shells: bool = False):
+                        shells: bool = False, scales: bool = False):
         """(program, its vertex array) of gather.frag for these settings, with its uniforms set;
         eye: the receivers come from a camera's G-buffer (the camera pass's edge-on threshold);
-        shells: the occluders have levels of detail (``lod``)."""
+        shells: the occluders have levels of detail (``lod``); scales: distance scales of their own."""
         defines = dict(kernel_defines(settings))
+        defines["AOV_SCALE"] = bool(scales)
+        defines["AOV_TRIANGLE_TEXELS"] = 4 if scales else 3
         if shells:
             defines.update(lod.glsl_defines())
         defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
@@ -251,7 +253,8 @@ class GatherRenderer(GLRenderer):
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
-        prog, vao = self._gather_program(settings, inside_test, eye is not None, occluders.shell is not None)
+        prog, vao = self._gather_program(settings, inside_test, eye is not None, occluders.shell is not None,
+                                         occluders.scale is not None)
         bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
                      None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
         used = np.zeros(len(occluders), dtype=bool)
@@ -330,11 +333,13 @@ class GatherRenderer(GLRenderer):
         rp = np.empty((r, 4), dtype=np.float32)
         rp[:, :3] = bake.pos[rows_idx] - chunk.origin
         rp[:, 3] = chunk.receiver_cell
-        tri = np.empty((len(sources), 3, 4), dtype=np.float32)
-        tri[:, :, :3] = np.concatenate([occ.positions[chunk.triangles], chunk.pieces]) - chunk.origin
+        tri = np.zeros((len(sources), 3 if occ.scale is None else 4, 4), dtype=np.float32)
+        tri[:, :3, :3] = np.concatenate([occ.positions[chunk.triangles], chunk.pieces]) - chunk.origin
         tri[:, 0, 3] = occ.two_sided[sources]
         if occ.shell is not None:  # the shell beside the sidedness (gather.frag, AOV_LOD)
             tri[:, 0, 3] += 2.0 * lod.shell_codes(occ.shell[sources])
+        if occ.scale is not None:  # a fourth texel: the distance scale (AOV_SCALE)
+            tri[:, 3, 0] = occ.scale[sources]
         objects, local_obj = np.unique(occ.object_index[sources], return_inverse=True)
         rn = np.empty((r, 4), dtype=np.float32)
         rn[:, :3] = bake.nrm[rows_idx]
@@ -477,13 +482,15 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     objects = np.unique(occluders.object_index)
     surfaces = np.unique(occluders.surface[occluders.surface >= 0])
     shells = None if occluders.shell is None else sorted(set(map(tuple, occluders.shell.tolist())))
+    # each triangle in units of its own reach: δ times its object's distance scale
+    reach = settings.delta * (np.ones(len(tri)) if occluders.scale is None else occluders.scale)[:, None, None]
     for i in np.nonzero(ok)[0]:
         x, n = pos[i], nrm[i]
-        p = (tri - x) / settings.delta
+        p = (tri - x) / reach
         flip = np.zeros(len(tri), dtype=bool)
         if inside_test and len(surfaces):
             xi = x + TOL.inside_offset * settings.delta * n
-            omega = ball_solid_angle((tri - xi) / settings.delta)
+            omega = ball_solid_angle((tri - xi) / reach)
             for s in surfaces:
                 member = occluders.surface == s
                 if omega[member].sum() > TOL.inside_threshold * 4.0 * np.pi:

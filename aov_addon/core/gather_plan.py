@@ -45,7 +45,8 @@ class Occluders:
     positions : (k, 3, 3) float64; two_sided : (k,) bool; object_index : (k,) int32;
     surface : (k,) int64 connected closed surface of a one-sided triangle, −1 for two-sided ones
     (and for levels of detail); shell : (k, 2) float32 the distances (inner, outer) in units of δ
-    each stands for with levels of detail (``lod``), None without.
+    each stands for with levels of detail (``lod``), None without; scale : (k,) float64 its
+    object's distance scale (it occludes within δ times it), None where every one is 1.
     """
 
     positions: np.ndarray
@@ -53,6 +54,7 @@ class Occluders:
     object_index: np.ndarray
     surface: np.ndarray
     shell: np.ndarray | None = None
+    scale: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -67,9 +69,11 @@ class Occluders:
         two_sided = soup.two_sided[keep]
         obj = soup.object_index[keep]
         surface = surface_labels(positions, obj, ~two_sided)
+        scale = None if soup.triangle_scales is None else soup.triangle_scales[keep]
         if settings is not None and settings.rule == "split":
             positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
             two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
+            scale = None if scale is None else scale[parent]
         shell = None
         levels = lod.levels_of(soup, settings.delta) if settings is not None and settings.lod else None
         # without a triangle small enough for levels the gather runs its program without them
@@ -81,17 +85,19 @@ class Occluders:
             obj = np.concatenate([obj, levels.object_index])
             surface = np.concatenate([surface, np.full(len(levels), -1, np.int64)])
             shell = np.concatenate([shell, levels.shell])
+            scale = None if scale is None else np.concatenate([scale, np.ones(len(levels))])
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
-                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell)
+                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale)
 
     def reach_scale(self) -> np.ndarray:
         """(k,) how far each triangle is looked for, in units of ``reach``: its shell's outer
         distance, but a whole δ for the exact one-sided triangles, whose closed surface's solid
         angle within δ the inside test sums (ones without levels)."""
+        scale = np.ones(len(self)) if self.scale is None else self.scale
         if self.shell is None:
-            return np.ones(len(self))
+            return scale
         exact_one_sided = ~self.two_sided & (self.shell[:, 0] == 0.0)
-        return np.where(exact_one_sided, 1.0, self.shell[:, 1].astype(np.float64))
+        return scale * np.where(exact_one_sided, 1.0, self.shell[:, 1].astype(np.float64))
 
 
 def reach(settings: BakeSettings) -> float:
@@ -168,7 +174,8 @@ def kept_plan_chunks(receiver_positions, occ: Occluders, settings: BakeSettings,
     receivers (the other falloff, a re-bake) skips the binning; a plan over the budget is made
     lazily and not kept."""
     key = digest(receiver_positions, occ.positions, occ.two_sided, occ.object_index, occ.surface,
-                 np.zeros(0) if occ.shell is None else occ.shell, (float(settings.delta), limits))
+                 np.zeros(0) if occ.shell is None else occ.shell, np.zeros(0) if occ.scale is None else occ.scale,
+                 (float(settings.delta), limits))
     kept = _PLANS.get(key)
     if kept is not None:
         return iter(kept), True

@@ -35,6 +35,10 @@ TRIANGLES_PER_ROW = 1024
 BOX_TRIANGLES = [tuple(t) for t in BOX_INDICES.reshape(-1, 3).tolist()]
 
 
+SCALES_UNSUPPORTED = ("objects with a Distance Scale of their own need each prism's reach, which this "
+                      "path's prisms (one reach per draw) do not have; previewing on the standalone GL context")
+
+
 def supported(settings: BakeSettings) -> str:
     """'' when the gpu path can run these settings, else why not (the moderngl path runs them).
     Every rule runs (split: the occluders are bisected on the CPU, as for the bake; quadrature: its
@@ -117,7 +121,7 @@ def prepare(soup: TriangleSoup, view_matrix, window_matrix, width: int, height: 
     face = np.repeat(view.face_normals[d], 3, axis=0)
     receives = np.repeat(view.receives[d].astype(np.float32), 3)
 
-    positions, two_sided, objects = occluder_arrays(view, occluders, settings)
+    positions, two_sided, objects, _ = occluder_arrays(view, occluders, settings)
     reach = prism_reach(settings)
     exit_faces = prisms_containing_eye(positions, reach, cam.projection, two_sided,
                                         widen=near_plane_radius(window_matrix))

@@ -73,11 +73,13 @@ class Levels:
 def levels_of(soup: TriangleSoup, delta: float) -> Levels:
     """``build_levels`` of the soup's casting valid triangles, kept by the digest of what they
     read and δ."""
-    key = (digest(soup.positions, soup.two_sided, soup.object_index, soup.casts, soup.valid), float(delta))
+    scales = soup.triangle_scales
+    # an object with a distance scale of its own stays exact (its shells would be its own δ's)
+    occludes = soup.casts & soup.valid & (True if scales is None else scales == 1.0)
+    key = (digest(soup.positions, soup.two_sided, soup.object_index, occludes), float(delta))
     kept = _LEVELS.get(key)
     if kept is None:
-        kept = build_levels(soup.positions, soup.two_sided, soup.object_index,
-                            soup.casts & soup.valid, float(delta))
+        kept = build_levels(soup.positions, soup.two_sided, soup.object_index, occludes, float(delta))
         _LEVELS.put(key, kept, kept.nbytes)
     return kept
 

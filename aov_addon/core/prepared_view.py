@@ -52,7 +52,8 @@ def soup_digest(soup: TriangleSoup) -> bytes:
     """A digest of everything in the soup the camera pass reads: a re-extracted, unchanged scene
     gives the same digest."""
     return digest(soup.positions, soup.normals, soup.valid, soup.casts, soup.receives,
-                  soup.two_sided, soup.object_index)
+                  soup.two_sided, soup.object_index,
+                  np.zeros(0) if soup.object_scales is None else soup.object_scales)
 
 
 def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,

@@ -42,7 +42,8 @@ class Prisms:
     bool; eye_inside (k,) bool, drawn by their exit faces (``prisms_containing_eye``); groups, the
     index arrays of the compensation's groups (one per object for 'objects', else one); shell
     (k, 2) float32, the distances (inner, outer) in units of δ each stands for with levels of
-    detail (``lod``; its box reaches outer·δ), None without."""
+    detail (``lod``; its box reaches outer·δ), None without; scale (k,) float32, its object's
+    distance scale (it occludes within δ times it), None where every one is 1."""
 
     positions: np.ndarray
     two_sided: np.ndarray
@@ -51,6 +52,7 @@ class Prisms:
     eye_inside: np.ndarray
     groups: list
     shell: np.ndarray | None = None
+    scale: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -58,7 +60,7 @@ class Prisms:
     @property
     def nbytes(self) -> int:
         arrays = [self.positions, self.two_sided, self.object_index, self.eye_inside, self.is_quad]
-        arrays += [] if self.shell is None else [self.shell]
+        arrays += [a for a in (self.shell, self.scale) if a is not None]
         return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
 
     def corners(self, rows: np.ndarray, quad: bool) -> np.ndarray:
@@ -79,7 +81,7 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
     else:
         quad_pos, quad_rows, covered = np.zeros((0, 4, 3), np.float32), np.zeros(0, np.int64), None
     tri_occ = occluders if covered is None else occluders & ~covered
-    tri_pos, tri_two, tri_obj = occluder_arrays(view, tri_occ, settings)
+    tri_pos, tri_two, tri_obj, tri_rows = occluder_arrays(view, tri_occ, settings)
     tri_pos = tri_pos.astype(np.float32)
     tri_shell = quad_shell = None
     if levels is not None:
@@ -94,14 +96,22 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
     two_sided = np.concatenate([tri_two, view.two_sided[quad_rows]])
     objects = np.concatenate([tri_obj, view.object_index[quad_rows]])
     is_quad = np.arange(len(positions)) >= len(tri_pos)
+    scale = None
+    if view.scales is not None:
+        lod_count = len(tri_pos) - len(tri_rows)
+        scale = np.concatenate([view.scales[tri_rows], np.ones(lod_count, np.float32),
+                                view.scales[quad_rows]]).astype(np.float32)
     tri_reach = reach if tri_shell is None else reach * tri_shell[:, 1].astype(np.float64)
     quad_reach = reach if quad_shell is None else reach * quad_shell[:, 1].astype(np.float64)
+    if scale is not None:
+        tri_reach = tri_reach * scale[:len(tri_pos)].astype(np.float64)
+        quad_reach = quad_reach * scale[len(tri_pos):].astype(np.float64)
     eye_inside = np.concatenate([prisms_containing_eye(tri_pos, tri_reach, projection, tri_two),
                                  prisms_containing_eye(quad_pos, quad_reach, projection,
                                                        view.two_sided[quad_rows])])
     shell = None if levels is None else np.concatenate([tri_shell, quad_shell])
     return Prisms(positions, two_sided, objects, is_quad, eye_inside,
-                  compensation_groups(objects, settings), shell)
+                  compensation_groups(objects, settings), shell, scale)
 
 
 def _shells(inner, outer: np.ndarray) -> np.ndarray:
@@ -133,15 +143,15 @@ def compensation_groups(objects: np.ndarray, settings: BakeSettings) -> list:
 
 
 def occluder_arrays(view: ViewGeometry, occluders: np.ndarray, settings: BakeSettings):
-    """Positions (k, 3, 3) float32, two_sided (k,) and object_index (k,) of the prisms to draw;
-    the split rule bisects them first so that no edge is longer than SPLIT_EDGE·δ."""
+    """Positions (k, 3, 3) float32, two_sided (k,), object_index (k,) and view rows (k,) of the
+    prisms to draw; the split rule bisects them first so that no edge is longer than SPLIT_EDGE·δ."""
     idx = np.nonzero(occluders)[0]
     positions = view.positions[idx]
     if settings.rule == "split":
         positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
         idx = idx[parent]
         positions = positions.astype(np.float32)
-    return positions, view.two_sided[idx], view.object_index[idx]
+    return positions, view.two_sided[idx], view.object_index[idx], idx
 
 
 def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, digest: bytes,

@@ -27,6 +27,8 @@ class TriangleSoup:
     receives  : (n,) bool           the triangle's surface receives occlusion
     valid     : (n,) bool           finite corners and non-zero area
     object_names : list[str]
+    object_scales : (objects,) float64 or None  each object's distance scale as an occluder: it
+                                     occludes within δ times it (None: 1 for every object)
     """
 
     positions: np.ndarray
@@ -38,6 +40,7 @@ class TriangleSoup:
     receives: np.ndarray
     object_names: list = field(default_factory=list)
     valid: np.ndarray | None = None
+    object_scales: np.ndarray | None = None
 
     def __post_init__(self):
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3, 3)
@@ -51,6 +54,17 @@ class TriangleSoup:
         if self.valid is None:
             self.valid = valid_triangles(self.positions)
         self.valid = np.asarray(self.valid, dtype=bool).reshape(n)
+        if self.object_scales is not None:
+            self.object_scales = np.asarray(self.object_scales, dtype=np.float64).reshape(-1)
+            if np.all(self.object_scales == 1.0):
+                self.object_scales = None   # the same soup as one without scales
+
+    @property
+    def triangle_scales(self) -> np.ndarray | None:
+        """(n,) float64 each triangle's object's distance scale, or None where every one is 1."""
+        if self.object_scales is None:
+            return None
+        return self.object_scales[np.clip(self.object_index, 0, len(self.object_scales) - 1)]
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -68,9 +82,11 @@ class TriangleSoup:
             return cls.empty()
         names: list[str] = []
         object_index = []
+        scales = []
         for s in soups:
             object_index.append(s.object_index + len(names))
             names.extend(s.object_names)
+            scales.append(np.ones(len(s.object_names)) if s.object_scales is None else s.object_scales)
         return cls(
             np.concatenate([s.positions for s in soups]),
             np.concatenate([s.normals for s in soups]),
@@ -81,6 +97,7 @@ class TriangleSoup:
             np.concatenate([s.receives for s in soups]),
             names,
             np.concatenate([s.valid for s in soups]),
+            np.concatenate(scales) if scales else None,
         )
 
     @classmethod

@@ -19,7 +19,8 @@ class ViewGeometry:
 
     positions : (n, 3, 3) float32, normals : (n, 3, 3) float32 (unit), face_normals : (n, 3) float32,
     two_sided, casts, receives : (n,) bool, object_index : (n,) int32, source_index : (n,) int64
-    (row in the soup).
+    (row in the soup); scales : (n,) float32 each triangle's distance scale as an occluder, None
+    where every one is 1.
     """
 
     positions: np.ndarray
@@ -30,6 +31,7 @@ class ViewGeometry:
     receives: np.ndarray
     object_index: np.ndarray
     source_index: np.ndarray
+    scales: np.ndarray | None = None
 
 
 def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | None = None) -> ViewGeometry:
@@ -47,9 +49,10 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     length = np.sqrt(np.einsum("nci,nci->nc", nrm, nrm))[..., None]
     fn = face_normals(pos)
     nrm = np.where(length > 1e-12, nrm / np.maximum(length, np.float32(1e-30)), fn[:, None, :])
+    scales = soup.triangle_scales
     return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
                         soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
-                        soup.object_index[idx], idx)
+                        soup.object_index[idx], idx, None if scales is None else scales[idx].astype(np.float32))
 
 
 def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) -> np.ndarray:
@@ -75,5 +78,7 @@ def cull_for_camera(view: ViewGeometry, cam: CameraParams, delta: float):
     scale = (float(np.abs(view.positions).max()) if n else 0.0) + float(np.abs(planes[:, 3]).max())
     slack = 1e-6 * scale
     drawn = ~(inside < -slack).any(axis=1)
-    occluders = view.casts & ~(inside < -(delta + slack)).any(axis=1)
+    # an occluder reaches δ (times its object's distance scale) beyond its corners
+    reach = np.full(n, float(delta)) if view.scales is None else delta * view.scales.astype(np.float64)
+    occluders = view.casts & ~(inside < -(reach + slack)[:, None]).any(axis=1)
     return drawn, occluders
