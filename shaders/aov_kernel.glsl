@@ -2,7 +2,8 @@
 // for the derivation); keep the two in step, tests compare them pixel by pixel.
 //
 // Inputs are relative to the receiver and in units of delta. Defines:
-//   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP, AOV_RULE_EXACT, AOV_RULE_QUADRATURE or AOV_RULE_PAPER,
+//   AOV_FALLOFF_LINEAR or AOV_FALLOFF_STEP (AOV_FALLOFF_MIXED with the exact rule: each triangle's
+//   own, aov_step_here), AOV_RULE_EXACT, AOV_RULE_QUADRATURE or AOV_RULE_PAPER,
 //   AOV_NODES_LOG, AOV_NODES_LIN (Gauss-Legendre nodes on [0, 1] of the two parts of the radius
 //   integral of the exact linear falloff; uniforms aov_log_x/w and aov_lin_x/w), AOV_LOG_SPAN,
 //   AOV_COPLANAR, AOV_COPLANAR_PER_DISTANCE, AOV_CROSS_FLOOR, AOV_DEGENERATE_AREA (from
@@ -21,6 +22,12 @@
 #define AOV_POLY_N 4
 #endif
 #define AOV_NEXT(i) ((i) + 1 < AOV_POLY_N ? (i) + 1 : 0)
+
+#if defined(AOV_FALLOFF_MIXED) && !defined(AOV_STEP_HERE)
+#define AOV_STEP_HERE
+// each occluder's own falloff (an object's override): the caller sets it before each triangle
+bool aov_step_here = false;
+#endif
 
 #if defined(AOV_FALLOFF_LINEAR) && defined(AOV_RULE_QUADRATURE)
 uniform float aov_log_x[AOV_NODES_LOG];
@@ -247,6 +254,9 @@ float aov_clipped_value(vec3 poly[AOV_POLY_N], vec3 m, float h, vec3 n, float ne
   #else
     value = full;
   #endif
+#elif defined(AOV_FALLOFF_MIXED) && defined(AOV_RULE_EXACT)
+    value = aov_step_here ? abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI
+                          : aov_linear_ball(poly, m, h, n, radius) / AOV_PI;
 #elif defined(AOV_FALLOFF_STEP)
     value = abs(0.5 * dot(n, aov_ball_contour(poly, m, h, 1.0))) / AOV_PI;
 #elif defined(AOV_RULE_EXACT)

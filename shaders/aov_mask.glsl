@@ -62,6 +62,11 @@ struct AovMaskShape {
     vec3 mt; float ah;
 };
 
+#if defined(AOV_FALLOFF_MIXED) && !defined(AOV_STEP_HERE)
+#define AOV_STEP_HERE
+bool aov_step_here = false;   // as aov_kernel.glsl's: the occluder's own falloff
+#endif
+
 #ifdef AOV_LOD
 // the distances [x, y) (units of delta) of the level of detail being drawn (lod.py): its polygon
 // blocks the rays that meet it there (raymask.polygon_masks' shell)
@@ -75,19 +80,18 @@ bool aov_ray_blocked(vec4 ray, AovMaskShape shape) {
 #ifdef AOV_QUAD
     inside = inside && aov_inside_plane(ray.xyz, shape.e3);
 #endif
+#if defined(AOV_FALLOFF_MIXED)
+    float ray_length = aov_step_here ? 1.0 : ray.w;
+#elif defined(AOV_FALLOFF_LINEAR)
+    float ray_length = ray.w;
+#else
+    float ray_length = 1.0;
+#endif
 #ifdef AOV_LOD
     float along = abs(dot(ray.xyz, shape.mt));
-#ifdef AOV_FALLOFF_LINEAR
-    float length_here = min(ray.w, aov_shell.y);
+    return inside && shape.ah < min(ray_length, aov_shell.y) * along && shape.ah >= aov_shell.x * along;
 #else
-    float length_here = aov_shell.y;
-#endif
-    return inside && shape.ah < length_here * along && shape.ah >= aov_shell.x * along;
-#endif
-#ifdef AOV_FALLOFF_LINEAR
-    return inside && shape.ah < ray.w * abs(dot(ray.xyz, shape.mt));
-#else
-    return inside && shape.ah < abs(dot(ray.xyz, shape.mt));
+    return inside && shape.ah < ray_length * abs(dot(ray.xyz, shape.mt));
 #endif
 }
 
@@ -193,7 +197,7 @@ int aov_mask_count(uvec4 lo, uvec4 hi) {
 // raymask.combine: S·U/B from the analytic sum S, the masks' summed ray count B and the ray count
 // of their union U; S where no ray is blocked; with the step falloff 1 where every ray is blocked
 float aov_union(float total, float blocked, float united) {
-#ifdef AOV_FALLOFF_STEP
+#if defined(AOV_FALLOFF_STEP) && !defined(AOV_FALLOFF_MIXED)
     if (united >= float(32 * AOV_MASK_WORDS)) return 1.0;
 #endif
     return blocked > 0.0 ? total * (united / blocked) : total;

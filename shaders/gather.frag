@@ -17,7 +17,8 @@
 //                               surface, triangle); a run is the entries of one (object, surface),
 //                               its end the index one past its last entry
 //   triangles          RGBA32F  AOV_TRIANGLE_TEXELS entries per triangle: (p0, two_sided),
-//                               (p1, object), (p2, surface), AOV_SCALE: (its distance scale, 0, 0, 0);
+//                               (p1, object), (p2, surface), AOV_SCALE or AOV_FALLOFF_MIXED: (its
+//                               distance scale, whether step, 0, 0);
 //                               AOV_LOD: p0's w = two_sided + 2 (8 i + j), the triangle's shell
 //                               [edge i, edge j + 1) of AOV_LOD_RADII (lod.shell_codes)
 // State (two RGBA32F targets, same layout as the receivers):
@@ -204,9 +205,15 @@ void main() {
         vec4 c0 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t), 0);
         vec4 c1 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 1), 0);
         vec4 c2 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 2), 0);
+#if defined(AOV_SCALE) || defined(AOV_FALLOFF_MIXED)
+        vec4 c3 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 3), 0);
+#endif
+#ifdef AOV_FALLOFF_MIXED
+        aov_step_here = c3.y > 0.5;   // its object's own falloff
+#endif
 #ifdef AOV_SCALE
         // in units of its own reach: delta times its object's distance scale
-        float inv_reach = inv_delta / texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 3), 0).x;
+        float inv_reach = inv_delta / c3.x;
         float edge_on = coplanar * (inv_reach / inv_delta);   // the threshold in those units
 #else
         float inv_reach = inv_delta;

@@ -181,6 +181,10 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     assert object_distance_scale(obj) == 1.0
     obj.aov.distance_scale = 2.5
     assert obj["aov_distance_scale"] == 2.5 and object_distance_scale(obj) == 2.5
+    from aov_addon.blender.extract import object_falloff
+    assert object_falloff(obj) == 0
+    obj.aov.falloff = "STEP"
+    assert obj["aov_falloff"] == "STEP" and object_falloff(obj) == 2
     from aov_addon.blender.scene_options import settings_from_scene
     s = settings_from_scene(scene)
     assert (s.delta, s.falloff, s.rule, s.compensation, s.lod) == (0.25, "linear", "exact", "union", False)

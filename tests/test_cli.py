@@ -311,3 +311,33 @@ def test_distance_scale_stored_on_an_object(tmp_path):
     proc = run_cli("bake", bad, "--delta", "1.0", "--out", tmp_path / "bad.exr")
     assert proc.returncode != 0 and "aov_distance_scale is -1.0" in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "bad.exr").exists()
+
+
+@needs.bpy
+def test_falloff_stored_on_an_object(tmp_path):
+    """aov_falloff 'STEP' on every object of a linear bake gives the step bake bit for bit, the
+    JSON lists the overrides; a bad value is one line."""
+    import bpy
+    bpy.ops.wm.open_mainfile(filepath=str(BOXES))
+    meshes = [o.name for o in bpy.data.objects if o.type == "MESH"]
+
+    def with_falloff(path, value):
+        script = (f"import bpy\nbpy.ops.wm.open_mainfile(filepath={str(BOXES)!r})\n"
+                  + "".join(f"bpy.data.objects[{n!r}]['aov_falloff'] = {value!r}\n" for n in meshes)
+                  + f"bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})\n")
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        return path
+
+    outs = {}
+    for name, scene, falloff in (("override", with_falloff(tmp_path / "s.blend", "STEP"), "linear"),
+                                 ("step", BOXES, "step")):
+        out = tmp_path / f"{name}.exr"
+        proc = run_cli("bake", scene, "--delta", "1.0", "--falloff", falloff, "--width", "64", "--height", "36",
+                       "--out", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        outs[name] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    assert np.array_equal(outs["override"][0], outs["step"][0])
+    assert outs["override"][1]["falloffs"] == {n: "step" for n in meshes}
+    proc = run_cli("bake", with_falloff(tmp_path / "bad.blend", "CUBIC"), "--delta", "1.0", "--out", tmp_path / "b.exr")
+    assert proc.returncode != 0 and "aov_falloff is 'CUBIC'" in proc.stderr.strip().splitlines()[-1]

@@ -185,8 +185,9 @@ def test_per_object_camera_bake_on_the_gpu_module_is_refused_in_one_line(tmp_pat
     assert last.startswith("aov: error:") and "'objects' overlap rule's camera bake needs the moderngl path" in last
 
 
-def _sphere_scene(path: Path) -> Path:
-    """A finely tessellated icosphere (edges about δ/9) on a plane, with a camera: levels of detail."""
+def _sphere_scene(path: Path, overrides: str = "") -> Path:
+    """A finely tessellated icosphere (edges about δ/9) on a plane, with a camera: levels of detail;
+    overrides: Python lines run before saving (objects' own settings)."""
     _python(f"""
         import bpy, mathutils
         bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -199,6 +200,7 @@ def _sphere_scene(path: Path) -> Path:
         scene.camera = cam
         scene["aov_delta"] = 1.0
         scene.render.resolution_x, scene.render.resolution_y = 96, 54
+        {overrides}
         bpy.ops.wm.save_as_mainfile(filepath={str(path)!r})
         print("ok")
     """)
@@ -221,3 +223,23 @@ def test_levels_of_detail_on_the_gpu_module(tmp_path):
     assert np.abs(images["gpu"] - images["moderngl"]).max() <= claims.limit("gpu_path_camera")
     assert np.array_equal(attributes["gpu"], attributes["moderngl"])
     assert 0.3 < attributes["gpu"].mean() < 0.98
+
+
+def test_objects_own_distance_and_falloff_on_the_gpu_module(tmp_path):
+    """An object's aov_distance_scale and aov_falloff on both paths: the vertex bake bit for bit,
+    the camera within the paths' claim, the JSON lists them."""
+    scene = _sphere_scene(tmp_path / "own.blend", "bpy.data.objects['Icosphere']['aov_distance_scale'] = 1.7; "
+                          "bpy.data.objects['Icosphere']['aov_falloff'] = 'STEP'")
+    images, attributes, reports = {}, {}, {}
+    for device in ("gpu", "moderngl"):
+        cam = tmp_path / f"cam_{device}.exr"
+        saved = tmp_path / f"vertex_{device}.blend"
+        reports[device] = _bake(scene, "--out", cam, device=device)
+        _bake(scene, "--target", "vertex", "--objects", "Icosphere", "--save", saved, device=device)
+        images[device] = read_image(cam)[..., 0]
+        attributes[device] = _attribute(saved, ("Icosphere",))
+    assert reports["gpu"]["distance_scales"] == {"Icosphere": 1.7}
+    assert reports["gpu"]["falloffs"] == {"Icosphere": "step"}
+    assert np.abs(images["gpu"] - images["moderngl"]).max() <= claims.limit("gpu_path_camera")
+    assert np.array_equal(attributes["gpu"], attributes["moderngl"])
+    assert attributes["gpu"].min() < 0.9

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import claims
-from aov_addon.core import camera as camera_model
 from aov_addon.core import kernel, lod, raymask
 from aov_addon.core.gather import GatherRenderer, gather_numpy
 from aov_addon.core.gather_plan import Occluders
@@ -19,6 +18,7 @@ from aov_addon.core.soup import CameraParams, TriangleSoup
 from aov_addon.core.tolerance import TOL
 from aov_addon.core.view import to_camera_space
 from reference_integrals import reference_occlusion
+from union_emulation import emulate
 
 
 def _random_cases(count, seed):
@@ -117,28 +117,13 @@ def lod_emulation(result, soup, cam, settings):
     view = to_camera_space(soup, cam)
     occ = view.casts
     lod_pos, lod_two, _, lod_shell = level_arrays(levels, cam, settings.delta)
-    tris = np.concatenate([view.positions[occ], lod_pos]).astype(np.float64)
-    two = np.concatenate([view.two_sided[occ], lod_two])
-    inner = np.concatenate([np.zeros(int(occ.sum()), np.float32), lod_shell[:, 0]])
-    outer = np.concatenate([levels.exact_outer[view.source_index[occ]], lod_shell[:, 1]])
-    rot = camera_model.normalized_world_from_camera(cam)[:3, :3]
-    out = np.ones(result.coverage.shape)
-    for y, x in zip(*np.nonzero(result.coverage)):
-        rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
-        p = (tris - rx) / settings.delta
-        values, masks = [], []
-        for a, b in sorted(set(zip(inner.tolist(), outer.tolist()))):
-            rows = (inner == a) & (outer == b)
-            nn = np.broadcast_to(rn, (int(rows.sum()), 3))
-            v = kernel.shell_occlusion(p[rows], nn, two[rows], settings.falloff,
-                                       kernel.coplanar_threshold(np.linalg.norm(rx), settings.delta), a, b)
-            live = v > 0
-            values.append(v[live])
-            masks.append(raymask.polygon_masks(p[rows][live], nn[live], settings.falloff, to_world=rot,
-                                               shell=(a, b)))
-        out[y, x] = 1 - min(1.0, raymask.union_occlusion(np.concatenate(values), np.concatenate(masks),
-                                                          settings.falloff))
-    return out
+    count = int(occ.sum()) + len(lod_pos)
+    return emulate(result, cam, np.concatenate([view.positions[occ], lod_pos]),
+                   np.concatenate([view.two_sided[occ], lod_two]), settings.delta,
+                   falloff=np.full(count, settings.falloff),
+                   inner=np.concatenate([np.zeros(int(occ.sum())), lod_shell[:, 0]]),
+                   outer=np.concatenate([levels.exact_outer[view.source_index[occ]], lod_shell[:, 1]]),
+                   combine_as=settings.falloff)
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])

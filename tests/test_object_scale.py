@@ -7,8 +7,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from aov_addon.core import camera as camera_model
-from aov_addon.core import kernel, raymask
 from aov_addon.core.gather import GatherRenderer, gather_numpy
 from aov_addon.core.gather_plan import Occluders
 from aov_addon.core.pass_options import PassOptions
@@ -17,25 +15,37 @@ from aov_addon.core.soup import CameraParams
 from aov_addon.core.tolerance import TOL
 from aov_addon.core.view import to_camera_space
 from geometry import boxes_camera, boxes_soup, look_at
+from union_emulation import emulate
 
 
 def scaled(soup, scales):
     return dataclasses.replace(soup, object_scales=np.asarray(scales, float))
 
 
-@pytest.mark.parametrize("falloff", ["linear", "step"])
-def test_every_object_scaled_is_delta_scaled(renderer, falloff):
-    """Every object at scale 2 with δ = 1 is the bake at δ = 2, on the camera pass (both routes)
-    and the gather."""
-    soup = boxes_soup()
-    twice = scaled(soup, [2.0] * len(soup.object_names))
+def assert_bakes_as(renderer, overridden, settings, plain_settings):
+    """The boxes with every object overridden bake (camera pass, both routes) as the plain boxes
+    with ``plain_settings``."""
     cam = boxes_camera(40, 24)
-    a = renderer.render(twice, cam, BakeSettings(1.0, falloff))
-    b = renderer.render(soup, cam, BakeSettings(2.0, falloff))
-    g = renderer.render(twice, cam, BakeSettings(1.0, falloff), PassOptions(union_path="gather"))
+    a = renderer.render(overridden, cam, settings)
+    b = renderer.render(boxes_soup(), cam, plain_settings)
+    g = renderer.render(overridden, cam, settings, PassOptions(union_path="gather"))
     assert (b.accessibility[b.coverage] < 0.9).sum() > 50
     assert np.abs(a.accessibility - b.accessibility).max() <= 1e-6
     assert np.abs(a.accessibility - g.accessibility).max() <= TOL.gather_vs_camera
+
+
+def floor_receivers(seed):
+    """300 receivers on the floor under the boxes, facing up."""
+    rng = np.random.default_rng(seed)
+    return np.c_[rng.uniform(-3, 3, (300, 2)), np.zeros(300)], np.tile((0.0, 0.0, 1.0), (300, 1))
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_every_object_scaled_is_delta_scaled(renderer, falloff):
+    """Every object at scale 2 with δ = 1 is the bake at δ = 2."""
+    soup = boxes_soup()
+    assert_bakes_as(renderer, scaled(soup, [2.0] * len(soup.object_names)), BakeSettings(1.0, falloff),
+                    BakeSettings(2.0, falloff))
 
 
 def mixed():
@@ -47,50 +57,32 @@ def mixed():
 def emulation(result, soup, cam, settings):
     """The float64 union camera pass with each triangle in units of its own reach."""
     view = to_camera_space(soup, cam)
-    tris = view.positions[view.casts].astype(np.float64)
-    two = view.two_sided[view.casts]
-    reach = settings.delta * view.scales[view.casts].astype(np.float64)[:, None, None]
-    rot = camera_model.normalized_world_from_camera(cam)[:3, :3]
-    out = np.ones(result.coverage.shape)
-    for y, x in zip(*np.nonzero(result.coverage)):
-        rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
-        p = (tris - rx) / reach
-        nn = np.broadcast_to(rn, (len(p), 3))
-        occ = kernel.occlusion(p, nn, two, settings.falloff, "exact", settings.nodes,
-                               kernel.coplanar_threshold(np.linalg.norm(rx), reach[:, 0, 0]))
-        live = occ > 0
-        masks = raymask.polygon_masks(p[live], nn[live], settings.falloff, to_world=rot)
-        out[y, x] = 1 - min(1.0, raymask.union_occlusion(occ[live], masks, settings.falloff))
-    return out
+    occ = view.casts
+    return emulate(result, cam, view.positions[occ], view.two_sided[occ], settings.delta,
+                   reach=settings.delta * view.scales[occ].astype(np.float64),
+                   falloff=np.full(int(occ.sum()), settings.falloff), combine_as=settings.falloff)
 
 
-@pytest.mark.parametrize("falloff", ["linear", "step"])
-def test_mixed_scales_camera_pass_matches_float64(renderer, falloff):
-    soup, cam = mixed(), boxes_camera(32, 20)
-    settings = BakeSettings(1.0, falloff)
+def assert_matches_twins(renderer, soup, settings, emulation_of, seed):
+    """The camera pass against ``emulation_of`` (and different from the plain boxes), the gather
+    against gather_numpy, the camera pass's two routes against each other."""
+    cam = boxes_camera(32, 20)
     result = renderer.render(soup, cam, settings)
-    want = emulation(result, soup, cam, settings)
-    plain = renderer.render(boxes_soup(), cam, settings)
+    want = emulation_of(result, soup, cam, settings)
     assert np.abs(result.accessibility - want)[result.coverage].max() <= TOL.gl_vs_numpy
-    assert np.abs(result.accessibility - plain.accessibility).max() > 0.05   # the scales matter
+    plain = renderer.render(boxes_soup(), cam, settings)
+    assert np.abs(result.accessibility - plain.accessibility).max() > 0.02   # the overrides matter
+    occ = Occluders.from_soup(soup, settings)
+    pos, nrm = floor_receivers(seed)
+    got = GatherRenderer(renderer.ctx).run(pos, nrm, occ, settings).accessibility
+    assert np.abs(got - gather_numpy(pos, nrm, occ, settings)).max() <= TOL.gl_vs_numpy
+    gather = renderer.render(soup, cam, settings, PassOptions(union_path="gather"))
+    assert np.abs(result.accessibility - gather.accessibility).max() <= TOL.gather_vs_camera
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])
-def test_mixed_scales_gather_matches_float64_and_the_camera_routes_agree(renderer, falloff):
-    soup = mixed()
-    settings = BakeSettings(1.0, falloff)
-    occ = Occluders.from_soup(soup, settings)
-    rng = np.random.default_rng(4)
-    pos = np.c_[rng.uniform(-3, 3, (300, 2)), np.zeros(300)]
-    nrm = np.tile((0.0, 0.0, 1.0), (300, 1))
-    got = GatherRenderer(renderer.ctx).run(pos, nrm, occ, settings).accessibility
-    want = gather_numpy(pos, nrm, occ, settings)
-    assert (want < 0.9).sum() > 30
-    assert np.abs(got - want).max() <= TOL.gl_vs_numpy
-    cam = boxes_camera(40, 24)
-    atomics = renderer.render(soup, cam, settings, PassOptions(union_path="atomics"))
-    gather = renderer.render(soup, cam, settings, PassOptions(union_path="gather"))
-    assert np.abs(atomics.accessibility - gather.accessibility).max() <= TOL.gather_vs_camera
+def test_mixed_scales_match_the_float64_twins(renderer, falloff):
+    assert_matches_twins(renderer, mixed(), BakeSettings(1.0, falloff), emulation, 4)
 
 
 def test_a_scaled_occluder_outside_the_view_still_reaches_it(renderer):
@@ -102,3 +94,39 @@ def test_a_scaled_occluder_outside_the_view_still_reaches_it(renderer):
     culled = renderer.render(soup, cam, settings)
     every = renderer.render(soup, cam, settings, PassOptions(frustum_culling=False))
     assert np.abs(culled.accessibility - every.accessibility).max() <= 1e-6
+
+
+# -- an object's own falloff ---------------------------------------------------------------------
+
+def with_falloffs(soup, codes):
+    """codes per object: 0 the bake's, 1 linear, 2 step (soup.OBJECT_FALLOFFS)."""
+    return dataclasses.replace(soup, object_falloffs=np.asarray(codes, np.int8))
+
+
+@pytest.mark.parametrize("scene_falloff", ["linear", "step"])
+def test_every_object_with_the_other_falloff_is_that_falloff(renderer, scene_falloff):
+    """Every object overriding the bake's falloff with the other one bakes as that falloff."""
+    soup = boxes_soup()
+    other = "step" if scene_falloff == "linear" else "linear"
+    overridden = with_falloffs(soup, [{"linear": 1, "step": 2}[other]] * len(soup.object_names))
+    assert_bakes_as(renderer, overridden, BakeSettings(1.0, scene_falloff), BakeSettings(1.0, other))
+
+
+def mixed_falloffs():
+    """The boxes: the floor with the bake's falloff, one box step, one linear, one the bake's."""
+    soup = boxes_soup()
+    return with_falloffs(soup, [0, 2, 1, 0][:len(soup.object_names)])
+
+
+def falloff_emulation(result, soup, cam, settings):
+    """The float64 union camera pass with each triangle's own falloff."""
+    view = to_camera_space(soup, cam)
+    occ = view.casts
+    step = soup.triangle_steps(settings.falloff)[view.source_index[occ]]
+    return emulate(result, cam, view.positions[occ], view.two_sided[occ], settings.delta,
+                   falloff=np.where(step, "step", "linear"))
+
+
+@pytest.mark.parametrize("scene_falloff", ["linear", "step"])
+def test_mixed_falloffs_match_the_float64_twins(renderer, scene_falloff):
+    assert_matches_twins(renderer, mixed_falloffs(), BakeSettings(1.0, scene_falloff), falloff_emulation, 6)

@@ -21,7 +21,7 @@ import bpy
 import numpy as np
 
 from ..core.errors import BakeError
-from ..core.soup import CameraParams, TriangleSoup
+from ..core.soup import OBJECT_FALLOFFS, CameraParams, TriangleSoup
 from ..core.topology import closed_faces
 from ..core.transform import normal_matrix
 
@@ -114,6 +114,7 @@ class _Placement:
     casts: bool
     receives: bool
     scale: float = 1.0        # its distance scale as an occluder (object_distance_scale)
+    falloff: int = 0          # its falloff as an occluder (object_falloff: soup.OBJECT_FALLOFFS)
 
 
 def _read_mesh(mesh) -> _MeshData | None:
@@ -192,6 +193,19 @@ def object_distance_scale(obj) -> float:
         raise BakeError(f"object {obj.name!r}: aov_distance_scale is {value!r}; it must be a number > 0 "
                          "(1: the scene's Distance δ)")
     return scale
+
+
+def object_falloff(obj) -> int:
+    """An original object's falloff as an occluder, a code of ``soup.OBJECT_FALLOFFS`` (0: the
+    bake's): the ``aov`` group's *Falloff*, else the custom property ``aov_falloff`` ('SCENE',
+    'LINEAR' or 'STEP')."""
+    value = _prop(getattr(obj, "aov", None), "falloff")
+    if value is None:
+        value = obj.get("aov_falloff", "SCENE")
+    name = str(value).lower()
+    if name not in OBJECT_FALLOFFS:
+        raise BakeError(f"object {obj.name!r}: aov_falloff is {value!r}; it must be one of SCENE, LINEAR, STEP")
+    return OBJECT_FALLOFFS.index(name)
 
 
 def _place(data: _MeshData, placements: list[_Placement]):
@@ -318,7 +332,8 @@ class _SoupReader:
         name = (orig.name, None, None) if parent is None or self_geometry else \
             (orig.name, parent.as_pointer(), parent.name)
         if orig.as_pointer() not in self.settings:
-            self.settings[orig.as_pointer()] = (*object_settings(orig), object_distance_scale(orig))
+            self.settings[orig.as_pointer()] = (*object_settings(orig), object_distance_scale(orig),
+                                                object_falloff(orig))
         mw = inst.matrix_world  # float32; unpacked flat (np.array(Matrix) is ten times slower)
         placement = _Placement([*mw[0], *mw[1], *mw[2], *mw[3]], len(self.names),
                                *self.settings[orig.as_pointer()])
@@ -364,12 +379,12 @@ class _SoupReader:
         fields[2] = renumber[fields[2]]
         order = np.argsort(fields[2], kind="stable")
         positions, normals, object_index, material, two_sided, casts, receives = [f[order] for f in fields]
-        scales = np.ones(len(self.names))
+        scales, falloffs = np.ones(len(self.names)), np.zeros(len(self.names), np.int8)
         for placements in self.groups.values():
             for p in placements:
-                scales[p.object_index] = p.scale
+                scales[p.object_index], falloffs[p.object_index] = p.scale, p.falloff
         return TriangleSoup(positions, normals, object_index, material, two_sided, casts, receives,
-                            final_names, object_scales=scales[keep])
+                            final_names, object_scales=scales[keep], object_falloffs=falloffs[keep])
 
 
 def camera_params(scene, camera_object=None) -> CameraParams:

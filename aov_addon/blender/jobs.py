@@ -31,7 +31,7 @@ from ..core.pass_options import PRISM_CHUNK, PassOptions
 from ..core.prepared import PreparedBake, run
 from ..core.raymask import bent_normals
 from ..core.settings import BakeSettings, check_resolution
-from ..core.soup import dropped
+from ..core.soup import OBJECT_FALLOFFS, dropped
 from . import images
 from .bent_outputs import bent_target, check_bent, write_bent_normals
 from .blend_files import save_blend
@@ -69,6 +69,9 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
     if soup.object_scales is not None:   # the objects that occlude within a δ of their own
         job.report["distance_scales"] = {name: float(s) for name, s in zip(soup.object_names, soup.object_scales)
                                          if s != 1.0}
+    if soup.object_falloffs is not None:  # ... or with a falloff of their own
+        job.report["falloffs"] = {name: OBJECT_FALLOFFS[int(f)] for name, f in zip(soup.object_names,
+                                                                                  soup.object_falloffs) if f}
     job.warnings += missing_libraries()
     return job
 

@@ -57,6 +57,18 @@ def _set_distance_scale(self, value):
     self.id_data["aov_distance_scale"] = float(value)
 
 
+OBJECT_FALLOFF = ("SCENE", "LINEAR", "STEP")
+
+
+def _get_falloff(self):
+    value = str(self.id_data.get("aov_falloff", "SCENE")).upper()
+    return OBJECT_FALLOFF.index(value) if value in OBJECT_FALLOFF else 0
+
+
+def _set_falloff(self, value):
+    self.id_data["aov_falloff"] = OBJECT_FALLOFF[value]
+
+
 _get_casts, _set_casts = _flag("aov_casts")
 _get_receives, _set_receives = _flag("aov_receives")
 
@@ -97,6 +109,13 @@ class AOVObjectSettings(bpy.types.PropertyGroup):
         "shadow than the scene's Distance δ (stored as the object's aov_distance_scale)",
         min=0.01, max=100.0, soft_min=0.1, soft_max=10.0, default=1.0,
         get=_get_distance_scale, set=_set_distance_scale)
+    falloff: EnumProperty(
+        name="Falloff",
+        description="How this object's occlusion fades with distance (stored as the object's aov_falloff)",
+        items=[("SCENE", "Scene", "The bake's Falloff"),
+               ("LINEAR", "Linear", "An occluder at distance t counts 1 − t/δ"),
+               ("STEP", "Step", "Every occluder closer than δ counts fully (Cycles AO)")],
+        get=_get_falloff, set=_set_falloff)
 
     @classmethod
     def register(cls):  # Blender calls this when the class is registered

@@ -93,6 +93,7 @@ def draw_object_settings(layout, obj):
     col.prop(obj.aov, "casts")
     col.prop(obj.aov, "receives")
     layout.prop(obj.aov, "distance_scale")
+    layout.prop(obj.aov, "falloff")
 
 
 class VIEW3D_PT_aov(bpy.types.Panel):

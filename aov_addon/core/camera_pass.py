@@ -6,8 +6,9 @@ extract (blender/) → ``prepared_view.prepare`` (camera space, culling, ``prism
 """
 from __future__ import annotations
 
+import itertools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -168,9 +169,11 @@ class CameraPassRenderer(GLRenderer):
                                                           "AOV_UNION": settings.compensation == "union"})
         self._resolve_program(settings)
 
-    def _resolve_program(self, settings: BakeSettings):
+    def _resolve_program(self, settings: BakeSettings, mixed: bool = False):
+        """The resolve; mixed: occluders of both falloffs (an object's own falloff)."""
         if settings.compensation == "union":
-            return self.program("fullscreen.vert", "resolve.frag", {**kernel_defines(settings), "AOV_UNION": True})
+            return self.program("fullscreen.vert", "resolve.frag", {**kernel_defines(settings), "AOV_UNION": True,
+                                                                    "AOV_FALLOFF_MIXED": mixed})
         return self.program("fullscreen.vert", "resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"})
 
     def draw_fullscreen(self, prog, fbo) -> None:
@@ -401,7 +404,7 @@ class CameraPassRenderer(GLRenderer):
         made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
         sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written
         acc_fbo.clear(1.0, 1.0, 1.0, 1.0)
-        resolve = self._resolve_program(run.settings)
+        resolve = self._resolve_program(run.settings, prisms.step is not None)
         resolve["occlusion_sum"].value = 2
         union = run.settings.compensation == "union"
         bands = union_bands(w, h) if union else [(0, h)]
@@ -472,21 +475,24 @@ class CameraPassRenderer(GLRenderer):
         # with levels of detail, the prisms of whole shells [0, 1] go through the plain program
         whole = np.ones(len(prisms), dtype=bool) if prisms.shell is None else \
             (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
-        for entry in (True, False):
-            for quad in (False, True):
-                for plain in (True, False):
-                    drawn = rows[(run.eye_inside[rows] != entry) & (prisms.is_quad[rows] == quad)
-                                 & (whole[rows] == plain)]
-                    key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
-                           entry, quad, plain)
-                    self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
-                                            prisms.two_sided[drawn], run.projection, run.settings, entry,
-                                            keep=(run.prepared.view, key) if options.keep_buffers else None,
-                                            back_face_culling=options.back_face_culling,
-                                            masks=masks,
-                                            mask_direct=options.mask_direct,
-                                            shell=None if plain or prisms.shell is None else prisms.shell[drawn],
-                                            scale=None if prisms.scale is None else prisms.scale[drawn])
+        # an object's own falloff: its prisms go through the program of that falloff
+        own = np.zeros(len(prisms), dtype=bool) if prisms.step is None else \
+            prisms.step != (run.settings.falloff == "step")
+        other = replace(run.settings, falloff="linear" if run.settings.falloff == "step" else "step")
+        for entry, quad, plain, own_falloff in itertools.product((True, False), (False, True), (True, False),
+                                                                 (False, True)):
+            drawn = rows[(run.eye_inside[rows] != entry) & (prisms.is_quad[rows] == quad)
+                         & (whole[rows] == plain) & (own[rows] == own_falloff)]
+            key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
+                   entry, quad, plain, own_falloff)
+            self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
+                                    prisms.two_sided[drawn], run.projection,
+                                    other if own_falloff else run.settings, entry,
+                                    keep=(run.prepared.view, key) if options.keep_buffers else None,
+                                    back_face_culling=options.back_face_culling, masks=masks,
+                                    mask_direct=options.mask_direct,
+                                    shell=None if plain or prisms.shell is None else prisms.shell[drawn],
+                                    scale=None if prisms.scale is None else prisms.scale[drawn])
 
     def _resolve_group(self, resolve, masks, sum_tex, acc_fbo) -> None:
         """Multiply the accessibility by one group's 1 − min(1, sum) (the union rule's: its masks)."""

@@ -30,7 +30,7 @@ import numpy as np
 from . import kernel as kernel_np
 from . import lod, raymask, shader_source
 from .enclosure import ball_solid_angle
-from .errors import GPUMemoryError
+from .errors import BakeError, GPUMemoryError
 from .gather_plan import (CELL_FACTOR, GATHER_WIDTH, MAX_CHUNK_BYTES, MAX_CHUNK_RECEIVERS, MAX_CHUNK_REFS,
                           GatherChunk, Occluders, kept_plan_chunks)
 from .gl_context import check_errors
@@ -172,13 +172,15 @@ class GatherRenderer(GLRenderer):
         self._vaos: dict = {}
 
     def _gather_program(self, settings: BakeSettings, inside_test: bool, eye: bool = False,
-                        shells: bool = False, scales: bool = False):
+                        shells: bool = False, scales: bool = False, steps: bool = False):
         """(program, its vertex array) of gather.frag for these settings, with its uniforms set;
         eye: the receivers come from a camera's G-buffer (the camera pass's edge-on threshold);
-        shells: the occluders have levels of detail (``lod``); scales: distance scales of their own."""
+        shells: the occluders have levels of detail (``lod``); scales: distance scales of their own;
+        steps: falloffs of their own."""
         defines = dict(kernel_defines(settings))
         defines["AOV_SCALE"] = bool(scales)
-        defines["AOV_TRIANGLE_TEXELS"] = 4 if scales else 3
+        defines["AOV_FALLOFF_MIXED"] = bool(steps)
+        defines["AOV_TRIANGLE_TEXELS"] = 4 if scales or steps else 3
         if shells:
             defines.update(lod.glsl_defines())
         defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
@@ -253,8 +255,10 @@ class GatherRenderer(GLRenderer):
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
+        if occluders.step is not None and settings.rule != "exact":
+            raise BakeError("objects with a falloff of their own need the exact rule (--rule exact)")
         prog, vao = self._gather_program(settings, inside_test, eye is not None, occluders.shell is not None,
-                                         occluders.scale is not None)
+                                         occluders.scale is not None, occluders.step is not None)
         bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
                      None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
         used = np.zeros(len(occluders), dtype=bool)
@@ -333,13 +337,17 @@ class GatherRenderer(GLRenderer):
         rp = np.empty((r, 4), dtype=np.float32)
         rp[:, :3] = bake.pos[rows_idx] - chunk.origin
         rp[:, 3] = chunk.receiver_cell
-        tri = np.zeros((len(sources), 3 if occ.scale is None else 4, 4), dtype=np.float32)
+        tri = np.zeros((len(sources), 3 if occ.scale is None and occ.step is None else 4, 4), dtype=np.float32)
         tri[:, :3, :3] = np.concatenate([occ.positions[chunk.triangles], chunk.pieces]) - chunk.origin
         tri[:, 0, 3] = occ.two_sided[sources]
         if occ.shell is not None:  # the shell beside the sidedness (gather.frag, AOV_LOD)
             tri[:, 0, 3] += 2.0 * lod.shell_codes(occ.shell[sources])
         if occ.scale is not None:  # a fourth texel: the distance scale (AOV_SCALE)
             tri[:, 3, 0] = occ.scale[sources]
+        if occ.step is not None:   # ... and whether it is step (AOV_FALLOFF_MIXED)
+            tri[:, 3, 1] = occ.step[sources]
+            if occ.scale is None:
+                tri[:, 3, 0] = 1.0
         objects, local_obj = np.unique(occ.object_index[sources], return_inverse=True)
         rn = np.empty((r, 4), dtype=np.float32)
         rn[:, :3] = bake.nrm[rows_idx]
@@ -482,6 +490,10 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     objects = np.unique(occluders.object_index)
     surfaces = np.unique(occluders.surface[occluders.surface >= 0])
     shells = None if occluders.shell is None else sorted(set(map(tuple, occluders.shell.tolist())))
+    if occluders.step is None:
+        groups = [(settings.falloff, np.ones(len(tri), dtype=bool))]
+    else:
+        groups = [("step", occluders.step), ("linear", ~occluders.step)]
     # each triangle in units of its own reach: δ times its object's distance scale
     reach = settings.delta * (np.ones(len(tri)) if occluders.scale is None else occluders.scale)[:, None, None]
     for i in np.nonzero(ok)[0]:
@@ -496,12 +508,15 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
                 if omega[member].sum() > TOL.inside_threshold * 4.0 * np.pi:
                     flip |= member
         q = np.where(flip[:, None, None], p[:, [0, 2, 1]], p)
-        if shells is None:
-            occ = kernel_np.occlusion(q, np.broadcast_to(n, (len(p), 3)), occluders.two_sided & ~flip,
-                                      settings.falloff, {"split": "paper"}.get(settings.rule, settings.rule),
-                                      settings.nodes)
-        else:
-            occ = _shell_occlusion(q, n, occluders.two_sided & ~flip, settings.falloff, occluders.shell, shells)
+        occ = np.zeros(len(p))
+        for falloff, rows in groups:   # each occluder with its own falloff
+            if shells is None:
+                occ[rows] = kernel_np.occlusion(q[rows], np.broadcast_to(n, (int(rows.sum()), 3)),
+                                                (occluders.two_sided & ~flip)[rows], falloff,
+                                                {"split": "paper"}.get(settings.rule, settings.rule), settings.nodes)
+            else:
+                occ[rows] = _shell_occlusion(q[rows], n, (occluders.two_sided & ~flip)[rows], falloff,
+                                             occluders.shell[rows], shells)
         if own is None:
             on = np.zeros(len(p), bool)
         else:
@@ -512,8 +527,12 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
             contact[i] = bool((away <= CONTACT).any())
         if settings.compensation == "union":
             live = occ > 0.0
-            masks = _masks(q, n, live, settings.falloff, occluders.shell, shells)
-            acc = 0.0 if on.any() else 1.0 - min(1.0, raymask.union_occlusion(occ[live], masks, settings.falloff))
+            masks = np.zeros((len(p), raymask.WORDS), np.uint32)
+            for falloff, rows in groups:
+                masks[live & rows] = _masks(q, n, live & rows, falloff, occluders.shell, shells)
+            # with both falloffs there is no step-only rule for a fully blocked hemisphere
+            combine_as = settings.falloff if occluders.step is None else "linear"
+            acc = 0.0 if on.any() else 1.0 - min(1.0, raymask.union_occlusion(occ[live], masks[live], combine_as))
         elif settings.compensation == "objects":
             acc = 1.0
             for o in objects:

@@ -46,7 +46,8 @@ class Occluders:
     surface : (k,) int64 connected closed surface of a one-sided triangle, −1 for two-sided ones
     (and for levels of detail); shell : (k, 2) float32 the distances (inner, outer) in units of δ
     each stands for with levels of detail (``lod``), None without; scale : (k,) float64 its
-    object's distance scale (it occludes within δ times it), None where every one is 1.
+    object's distance scale (it occludes within δ times it), None where every one is 1; step :
+    (k,) bool whether it occludes with the step falloff, None where every one has the bake's.
     """
 
     positions: np.ndarray
@@ -55,6 +56,7 @@ class Occluders:
     surface: np.ndarray
     shell: np.ndarray | None = None
     scale: np.ndarray | None = None
+    step: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -70,10 +72,13 @@ class Occluders:
         obj = soup.object_index[keep]
         surface = surface_labels(positions, obj, ~two_sided)
         scale = None if soup.triangle_scales is None else soup.triangle_scales[keep]
+        steps = None if settings is None else soup.triangle_steps(settings.falloff)
+        step = None if steps is None else steps[keep]
         if settings is not None and settings.rule == "split":
             positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
             two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
             scale = None if scale is None else scale[parent]
+            step = None if step is None else step[parent]
         shell = None
         levels = lod.levels_of(soup, settings.delta) if settings is not None and settings.lod else None
         # without a triangle small enough for levels the gather runs its program without them
@@ -86,8 +91,9 @@ class Occluders:
             surface = np.concatenate([surface, np.full(len(levels), -1, np.int64)])
             shell = np.concatenate([shell, levels.shell])
             scale = None if scale is None else np.concatenate([scale, np.ones(len(levels))])
+            step = None if step is None else np.concatenate([step, np.full(len(levels), settings.falloff == "step")])
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
-                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale)
+                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale, step)
 
     def reach_scale(self) -> np.ndarray:
         """(k,) how far each triangle is looked for, in units of ``reach``: its shell's outer
@@ -175,6 +181,7 @@ def kept_plan_chunks(receiver_positions, occ: Occluders, settings: BakeSettings,
     lazily and not kept."""
     key = digest(receiver_positions, occ.positions, occ.two_sided, occ.object_index, occ.surface,
                  np.zeros(0) if occ.shell is None else occ.shell, np.zeros(0) if occ.scale is None else occ.scale,
+                 np.zeros(0) if occ.step is None else occ.step,
                  (float(settings.delta), limits))
     kept = _PLANS.get(key)
     if kept is not None:

@@ -74,8 +74,10 @@ def levels_of(soup: TriangleSoup, delta: float) -> Levels:
     """``build_levels`` of the soup's casting valid triangles, kept by the digest of what they
     read and δ."""
     scales = soup.triangle_scales
-    # an object with a distance scale of its own stays exact (its shells would be its own δ's)
+    # an object with a distance scale or falloff of its own stays exact (its shells would be its own)
     occludes = soup.casts & soup.valid & (True if scales is None else scales == 1.0)
+    if soup.object_falloffs is not None:
+        occludes &= soup.object_falloffs[np.clip(soup.object_index, 0, len(soup.object_falloffs) - 1)] == 0
     key = (digest(soup.positions, soup.two_sided, soup.object_index, occludes), float(delta))
     kept = _LEVELS.get(key)
     if kept is None:

@@ -142,7 +142,7 @@ def cut_soup(soup, delta: float, receivers):
                         both(soup.material_index, soup.material_index[parent]),
                         both(soup.two_sided, soup.two_sided[parent]), both(soup.casts, soup.casts[parent]),
                         both(soup.receives, soup.receives[parent]), list(soup.object_names),
-                        object_scales=soup.object_scales)
+                        object_scales=soup.object_scales, object_falloffs=soup.object_falloffs)
 
 
 def clip_to_boxes(tris: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

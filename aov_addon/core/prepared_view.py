@@ -53,7 +53,8 @@ def soup_digest(soup: TriangleSoup) -> bytes:
     gives the same digest."""
     return digest(soup.positions, soup.normals, soup.valid, soup.casts, soup.receives,
                   soup.two_sided, soup.object_index,
-                  np.zeros(0) if soup.object_scales is None else soup.object_scales)
+                  np.zeros(0) if soup.object_scales is None else soup.object_scales,
+                  np.zeros(0) if soup.object_falloffs is None else soup.object_falloffs)
 
 
 def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
@@ -71,7 +72,7 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         key = (soup_key, np.asarray(cam.world_from_camera, np.float64).tobytes(),
                cam.projection, None if frustum is None else np.round(frustum, 12).tobytes(),
                float(settings.delta), settings.rule, settings.nodes, settings.compensation, quad_pairs,
-               settings.lod)
+               settings.lod, None if soup.object_falloffs is None else settings.falloff)
         kept = _PREPARED.get(key)
         if kept is not None:
             return kept, True

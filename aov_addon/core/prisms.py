@@ -43,7 +43,8 @@ class Prisms:
     index arrays of the compensation's groups (one per object for 'objects', else one); shell
     (k, 2) float32, the distances (inner, outer) in units of δ each stands for with levels of
     detail (``lod``; its box reaches outer·δ), None without; scale (k,) float32, its object's
-    distance scale (it occludes within δ times it), None where every one is 1."""
+    distance scale (it occludes within δ times it), None where every one is 1; step (k,) bool
+    whether it occludes with the step falloff, None where every one has the bake's."""
 
     positions: np.ndarray
     two_sided: np.ndarray
@@ -53,6 +54,7 @@ class Prisms:
     groups: list
     shell: np.ndarray | None = None
     scale: np.ndarray | None = None
+    step: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -60,7 +62,7 @@ class Prisms:
     @property
     def nbytes(self) -> int:
         arrays = [self.positions, self.two_sided, self.object_index, self.eye_inside, self.is_quad]
-        arrays += [a for a in (self.shell, self.scale) if a is not None]
+        arrays += [a for a in (self.shell, self.scale, self.step) if a is not None]
         return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
 
     def corners(self, rows: np.ndarray, quad: bool) -> np.ndarray:
@@ -110,8 +112,15 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
                                  prisms_containing_eye(quad_pos, quad_reach, projection,
                                                        view.two_sided[quad_rows])])
     shell = None if levels is None else np.concatenate([tri_shell, quad_shell])
+    step = None
+    if view.falloffs is not None:
+        lod_count = len(tri_pos) - len(tri_rows)
+        code = np.concatenate([view.falloffs[tri_rows], np.zeros(lod_count, np.int8), view.falloffs[quad_rows]])
+        step = (code == 2) | ((code == 0) & (settings.falloff == "step"))
+        if np.all(step == (settings.falloff == "step")):
+            step = None
     return Prisms(positions, two_sided, objects, is_quad, eye_inside,
-                  compensation_groups(objects, settings), shell, scale)
+                  compensation_groups(objects, settings), shell, scale, step)
 
 
 def _shells(inner, outer: np.ndarray) -> np.ndarray:

@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+OBJECT_FALLOFFS = ("scene", "linear", "step")   # the codes of TriangleSoup.object_falloffs
+
+
 @dataclass
 class TriangleSoup:
     """Every triangle of a scene, flattened.
@@ -29,6 +32,8 @@ class TriangleSoup:
     object_names : list[str]
     object_scales : (objects,) float64 or None  each object's distance scale as an occluder: it
                                      occludes within δ times it (None: 1 for every object)
+    object_falloffs : (objects,) int8 or None  each object's falloff as an occluder: 0 the bake's,
+                                     1 linear, 2 step (``OBJECT_FALLOFFS``; None: the bake's for all)
     """
 
     positions: np.ndarray
@@ -41,6 +46,7 @@ class TriangleSoup:
     object_names: list = field(default_factory=list)
     valid: np.ndarray | None = None
     object_scales: np.ndarray | None = None
+    object_falloffs: np.ndarray | None = None
 
     def __post_init__(self):
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3, 3)
@@ -58,6 +64,10 @@ class TriangleSoup:
             self.object_scales = np.asarray(self.object_scales, dtype=np.float64).reshape(-1)
             if np.all(self.object_scales == 1.0):
                 self.object_scales = None   # the same soup as one without scales
+        if self.object_falloffs is not None:
+            self.object_falloffs = np.asarray(self.object_falloffs, dtype=np.int8).reshape(-1)
+            if np.all(self.object_falloffs == 0):
+                self.object_falloffs = None
 
     @property
     def triangle_scales(self) -> np.ndarray | None:
@@ -65,6 +75,15 @@ class TriangleSoup:
         if self.object_scales is None:
             return None
         return self.object_scales[np.clip(self.object_index, 0, len(self.object_scales) - 1)]
+
+    def triangle_steps(self, falloff: str) -> np.ndarray | None:
+        """(n,) bool whether each triangle occludes with the step falloff in a bake of ``falloff``,
+        or None where every triangle's is the bake's."""
+        if self.object_falloffs is None:
+            return None
+        code = self.object_falloffs[np.clip(self.object_index, 0, len(self.object_falloffs) - 1)]
+        steps = (code == 2) | ((code == 0) & (falloff == "step"))
+        return None if np.all(steps == (falloff == "step")) else steps
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -82,11 +101,13 @@ class TriangleSoup:
             return cls.empty()
         names: list[str] = []
         object_index = []
-        scales = []
+        scales, falloffs = [], []
         for s in soups:
             object_index.append(s.object_index + len(names))
             names.extend(s.object_names)
             scales.append(np.ones(len(s.object_names)) if s.object_scales is None else s.object_scales)
+            falloffs.append(np.zeros(len(s.object_names), np.int8) if s.object_falloffs is None
+                            else s.object_falloffs)
         return cls(
             np.concatenate([s.positions for s in soups]),
             np.concatenate([s.normals for s in soups]),
@@ -98,6 +119,7 @@ class TriangleSoup:
             names,
             np.concatenate([s.valid for s in soups]),
             np.concatenate(scales) if scales else None,
+            np.concatenate(falloffs) if falloffs else None,
         )
 
     @classmethod

@@ -20,7 +20,8 @@ class ViewGeometry:
     positions : (n, 3, 3) float32, normals : (n, 3, 3) float32 (unit), face_normals : (n, 3) float32,
     two_sided, casts, receives : (n,) bool, object_index : (n,) int32, source_index : (n,) int64
     (row in the soup); scales : (n,) float32 each triangle's distance scale as an occluder, None
-    where every one is 1.
+    where every one is 1; falloffs : (n,) int8 its object's falloff code (``soup.OBJECT_FALLOFFS``),
+    None where every one is the bake's.
     """
 
     positions: np.ndarray
@@ -32,6 +33,7 @@ class ViewGeometry:
     object_index: np.ndarray
     source_index: np.ndarray
     scales: np.ndarray | None = None
+    falloffs: np.ndarray | None = None
 
 
 def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | None = None) -> ViewGeometry:
@@ -52,7 +54,9 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     scales = soup.triangle_scales
     return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
                         soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
-                        soup.object_index[idx], idx, None if scales is None else scales[idx].astype(np.float32))
+                        soup.object_index[idx], idx, None if scales is None else scales[idx].astype(np.float32),
+                        None if soup.object_falloffs is None else
+                        soup.object_falloffs[np.clip(soup.object_index[idx], 0, len(soup.object_falloffs) - 1)])
 
 
 def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) -> np.ndarray:
