@@ -92,6 +92,24 @@ def check_camera():
     report["camera_backend"] = prefs.last_renderer["backend"]  # "gpu": Blender's gpu module ran it
 
 
+def setup_own():
+    """The object panel's Distance Scale and Falloff on BoxLarge, the scene's Levels of Detail."""
+    setup_camera()
+    obj = bpy.data.objects["BoxLarge"]
+    obj.aov.distance_scale, obj.aov.falloff = 1.6, "STEP"
+    aov = bpy.context.scene.aov
+    aov.lod, aov.image_name = True, "AOV Own"
+
+
+def check_own():
+    assert "AOV Own" in bpy.data.images, "no image of the bake with the objects' own settings"
+    save_image("AOV Own", WORK / "gui_own.npy")
+    obj = bpy.data.objects["BoxLarge"]
+    assert abs(obj["aov_distance_scale"] - 1.6) < 1e-6 and obj["aov_falloff"] == "STEP"
+    obj.aov.distance_scale, obj.aov.falloff = 1.0, "SCENE"
+    bpy.context.scene.aov.lod = False
+
+
 def setup_cancel():
     aov = bpy.context.scene.aov
     aov.width, aov.height = 1920, 1080
@@ -168,6 +186,7 @@ def _step():
         if not addon_operators():
             raise RuntimeError("the aov extension is not enabled")
         PLAN.append(("camera", setup_camera, "aov.bake_camera", check_camera, False))
+        PLAN.append(("own", setup_own, "aov.bake_camera", check_own, False))
         PLAN.append(("cancel", setup_cancel, "aov.bake_camera", check_cancel, True))
         if targets_available():
             PLAN.append(("vertex", setup_vertex, "aov.bake_vertex", check_vertex, False))

@@ -302,6 +302,18 @@ def test_gui_modal_bakes_cancel_and_screenshot(installed):
     assert np.array_equal(bent[..., 3] > 0.5, covered)
     cosine = np.clip(np.sum(bent[covered, :3] * want[covered, :3], axis=1), -1.0, 1.0)
     assert np.degrees(np.arccos(cosine)).max() <= claims.limit("bent.paths_degrees")
+    # the object panel's Distance Scale and Falloff and the scene's Levels of Detail, clicked in
+    # the UI: the pip bpy's bake of the same custom properties with --lod
+    own = WORK / "own.blend"
+    script = (f"import bpy\nbpy.ops.wm.open_mainfile(filepath={str(SAMPLES / 'boxes.blend')!r})\n"
+              "o = bpy.data.objects['BoxLarge']\no['aov_distance_scale'] = 1.6\no['aov_falloff'] = 'STEP'\n"
+              f"bpy.ops.wm.save_as_mainfile(filepath={str(own)!r})\n")
+    subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, timeout=120)
+    pip_bake(WORK / "pip_gui_own.exr", own, "--delta", "1.0", "--falloff", "linear", "--width", "64",
+             "--height", "36", "--lod")
+    gui_own = np.load(gui_dir / "gui_own.npy")
+    assert np.abs(gui_own - read_image(WORK / "pip_gui_own.exr")).max() <= TOLERANCE
+    assert np.abs(gui_own - gui).max() > 0.02   # the settings changed the bake
 
     assert shot.returncode == 0, shot.stderr
     rgb = xwd_to_rgb(shot.stdout)
