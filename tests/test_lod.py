@@ -234,12 +234,11 @@ def test_a_shells_box_holds_every_receiver_it_occludes():
 def test_lod_on_the_bunny_against_exact(renderer):
     """The scanned bunny (69k triangles of δ/14) on its floor, step, with and without levels:
     within the error the bench measures (bench/lod.md), every covered pixel."""
-    import bpy  # noqa: F401  (scenes loads through bpy)
-
     import needs
+    bpy = needs.module("bpy")
+    needs.shared_scene("bunny")
     import scenes
     from aov_addon.blender.extract import camera_params, extract_soup
-    needs.shared_scene("bunny")
     scene = scenes.load_bunny_on_floor(96, 54)
     soup = extract_soup(bpy.context.evaluated_depsgraph_get())
     cam = camera_params(scene)
