@@ -247,3 +247,19 @@ def test_lod_on_the_bunny_against_exact(renderer):
     diff = (with_levels.accessibility - exact.accessibility)[exact.coverage]
     assert with_levels.stats["lod"]["prisms_levels"] > 10000
     assert np.sqrt(np.mean(diff ** 2)) <= claims.limit("lod.bunny_rmse")
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_a_delta_beyond_the_scene_bakes_without_levels(renderer, falloff):
+    """δ a million times the scene runs at the scene's limit (settings.for_extent), where levels
+    built for δ would stand for the wrong distances: both passes bake it as without levels."""
+    soup, cam = lod_scene()
+    on, off = BakeSettings(1e6, falloff, lod=True), BakeSettings(1e6, falloff)
+    camera = renderer.render(soup, cam, on)
+    assert camera.stats["settings_used"]["delta"] < 100
+    assert np.array_equal(camera.accessibility, renderer.render(soup, cam, off).accessibility)
+    pos, nrm = lod_receivers()
+    gather = GatherRenderer(renderer.ctx)
+    got = gather.run(pos, nrm, Occluders.from_soup(soup, on), on).accessibility
+    assert np.array_equal(got, gather.run(pos, nrm, Occluders.from_soup(soup, off), off).accessibility)
+    assert np.abs(gather_numpy(pos, nrm, Occluders.from_soup(soup, on), on) - got).max() <= TOL.gl_vs_numpy

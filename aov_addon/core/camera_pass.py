@@ -252,7 +252,8 @@ class CameraPassRenderer(GLRenderer):
         used = for_extent(settings, extent_of(soup.positions[soup.valid]))
         if used != settings:
             stats["settings_used"] = {"delta": used.delta, "falloff": used.falloff}
-            settings = used
+            # a δ beyond the scene reaches everything: levels of detail would gain nothing
+            settings = replace(used, lod=False)
         prepared, reused = prepare(soup, cam, settings, options)
         prisms = prepared.prisms
         stats["prepared_reused"] = reused

@@ -23,7 +23,7 @@ hold the GL pass to (TOL.gl_vs_numpy).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -251,7 +251,8 @@ class GatherRenderer(GLRenderer):
         used = for_extent(settings, extent_of(pos[live], occluders.positions))
         if used != settings:
             stats["settings_used"] = {"delta": used.delta, "falloff": used.falloff}
-            settings = used
+            # a δ beyond the scene reaches everything: no levels of detail (as the camera pass)
+            settings, occluders = replace(used, lod=False), occluders.without_levels()
         if len(live) == 0 or len(occluders) == 0:
             stats["seconds_gather"] = time.perf_counter() - t0
             return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
@@ -481,7 +482,9 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     'union' combines every occluder by ``raymask.union_occlusion``; a δ far beyond the scene runs
     as the GL gather runs it (``settings.for_extent``). ``return_contact``: also the (r,) bool contact flags of GatherResult."""
     pos, nrm, ok = _valid_receivers(positions, normals, active)
-    settings = for_extent(settings, extent_of(pos[ok], occluders.positions))
+    used = for_extent(settings, extent_of(pos[ok], occluders.positions))
+    if used != settings:
+        settings, occluders = replace(used, lod=False), occluders.without_levels()
     own = (None if receiver_object is None
            else np.asarray(receiver_object, dtype=np.int64).reshape(len(pos)))
     out = np.ones(len(pos))

@@ -95,6 +95,17 @@ class Occluders:
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
                    np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale, step)
 
+    def without_levels(self) -> "Occluders":
+        """The exact triangles alone, each for all of δ (what ``from_soup`` makes without levels)."""
+        if self.shell is None:
+            return self
+        exact = self.shell[:, 0] == 0.0
+
+        def pick(a):
+            return None if a is None else a[exact]
+        return Occluders(self.positions[exact], self.two_sided[exact], self.object_index[exact],
+                         self.surface[exact], None, pick(self.scale), pick(self.step))
+
     def reach_scale(self) -> np.ndarray:
         """(k,) how far each triangle is looked for, in units of ``reach``: its shell's outer
         distance, but a whole δ for the exact one-sided triangles, whose closed surface's solid
