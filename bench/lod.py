@@ -32,13 +32,7 @@ SCENES = ("boxes", "room", "layers", "sibenik", "bunny", "curtains")
 
 def reference(name: str):
     refp = rb.find_reference(name, False)
-    if refp is None:
-        return None
-    ref = {k: np.asarray(v) for k, v in np.load(refp).items()}
-    for key in ("step_a", "step_b", "linear_a", "linear_b", "coverage"):
-        ref[key] = ref[key].astype(np.float64)
-    ref["artifacts"] = {f: rb.cycles_artifacts(name, f, ref["coverage"].shape) for f in ("step", "linear")}
-    return ref
+    return None if refp is None else rb.load_reference(name, refp)
 
 
 def scene_rows(renderer, name: str) -> list:

@@ -134,6 +134,15 @@ def find_reference(name: str, quick: bool):
     return None
 
 
+def load_reference(name: str, path: Path) -> dict:
+    """A Cycles reference's arrays (float64 estimates and coverage) and its referee's artifacts."""
+    ref = {k: np.asarray(v) for k, v in np.load(path).items()}
+    for key in ("step_a", "step_b", "linear_a", "linear_b", "coverage"):
+        ref[key] = ref[key].astype(np.float64)
+    ref["artifacts"] = {f: cycles_artifacts(name, f, ref["coverage"].shape) for f in ("step", "linear")}
+    return ref
+
+
 def make_reference(name: str, quick: bool):
     """A two-seed Cycles reference made like the committed ones (tests/references/
     make_cycles_refs.py, its loader swapped for ours): bench/references/ (quick:
@@ -705,10 +714,7 @@ def main(argv=None) -> int:
             refp = phase("references", make_reference, name, cfg.quick)
             if refp is None:
                 continue
-        ref = {k: np.asarray(v) for k, v in np.load(refp).items()}
-        for key in ("step_a", "step_b", "linear_a", "linear_b", "coverage"):
-            ref[key] = ref[key].astype(np.float64)
-        ref["artifacts"] = {f: cycles_artifacts(name, f, ref["coverage"].shape) for f in ("step", "linear")}
+        ref = load_reference(name, refp)
         scene, soup, cam, delta, load_stats = inputs(name)
         if (cam.width, cam.height) != tuple(ref["coverage"].shape[::-1]):
             cam = dataclasses.replace(cam, width=int(ref["width"]), height=int(ref["height"]))

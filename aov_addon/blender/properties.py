@@ -16,6 +16,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
 
 from ..core.kernel import DEFAULT_NODES, MIN_NODES
 from ..core.settings import DEFAULT_COMPENSATION
+from ..core.soup import OBJECT_FALLOFFS
 
 DEFAULT_DELTA = 1.0
 SIDEDNESS = ("AUTO", "ONE", "TWO")
@@ -23,21 +24,26 @@ SIDEDNESS = ("AUTO", "ONE", "TWO")
 # -- custom-property backed values (shared with the command line) ------------------------------
 
 
-def _get_delta(self):
-    return float(self.id_data.get("aov_delta", DEFAULT_DELTA))
+def _custom_float(name, default):
+    """(get, set) of a float stored as the ID's custom property ``name``."""
+    def get(self):
+        return float(self.id_data.get(name, default))
+
+    def set(self, value):
+        self.id_data[name] = float(value)
+    return get, set
 
 
-def _set_delta(self, value):
-    self.id_data["aov_delta"] = float(value)
+def _custom_enum(name, values):
+    """(get, set) of an enum stored as the ID's custom property ``name`` (one of ``values``, upper
+    case; anything else reads as the first)."""
+    def get(self):
+        value = str(self.id_data.get(name, values[0])).upper()
+        return values.index(value) if value in values else 0
 
-
-def _get_sidedness(self):
-    value = str(self.id_data.get("aov_sidedness", "AUTO")).upper()
-    return SIDEDNESS.index(value) if value in SIDEDNESS else 0
-
-
-def _set_sidedness(self, value):
-    self.id_data["aov_sidedness"] = SIDEDNESS[value]
+    def set(self, value):
+        self.id_data[name] = values[value]
+    return get, set
 
 
 def _flag(name):
@@ -49,26 +55,11 @@ def _flag(name):
     return get, set
 
 
-def _get_distance_scale(self):
-    return float(self.id_data.get("aov_distance_scale", 1.0))
-
-
-def _set_distance_scale(self, value):
-    self.id_data["aov_distance_scale"] = float(value)
-
-
-OBJECT_FALLOFF = ("SCENE", "LINEAR", "STEP")
-
-
-def _get_falloff(self):
-    value = str(self.id_data.get("aov_falloff", "SCENE")).upper()
-    return OBJECT_FALLOFF.index(value) if value in OBJECT_FALLOFF else 0
-
-
-def _set_falloff(self, value):
-    self.id_data["aov_falloff"] = OBJECT_FALLOFF[value]
-
-
+OBJECT_FALLOFF = tuple(name.upper() for name in OBJECT_FALLOFFS)   # SCENE, LINEAR, STEP
+_get_delta, _set_delta = _custom_float("aov_delta", DEFAULT_DELTA)
+_get_sidedness, _set_sidedness = _custom_enum("aov_sidedness", SIDEDNESS)
+_get_distance_scale, _set_distance_scale = _custom_float("aov_distance_scale", 1.0)
+_get_falloff, _set_falloff = _custom_enum("aov_falloff", OBJECT_FALLOFF)
 _get_casts, _set_casts = _flag("aov_casts")
 _get_receives, _set_receives = _flag("aov_receives")
 

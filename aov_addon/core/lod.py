@@ -77,7 +77,7 @@ def levels_of(soup: TriangleSoup, delta: float) -> Levels:
     # an object with a distance scale or falloff of its own stays exact (its shells would be its own)
     occludes = soup.casts & soup.valid & (True if scales is None else scales == 1.0)
     if soup.object_falloffs is not None:
-        occludes &= soup.object_falloffs[np.clip(soup.object_index, 0, len(soup.object_falloffs) - 1)] == 0
+        occludes &= soup.per_triangle(soup.object_falloffs) == 0
     key = (digest(soup.positions, soup.two_sided, soup.object_index, occludes), float(delta))
     kept = _LEVELS.get(key)
     if kept is None:
@@ -184,7 +184,6 @@ def _cell_points(p: np.ndarray, cell_of: np.ndarray, cells: int, cell: float) ->
     """(cells, 3): each cell's point, the minimiser of its triangles' area-weighted plane quadric
     about the mean of its corners (directions the planes do not constrain stay at the mean); the
     mean where the minimiser would leave the cell's neighbourhood."""
-    m = len(p)
     normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])        # length = 2 × area
     area2 = np.linalg.norm(normal, axis=1)
     unit = normal / np.maximum(area2, 1e-300)[:, None]

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import quads
 from .settings import SPLIT_EDGE, BakeSettings
-from .soup import TriangleSoup
+from .soup import TriangleSoup, steps_of
 from .subdivide import split_long_edges
 from .tolerance import TOL
 from .view import ViewGeometry
@@ -85,40 +85,36 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
     tri_occ = occluders if covered is None else occluders & ~covered
     tri_pos, tri_two, tri_obj, tri_rows = occluder_arrays(view, tri_occ, settings)
     tri_pos = tri_pos.astype(np.float32)
-    tri_shell = quad_shell = None
+    lod_shell = np.zeros((0, 2), np.float32)
     if levels is not None:
-        tri_shell = _shells(np.float32(0.0), outer[np.nonzero(tri_occ)[0]])
-        quad_shell = _shells(np.float32(0.0), outer[quad_rows])
         lod_pos, lod_two, lod_obj, lod_shell = level_arrays(levels, cam, settings.delta)
         tri_pos = np.concatenate([tri_pos, lod_pos])
         tri_two = np.concatenate([tri_two, lod_two])
         tri_obj = np.concatenate([tri_obj, lod_obj])
-        tri_shell = np.concatenate([tri_shell, lod_shell])
+    # each prism's view row: its triangle's, the levels' none (−1), its quad's first triangle's
+    rows = np.concatenate([tri_rows, np.full(len(lod_shell), -1), quad_rows])
+    exact = rows >= 0
+
+    def per_prism(values, fill):
+        """(k,) of a per-view-row array, ``fill`` for the levels' prisms; None for None."""
+        return None if values is None else np.where(exact, values[np.maximum(rows, 0)], fill)
     positions = np.concatenate([tri_pos[:, [0, 1, 2, 2]], quad_pos]).astype(np.float32)
     two_sided = np.concatenate([tri_two, view.two_sided[quad_rows]])
     objects = np.concatenate([tri_obj, view.object_index[quad_rows]])
     is_quad = np.arange(len(positions)) >= len(tri_pos)
-    scale = None
-    if view.scales is not None:
-        lod_count = len(tri_pos) - len(tri_rows)
-        scale = np.concatenate([view.scales[tri_rows], np.ones(lod_count, np.float32),
-                                view.scales[quad_rows]]).astype(np.float32)
-    tri_reach = reach if tri_shell is None else reach * tri_shell[:, 1].astype(np.float64)
-    quad_reach = reach if quad_shell is None else reach * quad_shell[:, 1].astype(np.float64)
-    if scale is not None:
-        tri_reach = tri_reach * scale[:len(tri_pos)].astype(np.float64)
-        quad_reach = quad_reach * scale[len(tri_pos):].astype(np.float64)
-    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, tri_reach, projection, tri_two),
-                                 prisms_containing_eye(quad_pos, quad_reach, projection,
+    shell = None
+    if levels is not None:
+        shell = _shells(np.float32(0.0), per_prism(outer, np.float32(1.0)))
+        shell[~exact] = lod_shell
+    scale = per_prism(view.scales, np.float32(1.0))
+    reaches = reach * (1.0 if shell is None else shell[:, 1].astype(np.float64)) \
+        * (1.0 if scale is None else scale.astype(np.float64))
+    reaches = np.broadcast_to(reaches, (len(positions),))
+    tris = slice(0, len(tri_pos))
+    eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reaches[tris], projection, tri_two),
+                                 prisms_containing_eye(quad_pos, reaches[len(tri_pos):], projection,
                                                        view.two_sided[quad_rows])])
-    shell = None if levels is None else np.concatenate([tri_shell, quad_shell])
-    step = None
-    if view.falloffs is not None:
-        lod_count = len(tri_pos) - len(tri_rows)
-        code = np.concatenate([view.falloffs[tri_rows], np.zeros(lod_count, np.int8), view.falloffs[quad_rows]])
-        step = (code == 2) | ((code == 0) & (settings.falloff == "step"))
-        if np.all(step == (settings.falloff == "step")):
-            step = None
+    step = steps_of(per_prism(view.falloffs, np.int8(0)), settings.falloff)
     return Prisms(positions, two_sided, objects, is_quad, eye_inside,
                   compensation_groups(objects, settings), shell, scale, step)
 

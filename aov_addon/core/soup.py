@@ -69,21 +69,21 @@ class TriangleSoup:
             if np.all(self.object_falloffs == 0):
                 self.object_falloffs = None
 
+    def per_triangle(self, per_object: np.ndarray | None, rows=slice(None)) -> np.ndarray | None:
+        """(n,) (or the ``rows``') of a per-object array, None for None."""
+        if per_object is None:
+            return None
+        return per_object[np.clip(self.object_index[rows], 0, len(per_object) - 1)]
+
     @property
     def triangle_scales(self) -> np.ndarray | None:
         """(n,) float64 each triangle's object's distance scale, or None where every one is 1."""
-        if self.object_scales is None:
-            return None
-        return self.object_scales[np.clip(self.object_index, 0, len(self.object_scales) - 1)]
+        return self.per_triangle(self.object_scales)
 
     def triangle_steps(self, falloff: str) -> np.ndarray | None:
         """(n,) bool whether each triangle occludes with the step falloff in a bake of ``falloff``,
         or None where every triangle's is the bake's."""
-        if self.object_falloffs is None:
-            return None
-        code = self.object_falloffs[np.clip(self.object_index, 0, len(self.object_falloffs) - 1)]
-        steps = (code == 2) | ((code == 0) & (falloff == "step"))
-        return None if np.all(steps == (falloff == "step")) else steps
+        return steps_of(self.per_triangle(self.object_falloffs), falloff)
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -131,6 +131,15 @@ class TriangleSoup:
             normals = np.repeat(face_normals(positions)[:, None, :], 3, axis=1)
         return cls(positions, normals, np.zeros(n), np.zeros(n), np.full(n, two_sided),
                    np.ones(n), np.ones(n), list(names))
+
+
+def steps_of(codes: np.ndarray | None, falloff: str) -> np.ndarray | None:
+    """(k,) bool whether each falloff code (``OBJECT_FALLOFFS``) means step in a bake of
+    ``falloff``; None for None or where every one is the bake's."""
+    if codes is None:
+        return None
+    steps = (codes == 2) | ((codes == 0) & (falloff == "step"))
+    return None if np.all(steps == (falloff == "step")) else steps
 
 
 def face_normals(positions: np.ndarray) -> np.ndarray:

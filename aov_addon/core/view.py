@@ -51,12 +51,11 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     length = np.sqrt(np.einsum("nci,nci->nc", nrm, nrm))[..., None]
     fn = face_normals(pos)
     nrm = np.where(length > 1e-12, nrm / np.maximum(length, np.float32(1e-30)), fn[:, None, :])
-    scales = soup.triangle_scales
+    scales = soup.per_triangle(soup.object_scales, idx)
     return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
                         soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
-                        soup.object_index[idx], idx, None if scales is None else scales[idx].astype(np.float32),
-                        None if soup.object_falloffs is None else
-                        soup.object_falloffs[np.clip(soup.object_index[idx], 0, len(soup.object_falloffs) - 1)])
+                        soup.object_index[idx], idx, None if scales is None else scales.astype(np.float32),
+                        soup.per_triangle(soup.object_falloffs, idx))
 
 
 def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) -> np.ndarray:
