@@ -1,10 +1,14 @@
 // Ray masks and the union rule: the GLSL twin of aov_addon/core/raymask.py (read its docstring);
 // tests compare the two. Inputs are relative to the receiver and in units of delta, as the kernel's.
 // AOV_QUAD: masks of convex quads (4 edges), else of triangles. Needs AOV_FALLOFF_LINEAR or _STEP.
+// AOV_ALPHA (triangles): where aov_alpha_on, a ray is blocked only where aov_alpha_blocks says so.
 
 #ifndef AOV_MASK_GLSL
 #define AOV_MASK_GLSL
 #include "aov_rays.glsl"
+#ifdef AOV_ALPHA
+#include "aov_alpha.glsl"
+#endif
 
 
 // raymask.tangent_frame: Frisvad's frame of q = to_frame n, rotated back (to_frame is a rotation:
@@ -175,6 +179,9 @@ void aov_mask(vec3 p0, vec3 p1, vec3 p2, vec3 n, mat3 to_frame, out uvec4 lo, ou
     // loop per word
     lo = uvec4(0u);
     hi = uvec4(0u);
+#if defined(AOV_ALPHA) && !defined(AOV_QUAD)
+    aov_alpha_met = 0;
+#endif
     while (any(notEqual(clo | chi, uvec4(0u)))) {
         bool in_lo = any(notEqual(clo, uvec4(0u)));
         uvec4 words = in_lo ? clo : chi;
@@ -183,7 +190,14 @@ void aov_mask(vec3 p0, vec3 p1, vec3 p2, vec3 n, mat3 to_frame, out uvec4 lo, ou
         int i = findLSB(c);
         uvec4 bit = uvec4(equal(ivec4(0, 1, 2, 3), ivec4(k))) * (1u << uint(i));
         if (in_lo) clo &= ~bit; else chi &= ~bit;
-        if (aov_ray_blocked(AOV_RAYS[32 * (k + (in_lo ? 0 : 4)) + i], shape)) {
+        int ray = 32 * (k + (in_lo ? 0 : 4)) + i;
+        if (aov_ray_blocked(AOV_RAYS[ray], shape)) {
+#if defined(AOV_ALPHA) && !defined(AOV_QUAD)
+            ++aov_alpha_met;
+            vec3 d = AOV_RAYS[ray].xyz;
+            if (aov_alpha_on && !aov_alpha_blocks(ray, vec3(dot(d, shape.e0.e), dot(d, shape.e1.e), dot(d, shape.e2.e))))
+                continue;
+#endif
             if (in_lo) lo |= bit; else hi |= bit;
         }
     }

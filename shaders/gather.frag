@@ -18,7 +18,8 @@
 //                               its end the index one past its last entry
 //   triangles          RGBA32F  AOV_TRIANGLE_TEXELS entries per triangle: (p0, two_sided),
 //                               (p1, object), (p2, surface), AOV_SCALE or AOV_FALLOFF_MIXED: (its
-//                               distance scale, whether step, 0, 0);
+//                               distance scale, whether step, alpha record, 0) (AOV_ALPHA:
+//                               the record's row in aov_alpha_records, −1 opaque);
 //                               AOV_LOD: p0's w = two_sided + 2 (8 i + j), the triangle's shell
 //                               [edge i, edge j + 1) of AOV_LOD_RADII (lod.shell_codes)
 // State (two RGBA32F targets, same layout as the receivers):
@@ -205,11 +206,14 @@ void main() {
         vec4 c0 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t), 0);
         vec4 c1 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 1), 0);
         vec4 c2 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 2), 0);
-#if defined(AOV_SCALE) || defined(AOV_FALLOFF_MIXED)
+#if defined(AOV_SCALE) || defined(AOV_FALLOFF_MIXED) || defined(AOV_ALPHA)
         vec4 c3 = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * t + 3), 0);
 #endif
 #ifdef AOV_FALLOFF_MIXED
         aov_step_here = c3.y > 0.5;   // its object's own falloff
+#endif
+#ifdef AOV_ALPHA
+        aov_alpha_load(int(c3.z));    // its material's alpha (aov_alpha.glsl), c3.z < 0: opaque
 #endif
 #ifdef AOV_SCALE
         // in units of its own reach: delta times its object's distance scale
@@ -259,7 +263,6 @@ void main() {
 #else
             float value = aov_occlusion(a, second, third, n, two_sided, edge_on);
 #endif
-            sum += value;
 #ifdef AOV_UNION
             if (value > 0.0) {
                 uvec4 lo, hi;
@@ -269,9 +272,14 @@ void main() {
                 aov_mask(a, second, third, n, AOV_FRAME_ROTATION, lo, hi);
                 mask0 |= lo;
                 mask1 |= hi;
-                accessibility += float(aov_mask_count(lo, hi));   // B, until the walk ends
+                int count = aov_mask_count(lo, hi);
+                accessibility += float(count);   // B, until the walk ends
+#ifdef AOV_ALPHA
+                value = aov_alpha_scale(value, count);
+#endif
             }
 #endif
+            sum += value;
         }
         ++k;
         if (k >= run_end) phase = 0;

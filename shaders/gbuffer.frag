@@ -1,4 +1,11 @@
 #version 410 core
+// AOV_ALPHA: the camera sees through an alpha-masked surface where its alpha is under one half
+// (aov_alpha.glsl), the surface behind it receives there
+#ifdef AOV_ALPHA
+#include "aov_alpha.glsl"
+in vec2 v_uv;
+flat in float v_alpha;
+#endif
 in vec3 v_position;
 in vec3 v_normal;
 flat in vec3 v_face_normal;
@@ -6,6 +13,12 @@ flat in float v_receives;
 layout(location = 0) out vec4 out_position;  // xyz, w = receives
 layout(location = 1) out vec4 out_normal;    // xyz, w = 1 where geometry covers the pixel
 void main() {
+#ifdef AOV_ALPHA
+    if (v_alpha >= 0.0) {
+        aov_alpha_load(int(v_alpha));
+        if (aov_alpha_at_uv(v_uv) <= AOV_SEE_THROUGH) discard;
+    }
+#endif
     float len = length(v_normal);
     vec3 n = len > 1e-20 ? v_normal / len : v_face_normal;
     // as Cycles does, a surface seen from behind is shaded with its normals flipped

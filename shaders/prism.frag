@@ -24,6 +24,9 @@ flat in float f_two_sided;
 #ifdef AOV_SCALE
 flat in float f_scale;  // its object's distance scale: its kernel runs in units of delta times it
 #endif
+#ifdef AOV_ALPHA
+flat in float f_alpha;  // its row in the alpha records (aov_alpha.glsl), −1: opaque
+#endif
 #ifdef AOV_LOD
 flat in vec2 f_shell;  // the distances [inner, outer) it stands for (kernel.shell_occlusion)
 #endif
@@ -72,6 +75,9 @@ void main() {
 #ifdef AOV_QUAD
     aov_mask(pa, pb, pc, pd, normal.xyz, view_to_frame, lo, hi);
 #else
+#ifdef AOV_ALPHA
+    aov_alpha_load(int(f_alpha));
+#endif
     aov_mask(pa, pb, pc, normal.xyz, view_to_frame, lo, hi);
 #endif
     ivec2 at = texel - mask_origin;
@@ -86,7 +92,11 @@ void main() {
         if (hi.w != 0u) imageAtomicOr(union_masks, ivec3(at, 7), hi.w);
     }
     // every direction counts once, whichever side of the occluder the receiver is on
-    out_occlusion = vec4(occlusion, float(aov_mask_count(lo, hi)), 0.0, 0.0);
+    int count = aov_mask_count(lo, hi);
+#if defined(AOV_ALPHA) && !defined(AOV_QUAD)
+    occlusion = aov_alpha_scale(occlusion, count);   // the share of its rays its alpha blocks
+#endif
+    out_occlusion = vec4(occlusion, float(count), 0.0, 0.0);
 #else
     // front (the receiver on the side the triangle's normal points to) and back contributions
     // go to separate channels: the compensation decides how the two sides combine

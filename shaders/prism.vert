@@ -21,6 +21,10 @@ flat out vec2 f_shell;
 in float tri_scale;      // its object's distance scale: it occludes within delta times it
 flat out float f_scale;
 #endif
+#ifdef AOV_ALPHA
+in float tri_alpha;      // its row in the alpha records (aov_alpha.glsl), −1: opaque
+flat out float f_alpha;
+#endif
 flat out vec3 f_a;
 flat out vec3 f_b;
 flat out vec3 f_c;
@@ -30,6 +34,9 @@ void main() {
     f_b = tri_b;
     f_c = tri_c;
     f_two_sided = tri_two_sided;
+#ifdef AOV_ALPHA
+    f_alpha = tri_alpha;
+#endif
 #ifdef AOV_LOD
     f_shell = tri_shell;
     float box_reach = reach * tri_shell.y;

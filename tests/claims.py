@@ -241,6 +241,12 @@ CLAIMS.update(_table_rows("bake.texture", "tests/test_texture_bake_blender.py::t
 }, 0.0005, ZERO_BIAS))
 
 
+_ALPHA = "an alpha-textured leaf card and a clipped fence"
+for _scene, _f, _limit, _measured in (("leaf_card", "step", 0.025, 0.0156), ("leaf_card", "linear", 0.012, 0.0064),
+                                      ("fence", "step", 0.008, 0.0041), ("fence", "linear", 0.007, 0.0035)):
+    CLAIMS[f"alpha.cycles.{_scene}.{_f}"] = Claim(_ALPHA, _limit, _measured,
+                                                 "tests/test_alpha_cycles.py::test_alpha_masked_against_cycles")
+
 def limit(key: str) -> float:
     return CLAIMS[key].limit
 

@@ -62,6 +62,8 @@ class _Settings:
         if errors:
             raise RuntimeError("could not restore: " + "; ".join(errors))
 
+TRANSPARENT_BOUNCES = 64   # alpha-masked layers an AO ray passes through (scene materials kept)
+
 
 def _view_layer(scene) -> "bpy.types.ViewLayer":
     ctx_layer = getattr(bpy.context, "view_layer", None)
@@ -150,6 +152,10 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
                      "volume_bounces", "transparent_max_bounces"):
             s.set(c, attr, 0)
+        if not override_materials:
+            # the AO rays pass through a material's alpha only within the transparent bounce
+            # limit: at 0 every transparent surface blocks them (tests/test_alpha_cycles.py)
+            s.set(c, "transparent_max_bounces", TRANSPARENT_BOUNCES)
         s.set(c, "caustics_reflective", False)
         s.set(c, "caustics_refractive", False)
         s.set(c, "use_fast_gi", False)

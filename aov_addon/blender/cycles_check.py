@@ -36,8 +36,9 @@ def truth_distances(settings, samples: int) -> tuple[list, int]:
     return list(cycles_ao.linear_distances(settings.delta, k)), half // k
 
 
-def cycles_truth(scene, camera, width: int, height: int, settings, samples: int):
-    """(a, b, coverage (H, W) bool, seconds): two Cycles truths of the view, samples/2 each."""
+def cycles_truth(scene, camera, width: int, height: int, settings, samples: int, scene_materials: bool = False):
+    """(a, b, coverage (H, W) bool, seconds): two Cycles truths of the view, samples/2 each;
+    scene_materials: with the scene's own materials (their alpha), not a plain diffuse."""
     distances, per = truth_distances(settings, samples)
     t0 = time.perf_counter()
     truths, alpha = [], None
@@ -46,7 +47,8 @@ def cycles_truth(scene, camera, width: int, height: int, settings, samples: int)
         for i, distance in enumerate(distances):
             result = cycles_ao.render(scene, distance=float(distance), samples=per,
                                       seed=cycles_ao._linear_seed(seed, i, len(distances)),
-                                      width=width, height=height, camera=camera)
+                                      width=width, height=height, camera=camera,
+                                      override_materials=not scene_materials)
             total = total + result.ao.astype(np.float64)
             alpha = result.alpha if alpha is None else alpha
         truths.append(total / len(distances))

@@ -20,10 +20,12 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
+from ..core.alpha import AlphaImage, TriangleAlpha
 from ..core.errors import BakeError
 from ..core.soup import OBJECT_FALLOFFS, CameraParams, TriangleSoup
 from ..core.topology import closed_faces
 from ..core.transform import normal_matrix
+from .alpha_materials import corner_uvs, material_alpha
 
 __all__ = ["extract_soup", "camera_params", "object_settings", "as_rendered", "missing_libraries"]
 
@@ -104,6 +106,7 @@ class _MeshData:
     tri_normals: np.ndarray   # (t, 3, 3) float32 corner normals
     material: np.ndarray      # (t,) int32
     closed: np.ndarray        # (t,) bool: the triangle's connected surface is closed
+    uvs: dict | None = None   # UV map name (None: the active-render one) -> (t, 3, 2) float32
 
 
 @dataclass
@@ -115,10 +118,12 @@ class _Placement:
     receives: bool
     scale: float = 1.0        # its distance scale as an occluder (object_distance_scale)
     falloff: int = 0          # its falloff as an occluder (object_falloff: soup.OBJECT_FALLOFFS)
+    alphas: tuple = ()        # per material slot: its MaterialAlpha or None (opaque)
 
 
-def _read_mesh(mesh) -> _MeshData | None:
-    """Read a mesh's triangles with ``foreach_get``; None when it has no faces."""
+def _read_mesh(mesh, uv_maps=()) -> _MeshData | None:
+    """Read a mesh's triangles with ``foreach_get``; None when it has no faces. uv_maps: the UV
+    maps (names, None for the active-render one) its alpha-masked materials look up."""
     nt = len(mesh.loop_triangles)
     if nt == 0:
         return None
@@ -150,6 +155,7 @@ def _read_mesh(mesh) -> _MeshData | None:
         tri_normals=corner_normals.reshape(nl, 3)[tri_loops.reshape(nt, 3)],
         material=material,
         closed=closed,
+        uvs={name: corner_uvs(mesh, tri_loops.reshape(nt, 3), name) for name in uv_maps} or None,
     )
 
 
@@ -227,6 +233,7 @@ def _place(data: _MeshData, placements: list[_Placement]):
         positions[mirrored] = positions[mirrored][:, :, [0, 2, 1]]
         normals[mirrored] = normals[mirrored][:, :, [0, 2, 1]]
     nt = len(data.tri_verts)
+    alpha = _placed_alpha(data, placements)
     per = lambda values, dtype: np.repeat(np.asarray(values, dtype=dtype), nt)  # noqa: E731
     two_sided = np.concatenate([~data.closed if p.two_sided is None else np.full(nt, p.two_sided)
                                 for p in placements])
@@ -238,7 +245,39 @@ def _place(data: _MeshData, placements: list[_Placement]):
         two_sided,
         per([p.casts for p in placements], bool),
         per([p.receives for p in placements], bool),
+        alpha,
     )
+
+
+def _placed_alpha(data: _MeshData, placements: list[_Placement]) -> TriangleAlpha | None:
+    """The alpha of every placement's triangles (their material slots' ``MaterialAlpha``, the
+    mesh's UVs of each one's map), or None where every one is opaque."""
+    if not any(any(a is not None for a in p.alphas) for p in placements):
+        return None
+    nt = len(data.tri_verts)
+    parts, images, index = [], [], {}
+    for p in placements:
+        part = TriangleAlpha.opaque(nt)
+        slot = np.clip(data.material, 0, max(len(p.alphas) - 1, 0))
+        for i, a in enumerate(p.alphas):
+            uv = None if a is None or data.uvs is None else data.uvs.get(a.uv_map)
+            rows = slot == i
+            if a is None or uv is None or not rows.any():
+                continue
+            if a.image is not None:
+                key = (a.image_name, a.nearest, a.extension)
+                if key not in index:
+                    index[key] = len(images)
+                    images.append(AlphaImage(a.image, a.nearest, a.extension))
+                part.image[rows] = index[key]
+            part.uv[rows] = uv[rows]
+            part.factor[rows] = a.factor
+            part.clip[rows] = a.clip
+        parts.append((part, nt))
+    out = TriangleAlpha.concatenate(parts)
+    out.images = images   # shared by the placements: one index space
+    out.image = np.concatenate([p.image for p, _ in parts])
+    return out
 
 
 def extract_soup(depsgraph, *, object_filter=None) -> TriangleSoup:
@@ -269,6 +308,8 @@ class _SoupReader:
         self.pending: list = []     # non-mesh entries that may need to_mesh()
         self.visible: dict = {}     # (original pointer, check view layer) -> bool
         self.settings: dict = {}    # original pointer -> object_settings()
+        self.alphas: dict = {}      # material pointer -> MaterialAlpha or None
+        self.warnings: list = []    # sentences about materials whose alpha is not modelled
 
     def is_visible(self, orig, check_view_layer: bool) -> bool:
         key = (orig.as_pointer(), check_view_layer)
@@ -300,19 +341,36 @@ class _SoupReader:
             return None
         return orig, parent, self_geometry, pair
 
-    def _mesh_key(self, inst, orig, is_mesh: bool, pair):
+    def material_alphas(self, obj) -> tuple:
+        """Per material slot of ``obj``: its MaterialAlpha (None: opaque), each material read once;
+        () where every one is opaque. A graph not understood adds its warning once."""
+        out = []
+        for slot in obj.material_slots:
+            mat = slot.material
+            if mat is None:
+                out.append(None)
+                continue
+            if mat.as_pointer() not in self.alphas:
+                a = material_alpha(mat)
+                if a is not None and a.warning:
+                    self.warnings.append(a.warning)
+                self.alphas[mat.as_pointer()] = None if a is None or a.warning else a
+            out.append(self.alphas[mat.as_pointer()])
+        return tuple(out) if any(a is not None for a in out) else ()
+
+    def _mesh_key(self, inst, orig, is_mesh: bool, pair, uv_maps=frozenset()):
         obj, data = inst.object, inst.object.data
         if is_mesh:
-            key = ("mesh", data.as_pointer())
+            key = ("mesh", data.as_pointer(), tuple(sorted(uv_maps, key=str)))
             if key not in self.meshes:
-                self.meshes[key] = _read_mesh(data)
+                self.meshes[key] = _read_mesh(data, uv_maps)
             self.covered.add(pair)
         elif inst.is_instance:
             # An instance's object only lives during this step of the iteration: read it now,
             # and drop it below if Blender listed its evaluated mesh as well.
             key = ("to_mesh", orig.as_pointer(), data.as_pointer() if data else 0)
             if key not in self.meshes:
-                self.meshes[key] = _read_mesh(obj.to_mesh())
+                self.meshes[key] = _read_mesh(obj.to_mesh(), uv_maps)
                 obj.to_mesh_clear()
         else:
             key = ("to_mesh", orig.as_pointer(), 0)
@@ -326,7 +384,8 @@ class _SoupReader:
         if entry is None:
             return
         orig, parent, self_geometry, pair = entry
-        key = self._mesh_key(inst, orig, is_mesh, pair)
+        alphas = self.material_alphas(inst.object)
+        key = self._mesh_key(inst, orig, is_mesh, pair, {a.uv_map for a in alphas if a is not None})
         if self.meshes.get(key, True) is None:
             return
         name = (orig.name, None, None) if parent is None or self_geometry else \
@@ -336,7 +395,7 @@ class _SoupReader:
                                                 object_falloff(orig))
         mw = inst.matrix_world  # float32; unpacked flat (np.array(Matrix) is ten times slower)
         placement = _Placement([*mw[0], *mw[1], *mw[2], *mw[3]], len(self.names),
-                               *self.settings[orig.as_pointer()])
+                               *self.settings[orig.as_pointer()], alphas)
         self.names.append(name)
         if is_mesh:
             self.groups.setdefault(key, []).append(placement)
@@ -351,7 +410,7 @@ class _SoupReader:
                 continue
             if key not in self.meshes:                         # a non-instance: evaluate it now
                 evaluated = original.evaluated_get(self.depsgraph)
-                self.meshes[key] = _read_mesh(evaluated.to_mesh())
+                self.meshes[key] = _read_mesh(evaluated.to_mesh(), {a.uv_map for a in placement.alphas if a})
                 evaluated.to_mesh_clear()
             if self.meshes[key] is None:
                 self.names[placement.object_index] = None
@@ -362,7 +421,8 @@ class _SoupReader:
         chunks = [_place(self.meshes[key], placements) for key, placements in self.groups.items()]
         if not chunks:
             return TriangleSoup.empty()
-        fields = [np.concatenate(parts) for parts in zip(*chunks)]
+        alphas = [(chunk[7], len(chunk[0])) for chunk in chunks]
+        fields = [np.concatenate(parts) for parts in zip(*[chunk[:7] for chunk in chunks])]
         # Renumber the objects without the dropped entries and keep the depsgraph's order.
         keep = [i for i, n in enumerate(self.names) if n is not None]
         instance_count: dict = {}       # instancer pointer -> instances so far
@@ -379,12 +439,16 @@ class _SoupReader:
         fields[2] = renumber[fields[2]]
         order = np.argsort(fields[2], kind="stable")
         positions, normals, object_index, material, two_sided, casts, receives = [f[order] for f in fields]
+        alpha = None
+        if any(a is not None for a, _ in alphas):
+            alpha = TriangleAlpha.concatenate(alphas).take(order).with_seeds(np.arange(len(order)))
         scales, falloffs = np.ones(len(self.names)), np.zeros(len(self.names), np.int8)
         for placements in self.groups.values():
             for p in placements:
                 scales[p.object_index], falloffs[p.object_index] = p.scale, p.falloff
         return TriangleSoup(positions, normals, object_index, material, two_sided, casts, receives,
-                            final_names, object_scales=scales[keep], object_falloffs=falloffs[keep])
+                            final_names, object_scales=scales[keep], object_falloffs=falloffs[keep],
+                            alpha=alpha, warnings=list(self.warnings))
 
 
 def camera_params(scene, camera_object=None) -> CameraParams:

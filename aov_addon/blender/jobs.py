@@ -66,6 +66,10 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
             from .texture_bake import prepare_texture_bake
             job = prepare_texture_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
     job.report["dropped_triangles"], job.warnings = dropped(soup)
+    job.warnings += soup.warnings
+    if soup.alpha is not None:   # the triangles whose material's alpha masks them
+        job.report["alpha_masked_triangles"] = int((soup.alpha.masked & soup.valid).sum())
+        job.report["alpha_images"] = len(soup.alpha.images)
     if soup.object_scales is not None:   # the objects that occlude within a δ of their own
         job.report["distance_scales"] = {name: float(s) for name, s in zip(soup.object_names, soup.object_scales)
                                          if s != 1.0}
@@ -273,20 +277,23 @@ def texture_check(scene, settings: BakeSettings, stats: dict, samples: int):
 def check_against_cycles(scene, target: CameraTarget, settings: BakeSettings, applied: dict, report: dict) -> dict:
     """The command line's ``--check-cycles`` of a camera bake: the comparison's stats, and its
     error map written to ``target.error_map``."""
-    stats, error_map = compare_with_cycles(scene, target, settings, applied["result"], target.check_cycles)
+    stats, error_map = compare_with_cycles(scene, target, settings, applied["result"], target.check_cycles,
+                                           bool(report.get("alpha_masked_triangles")))
     images.write_exr(target.error_map, error_map, images.bake_attributes(
         settings, check="cycles", samples=target.check_cycles))
     return {**stats, "aov_seconds": report["seconds"], "error_map": str(target.error_map)}
 
 
-def compare_with_cycles(scene, target: CameraTarget, settings: BakeSettings, result, samples: int):
+def compare_with_cycles(scene, target: CameraTarget, settings: BakeSettings, result, samples: int,
+                        alpha: bool = False):
     """(stats, error map (H, W, 4)) of a camera bake's ``result`` against Cycles AO of the same
-    view at ``samples`` a pixel (cycles_check; main thread: Cycles renders here)."""
+    view at ``samples`` a pixel (cycles_check; main thread: Cycles renders here); alpha: the scene
+    has alpha-masked materials (Cycles then renders with them, not a plain diffuse)."""
     from .cycles_check import compare, cycles_truth
 
     camera = bpy.data.objects.get(target.camera) if target.camera else None
     height, width = result.accessibility.shape
-    a, b, covered, seconds = cycles_truth(scene, camera, width, height, settings, samples)
+    a, b, covered, seconds = cycles_truth(scene, camera, width, height, settings, samples, alpha)
     stats, error_map = compare(result.accessibility, result.coverage, a, b, covered)
     return {"samples": int(samples), **stats, "cycles_seconds": round(seconds, 6)}, error_map
 

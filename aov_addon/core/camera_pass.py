@@ -20,7 +20,7 @@ from .gather import GatherRenderer
 from .gather_plan import Occluders
 from .gl_context import check_errors
 from .gl_renderer import GLRenderer
-from .kernel_program import kernel_defines, set_kernel_uniforms
+from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
 from .pass_options import PRISM_CHUNK, PassOptions
 from .prepared_view import PreparedView, prepare
 from .prisms import BOX_INDICES, prism_reach, prisms_containing_eye, prisms_reaching_receivers
@@ -358,8 +358,12 @@ class CameraPassRenderer(GLRenderer):
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         all_idx = np.nonzero(drawn)[0]
+        alpha = view.alpha
+        made = [] if alpha is None else alpha_textures(ctx, alpha[2], alpha[3])
         if len(all_idx):
-            prog = self.program("gbuffer.vert", "gbuffer.frag")
+            prog = self.program("gbuffer.vert", "gbuffer.frag", None if alpha is None else alpha_defines())
+            if alpha is not None:
+                set_alpha_units(prog)
             prog["projection"].write(projection.T.astype("f4").tobytes())
             ctx.disable(ctx.CULL_FACE | ctx.BLEND)
             ctx.enable(ctx.DEPTH_TEST)
@@ -369,23 +373,30 @@ class CameraPassRenderer(GLRenderer):
             idx = all_idx[first:first + GBUFFER_CHUNK]
 
             def chunk_data():
-                data = np.empty((len(idx), 3, 10), dtype=np.float32)
+                data = np.empty((len(idx), 3, 10 if alpha is None else 13), dtype=np.float32)
                 data[:, :, 0:3] = view.positions[idx]
                 data[:, :, 3:6] = view.normals[idx]
                 data[:, :, 6:9] = view.face_normals[idx][:, None, :]
                 data[:, :, 9] = view.receives[idx][:, None]
+                if alpha is not None:
+                    data[:, :, 10:12] = alpha[0][idx]
+                    data[:, :, 12] = alpha[1][idx][:, None]
                 return data.tobytes()
 
             if keep:
                 vbo, kept = self._vertex_buffer(view, ("gbuffer", drawn_key, GBUFFER_CHUNK, first), chunk_data)
             else:
                 vbo, kept = ctx.buffer(chunk_data()), False
-            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal",
-                                           "in_face_normal", "in_receives")])
+            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 1f", "in_position", "in_normal", "in_face_normal",
+                                           "in_receives") if alpha is None else
+                                          (vbo, "3f 3f 3f 1f 2f 1f", "in_position", "in_normal", "in_face_normal",
+                                           "in_receives", "in_uv", "in_alpha")])
             vao.render(ctx.TRIANGLES)
             vao.release()
             if not kept:
                 vbo.release()
+        self.release(made)
+        fbo.use()
         return fbo, pos_tex, nrm_tex, depth
 
     # -- stage 2 ---------------------------------------------------------------------------
@@ -410,6 +421,8 @@ class CameraPassRenderer(GLRenderer):
         union = run.settings.compensation == "union"
         bands = union_bands(w, h) if union else [(0, h)]
         masks = self._union_masks(run, bands, resolve, made) if union else None
+        if prisms.alpha_row is not None:
+            made += alpha_textures(ctx, prisms.alpha_records, prisms.alpha_images)
         to_world = camera_model.normalized_world_from_camera(run.cam)[:3, :3]
         chunk = run.options.chunk
         total = max(1, len(prisms)) * len(bands)
@@ -493,7 +506,8 @@ class CameraPassRenderer(GLRenderer):
                                     back_face_culling=options.back_face_culling, masks=masks,
                                     mask_direct=options.mask_direct,
                                     shell=None if plain or prisms.shell is None else prisms.shell[drawn],
-                                    scale=None if prisms.scale is None else prisms.scale[drawn])
+                                    scale=None if prisms.scale is None else prisms.scale[drawn],
+                                    alpha=None if quad or prisms.alpha_row is None else prisms.alpha_row[drawn])
 
     def _resolve_group(self, resolve, masks, sum_tex, acc_fbo) -> None:
         """Multiply the accessibility by one group's 1 − min(1, sum) (the union rule's: its masks)."""
@@ -512,7 +526,8 @@ class CameraPassRenderer(GLRenderer):
                            two_sided: np.ndarray, projection: np.ndarray, settings: BakeSettings,
                            entry: bool = False, keep: tuple | None = None,
                            back_face_culling: bool = True, masks=None, mask_direct: bool = False,
-                           shell: np.ndarray | None = None, scale: np.ndarray | None = None) -> int:
+                           shell: np.ndarray | None = None, scale: np.ndarray | None = None,
+                           alpha: np.ndarray | None = None) -> int:
         """Add the occlusion of triangles (positions (k, 3, 3) float32 camera space) or of convex
         planar quads ((k, 4, 3), ``quads``), two_sided (k,) bool, into target_fbo's first
         attachment. entry=False: the back faces of each prism
@@ -528,13 +543,14 @@ class CameraPassRenderer(GLRenderer):
         every ray for the masks instead of the edge table's candidates (the benchmark's before);
         shell (k, 2) float32: the distances (inner, outer) in units of δ each stands for (levels of
         detail, ``lod``), None: all of (0, δ]; scale (k,) float32: each one's distance scale (it
-        occludes within δ times it), None: 1."""
+        occludes within δ times it), None: 1; alpha (k,) float32: each triangle's row in the alpha
+        tables bound to kernel_program.ALPHA_UNITS (−1: opaque; the union rule's), None: all opaque."""
         if len(positions) == 0:
             return 0
         ctx = self.ctx
         corners = positions.shape[1]
         prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct, shell is not None,
-                                   scale is not None)
+                                   scale is not None, alpha is not None)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(prism_reach(settings))
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -542,16 +558,17 @@ class CameraPassRenderer(GLRenderer):
         prog["gbuffer_normal"].value = 1
         set_kernel_uniforms(prog, settings)
 
-        extra = (0 if shell is None else 2) + (0 if scale is None else 1)
+        extra = (0 if shell is None else 2) + (0 if scale is None else 1) + (0 if alpha is None else 1)
 
         def instances():
             inst = np.empty((len(positions), 3 * corners + 1 + extra), dtype=np.float32)
             inst[:, :3 * corners] = positions.reshape(len(positions), -1)
             inst[:, 3 * corners] = two_sided
-            if shell is not None:
-                inst[:, 3 * corners + 1:3 * corners + 3] = shell
-            if scale is not None:
-                inst[:, -1] = scale
+            col = 3 * corners + 1
+            for values, width in ((shell, 2), (scale, 1), (alpha, 1)):
+                if values is not None:
+                    inst[:, col:col + width] = np.asarray(values).reshape(len(positions), width)
+                    col += width
             return inst.tobytes()
 
         if keep is None:
@@ -559,9 +576,10 @@ class CameraPassRenderer(GLRenderer):
         else:
             vbo, kept = self._vertex_buffer(keep[0], keep[1], instances)
         names = ("tri_a", "tri_b", "tri_c", "tri_d")[:corners]
-        formats = "3f " * corners + "1f" + ("" if shell is None else " 2f") + ("" if scale is None else " 1f")
+        formats = "3f " * corners + "1f" + ("" if shell is None else " 2f") + ("" if scale is None else " 1f") \
+            + ("" if alpha is None else " 1f")
         attributes = [*names, "tri_two_sided"] + ([] if shell is None else ["tri_shell"]) + \
-            ([] if scale is None else ["tri_scale"])
+            ([] if scale is None else ["tri_scale"]) + ([] if alpha is None else ["tri_alpha"])
         layout = (vbo, formats + "/i", *attributes)
         vao = ctx.vertex_array(prog, [layout], index_buffer=self._box, index_element_size=4)
         pos_tex.use(0)
@@ -583,15 +601,17 @@ class CameraPassRenderer(GLRenderer):
         return len(positions)
 
     def _prism_program(self, settings: BakeSettings, corners: int, back_face_culling: bool, masks,
-                       mask_direct: bool, shells: bool = False, scales: bool = False):
+                       mask_direct: bool, shells: bool = False, scales: bool = False, alpha: bool = False):
         """The prisms' program for triangles (corners 3) or quads (4), with the union rule's masks
         bound where ``masks`` (see ``accumulate_volumes``) are given; shells: each instance has
         its shell (levels of detail)."""
         defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
                    "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None,
                    "AOV_MASK_DIRECT": masks is not None and mask_direct, "AOV_LOD": shells,
-                   "AOV_SCALE": scales}
+                   "AOV_SCALE": scales, **(alpha_defines() if alpha else {})}
         prog = self.program("prism.vert", "prism.frag", defines)
+        if alpha:
+            set_alpha_units(prog)
         if masks is not None and prog.get("aov_edge_table", None) is not None:
             self.edge_table().use(4)
             prog["aov_edge_table"].value = 4

@@ -35,7 +35,9 @@ from .gather_plan import (CELL_FACTOR, GATHER_WIDTH, MAX_CHUNK_BYTES, MAX_CHUNK_
                           GatherChunk, Occluders, kept_plan_chunks)
 from .gl_context import check_errors
 from .gl_renderer import GLRenderer
-from .kernel_program import kernel_defines, set_kernel_uniforms
+from .alpha import (ALPHA_NEEDS_UNION, TriangleAlpha, barycentric, centroid_alpha, image_table, records,
+                    scaled_occlusion)
+from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
 from .settings import BakeSettings, extent_of, for_extent
 from .steps import drive
 from .tolerance import TOL
@@ -172,15 +174,17 @@ class GatherRenderer(GLRenderer):
         self._vaos: dict = {}
 
     def _gather_program(self, settings: BakeSettings, inside_test: bool, eye: bool = False,
-                        shells: bool = False, scales: bool = False, steps: bool = False):
+                        shells: bool = False, scales: bool = False, steps: bool = False, alpha: bool = False):
         """(program, its vertex array) of gather.frag for these settings, with its uniforms set;
         eye: the receivers come from a camera's G-buffer (the camera pass's edge-on threshold);
         shells: the occluders have levels of detail (``lod``); scales: distance scales of their own;
-        steps: falloffs of their own."""
+        steps: falloffs of their own; alpha: alpha-masked occluders (the union rule's)."""
         defines = dict(kernel_defines(settings))
         defines["AOV_SCALE"] = bool(scales)
         defines["AOV_FALLOFF_MIXED"] = bool(steps)
-        defines["AOV_TRIANGLE_TEXELS"] = 4 if scales or steps else 3
+        defines["AOV_TRIANGLE_TEXELS"] = 4 if scales or steps or alpha else 3
+        if alpha:
+            defines.update(alpha_defines())
         if shells:
             defines.update(lod.glsl_defines())
         defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
@@ -210,6 +214,8 @@ class GatherRenderer(GLRenderer):
             self.edge_table()
         for name, unit in units:
             prog[name].value = unit
+        if alpha:
+            set_alpha_units(prog)
         return prog, self._vaos[key]
 
     def run(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
@@ -258,8 +264,12 @@ class GatherRenderer(GLRenderer):
             return GatherResult(out, stats, contact, _unblocked(masks, nrm, ok))
         if occluders.step is not None and settings.rule != "exact":
             raise BakeError("objects with a falloff of their own need the exact rule (--rule exact)")
+        if occluders.alpha is not None and settings.compensation != "union":
+            stats.setdefault("warnings", []).append(ALPHA_NEEDS_UNION)
+            occluders = replace(occluders, alpha=None)
         prog, vao = self._gather_program(settings, inside_test, eye is not None, occluders.shell is not None,
-                                         occluders.scale is not None, occluders.step is not None)
+                                         occluders.scale is not None, occluders.step is not None,
+                                         occluders.alpha is not None)
         bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
                      None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
         used = np.zeros(len(occluders), dtype=bool)
@@ -306,6 +316,8 @@ class GatherRenderer(GLRenderer):
             states, fbos = self._state_targets(rows, union, made)
             for unit, tex in enumerate(textures):
                 tex.use(unit)
+            if bake.occluders.alpha is not None:
+                made += self._upload_alpha(bake.occluders, chunk, textures)
             if union:
                 self.edge_table().use(9)
             bake.program["receiver_count"].value = r
@@ -338,7 +350,8 @@ class GatherRenderer(GLRenderer):
         rp = np.empty((r, 4), dtype=np.float32)
         rp[:, :3] = bake.pos[rows_idx] - chunk.origin
         rp[:, 3] = chunk.receiver_cell
-        tri = np.zeros((len(sources), 3 if occ.scale is None and occ.step is None else 4, 4), dtype=np.float32)
+        fourth = occ.scale is not None or occ.step is not None or occ.alpha is not None
+        tri = np.zeros((len(sources), 4 if fourth else 3, 4), dtype=np.float32)
         tri[:, :3, :3] = np.concatenate([occ.positions[chunk.triangles], chunk.pieces]) - chunk.origin
         tri[:, 0, 3] = occ.two_sided[sources]
         if occ.shell is not None:  # the shell beside the sidedness (gather.frag, AOV_LOD)
@@ -347,8 +360,10 @@ class GatherRenderer(GLRenderer):
             tri[:, 3, 0] = occ.scale[sources]
         if occ.step is not None:   # ... and whether it is step (AOV_FALLOFF_MIXED)
             tri[:, 3, 1] = occ.step[sources]
-            if occ.scale is None:
-                tri[:, 3, 0] = 1.0
+        if fourth and occ.scale is None:
+            tri[:, 3, 0] = 1.0
+        if occ.alpha is not None:  # ... and its alpha record (AOV_ALPHA; _upload_alpha)
+            tri[:, 3, 2] = self._alpha_rows(occ, chunk)
         objects, local_obj = np.unique(occ.object_index[sources], return_inverse=True)
         rn = np.empty((r, 4), dtype=np.float32)
         rn[:, :3] = bake.nrm[rows_idx]
@@ -367,6 +382,25 @@ class GatherRenderer(GLRenderer):
         ctx = self.ctx
         return [_table(ctx, rp, 4, "f4"), _table(ctx, rn, 4, "f4"), _table(ctx, tri.reshape(-1, 4), 4, "f4"),
                 _table(ctx, cells, 2, "i4"), _table(ctx, np.stack([chunk.refs, chunk.run_end], axis=1), 2, "i4")]
+
+    @staticmethod
+    def _chunk_alpha(occ: Occluders, chunk: GatherChunk):
+        """The alpha of the chunk's local triangles: its occluders', then its pieces' (their
+        parents' UVs at the pieces' corners)."""
+        pieces = occ.alpha.take(chunk.piece_parent, barycentric(occ.positions[chunk.piece_parent], chunk.pieces))
+        return TriangleAlpha.concatenate([(occ.alpha.take(chunk.triangles), len(chunk.triangles)),
+                                          (pieces, len(pieces))]).with_seeds(
+            np.concatenate([occ.alpha.seed[chunk.triangles], pieces.seed]))
+
+    def _alpha_rows(self, occ: Occluders, chunk: GatherChunk) -> np.ndarray:
+        """(t,) float32 each local triangle's row in the chunk's alpha records, −1 if opaque."""
+        masked = self._chunk_alpha(occ, chunk).masked
+        return np.where(masked, np.cumsum(masked) - 1, -1).astype(np.float32)
+
+    def _upload_alpha(self, occ: Occluders, chunk: GatherChunk, textures: list) -> list:
+        """The chunk's alpha tables (kernel_program.alpha_textures), bound."""
+        alpha = self._chunk_alpha(occ, chunk)
+        return alpha_textures(self.ctx, records(alpha, np.nonzero(alpha.masked)[0]), alpha.images)
 
     def _state_targets(self, rows: int, union: bool, made: list):
         """Two sets of state targets (state0, state1; the union rule's mask0, mask1), ping-pong
@@ -472,6 +506,23 @@ def _masks(q, n, live, falloff: str, shell, shells) -> np.ndarray:
     return out[live]
 
 
+def _alpha_masks(q, n, rows, falloff: str, occluders: Occluders, occ, masks) -> None:
+    """The alpha-masked triangles q[rows] (each exact for its shell [0, outer)): their masks with
+    alpha and their occlusion scaled by it (``alpha.scaled_occlusion``), written into occ, masks."""
+    if not rows.any():
+        return
+    texels, table = image_table(occluders.alpha.images)
+    rec = records(occluders.alpha, np.nonzero(rows)[0])
+    outer = np.ones(int(rows.sum())) if occluders.shell is None else occluders.shell[rows, 1].astype(np.float64)
+    for r in np.unique(outer):
+        pick = outer == r
+        idx = np.nonzero(rows)[0][pick]
+        m, met = raymask.polygon_masks(q[idx], np.broadcast_to(n, (len(idx), 3)), falloff, shell=(0.0, float(r)),
+                                       alpha=(rec[pick], texels, table))
+        masks[idx] = m
+        occ[idx] = scaled_occlusion(occ[idx], met, raymask.popcount(m), centroid_alpha(rec[pick], texels, table))
+
+
 def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
                  inside_test: bool = True, receiver_object=None, return_contact: bool = False):
     """(r,) float64 accessibility by the float64 kernel, brute force over every occluder: the
@@ -533,6 +584,8 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
             masks = np.zeros((len(p), raymask.WORDS), np.uint32)
             for falloff, rows in groups:
                 masks[live & rows] = _masks(q, n, live & rows, falloff, occluders.shell, shells)
+                if occluders.alpha is not None:
+                    _alpha_masks(q, n, live & rows & occluders.alpha.masked, falloff, occluders, occ, masks)
             # with both falloffs there is no step-only rule for a fully blocked hemisphere
             combine_as = settings.falloff if occluders.step is None else "linear"
             acc = 0.0 if on.any() else 1.0 - min(1.0, raymask.union_occlusion(occ[live], masks[live], combine_as))

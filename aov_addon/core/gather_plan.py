@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lod, precision
+from .alpha import TriangleAlpha, barycentric
 from .cache import BoundedCache
 from .digest import digest
 from .enclosure import surface_labels
@@ -47,7 +48,8 @@ class Occluders:
     (and for levels of detail); shell : (k, 2) float32 the distances (inner, outer) in units of δ
     each stands for with levels of detail (``lod``), None without; scale : (k,) float64 its
     object's distance scale (it occludes within δ times it), None where every one is 1; step :
-    (k,) bool whether it occludes with the step falloff, None where every one has the bake's.
+    (k,) bool whether it occludes with the step falloff, None where every one has the bake's;
+    alpha : ``alpha.TriangleAlpha`` (k rows) each one's material alpha, None where every one is opaque.
     """
 
     positions: np.ndarray
@@ -57,6 +59,7 @@ class Occluders:
     shell: np.ndarray | None = None
     scale: np.ndarray | None = None
     step: np.ndarray | None = None
+    alpha: TriangleAlpha | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -74,11 +77,14 @@ class Occluders:
         scale = None if soup.triangle_scales is None else soup.triangle_scales[keep]
         steps = None if settings is None else soup.triangle_steps(settings.falloff)
         step = None if steps is None else steps[keep]
+        alpha = None if soup.alpha is None else soup.alpha.take(keep)
         if settings is not None and settings.rule == "split":
+            whole = positions
             positions, parent = split_long_edges(positions, SPLIT_EDGE * settings.delta)
             two_sided, obj, surface = two_sided[parent], obj[parent], surface[parent]
             scale = None if scale is None else scale[parent]
             step = None if step is None else step[parent]
+            alpha = None if alpha is None else alpha.take(parent, barycentric(whole[parent], positions))
         shell = None
         levels = lod.levels_of(soup, settings.delta) if settings is not None and settings.lod else None
         # without a triangle small enough for levels the gather runs its program without them
@@ -92,8 +98,12 @@ class Occluders:
             shell = np.concatenate([shell, levels.shell])
             scale = None if scale is None else np.concatenate([scale, np.ones(len(levels))])
             step = None if step is None else np.concatenate([step, np.full(len(levels), settings.falloff == "step")])
+            alpha = None if alpha is None else TriangleAlpha.concatenate(
+                [(alpha, len(alpha)), (None, len(levels))]).with_seeds(
+                np.concatenate([alpha.seed, np.zeros(len(levels), np.int64)]))
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
-                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale, step)
+                   np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale, step,
+                   alpha)
 
     def without_levels(self) -> "Occluders":
         """The exact triangles alone, each for all of δ (what ``from_soup`` makes without levels)."""
@@ -104,7 +114,8 @@ class Occluders:
         def pick(a):
             return None if a is None else a[exact]
         return Occluders(self.positions[exact], self.two_sided[exact], self.object_index[exact],
-                         self.surface[exact], None, pick(self.scale), pick(self.step))
+                         self.surface[exact], None, pick(self.scale), pick(self.step),
+                         None if self.alpha is None else self.alpha.take(exact))
 
     def reach_scale(self) -> np.ndarray:
         """(k,) how far each triangle is looked for, in units of ``reach``: its shell's outer

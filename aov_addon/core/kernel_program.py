@@ -62,3 +62,43 @@ def edge_table_texture(ctx):
     tex = ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(), dtype="u4")
     tex.filter = (ctx.NEAREST, ctx.NEAREST)
     return tex
+
+
+# texture units of the alpha tables (shaders/aov_alpha.glsl), after every pass's own
+ALPHA_UNITS = {"aov_alpha_records": 10, "aov_alpha_texels": 11, "aov_alpha_images": 12}
+ALPHA_WIDTH = 2048   # the alpha tables' width (texels)
+
+
+def alpha_defines() -> dict:
+    from .alpha import SEE_THROUGH
+    return {"AOV_ALPHA": True, "AOV_ALPHA_WIDTH": ALPHA_WIDTH, "AOV_SEE_THROUGH": float(SEE_THROUGH)}
+
+
+def _wide_texture(ctx, values: np.ndarray, components: int):
+    """An ALPHA_WIDTH-wide float texture of ``values`` (entries × components), zero padded."""
+    values = np.asarray(values, np.float32).reshape(-1, components)
+    rows = max(1, -(-len(values) // ALPHA_WIDTH))
+    data = np.zeros((rows * ALPHA_WIDTH, components), np.float32)
+    data[:len(values)] = values
+    tex = ctx.texture((ALPHA_WIDTH, rows), components, data.tobytes(), dtype="f4")
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex
+
+
+def alpha_textures(ctx, rec: np.ndarray, images: list) -> list:
+    """The alpha tables of shaders/aov_alpha.glsl, bound to ALPHA_UNITS: records (m, 3, 4) float32
+    (``alpha.records``) and the images' texels and table (``alpha.image_table``)."""
+    from .alpha import image_table
+    texels, table = image_table(images)
+    made = [_wide_texture(ctx, rec.reshape(-1, 4), 4), _wide_texture(ctx, texels, 1)]
+    tab = ctx.texture((len(table), 1), 4, np.ascontiguousarray(table, np.float32).tobytes(), dtype="f4")
+    tab.filter = (ctx.NEAREST, ctx.NEAREST)
+    made.append(tab)
+    for tex, unit in zip(made, ALPHA_UNITS.values()):
+        tex.use(unit)
+    return made
+
+
+def set_alpha_units(prog) -> None:
+    for name, unit in ALPHA_UNITS.items():
+        prog[name].value = unit

@@ -78,6 +78,7 @@ def levels_of(soup: TriangleSoup, delta: float) -> Levels:
     occludes = soup.casts & soup.valid & (True if scales is None else scales == 1.0)
     if soup.object_falloffs is not None:
         occludes &= soup.per_triangle(soup.object_falloffs) == 0
+    occludes &= ~soup.alpha_masked   # a level's surface has no UVs: alpha-masked triangles stay exact
     key = (digest(soup.positions, soup.two_sided, soup.object_index, occludes), float(delta))
     kept = _LEVELS.get(key)
     if kept is None:

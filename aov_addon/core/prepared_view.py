@@ -54,7 +54,8 @@ def soup_digest(soup: TriangleSoup) -> bytes:
     return digest(soup.positions, soup.normals, soup.valid, soup.casts, soup.receives,
                   soup.two_sided, soup.object_index,
                   np.zeros(0) if soup.object_scales is None else soup.object_scales,
-                  np.zeros(0) if soup.object_falloffs is None else soup.object_falloffs)
+                  np.zeros(0) if soup.object_falloffs is None else soup.object_falloffs,
+                  *(() if soup.alpha is None else soup.alpha.digest_parts()))
 
 
 def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import quads
+from .alpha import barycentric, records
 from .settings import SPLIT_EDGE, BakeSettings
 from .soup import TriangleSoup, steps_of
 from .subdivide import split_long_edges
@@ -44,7 +45,9 @@ class Prisms:
     (k, 2) float32, the distances (inner, outer) in units of δ each stands for with levels of
     detail (``lod``; its box reaches outer·δ), None without; scale (k,) float32, its object's
     distance scale (it occludes within δ times it), None where every one is 1; step (k,) bool
-    whether it occludes with the step falloff, None where every one has the bake's."""
+    whether it occludes with the step falloff, None where every one has the bake's; alpha_row (k,)
+    float32 its row in ``alpha_records`` (m, 3, 4) (``alpha.records``, images ``alpha_images``),
+    −1 where opaque, None where every one is (quads and levels are always opaque)."""
 
     positions: np.ndarray
     two_sided: np.ndarray
@@ -55,6 +58,9 @@ class Prisms:
     shell: np.ndarray | None = None
     scale: np.ndarray | None = None
     step: np.ndarray | None = None
+    alpha_row: np.ndarray | None = None
+    alpha_records: np.ndarray | None = None
+    alpha_images: list | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -62,7 +68,8 @@ class Prisms:
     @property
     def nbytes(self) -> int:
         arrays = [self.positions, self.two_sided, self.object_index, self.eye_inside, self.is_quad]
-        arrays += [a for a in (self.shell, self.scale, self.step) if a is not None]
+        arrays += [a for a in (self.shell, self.scale, self.step, self.alpha_row, self.alpha_records)
+                   if a is not None]
         return int(sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.groups))
 
     def corners(self, rows: np.ndarray, quad: bool) -> np.ndarray:
@@ -84,6 +91,11 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
         quad_pos, quad_rows, covered = np.zeros((0, 4, 3), np.float32), np.zeros(0, np.int64), None
     tri_occ = occluders if covered is None else occluders & ~covered
     tri_pos, tri_two, tri_obj, tri_rows = occluder_arrays(view, tri_occ, settings)
+    alpha = None
+    if soup.alpha is not None and settings.compensation == "union":
+        # the triangles' alpha (split pieces: their parents' UVs at their corners)
+        bary = None if settings.rule != "split" else barycentric(view.positions[tri_rows], tri_pos)
+        alpha = soup.alpha.take(view.source_index[tri_rows], bary)
     tri_pos = tri_pos.astype(np.float32)
     lod_shell = np.zeros((0, 2), np.float32)
     if levels is not None:
@@ -115,8 +127,15 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
                                  prisms_containing_eye(quad_pos, reaches[len(tri_pos):], projection,
                                                        view.two_sided[quad_rows])])
     step = steps_of(per_prism(view.falloffs, np.int8(0)), settings.falloff)
+    alpha_row, alpha_records = None, None
+    if alpha is not None and alpha.any_masked:
+        masked = alpha.masked
+        alpha_row = np.full(len(positions), -1.0, np.float32)
+        alpha_row[:len(tri_rows)][masked] = np.arange(int(masked.sum()))
+        alpha_records = records(alpha, np.nonzero(masked)[0])
     return Prisms(positions, two_sided, objects, is_quad, eye_inside,
-                  compensation_groups(objects, settings), shell, scale, step)
+                  compensation_groups(objects, settings), shell, scale, step, alpha_row, alpha_records,
+                  None if alpha is None else alpha.images)
 
 
 def _shells(inner, outer: np.ndarray) -> np.ndarray:

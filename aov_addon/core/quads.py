@@ -119,7 +119,8 @@ def soup_pairs(soup, digest: bytes) -> QuadPairs:
     by their digest (``prepared_view.soup_digest``)."""
     pairs = _PAIRS.get(digest)
     if pairs is None:
-        pairs = find_pairs(soup.positions, soup.valid & soup.casts, soup.object_index, soup.two_sided)
+        pairs = find_pairs(soup.positions, soup.valid & soup.casts & ~soup.alpha_masked, soup.object_index,
+                           soup.two_sided)   # an alpha-masked triangle's rays read its own UVs
         _PAIRS.put(digest, pairs)
     return pairs
 

@@ -48,6 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .alpha import alpha_at, thresholds
+
 WORDS = 8                # 32-bit words per mask
 RAYS = 32 * WORDS        # rays per receiver
 EDGE_RES = 128           # texels a side of the edge table's hemisphere map
@@ -142,13 +144,14 @@ def edge_normals(p: np.ndarray) -> np.ndarray:
 
 
 def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS, to_world=None,
-                  shell=(0.0, 1.0)) -> np.ndarray:
+                  shell=(0.0, 1.0), alpha=None):
     """(k, count / 32) uint32: the rays of the receiver at the origin with unit normal n (k, 3) that
     meet the convex planar polygon p (k, c, 3) (units of δ) within their length (step: within 1).
     to_world: the (3, 3) rotation from the inputs' frame (camera space) to the world's, whose normal
     frames the rays (None: the inputs are in world space). shell (inner, outer): only hits at a
     distance in [inner, outer) count (a level of detail's, ``lod``). Degenerate polygons block
-    nothing."""
+    nothing. alpha (records (k, 3, 4), texels, table) of triangles (``alpha``): a ray is blocked
+    only where the alpha at its hit exceeds its threshold; returns (masks, (k,) rays met)."""
     p = np.asarray(p, dtype=np.float64)
     n = np.asarray(n, dtype=np.float64).reshape(-1, 3)
     k, c = p.shape[:2]
@@ -176,7 +179,15 @@ def polygon_masks(p, n, falloff: str = "linear", count: int = RAYS, to_world=Non
     if shell[0] > 0.0:
         near &= np.abs(h)[:, None] >= shell[0] * np.abs(md)
     hit = inside & near & (np.abs(h) > 0.0)[:, None]
-    return pack(hit)
+    if alpha is None:
+        return pack(hit)
+    rec, texels, table = alpha
+    # barycentric coordinates of each ray's hit: the edge planes' values opposite each corner
+    lam = s[:, [1, 2, 0]].transpose(0, 2, 1)
+    total = lam.sum(axis=2, keepdims=True)
+    lam = np.divide(lam, total, out=np.full_like(lam, 1.0 / 3.0), where=total != 0.0)
+    keep = alpha_at(rec, texels, table, lam) > thresholds(rec[:, 2, 1], count)
+    return pack(hit & keep), hit.sum(axis=1)
 
 
 def hemi_texel(u: np.ndarray, res: int = EDGE_RES) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .alpha import TriangleAlpha
 
 OBJECT_FALLOFFS = ("scene", "linear", "step")   # the codes of TriangleSoup.object_falloffs
 
@@ -34,6 +35,8 @@ class TriangleSoup:
                                      occludes within δ times it (None: 1 for every object)
     object_falloffs : (objects,) int8 or None  each object's falloff as an occluder: 0 the bake's,
                                      1 linear, 2 step (``OBJECT_FALLOFFS``; None: the bake's for all)
+    alpha     : ``alpha.TriangleAlpha`` or None  each triangle's material alpha as an occluder
+                                     (None: every one opaque; a constant 0 does not cast)
     """
 
     positions: np.ndarray
@@ -47,6 +50,9 @@ class TriangleSoup:
     valid: np.ndarray | None = None
     object_scales: np.ndarray | None = None
     object_falloffs: np.ndarray | None = None
+    alpha: TriangleAlpha | None = None
+    warnings: list = field(default_factory=list)
+    """sentences about what extraction could not model (e.g. a material's alpha graph)"""
 
     def __post_init__(self):
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3, 3)
@@ -68,12 +74,23 @@ class TriangleSoup:
             self.object_falloffs = np.asarray(self.object_falloffs, dtype=np.int8).reshape(-1)
             if np.all(self.object_falloffs == 0):
                 self.object_falloffs = None
+        if self.alpha is not None:
+            if len(self.alpha) != n:
+                raise ValueError(f"alpha has {len(self.alpha)} rows for {n} triangles")
+            self.casts = self.casts & ~self.alpha.transparent
+            if not self.alpha.any_masked:
+                self.alpha = None   # the same soup as an opaque one
 
     def per_triangle(self, per_object: np.ndarray | None, rows=slice(None)) -> np.ndarray | None:
         """(n,) (or the ``rows``') of a per-object array, None for None."""
         if per_object is None:
             return None
         return per_object[np.clip(self.object_index[rows], 0, len(per_object) - 1)]
+
+    @property
+    def alpha_masked(self) -> np.ndarray:
+        """(n,) bool: the triangles whose alpha is not 1 everywhere (all False without alpha)."""
+        return np.zeros(len(self), bool) if self.alpha is None else self.alpha.masked
 
     @property
     def triangle_scales(self) -> np.ndarray | None:
@@ -120,6 +137,9 @@ class TriangleSoup:
             np.concatenate([s.valid for s in soups]),
             np.concatenate(scales) if scales else None,
             np.concatenate(falloffs) if falloffs else None,
+            None if all(s.alpha is None for s in soups) else
+            TriangleAlpha.concatenate([(s.alpha, len(s)) for s in soups]),
+            [w for s in soups for w in s.warnings],
         )
 
     @classmethod

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import camera as camera_model
+from .alpha import view_tables
 from .soup import CameraParams, TriangleSoup, face_normals
 
 
@@ -21,7 +22,8 @@ class ViewGeometry:
     two_sided, casts, receives : (n,) bool, object_index : (n,) int32, source_index : (n,) int64
     (row in the soup); scales : (n,) float32 each triangle's distance scale as an occluder, None
     where every one is 1; falloffs : (n,) int8 its object's falloff code (``soup.OBJECT_FALLOFFS``),
-    None where every one is the bake's.
+    None where every one is the bake's; alpha : ``alpha.view_tables`` of its rows (what the
+    G-buffer sees through), None where every one is opaque.
     """
 
     positions: np.ndarray
@@ -34,6 +36,7 @@ class ViewGeometry:
     source_index: np.ndarray
     scales: np.ndarray | None = None
     falloffs: np.ndarray | None = None
+    alpha: tuple | None = None
 
 
 def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | None = None) -> ViewGeometry:
@@ -55,7 +58,7 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
                         soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
                         soup.object_index[idx], idx, None if scales is None else scales.astype(np.float32),
-                        soup.per_triangle(soup.object_falloffs, idx))
+                        soup.per_triangle(soup.object_falloffs, idx), view_tables(soup.alpha, idx))
 
 
 def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) -> np.ndarray:
