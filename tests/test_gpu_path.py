@@ -243,3 +243,24 @@ def test_objects_own_distance_and_falloff_on_the_gpu_module(tmp_path):
     assert np.abs(images["gpu"] - images["moderngl"]).max() <= claims.limit("gpu_path_camera")
     assert np.array_equal(attributes["gpu"], attributes["moderngl"])
     assert attributes["gpu"].min() < 0.9
+
+
+def test_alpha_masked_occluders_on_the_gpu_module(tmp_path):
+    """The leaf card of tests/alpha_scenes.py (an image's alpha) on both paths: the floor's texture
+    bake bit for bit (the same gather with the same alpha tables), the camera (G-buffer seeing
+    through the card) within the paths' claim; the JSON counts the masked triangles."""
+    import alpha_scenes
+    alpha_scenes.leaf_card()
+    bpy.context.scene["aov_delta"] = alpha_scenes.AO_DISTANCE
+    scene = tmp_path / "leaf.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene))
+    images, reports = {}, {}
+    for device in ("gpu", "moderngl"):
+        cam, tex = tmp_path / f"cam_{device}.exr", tmp_path / f"tex_{device}.exr"
+        reports[device] = _bake(scene, "--out", cam, device=device)
+        _bake(scene, "--target", "texture", "--objects", "Floor", "--size", 64, "--out", tex, device=device)
+        images[device] = (read_image(cam)[..., 0], read_image(tex)[..., 0])
+    assert reports["gpu"]["alpha_masked_triangles"] == reports["moderngl"]["alpha_masked_triangles"] == 2
+    assert np.abs(images["gpu"][0] - images["moderngl"][0]).max() <= claims.limit("gpu_path_camera")
+    assert np.array_equal(images["gpu"][1], images["moderngl"][1])
+    assert 0.5 < images["gpu"][1].mean() < 0.99     # the card's shadow, let through where it is clear
