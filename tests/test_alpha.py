@@ -199,3 +199,23 @@ def test_alpha_needs_the_union_rule(renderers):
     pos, nrm = receivers()
     result = gather.run(pos, nrm, Occluders.from_soup(layered_soup(), s), s)
     assert alpha_mod.ALPHA_NEEDS_UNION in result.stats["warnings"]
+
+
+def test_the_preview_sees_the_alpha(renderers):
+    """The viewport preview (core/viewport.render_preview) bakes the alpha like the camera pass: at
+    full resolution bit for bit, upsampled from a quarter of the pixels against the full G-buffer
+    (which sees through the top card) close to it, and far from the cards taken as opaque."""
+    from aov_addon.core.viewport import render_preview
+    camera, _ = renderers
+    soup = layered_soup()
+    s = BakeSettings(DELTA, "step")
+    cam = top_camera(64)
+    full = camera.render(soup, cam, s)
+    one, _ = render_preview(camera, soup, cam, s, 1)
+    assert np.array_equal(one, full.accessibility)
+    half, _ = render_preview(camera, soup, cam, s, 2)
+    opaque, _ = render_preview(camera, dataclasses.replace(soup, alpha=None), cam, s, 2)
+    cov = full.coverage
+    near = np.abs(half - full.accessibility)[cov].mean()
+    assert near <= 0.02
+    assert np.abs(opaque - full.accessibility)[cov].mean() >= 3.0 * near

@@ -192,6 +192,34 @@ def test_blender_command_line_vertex_and_texture_match_pip_bpy(installed):
         assert a.shape == b.shape and np.abs(a - b).max() <= TOLERANCE, name
 
 
+LEAF_SCENE = """
+import sys
+sys.path.insert(0, sys.argv[-2])
+import bpy, alpha_scenes
+alpha_scenes.leaf_card()
+bpy.context.scene["aov_delta"] = alpha_scenes.AO_DISTANCE
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[-1])
+"""
+
+
+def test_blender_command_line_bakes_alpha_masked_occluders(installed):
+    """The leaf card (an Image Texture's alpha on the card's Principled Alpha, tests/alpha_scenes.py)
+    read from the material by this Blender: the camera and the floor's texture bake equal the pip
+    bpy's, and the JSON counts the card's two masked triangles."""
+    scene = WORK / "leaf.blend"
+    subprocess.run([sys.executable, "-c", LEAF_SCENE, str(ROOT / "tests"), str(scene)], check=True,
+                   capture_output=True, timeout=300)
+    for args, name in ((["--width", "48", "--height", "48"], "cam"),
+                       (["--target", "texture", "--objects", "Floor", "--size", "32"], "tex")):
+        proc = in_root("blender", "-b", scene, "-c", "aov", "bake", *args, "--out", WORK / f"blender_leaf_{name}.exr")
+        assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
+        report = json.loads(proc.stdout.strip().splitlines()[-1])
+        reference = pip_bake(WORK / f"pip_leaf_{name}.exr", scene, *args)
+        assert report["alpha_masked_triangles"] == reference["alpha_masked_triangles"] == 2
+        got, expected = read_image(WORK / f"blender_leaf_{name}.exr"), read_image(WORK / f"pip_leaf_{name}.exr")
+        assert got.shape == expected.shape and np.abs(got - expected).max() <= TOLERANCE, name
+
+
 def test_blender_command_line_frames_and_batches(installed):
     out = WORK / "batch"
     out.mkdir(exist_ok=True)
