@@ -66,3 +66,24 @@ def test_alpha_masked_against_cycles(renderer, scene, falloff):
     assert rmse(result.accessibility) <= claims.limit(CLAIM[scene, falloff])
     # the alpha is what brings it there: the card taken as opaque is several times farther off
     assert rmse(opaque.accessibility) >= 3.0 * rmse(result.accessibility)
+
+
+def test_check_against_cycles_renders_the_alpha(tmp_path):
+    """``bake --check-cycles`` of a scene with alpha-masked materials renders Cycles with them (not
+    the plain diffuse it uses elsewhere) and the transparent bounce limit: the leaf card's check
+    is within its claim (a check against opaque cards would be off by ~0.09)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    alpha_scenes.leaf_card()
+    bpy.context.scene["aov_delta"] = alpha_scenes.AO_DISTANCE
+    scene = tmp_path / "leaf.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene))
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(scene), "--falloff", "step",
+                           "--out", str(tmp_path / "a.exr"), "--check-cycles", "256"], cwd=root,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    check = json.loads(proc.stdout.strip().splitlines()[-1])["check_cycles"]
+    assert check["rmse"] <= claims.limit("alpha.cycles.leaf_card.step")
