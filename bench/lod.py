@@ -1,6 +1,7 @@
 """Occluder levels of detail on and off, every bench scene, both falloffs, and the bakes, one run.
 
     .venv/bin/python bench/lod.py          # writes bench/lod.md and bench/lod.json
+    .venv/bin/python bench/lod.py --sibenik-bakes   # only Sibenik's bakes and the previews, into them
 
 The camera pass of each scene at the bench's table resolution (bench/run_bench.py: its references,
 alignment and error measure; the bunny at 160 px wide), with and without ``--lod``, interleaved run
@@ -109,6 +110,73 @@ def tessellation_rows(renderer, levels=(0, 1, 2)) -> list:
     return rows
 
 
+def sibenik_rows(renderer) -> list:
+    """What the levels do to Sibenik's other bakes: the vertex bake of every vertex and the floor's
+    1024² texture bake (bench/bake_targets.py's scene: the floor split off with a planar UV map; one
+    cold run each after one that compiles), and the viewport preview's seconds per update at
+    1280×720 and scales 1/2 and 1/4 (core.viewport.render_preview, median of 3 after one; the
+    bunny on its floor too, at 1/4), linear, with and without levels; *max diff* against the bake
+    without levels."""
+    import bpy
+
+    import bake_scenes
+    import bake_targets
+    import scenes
+    from aov_addon.blender.extract import camera_params, extract_soup
+    from aov_addon.core.gather_plan import clear_plans
+    from aov_addon.core.lod import clear_levels
+    from aov_addon.core.prepared_view import clear_prepared
+    from aov_addon.core.settings import BakeSettings
+    from aov_addon.core.viewport import render_preview
+    rows = []
+    scene = scenes.load_sibenik()
+    delta = float(scene["aov_delta"])
+    cathedral, floor = bake_targets.split_floor()
+    info = bake_scenes.BakeScene("sibenik", delta, [cathedral.name, floor.name], floor.name, "UVMap", 1024)
+    def bake(target, settings):
+        clear_plans()
+        clear_levels()
+        t0 = time.perf_counter()
+        if target == "vertex":
+            values, stats = bake_scenes.aov_vertex_values(info, settings, renderer.ctx)
+        else:
+            values, _, stats = bake_scenes.aov_texture_values(info, settings, renderer.ctx, 1)
+        return values, stats, time.perf_counter() - t0
+
+    for target in ("vertex", "texture"):
+        base = None
+        for lod in (False, True):
+            settings = BakeSettings(delta, "linear", lod=lod)
+            bake(target, settings)   # compiles its programs
+            values, stats, seconds = bake(target, settings)
+            base = values if base is None else base
+            rows.append(dict(scene="sibenik", target="vertex" if target == "vertex" else "texture 1024²",
+                             lod=lod, seconds=seconds, pairs=int(stats["pairs"]),
+                             max_diff=float(np.abs(np.asarray(values) - base).max())))
+            rb.log(f"sibenik {target} lod={lod} {seconds:.3f}s pairs {stats['pairs']}")
+    for name, load, views in (("sibenik", scenes.load_sibenik, (2, 4)), ("bunny", scenes.load_bunny_on_floor, (4,))):
+        scene = load()
+        soup = extract_soup(bpy.context.evaluated_depsgraph_get())
+        cam = dataclasses.replace(camera_params(scene), width=1280, height=720)
+        delta = float(scene.get("aov_delta", scenes.BUNNY_DELTA if name == "bunny" else 1.0))
+        for scale in views:
+            base = None
+            for lod in (False, True):
+                settings = BakeSettings(delta, "linear", lod=lod)
+                times = []
+                for run in range(4):
+                    clear_prepared()
+                    t0 = time.perf_counter()
+                    acc, _ = render_preview(renderer, soup, cam, settings, scale)
+                    times.append(time.perf_counter() - t0)
+                base = acc if base is None else base
+                rows.append(dict(scene=name, target=f"viewport 1280×720 at 1/{scale}", lod=lod,
+                                 seconds=statistics.median(times[1:]), pairs=None,
+                                 max_diff=float(np.abs(acc - base).max())))
+                rb.log(f"{name} viewport 1/{scale} lod={lod} {rows[-1]['seconds']:.3f}s")
+    return rows
+
+
 def slope(rows: list, lod: bool) -> float | None:
     """The log-log slope of seconds against triangles of the rows with/without levels."""
     pts = [(r["triangles"], r["seconds"]) for r in rows if r["lod"] == lod]
@@ -190,7 +258,7 @@ def against_cycles(rows: list) -> None:
         row["bench_date"] = results.get("machine", {}).get("date")
 
 
-def markdown(rows: list, missing: list, machine: str, bakes: list = (), tess: list = ()) -> str:
+def markdown(rows: list, missing: list, machine: str, bakes: list = (), tess: list = (), others: list = ()) -> str:
     out = ["# Occluder levels of detail on and off", "",
            f"`.venv/bin/python bench/lod.py` ({time.strftime('%Y-%m-%d', time.gmtime())}, {machine}); "
            f"the camera pass, median of {RUNS} cold runs interleaved on/off; RMSE against the bench's Cycles "
@@ -221,6 +289,15 @@ def markdown(rows: list, missing: list, machine: str, bakes: list = (), tess: li
                        f"{row['seconds']:.3f} | {off['seconds'] / row['seconds']:.2f}× | {row['pairs']:,} | "
                        f"{off['pairs'] / max(row['pairs'], 1):.2f} | {row['rmse']:.4f} | "
                        f"{row['rmse'] - off['rmse']:+.4f} |")
+    if others:
+        out += ["", "Sibenik's vertex and 1024² floor texture bakes and the viewport preview (`sibenik_rows`; "
+                "linear; the preview median of 3 updates after one, cold):", "",
+                "| scene | what | levels | seconds | × without | pairs | max diff |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for row in others:
+            off = next(r for r in others if r["scene"] == row["scene"] and r["target"] == row["target"] and not r["lod"])
+            pairs = "–" if row["pairs"] is None else f"{row['pairs']:,}"
+            out.append(f"| {row['scene']} | {row['target']} | {'on' if row['lod'] else 'off'} | {row['seconds']:.3f} | "
+                       f"{off['seconds'] / row['seconds']:.2f}× | {pairs} | {row['max_diff']:.4f} |")
     if tess:
         with_l, without = slope(tess, True), slope(tess, False)
         out += ["", "The same surface tessellated finer at fixed δ (the bunny with a Simple subdivision, "
@@ -236,9 +313,18 @@ def markdown(rows: list, missing: list, machine: str, bakes: list = (), tess: li
     return "\n".join(out) + "\n"
 
 
-def main() -> int:
+def main(argv=None) -> int:
     from aov_addon.core.camera_pass import CameraPassRenderer
     renderer = CameraPassRenderer()
+    machine = f"{renderer.ctx.info['GL_RENDERER']}, 2 cores"
+    if (argv if argv is not None else sys.argv[1:]) == ["--sibenik-bakes"]:
+        # only Sibenik's bakes and the previews, into the last full run's lod.json
+        data = json.loads((BENCH / "lod.json").read_text())
+        data["others"] = sibenik_rows(renderer) if rb.scene_available("sibenik") else []
+        (BENCH / "lod.json").write_text(json.dumps(data, indent=1) + "\n")
+        (BENCH / "lod.md").write_text(markdown(data["rows"], data["missing"], machine, data["bakes"],
+                                               data["tessellation"], data["others"]))
+        return 0
     rows, missing = [], []
     for name in SCENES:
         if not rb.scene_available(name) or rb.find_reference(name, False) is None:
@@ -248,10 +334,10 @@ def main() -> int:
     against_cycles(rows)
     bakes = bake_rows(renderer.ctx)
     tess = tessellation_rows(renderer) if "bunny" not in missing else []
-    machine = f"{renderer.ctx.info['GL_RENDERER']}, 2 cores"
-    (BENCH / "lod.json").write_text(json.dumps(dict(rows=rows, bakes=bakes, tessellation=tess, missing=missing),
-                                               indent=1) + "\n")
-    (BENCH / "lod.md").write_text(markdown(rows, missing, machine, bakes, tess))
+    others = sibenik_rows(renderer) if "sibenik" not in missing else []
+    (BENCH / "lod.json").write_text(json.dumps(dict(rows=rows, bakes=bakes, tessellation=tess, missing=missing,
+                                                    others=others), indent=1) + "\n")
+    (BENCH / "lod.md").write_text(markdown(rows, missing, machine, bakes, tess, others))
     return 0
 
 

@@ -278,6 +278,18 @@ def lod_section(add):
             "levels' build / the volumes alone): "
             + "; ".join(f"{r['triangles']:,} triangles {'with' if r['lod'] else 'without'} levels "
                         f"{f3(r['seconds'])} / {f3(r['seconds_volumes'])} s" for r in tess) + ".")
+    others = data.get("others") or []
+    if others:
+        add("")
+        add("The other bakes and the preview, linear, seconds without / with levels (`bench/lod.py "
+            "--sibenik-bakes`; cold, the levels' build in the time): "
+            + "; ".join(f"{on['scene']} {on['target']} {f3(off['seconds'])} / {f3(on['seconds'])} s"
+                        + ("" if on["pairs"] is None else f" (pairs ÷{off['pairs'] / max(on['pairs'], 1):.2f})")
+                        for on in others if on["lod"]
+                        for off in [next(r for r in others if r["scene"] == on["scene"]
+                                         and r["target"] == on["target"] and not r["lod"])])
+            + ". Sibenik has few triangles under δ/8 (`lod.SMALL`): its levels change little there and "
+            "their build costs more than they save; the bunny's preview gains what its camera pass does.")
     add("")
 
 
