@@ -10,7 +10,6 @@ import pytest
 
 from aov_addon.core import alpha as alpha_mod
 from aov_addon.core.alpha import AlphaImage, TriangleAlpha
-from aov_addon.core.camera_pass import CameraPassRenderer
 from aov_addon.core.gather import GatherRenderer, gather_numpy
 from aov_addon.core.gather_plan import Occluders
 from aov_addon.core.pass_options import PassOptions
@@ -66,10 +65,10 @@ def top_camera(size=40):
     return CameraParams(m, "ORTHO", ortho_scale=2.2, width=size, height=size, clip_start=0.1, clip_end=10.0)
 
 
-@pytest.fixture(scope="module")
-def renderers():
-    camera = CameraPassRenderer()
-    return camera, GatherRenderer(camera.ctx)
+@pytest.fixture
+def renderers(renderer):
+    """The shared camera pass renderer (conftest.py: one GL context in the process) and a gather."""
+    return renderer, GatherRenderer(renderer.ctx)
 
 
 def test_hash_and_sampling_twins():

@@ -16,17 +16,11 @@ import claims  # noqa: E402
 import cycles_reference as cr  # noqa: E402
 from aov_addon.blender.cycles_ao import TRANSPARENT_BOUNCES  # noqa: E402
 from aov_addon.blender.extract import camera_params, extract_soup  # noqa: E402
-from aov_addon.core.camera_pass import CameraPassRenderer  # noqa: E402
 from aov_addon.core.settings import BakeSettings  # noqa: E402
 
 SAMPLES = {"step": 256, "linear": 32}   # linear: per distance, 16 distances
 CLAIM = {("leaf_card", "step"): "alpha.cycles.leaf_card.step", ("leaf_card", "linear"): "alpha.cycles.leaf_card.linear",
          ("fence", "step"): "alpha.cycles.fence.step", ("fence", "linear"): "alpha.cycles.fence.linear"}
-
-
-@pytest.fixture(scope="module")
-def renderer():
-    return CameraPassRenderer()
 
 
 def test_cycles_needs_a_transparent_bounce_limit():
