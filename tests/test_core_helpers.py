@@ -41,3 +41,18 @@ def test_normal_matrix_is_the_inverse_transpose_up_to_a_positive_scale():
     assert single.shape == (3, 3) and np.array_equal(single, m[0]) and d == det[0]
     flat, d0 = normal_matrix(np.diag([1.0, 2.0, 0.0]))     # singular: still the normal of the plane
     assert d0 == 0.0 and np.array_equal(flat @ [0.0, 0.0, 1.0], [0.0, 0.0, 2.0])
+
+
+def test_extent_of_is_the_finite_points_bounding_diagonal():
+    """settings.extent_of against the diagonal of the finite points' box, computed directly;
+    several sets, non-finite corners left out, nothing finite: 0."""
+    from aov_addon.core.settings import extent_of
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(200, 3, 3)) * [1.0, 5.0, 0.1]
+    a[7, 1, 2], a[9, 0, 0] = np.nan, np.inf
+    b = rng.normal(size=(50, 3)) + 20.0
+    pts = np.concatenate([a.reshape(-1, 3), b])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    want = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    assert extent_of(a, b) == want
+    assert extent_of(np.full((4, 3), np.nan)) == 0.0 and extent_of(np.zeros((0, 3))) == 0.0

@@ -93,6 +93,18 @@ class _Pass:
     stats: dict
     masks: np.ndarray | None = None   # (H, W, words) uint32 rows in GL order (``PassOptions.bent``)
     unblocked: np.ndarray | None = None  # (H, W, 3) the gather route's ``CameraResult.unblocked``
+    draw_class: np.ndarray | None = None  # (k,) int8 each prism's program and faces (_draw_classes)
+
+
+def _draw_classes(run: _Pass) -> np.ndarray:
+    """(k,) int8 per prism: 8 · drawn by its entry faces + 4 · quad + 2 · plain program (with levels
+    of detail, the prisms of whole shells [0, 1]) + its object's own falloff (that falloff's program)."""
+    prisms = run.prepared.prisms
+    whole = np.ones(len(prisms), dtype=bool) if prisms.shell is None else \
+        (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
+    own = np.zeros(len(prisms), dtype=bool) if prisms.step is None else \
+        prisms.step != (run.settings.falloff == "step")
+    return (8 * ~run.eye_inside + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
 
 
 class CameraPassRenderer(GLRenderer):
@@ -486,17 +498,14 @@ class CameraPassRenderer(GLRenderer):
         triangles then quads. where: (bounds, group, first) of their kept buffers' keys; masks:
         the union rule's (see ``accumulate_volumes``), or None."""
         options, prisms = run.options, run.prepared.prisms
-        # with levels of detail, the prisms of whole shells [0, 1] go through the plain program
-        whole = np.ones(len(prisms), dtype=bool) if prisms.shell is None else \
-            (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
-        # an object's own falloff: its prisms go through the program of that falloff
-        own = np.zeros(len(prisms), dtype=bool) if prisms.step is None else \
-            prisms.step != (run.settings.falloff == "step")
+        if run.draw_class is None:
+            run.draw_class = _draw_classes(run)
+        classes = run.draw_class[rows]
         other = replace(run.settings, falloff="linear" if run.settings.falloff == "step" else "step")
         for entry, quad, plain, own_falloff in itertools.product((True, False), (False, True), (True, False),
                                                                  (False, True)):
-            drawn = rows[(run.eye_inside[rows] != entry) & (prisms.is_quad[rows] == quad)
-                         & (whole[rows] == plain) & (own[rows] == own_falloff)]
+            code = 8 * entry + 4 * quad + 2 * plain + own_falloff
+            drawn = rows[classes == code]
             key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
                    entry, quad, plain, own_falloff)
             self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),

@@ -35,6 +35,7 @@ import numpy as np
 
 from .cache import BoundedCache
 from .digest import digest
+from .precision import longest_edges
 from .soup import TriangleSoup
 
 RADII = (1.0 / 16.0, 1.0 / 8.0, 1.0 / 4.0, 1.0 / 2.0, 1.0)  # shell edges, units of δ
@@ -106,11 +107,6 @@ def glsl_defines() -> dict:
     return {"AOV_LOD": True, "AOV_LOD_EDGES": len(RADII) + 1, "AOV_LOD_RADII": f"float[]({edges})"}
 
 
-def longest_edges(p: np.ndarray) -> np.ndarray:
-    """(n,) longest edge of each triangle (n, 3, 3)."""
-    e = p - p[:, [1, 2, 0]]
-    return np.sqrt(np.einsum("nci,nci->nc", e, e).max(axis=1))
-
 
 def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.ndarray,
                  occludes: np.ndarray, delta: float) -> Levels:
@@ -126,14 +122,19 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
     first = np.where(occludes & (longest < SMALL * delta), first, len(radii))
     exact_outer = radii[first - 1].astype(np.float32)
     parts = []
+    # level k clusters level k − 1 (its cells are half as large) with the triangles that join at k:
+    # a clustered surface clustered again on cells twice as large is the surface clustered there
+    prev, prev_src = np.zeros((0, 3, 3)), np.zeros(0, np.int64)
     for k in range(1, len(radii)):
-        members = np.nonzero(occludes & (first <= k))[0]
+        joining = np.nonzero(occludes & (first == k))[0]
+        members = np.concatenate([prev_src, joining])
         if len(members) == 0:
             continue
-        tri, keep = cluster(p[members], two_sided[members], cells[k - 1])
+        tri, keep = cluster(np.concatenate([prev, p[joining]]), two_sided[members], cells[k - 1])
         src = members[keep]
         shell = np.tile(np.array([radii[k - 1], radii[k]], dtype=np.float32), (len(tri), 1))
         parts.append((tri, two_sided[src], object_index[src], shell))
+        prev, prev_src = tri, src
     if not parts:
         return Levels(exact_outer, np.zeros((0, 3, 3)), np.zeros(0, bool), np.zeros(0, np.int32),
                       np.zeros((0, 2), np.float32))
@@ -189,20 +190,22 @@ def _cell_points(p: np.ndarray, cell_of: np.ndarray, cells: int, cell: float) ->
     area2 = np.linalg.norm(normal, axis=1)
     unit = normal / np.maximum(area2, 1e-300)[:, None]
     offset = np.einsum("mi,mi->m", unit, p[:, 0])
-    flat = cell_of.reshape(-1)
-    corners = p.reshape(-1, 3)
-    count = np.bincount(flat, minlength=cells).astype(np.float64)
-    mean = np.stack([np.bincount(flat, weights=corners[:, i], minlength=cells) for i in range(3)], axis=1)
+    def per_cell(weights):
+        """(cells,) the sum of a per-triangle value over each cell's corners (a triangle counts
+        once for each of its corners in the cell): one bincount per corner slot, no repeated copies."""
+        return sum(np.bincount(cell_of[:, k], weights=weights, minlength=cells) for k in range(3))
+
+    count = sum(np.bincount(cell_of[:, k], minlength=cells) for k in range(3)).astype(np.float64)
+    mean = np.stack([sum(np.bincount(cell_of[:, k], weights=p[:, k, i], minlength=cells) for k in range(3))
+                     for i in range(3)], axis=1)
     mean /= np.maximum(count, 1.0)[:, None]
-    w = np.repeat(area2, 3)
-    un = np.repeat(unit, 3, axis=0)
-    off = np.repeat(offset, 3)
+    wu = area2[:, None] * unit                                   # (m, 3) area-weighted normals
     quad = np.zeros((cells, 3, 3))
     lin = np.zeros((cells, 3))
     for i in range(3):
-        lin[:, i] = np.bincount(flat, weights=w * un[:, i] * off, minlength=cells)
+        lin[:, i] = per_cell(wu[:, i] * offset)
         for j in range(i, 3):
-            quad[:, i, j] = quad[:, j, i] = np.bincount(flat, weights=w * un[:, i] * un[:, j], minlength=cells)
+            quad[:, i, j] = quad[:, j, i] = per_cell(wu[:, i] * unit[:, j])
     vals, vecs = np.linalg.eigh(quad)
     keep = vals > _EIGEN_KEEP * np.maximum(vals[:, -1:], 1e-300)
     # x = mean + Σ_kept v (v·(b − A mean)) / λ

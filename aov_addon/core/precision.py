@@ -88,8 +88,8 @@ def split_far_triangles(positions: np.ndarray, delta: float, receivers) -> tuple
 def longest_edges(p: np.ndarray) -> np.ndarray:
     """(n,) the longest edge of each triangle (n, 3, 3)."""
     p = np.asarray(p, dtype=np.float64).reshape(-1, 3, 3)
-    e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
+        e = p - p[:, [1, 2, 0]]
         return np.sqrt(np.einsum("nij,nij->ni", e, e).max(axis=1)) if len(p) else np.zeros(0)
 
 

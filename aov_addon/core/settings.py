@@ -80,10 +80,14 @@ def for_extent(settings: BakeSettings, extent: float) -> BakeSettings:
 
 def extent_of(*point_sets) -> float:
     """The diagonal of the bounding box of the finite points of every (…, 3) array given."""
-    pts = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in point_sets]
-    pts = np.concatenate(pts) if pts else np.zeros((0, 3))
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for p in point_sets:
+        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+        finite = np.isfinite(p).all(axis=1)
+        p = p if finite.all() else p[finite]   # a copy only where some point is not finite
+        if len(p):
+            lo, hi = np.minimum(lo, p.min(axis=0)), np.maximum(hi, p.max(axis=0))
+    return float(np.linalg.norm(hi - lo)) if np.isfinite(lo).all() else 0.0
 
 
 def check_resolution(width, height) -> tuple[int, int]:
