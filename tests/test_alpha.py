@@ -218,3 +218,19 @@ def test_the_preview_sees_the_alpha(renderers):
     near = np.abs(half - full.accessibility)[cov].mean()
     assert near <= 0.02
     assert np.abs(opaque - full.accessibility)[cov].mean() >= 3.0 * near
+
+
+def test_large_images_are_shrunk_keeping_their_coverage():
+    """An image over IMAGE_SIDE_MAX a side is box-filtered down (its mean alpha kept), and images
+    together over IMAGE_TEXELS_MAX are halved until they fit the texel table."""
+    rng = np.random.default_rng(5)
+    big = (rng.random((3000, 5000)) < 0.3).astype(np.float32)
+    small = alpha_mod.shrunk(big)
+    assert max(small.shape) <= alpha_mod.IMAGE_SIDE_MAX and small.shape == (1000, 1667)
+    # blocks of 3 × 3: the mean over the image is kept but for the padded last column
+    assert abs(float(small[:, :-1].mean()) - float(big[:, :4998].mean())) <= 1e-6
+    assert np.array_equal(alpha_mod.shrunk(big[:64, :64]), big[:64, :64])
+    many = [AlphaImage(np.ones((2048, 2048), np.float32))] * 10
+    fitted = alpha_mod.fit_images(many)
+    assert sum(i.pixels.size for i in fitted) <= alpha_mod.IMAGE_TEXELS_MAX
+    assert all(float(i.pixels.mean()) == 1.0 for i in fitted)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from ..core.alpha import AlphaImage, TriangleAlpha
+from ..core.alpha import AlphaImage, TriangleAlpha, fit_images
 from ..core.errors import BakeError
 from ..core.soup import OBJECT_FALLOFFS, CameraParams, TriangleSoup
 from ..core.topology import closed_faces
@@ -275,7 +275,7 @@ def _placed_alpha(data: _MeshData, placements: list[_Placement]) -> TriangleAlph
             part.clip[rows] = a.clip
         parts.append((part, nt))
     out = TriangleAlpha.concatenate(parts)
-    out.images = images   # shared by the placements: one index space
+    out.images = fit_images(images)   # shared by the placements: one index space
     out.image = np.concatenate([p.image for p, _ in parts])
     return out
 

@@ -28,7 +28,10 @@ import numpy as np
 EXTENSIONS = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
 TEXEL_WIDTH = 4096          # the texel table's width (a 2D R32F texture)
 SEED_RANGE = 1 << 24        # seeds are exact in a float32
-IMAGE_TEXELS_MAX = 1 << 24  # every image's texels together (64 MB of float32)
+# every image's texels together: the texel table is 2048 texels wide and GL textures are at most
+# 16384 tall (128 MB of float32); images are shrunk to fit (``fit_images``)
+IMAGE_TEXELS_MAX = 2048 * 16384
+IMAGE_SIDE_MAX = 2048       # an image's longer side; a larger one is box-filtered down (``shrunk``)
 SEE_THROUGH = 0.5           # the camera's G-buffer sees through a surface where its alpha is at most this
 ALPHA_NEEDS_UNION = ("alpha-masked occluders need the union rule (--compensation union); "
                      "this bake treats them as opaque")
@@ -169,10 +172,35 @@ def records(alpha: TriangleAlpha, rows: np.ndarray) -> np.ndarray:
     return out
 
 
+def shrunk(pixels: np.ndarray, side: int = IMAGE_SIDE_MAX) -> np.ndarray:
+    """(h', w') float32 alpha of at most ``side`` texels a side: the mean of each f × f block (f the
+    smallest integer that fits; the edges padded with their last texels), so the image's coverage
+    is kept; the image itself where it fits."""
+    pixels = np.asarray(pixels, np.float32)
+    h, w = pixels.shape
+    f = -(-max(h, w) // side)
+    if f <= 1:
+        return pixels
+    padded = np.pad(pixels, ((0, -h % f), (0, -w % f)), mode="edge")
+    return padded.reshape(padded.shape[0] // f, f, padded.shape[1] // f, f).mean(axis=(1, 3), dtype=np.float64) \
+        .astype(np.float32)
+
+
+def fit_images(images: list) -> list:
+    """The images, each at most IMAGE_SIDE_MAX a side and together at most IMAGE_TEXELS_MAX texels
+    (the largest halved again until they fit)."""
+    out = [AlphaImage(shrunk(i.pixels), i.nearest, i.extension) for i in images]
+    while sum(i.pixels.size for i in out) > IMAGE_TEXELS_MAX:
+        k = max(range(len(out)), key=lambda j: out[j].pixels.size)
+        out[k] = AlphaImage(shrunk(out[k].pixels, max(out[k].pixels.shape) // 2), out[k].nearest, out[k].extension)
+    return out
+
+
 def image_table(images: list) -> tuple[np.ndarray, np.ndarray]:
     """(texels (m,) float32 every image's pixels row after row, table (i, 4) float32 per image:
-    (first texel, width, height, nearest + 2 · extension code)) for the GPU; bounded by
-    IMAGE_TEXELS_MAX (a larger image is refused by ``check_images``)."""
+    (first texel, width, height, nearest + 2 · extension code)) for the GPU; the images as
+    ``fit_images`` leaves them (extraction fits them already)."""
+    images = fit_images(images)
     table = np.zeros((max(1, len(images)), 4), np.float32)
     texels, first = [], 0
     for i, img in enumerate(images):
@@ -181,12 +209,6 @@ def image_table(images: list) -> tuple[np.ndarray, np.ndarray]:
         texels.append(np.asarray(img.pixels, np.float32).reshape(-1))
         first += h * w
     return (np.concatenate(texels) if texels else np.zeros(1, np.float32)), table
-
-
-def check_images(images: list) -> None:
-    total = sum(int(i.pixels.size) for i in images)
-    if total > IMAGE_TEXELS_MAX:
-        raise ValueError(f"the alpha images have {total} texels together; at most {IMAGE_TEXELS_MAX} fit")
 
 
 def pcg(v: np.ndarray) -> np.ndarray:
