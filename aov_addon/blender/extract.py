@@ -274,9 +274,8 @@ def _placed_alpha(data: _MeshData, placements: list[_Placement]) -> TriangleAlph
             part.factor[rows] = a.factor
             part.clip[rows] = a.clip
         parts.append((part, nt))
-    out = TriangleAlpha.concatenate(parts)
-    out.images = fit_images(images)   # shared by the placements: one index space
-    out.image = np.concatenate([p.image for p, _ in parts])
+    out = TriangleAlpha.concatenate(parts)   # the parts' image indices are already the shared ones
+    out.images = fit_images(images)
     return out
 
 

@@ -84,6 +84,14 @@ class TriangleAlpha:
         return TriangleAlpha(uv, self.image[rows], self.factor[rows], self.clip[rows], self.images,
                              self.seed[rows])
 
+    def take_with_pieces(self, rows, parents, bary: np.ndarray) -> "TriangleAlpha":
+        """The rows ``rows``, then pieces of the rows ``parents`` whose corners are at the
+        barycentric coordinates ``bary`` (k, 3, 3) of theirs (``take``): one table, one image list."""
+        whole, pieces = self.take(rows), self.take(parents, bary)
+        return TriangleAlpha(np.concatenate([whole.uv, pieces.uv]), np.concatenate([whole.image, pieces.image]),
+                             np.concatenate([whole.factor, pieces.factor]), np.concatenate([whole.clip, pieces.clip]),
+                             self.images, np.concatenate([whole.seed, pieces.seed]))
+
     def with_seeds(self, seed: np.ndarray) -> "TriangleAlpha":
         return TriangleAlpha(self.uv, self.image, self.factor, self.clip, self.images, seed)
 
@@ -114,30 +122,34 @@ class TriangleAlpha:
 
     @classmethod
     def concatenate(cls, parts: list) -> "TriangleAlpha":
-        """One table of several (each (TriangleAlpha or None, rows)), images renumbered."""
-        images, out, first = [], [], 0
+        """One table of several (each (TriangleAlpha or None, rows)), images renumbered, seeds kept
+        (pieces keep their parents'; a soup of several renumbers them, ``with_seeds``)."""
+        images, out = [], []
         for alpha, n in parts:
             a = cls.opaque(n) if alpha is None else alpha
             out.append(TriangleAlpha(a.uv, np.where(a.image >= 0, a.image + len(images), -1), a.factor, a.clip,
-                                     seed=a.seed + first))
+                                     seed=a.seed))
             images.extend(a.images)
-            first += n
         return cls(np.concatenate([a.uv for a in out]), np.concatenate([a.image for a in out]),
                    np.concatenate([a.factor for a in out]), np.concatenate([a.clip for a in out]), images,
                    np.concatenate([a.seed for a in out]))
 
 
+def record_rows(masked: np.ndarray) -> np.ndarray:
+    """(n,) float32 each row's index among the masked ones (its record, ``records``), −1 if opaque."""
+    return np.where(masked, np.cumsum(masked) - 1, -1).astype(np.float32)
+
+
 def view_tables(alpha: TriangleAlpha | None, rows: np.ndarray):
-    """(uv (n, 3, 2) float32, record row (n,) float32 (−1: opaque), records (m, 3, 4), images) of
-    the soup rows ``rows`` for a camera's G-buffer; None where every one is opaque."""
+    """(uv (n, 3, 2) float32, record row (n,) float32 (−1: opaque), records (m, 3, 4), the images'
+    ``image_table``) of the soup rows ``rows`` for a camera's G-buffer; None where every one is opaque."""
     if alpha is None:
         return None
     part = alpha.take(rows)
     masked = part.masked
     if not masked.any():
         return None
-    row = np.where(masked, np.cumsum(masked) - 1, -1).astype(np.float32)
-    return part.uv, row, records(part, np.nonzero(masked)[0]), part.images
+    return part.uv, record_rows(masked), records(part, np.nonzero(masked)[0]), image_table(part.images)
 
 
 def barycentric(parents: np.ndarray, points: np.ndarray) -> np.ndarray:

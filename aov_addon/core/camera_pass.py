@@ -434,7 +434,7 @@ class CameraPassRenderer(GLRenderer):
         bands = union_bands(w, h) if union else [(0, h)]
         masks = self._union_masks(run, bands, resolve, made) if union else None
         if prisms.alpha_row is not None:
-            made += alpha_textures(ctx, prisms.alpha_records, prisms.alpha_images)
+            made += alpha_textures(ctx, prisms.alpha_records, prisms.alpha_table)
         to_world = camera_model.normalized_world_from_camera(run.cam)[:3, :3]
         chunk = run.options.chunk
         total = max(1, len(prisms)) * len(bands)

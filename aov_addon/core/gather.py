@@ -35,8 +35,8 @@ from .gather_plan import (CELL_FACTOR, GATHER_WIDTH, MAX_CHUNK_BYTES, MAX_CHUNK_
                           GatherChunk, Occluders, kept_plan_chunks)
 from .gl_context import check_errors
 from .gl_renderer import GLRenderer
-from .alpha import (ALPHA_NEEDS_UNION, TriangleAlpha, barycentric, centroid_alpha, image_table, records,
-                    scaled_occlusion)
+from .alpha import (ALPHA_NEEDS_UNION, TriangleAlpha, barycentric, centroid_alpha, image_table, record_rows,
+                    records, scaled_occlusion)
 from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
 from .settings import BakeSettings, extent_of, for_extent
 from .steps import drive
@@ -163,6 +163,7 @@ class _Bake:
     live: int
     stats: dict
     eye: np.ndarray | None = None
+    alpha_table: tuple | None = None   # the occluders' ``alpha.image_table``, made once a bake
 
 
 class GatherRenderer(GLRenderer):
@@ -271,7 +272,8 @@ class GatherRenderer(GLRenderer):
                                          occluders.scale is not None, occluders.step is not None,
                                          occluders.alpha is not None)
         bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
-                     None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3))
+                     None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3),
+                     None if occluders.alpha is None else image_table(occluders.alpha.images))
         used = np.zeros(len(occluders), dtype=bool)
         done = 0
         yield 0.0, "gather: binning occluders"
@@ -306,7 +308,8 @@ class GatherRenderer(GLRenderer):
         r = len(rows_idx)
         made = []
         try:
-            textures = self._upload(bake, chunk, rows_idx)
+            alpha = None if bake.occluders.alpha is None else _chunk_alpha(bake.occluders, chunk)
+            textures = self._upload(bake, chunk, rows_idx, alpha)
             made += textures
             rows = textures[0].size[1]
             union = bake.settings.compensation == "union"
@@ -316,8 +319,8 @@ class GatherRenderer(GLRenderer):
             states, fbos = self._state_targets(rows, union, made)
             for unit, tex in enumerate(textures):
                 tex.use(unit)
-            if bake.occluders.alpha is not None:
-                made += self._upload_alpha(bake.occluders, chunk, textures)
+            if alpha is not None:
+                made += alpha_textures(ctx, records(alpha, np.nonzero(alpha.masked)[0]), bake.alpha_table)
             if union:
                 self.edge_table().use(9)
             bake.program["receiver_count"].value = r
@@ -342,9 +345,10 @@ class GatherRenderer(GLRenderer):
         finally:
             self.release(made)
 
-    def _upload(self, bake: _Bake, chunk: GatherChunk, rows_idx: np.ndarray) -> list:
+    def _upload(self, bake: _Bake, chunk: GatherChunk, rows_idx: np.ndarray, alpha=None) -> list:
         """The chunk's five tables (receiver positions and normals, triangles, cells, refs; layout
-        in shaders/gather.frag), positions relative to its origin."""
+        in shaders/gather.frag), positions relative to its origin; alpha: its triangles'
+        (``_chunk_alpha``), or None."""
         occ, r = bake.occluders, len(rows_idx)
         sources = chunk.sources
         rp = np.empty((r, 4), dtype=np.float32)
@@ -362,8 +366,8 @@ class GatherRenderer(GLRenderer):
             tri[:, 3, 1] = occ.step[sources]
         if fourth and occ.scale is None:
             tri[:, 3, 0] = 1.0
-        if occ.alpha is not None:  # ... and its alpha record (AOV_ALPHA; _upload_alpha)
-            tri[:, 3, 2] = self._alpha_rows(occ, chunk)
+        if alpha is not None:      # ... and its alpha record (AOV_ALPHA)
+            tri[:, 3, 2] = record_rows(alpha.masked)
         objects, local_obj = np.unique(occ.object_index[sources], return_inverse=True)
         rn = np.empty((r, 4), dtype=np.float32)
         rn[:, :3] = bake.nrm[rows_idx]
@@ -382,25 +386,6 @@ class GatherRenderer(GLRenderer):
         ctx = self.ctx
         return [_table(ctx, rp, 4, "f4"), _table(ctx, rn, 4, "f4"), _table(ctx, tri.reshape(-1, 4), 4, "f4"),
                 _table(ctx, cells, 2, "i4"), _table(ctx, np.stack([chunk.refs, chunk.run_end], axis=1), 2, "i4")]
-
-    @staticmethod
-    def _chunk_alpha(occ: Occluders, chunk: GatherChunk):
-        """The alpha of the chunk's local triangles: its occluders', then its pieces' (their
-        parents' UVs at the pieces' corners)."""
-        pieces = occ.alpha.take(chunk.piece_parent, barycentric(occ.positions[chunk.piece_parent], chunk.pieces))
-        return TriangleAlpha.concatenate([(occ.alpha.take(chunk.triangles), len(chunk.triangles)),
-                                          (pieces, len(pieces))]).with_seeds(
-            np.concatenate([occ.alpha.seed[chunk.triangles], pieces.seed]))
-
-    def _alpha_rows(self, occ: Occluders, chunk: GatherChunk) -> np.ndarray:
-        """(t,) float32 each local triangle's row in the chunk's alpha records, −1 if opaque."""
-        masked = self._chunk_alpha(occ, chunk).masked
-        return np.where(masked, np.cumsum(masked) - 1, -1).astype(np.float32)
-
-    def _upload_alpha(self, occ: Occluders, chunk: GatherChunk, textures: list) -> list:
-        """The chunk's alpha tables (kernel_program.alpha_textures), bound."""
-        alpha = self._chunk_alpha(occ, chunk)
-        return alpha_textures(self.ctx, records(alpha, np.nonzero(alpha.masked)[0]), alpha.images)
 
     def _state_targets(self, rows: int, union: bool, made: list):
         """Two sets of state targets (state0, state1; the union rule's mask0, mask1), ping-pong
@@ -428,6 +413,13 @@ class GatherRenderer(GLRenderer):
         bake.vao.render(self.ctx.TRIANGLES, vertices=3)
         self.ctx.finish()
         bake.stats["draws"] += 1
+
+
+def _chunk_alpha(occ: Occluders, chunk: GatherChunk) -> TriangleAlpha:
+    """The alpha of the chunk's local triangles: its occluders', then its pieces' (their parents'
+    UVs at the pieces' corners, their seeds)."""
+    return occ.alpha.take_with_pieces(chunk.triangles, chunk.piece_parent,
+                                      barycentric(occ.positions[chunk.piece_parent], chunk.pieces))
 
 
 def _read_states(states: list, final: np.ndarray, r: int):
@@ -506,12 +498,13 @@ def _masks(q, n, live, falloff: str, shell, shells) -> np.ndarray:
     return out[live]
 
 
-def _alpha_masks(q, n, rows, falloff: str, occluders: Occluders, occ, masks) -> None:
+def _alpha_masks(q, n, rows, falloff: str, occluders: Occluders, images: tuple, occ, masks) -> None:
     """The alpha-masked triangles q[rows] (each exact for its shell [0, outer)): their masks with
-    alpha and their occlusion scaled by it (``alpha.scaled_occlusion``), written into occ, masks."""
+    alpha and their occlusion scaled by it (``alpha.scaled_occlusion``), written into occ, masks;
+    images: the occluders' ``alpha.image_table``."""
     if not rows.any():
         return
-    texels, table = image_table(occluders.alpha.images)
+    texels, table = images
     rec = records(occluders.alpha, np.nonzero(rows)[0])
     outer = np.ones(int(rows.sum())) if occluders.shell is None else occluders.shell[rows, 1].astype(np.float64)
     for r in np.unique(outer):
@@ -544,6 +537,7 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
     objects = np.unique(occluders.object_index)
     surfaces = np.unique(occluders.surface[occluders.surface >= 0])
     shells = None if occluders.shell is None else sorted(set(map(tuple, occluders.shell.tolist())))
+    images = None if occluders.alpha is None else image_table(occluders.alpha.images)
     if occluders.step is None:
         groups = [(settings.falloff, np.ones(len(tri), dtype=bool))]
     else:
@@ -585,7 +579,7 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
             for falloff, rows in groups:
                 masks[live & rows] = _masks(q, n, live & rows, falloff, occluders.shell, shells)
                 if occluders.alpha is not None:
-                    _alpha_masks(q, n, live & rows & occluders.alpha.masked, falloff, occluders, occ, masks)
+                    _alpha_masks(q, n, live & rows & occluders.alpha.masked, falloff, occluders, images, occ, masks)
             # with both falloffs there is no step-only rule for a fully blocked hemisphere
             combine_as = settings.falloff if occluders.step is None else "linear"
             acc = 0.0 if on.any() else 1.0 - min(1.0, raymask.union_occlusion(occ[live], masks[live], combine_as))

@@ -98,9 +98,7 @@ class Occluders:
             shell = np.concatenate([shell, levels.shell])
             scale = None if scale is None else np.concatenate([scale, np.ones(len(levels))])
             step = None if step is None else np.concatenate([step, np.full(len(levels), settings.falloff == "step")])
-            alpha = None if alpha is None else TriangleAlpha.concatenate(
-                [(alpha, len(alpha)), (None, len(levels))]).with_seeds(
-                np.concatenate([alpha.seed, np.zeros(len(levels), np.int64)]))
+            alpha = None if alpha is None else TriangleAlpha.concatenate([(alpha, len(alpha)), (None, len(levels))])
         return cls(np.asarray(positions, dtype=np.float64), np.asarray(two_sided, dtype=bool),
                    np.asarray(obj, dtype=np.int32), np.asarray(surface, dtype=np.int64), shell, scale, step,
                    alpha)

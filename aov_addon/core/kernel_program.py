@@ -85,11 +85,10 @@ def _wide_texture(ctx, values: np.ndarray, components: int):
     return tex
 
 
-def alpha_textures(ctx, rec: np.ndarray, images: list) -> list:
+def alpha_textures(ctx, rec: np.ndarray, images: tuple) -> list:
     """The alpha tables of shaders/aov_alpha.glsl, bound to ALPHA_UNITS: records (m, 3, 4) float32
-    (``alpha.records``) and the images' texels and table (``alpha.image_table``)."""
-    from .alpha import image_table
-    texels, table = image_table(images)
+    (``alpha.records``) and the images' (texels, table) (``alpha.image_table``)."""
+    texels, table = images
     made = [_wide_texture(ctx, rec.reshape(-1, 4), 4), _wide_texture(ctx, texels, 1)]
     tab = ctx.texture((len(table), 1), 4, np.ascontiguousarray(table, np.float32).tobytes(), dtype="f4")
     tab.filter = (ctx.NEAREST, ctx.NEAREST)

@@ -124,7 +124,6 @@ def cut_soup(soup, delta: float, receivers):
     """``soup`` with its triangles that need it cut into pieces (``split_far_triangles``): the
     others in their order, then the pieces with their parents' object, material, flags and the
     parents' shading normals interpolated; the soup itself where nothing needs cutting."""
-    from .alpha import TriangleAlpha
     from .soup import TriangleSoup
     if not needs_split(soup.positions[soup.valid], delta):
         return soup
@@ -144,10 +143,7 @@ def cut_soup(soup, delta: float, receivers):
                         both(soup.two_sided, soup.two_sided[parent]), both(soup.casts, soup.casts[parent]),
                         both(soup.receives, soup.receives[parent]), list(soup.object_names),
                         object_scales=soup.object_scales, object_falloffs=soup.object_falloffs,
-                        alpha=None if soup.alpha is None else TriangleAlpha.concatenate(
-                            [(soup.alpha.take(keep), int(keep.sum())),
-                             (soup.alpha.take(parent, bary), len(parent))]).with_seeds(
-                            np.concatenate([soup.alpha.seed[keep], soup.alpha.seed[parent]])))
+                        alpha=None if soup.alpha is None else soup.alpha.take_with_pieces(keep, parent, bary))
 
 
 def clip_to_boxes(tris: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

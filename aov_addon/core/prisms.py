@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import quads
-from .alpha import barycentric, records
+from .alpha import barycentric, image_table, record_rows, records
 from .settings import SPLIT_EDGE, BakeSettings
 from .soup import TriangleSoup, steps_of
 from .subdivide import split_long_edges
@@ -46,7 +46,8 @@ class Prisms:
     detail (``lod``; its box reaches outer·δ), None without; scale (k,) float32, its object's
     distance scale (it occludes within δ times it), None where every one is 1; step (k,) bool
     whether it occludes with the step falloff, None where every one has the bake's; alpha_row (k,)
-    float32 its row in ``alpha_records`` (m, 3, 4) (``alpha.records``, images ``alpha_images``),
+    float32 its row in ``alpha_records`` (m, 3, 4) (``alpha.records``; ``alpha_table``: the images'
+    ``alpha.image_table``),
     −1 where opaque, None where every one is (quads and levels are always opaque)."""
 
     positions: np.ndarray
@@ -60,7 +61,7 @@ class Prisms:
     step: np.ndarray | None = None
     alpha_row: np.ndarray | None = None
     alpha_records: np.ndarray | None = None
-    alpha_images: list | None = None
+    alpha_table: tuple | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -129,13 +130,12 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
     step = steps_of(per_prism(view.falloffs, np.int8(0)), settings.falloff)
     alpha_row, alpha_records = None, None
     if alpha is not None and alpha.any_masked:
-        masked = alpha.masked
         alpha_row = np.full(len(positions), -1.0, np.float32)
-        alpha_row[:len(tri_rows)][masked] = np.arange(int(masked.sum()))
-        alpha_records = records(alpha, np.nonzero(masked)[0])
+        alpha_row[:len(tri_rows)] = record_rows(alpha.masked)
+        alpha_records = records(alpha, np.nonzero(alpha.masked)[0])
     return Prisms(positions, two_sided, objects, is_quad, eye_inside,
                   compensation_groups(objects, settings), shell, scale, step, alpha_row, alpha_records,
-                  None if alpha is None else alpha.images)
+                  None if alpha_row is None else image_table(alpha.images))
 
 
 def _shells(inner, outer: np.ndarray) -> np.ndarray:

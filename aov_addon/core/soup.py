@@ -138,7 +138,8 @@ class TriangleSoup:
             np.concatenate(scales) if scales else None,
             np.concatenate(falloffs) if falloffs else None,
             None if all(s.alpha is None for s in soups) else
-            TriangleAlpha.concatenate([(s.alpha, len(s)) for s in soups]),
+            TriangleAlpha.concatenate([(s.alpha, len(s)) for s in soups]).with_seeds(
+                np.arange(sum(len(s) for s in soups))),
             [w for s in soups for w in s.warnings],
         )
 
