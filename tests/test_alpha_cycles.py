@@ -81,3 +81,26 @@ def test_check_against_cycles_renders_the_alpha(tmp_path):
     assert proc.returncode == 0, proc.stderr
     check = json.loads(proc.stdout.strip().splitlines()[-1])["check_cycles"]
     assert check["rmse"] <= claims.limit("alpha.cycles.leaf_card.step")
+
+
+@pytest.mark.parametrize("target", [[], ["--target", "vertex", "--objects", "Floor"]])
+def test_other_rules_say_the_alpha_is_left_out(tmp_path, target):
+    """Under the per-object rule a bake of the leaf card treats the card as opaque and says so once
+    in the JSON's warnings, the camera target as well as the gather's."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from aov_addon.core.alpha import ALPHA_NEEDS_UNION
+    alpha_scenes.leaf_card()
+    bpy.context.scene["aov_delta"] = alpha_scenes.AO_DISTANCE
+    scene = tmp_path / "leaf.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene))
+    out = ["--save", str(tmp_path / "v.blend")] if target else ["--out", str(tmp_path / "a.exr")]
+    proc = subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(scene), *target, "--compensation",
+                           "objects", *out], cwd=Path(__file__).resolve().parents[1], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    warnings = json.loads(proc.stdout.strip().splitlines()[-1])["warnings"]
+    assert warnings.count(ALPHA_NEEDS_UNION) == 1

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..core import camera as camera_model
 from ..core import image_io
+from ..core.alpha import ALPHA_NEEDS_UNION
 from ..core.errors import BakeError
 from ..core.grading import grade
 from ..core.grading import report as grading_report
@@ -67,6 +68,8 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
             job = prepare_texture_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
     job.report["dropped_triangles"], job.warnings = dropped(soup)
     job.warnings += soup.warnings
+    if soup.alpha is not None and any(s.compensation != "union" for s in every):
+        job.warnings.append(ALPHA_NEEDS_UNION)   # every target bakes them opaque then
     if soup.alpha is not None:   # the triangles whose material's alpha masks them
         job.report["alpha_masked_triangles"] = int((soup.alpha.masked & soup.valid).sum())
         job.report["alpha_images"] = len(soup.alpha.images)
@@ -310,7 +313,7 @@ def _report(job: PreparedBake, stats: dict, target, settings: BakeSettings, seco
                    "compensation": settings.compensation, "lod": settings.lod})
     report.update(job.report)
     report.update(stats.get("report", {}))
-    report["warnings"] = job.warnings + list(stats.get("warnings", []))
+    report["warnings"] = list(dict.fromkeys(job.warnings + list(stats.get("warnings", []))))
     for name in ("out", "preview", "save"):
         if getattr(target, name, None) is not None:
             report[name] = str(getattr(target, name))
