@@ -68,9 +68,13 @@ CLAIMS: dict[str, Claim] = {
     "glsl.mpmath.linear": Claim("within 1.1e-5 (step) and 5.1e-5 (linear) of the reference", 1e-4, 5.1e-5,
                                 "tests/test_union.py::test_glsl_kernel_on_the_mpmath_cases"),
     # -- the bake on Blender's gpu module against the moderngl path (README › Blender's GPU module)
-    "gpu_path_camera": Claim("the camera bake is within 1e-4 of the moderngl path (3.6e-5 on the room)", 1e-4,
-                             3.6e-5, "tests/test_gpu_path.py::test_every_target_equals_the_moderngl_path"),
-    "gpu_path_vulkan": Claim("Blender's Vulkan backend gives what its OpenGL one does within 1e-5", 1e-5, 1.2e-7,
+    "gpu_path_camera": Claim("the camera bake equals the moderngl path bit for bit where both OR the masks with "
+                             "image atomics (asserted within 1e-5)", 1e-5, 0.0,
+                             "tests/test_gpu_path.py::test_every_target_equals_the_moderngl_path",
+                             "measured 0 (array_equal is asserted too); 1e-5 is the issue's bound between paths"),
+    "gpu_path_camera_gather": Claim("through the gather it is within 1e-4 of the moderngl path (3.6e-5 on the room)",
+                                    1e-4, 3.6e-5, "tests/test_gpu_path.py::test_every_target_equals_the_moderngl_path"),
+    "gpu_path_vulkan": Claim("Blender's Vulkan backend gives what its OpenGL one does on the same route within 1e-5", 1e-5, 1.2e-7,
                              "tests/test_e2e.py::test_the_wheel_free_zip_bakes_on_blenders_gpu_module",
                              "two Vulkan and OpenGL drivers of one Mesa; 1e-5 is the float32 room the "
                              "issue allows between paths, the measurement is a few ulps"),

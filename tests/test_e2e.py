@@ -388,17 +388,26 @@ def test_the_wheel_free_zip_bakes_on_blenders_gpu_module(installed, blender_root
                            ("texture", ["--delta", "1.0", "--target", "texture", "--objects", "Box", "--size", "32"])):
             pip_bake(WORK / f"pip_gpu_{name}.exr", scene, *args)
             expected = read_image(WORK / f"pip_gpu_{name}.exr")
-            images = {}
-            for backend in ("opengl", "vulkan"):  # Blender's GPU backends (Vulkan: Mesa's lavapipe)
-                out = WORK / f"gpu_{name}_{backend}.exr"
+            images, routes = {}, {}
+            # Blender's GPU backends (Vulkan: Mesa's lavapipe); the camera's union route is image
+            # atomics on OpenGL, the gather on Vulkan, so OpenGL also runs the gather to compare
+            runs = [("opengl", {}), ("vulkan", {})] + ([("opengl_gather", {"AOV_GPU_ATOMICS": "0"})]
+                                                       if name == "camera" else [])
+            for run, extra in runs:
+                backend = run.split("_")[0]
+                out = WORK / f"gpu_{name}_{run}.exr"
                 proc = in_root("blender", "-b", "--gpu-backend", backend, scene, "-c", "aov", "bake", *args,
-                               "--out", out, env=env)
+                               "--out", out, env={**env, **extra})
                 assert not python_errors(proc.stdout + proc.stderr), proc.stdout + proc.stderr
                 report = json.loads(proc.stdout.strip().splitlines()[-1])
                 assert report["gl_path"] == "gpu" and f"(Blender gpu module, {backend.upper()})" in report["gl_renderer"]
-                images[backend] = got = read_image(out)
-                assert got.shape == expected.shape and np.abs(got - expected).max() <= TOLERANCE, (name, backend)
-            assert np.abs(images["vulkan"] - images["opengl"]).max() <= claims.limit("gpu_path_vulkan"), name
+                routes[run] = report.get("union", {}).get("path")
+                images[run] = got = read_image(out)
+                assert got.shape == expected.shape and np.abs(got - expected).max() <= TOLERANCE, (name, run)
+            if name == "camera":
+                assert routes == {"opengl": "atomics", "vulkan": "gather", "opengl_gather": "gather"}, routes
+            same = images.get("opengl_gather", images["opengl"])
+            assert np.abs(images["vulkan"] - same).max() <= claims.limit("gpu_path_vulkan"), name
         vert_args = ["--delta", "1.0", "--target", "vertex", "--objects", "Floor,Box"]
         for backend in ("opengl", "vulkan"):
             proc = in_root("blender", "-b", "--gpu-backend", backend, scene, "-c", "aov", "bake", *vert_args,

@@ -128,30 +128,46 @@ def _attribute(path: Path, objects=tuple(MESHES.split(",")), name="AOV") -> np.n
 
 
 def test_every_target_equals_the_moderngl_path(tmp_path):
-    """Camera, vertex and texture bakes of the room on both paths: vertex and texture bit for bit
-    (the same gather), the camera within the claim (its moderngl pass ORs the union rule's masks
-    with image atomics, the gpu path runs its G-buffer's receivers through the gather; bench/
-    gl_paths.md: bit for bit where moderngl runs the same route). The JSON says which path ran."""
+    """Camera, vertex and texture bakes of the room on both paths, bit for bit: the gather is the
+    same, and the camera pass ORs the union rule's masks with image atomics on both (the gpu path's
+    depth clamp through the OpenGL library, its barrier a compute dispatch, its instances pulled
+    from a texture); the camera's bent normals too (the masks read back layer by layer). The JSON
+    says which path and which route ran. With AOV_GPU_ATOMICS=0 (a Blender without them) the gpu
+    path's camera runs its receivers through the gather, equal to moderngl on that route."""
     scene = _uv_room(tmp_path / "room_uv.blend")
     reports, images, attributes = {}, {}, {}
     for device in ("gpu", "moderngl"):
         cam = tmp_path / f"cam_{device}.exr"
         tex = tmp_path / f"tex_{device}.exr"
         saved = tmp_path / f"vertex_{device}.blend"
-        reports[device] = [_bake(scene, "--width", 160, "--height", 90, "--out", cam, device=device),
+        reports[device] = [_bake(scene, "--width", 160, "--height", 90, "--out", cam, "--bent-normals",
+                                 device=device),
                            _bake(scene, "--target", "texture", "--objects", "Floor", "--size", 128,
                                  "--out", tex, device=device),
                            _bake(scene, "--target", "vertex", "--objects", MESHES, "--save", saved, device=device)]
-        images[device] = (read_image(cam)[..., 0], read_image(tex)[..., 0])
+        images[device] = (read_image(cam)[..., 0], read_image(tex)[..., 0],
+                          read_image(tmp_path / f"cam_{device}_bent.exr"))
         attributes[device] = _attribute(saved)
     assert [r["gl_path"] for r in reports["gpu"]] == ["gpu"] * 3
     assert [r["gl_path"] for r in reports["moderngl"]] == ["moderngl"] * 3
     assert all("Blender gpu module" in r["gl_renderer"] for r in reports["gpu"])
+    assert reports["gpu"][0]["union"]["path"] == reports["moderngl"][0]["union"]["path"] == "atomics"
     camera = np.abs(images["gpu"][0] - images["moderngl"][0])
-    assert camera.max() <= claims.limit("gpu_path_camera") and camera.mean() < 1e-6
+    assert camera.max() <= claims.limit("gpu_path_camera")
+    assert np.array_equal(images["gpu"][0], images["moderngl"][0])
+    assert np.array_equal(images["gpu"][2], images["moderngl"][2])
     assert np.array_equal(images["gpu"][1], images["moderngl"][1])
     assert np.array_equal(attributes["gpu"], attributes["moderngl"])
     assert 0.3 < attributes["gpu"].mean() < 0.95      # a real bake, not all open
+    assert 0.3 < images["gpu"][0][images["gpu"][0] > 0].mean() < 0.99
+    # a gpu module without image atomics (a Vulkan backend, say): the camera's receivers go through
+    # the gather, within the routes' float32 rounding of the atomics (bench/gl_paths.md)
+    out = tmp_path / "cam_gather_gpu.exr"
+    report = _bake(scene, "--width", 160, "--height", 90, "--out", out, device="gpu",
+                   env={**os.environ, "AOV_GPU_ATOMICS": "0"})
+    assert report["union"]["path"] == "gather"
+    routes = np.abs(read_image(out)[..., 0] - images["moderngl"][0])
+    assert 0.0 < routes.max() <= claims.limit("gpu_path_camera_gather") and routes.mean() < 1e-6
 
 
 def test_without_moderngl_auto_runs_on_the_gpu_module(tmp_path):

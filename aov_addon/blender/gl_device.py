@@ -2,8 +2,9 @@
 
 - ``gpu``: the renderers on ``gpu_gl.GpuContext`` (Blender's GPU context: the UI's, or the one
   ``gpu.init()`` makes in background mode where it exists: Blender 5.2, pip bpy 5.3). No compiled wheels. It runs on
-  Blender's main thread, and the union rule's camera pass sends its G-buffer's receivers
-  through the gather (no image atomics there); the Per object and Sum rules' camera pass needs
+  Blender's main thread; the union rule's camera pass ORs its masks with image atomics on the
+  OpenGL backend, and elsewhere sends its G-buffer's receivers through the gather
+  (``gpu_gl._atomics_available``); the Per object and Sum rules' camera pass needs
   moderngl (their prism pass uses depth clamp and per-instance data).
 - ``moderngl``: ``core.gl_context.create_context`` on a thread of the bake's own (Blender 4.2–4.5,
   pip ``bpy`` 4.5; the faster camera pass, with image atomics).

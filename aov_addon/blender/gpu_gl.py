@@ -1,17 +1,22 @@
 """A moderngl-shaped GL context over Blender's ``gpu`` module: the bake's renderers run on it
-unchanged (the gather, the texel G-buffer, the camera pass's G-buffer), on Blender's own GPU
-context, with no compiled wheels.
+unchanged (the gather, the texel G-buffer, the camera pass), on Blender's own GPU context, with no
+compiled wheels.
 
 Only what those renderers call exists here (programs, vertex buffers, float and integer textures,
-framebuffers, depth test, the two blend modes they use, scissor); anything else raises
+texture arrays, framebuffers, depth test, the two blend modes they use, scissor); anything else raises
 ``GpuPathUnsupported`` with the reason. What the gpu module lacks, and how each use is met:
 
 - No integer texture uploads (``GPUTexture`` takes only FLOAT buffers): an integer table's bits
   are uploaded as an RGBA32F texture and copied into the integer texture by a draw that reads
   them back as ints (``floatBitsToInt``); bits, NaN patterns included, survive both steps.
-- No image atomics with memory barriers, no depth clamp, no per-instance attributes: the camera
-  pass sees ``version_code`` 410 and sends its G-buffer's receivers through the gather, as it
-  does on GL 4.1 (``camera_pass.UNION_ATOMICS_GL``); its prism pass is not available here.
+- No per-instance attributes: a per-instance buffer's rows go up as a float texture and the vertex
+  stage reads its instance's from there (``pull_instances``; the bits unchanged). No memory
+  barrier call: Blender issues one after each compute dispatch, so a trivial one is dispatched.
+  No depth clamp: it comes from the OpenGL library (ctypes; Blender's OpenGL state manager never
+  sets it). Images for the union rule's atomics are declared like samplers. Where that all runs
+  (tried once, ``_atomics_available``: the OpenGL backend) the camera pass sees ``version_code``
+  430 and ORs its masks as on moderngl, bit for bit; elsewhere (Vulkan, Metal) 410, and its
+  G-buffer's receivers go through the gather, as on GL 4.1 (``camera_pass.UNION_ATOMICS_GL``).
 - Integer textures read back wrongly, Blender 4.x's Buffers report strides that are not their
   memory's order, and Vulkan copies whole texels into a read's buffer: every read goes through a
   framebuffer's ``read_color`` of all channels (integers: drawn out as float bits first) and
@@ -38,6 +43,7 @@ TYPES = {"float": "FLOAT", "vec2": "VEC2", "vec3": "VEC3", "vec4": "VEC4", "mat3
          "uint": "UINT", "uvec2": "UVEC2", "uvec3": "UVEC3", "uvec4": "UVEC4", "bool": "BOOL"}
 SAMPLERS = {"sampler2D": "FLOAT_2D", "isampler2D": "INT_2D", "usampler2D": "UINT_2D",
             "sampler2DArray": "FLOAT_2D_ARRAY", "usampler2DArray": "UINT_2D_ARRAY"}
+IMAGES = {"uimage2DArray": "UINT_2D_ARRAY", "uimage2D": "UINT_2D", "iimage2D": "INT_2D", "image2D": "FLOAT_2D"}
 INTERPOLATION = {"smooth": "smooth", "flat": "flat", "noperspective": "no_perspective"}
 FORMATS = {("f4", 1): "R32F", ("f4", 2): "RG32F", ("f4", 4): "RGBA32F", ("i4", 1): "R32I",
            ("i4", 2): "RG32I", ("i4", 4): "RGBA32I", ("u4", 1): "R32UI", ("u4", 2): "RG32UI",
@@ -49,20 +55,31 @@ class GpuPathUnsupported(AOVError, RuntimeError):
     """What a bake asked of the gpu module that it cannot do (the moderngl path can)."""
 
 
-def create_shader(name: str, vertex: str, fragment: str):
+def create_shader(name: str, vertex: str, fragment: str, pulled: tuple = ()):
     """A GPUShader from two sources (``shader_source.load``; any #version is dropped) whose
-    interface is declared in the GLSL. Returns (shader, the vertex stage's declarations, the
-    fragment stage's)."""
+    interface is declared in the GLSL. ``pulled``: per-instance attributes ((name, first float,
+    count) of ``instance_layout``) read from the ``aov_instances`` texture instead of vertex
+    inputs (``pull_instances``). Returns (shader, the vertex stage's declarations, the fragment
+    stage's)."""
     vbody, vdecl = shader_source.split_interface(vertex)
     fbody, fdecl = shader_source.split_interface(fragment)
+    if pulled:
+        vbody = pull_instances(vbody, pulled, {d.name: d.type for d in vdecl if d.kind == "in"})
+        vdecl = [d for d in vdecl if not (d.kind == "in" and d.name in {p[0] for p in pulled})] + list(PULL_DECLARATIONS)
     info = gpu.types.GPUShaderCreateInfo()
-    samplers, constants = [], set()
+    samplers, constants, images = [], set(), []
     for d in vdecl + fdecl:
         if d.kind == "sampler" and d.name not in samplers:
             if d.type not in SAMPLERS:
                 raise shader_source.ShaderSourceError(f"{name}: sampler type {d.type} not handled")
             info.sampler(len(samplers), SAMPLERS[d.type], d.name)
             samplers.append(d.name)
+        elif d.kind == "image" and d.name not in images:
+            if d.type not in IMAGES:
+                raise shader_source.ShaderSourceError(f"{name}: image type {d.type} not handled")
+            info.image(len(images), d.interpolation.upper(), IMAGES[d.type], d.name,
+                       qualifiers={"READ", "WRITE", "NO_RESTRICT"})
+            images.append(d.name)
         elif d.kind == "uniform" and d.name not in constants:
             info.push_constant(TYPES[d.type], d.name, d.size)
             constants.add(d.name)
@@ -80,6 +97,35 @@ def create_shader(name: str, vertex: str, fragment: str):
     info.vertex_source(vbody)
     info.fragment_source(fbody)
     return gpu.shader.create_from_info(info), vdecl, fdecl
+
+
+# the texture and the push constant a vertex stage with pulled instance attributes reads
+PULL_DECLARATIONS = (shader_source.Declaration("sampler", "sampler2D", "aov_instances"),
+                     shader_source.Declaration("uniform", "int", "aov_instances_per_row"))
+_MAIN = re.compile(r"void\s+main\s*\(\s*\)\s*\{")
+
+
+def pull_instances(body: str, pulled: tuple, types: dict) -> str:
+    """The vertex stage ``body`` with its per-instance attributes ``pulled`` ((name, first float,
+    count)) made globals that main() first reads from the RGBA32F texture ``aov_instances``:
+    instance i is ``texels`` texels from column texels·(i mod per row) of row i div per row, its
+    floats in the layout's order (Blender's gpu module has no per-instance vertex attributes)."""
+    floats = max(first + count for _name, first, count in pulled)
+    texels = -(-floats // 4)
+    lines = [f"{types[name]} {name};" for name, _first, _count in pulled]
+    lines += ["void aov_pull_instance() {",
+              "    int row = gl_InstanceID / aov_instances_per_row;",
+              f"    int x = (gl_InstanceID - row * aov_instances_per_row) * {texels};"]
+    lines += [f"    vec4 t{k} = texelFetch(aov_instances, ivec2(x + {k}, row), 0);" for k in range(texels)]
+    for name, first, count in pulled:
+        parts = ", ".join(f"t{(first + j) // 4}.{'xyzw'[(first + j) % 4]}" for j in range(count))
+        lines.append(f"    {name} = {types[name]}({parts});")
+    lines.append("}")
+    found = _MAIN.search(body)
+    if found is None:
+        raise shader_source.ShaderSourceError("no main() in the vertex stage")
+    return (body[:found.start()] + "\n".join(lines) + "\n" + found.group(0) + "\n    aov_pull_instance();"
+            + body[found.end():])
 
 
 def float_buffer(values) -> "gpu.types.Buffer":
@@ -121,13 +167,28 @@ class _Uniform:
 
 
 class Program:
-    """A GPUShader and the values of its uniforms (applied when a vertex array draws)."""
+    """The uniforms' values of a pair of sources, and their GPUShaders, compiled when first drawn:
+    one as declared, one per layout of pulled instance attributes (``pull_instances``)."""
 
     def __init__(self, vertex: str, fragment: str, name: str = "aov"):
-        self.shader, vdecl, fdecl = create_shader(name, vertex, fragment)
-        self._declared = {d.name: d for d in vdecl + fdecl if d.kind in ("uniform", "sampler")}
+        self._sources, self._name = (vertex, fragment), name
+        _body, vdecl = shader_source.split_interface(vertex)
+        _body, fdecl = shader_source.split_interface(fragment)
+        self._declared = {d.name: d for d in vdecl + fdecl if d.kind in ("uniform", "sampler", "image")}
+        self._declared.update({d.name: d for d in PULL_DECLARATIONS})
         self.inputs = [d for d in vdecl if d.kind == "in"]
         self.values: dict = {}
+        self._shaders: dict = {}
+
+    @property
+    def shader(self):
+        return self.variant(())
+
+    def variant(self, pulled: tuple):
+        """The GPUShader whose instance attributes ``pulled`` are read from a texture (() none)."""
+        if pulled not in self._shaders:  # Blender compiles slowly: once per program and layout
+            self._shaders[pulled] = create_shader(self._name, *self._sources, pulled)[0]
+        return self._shaders[pulled]
 
     def __getitem__(self, name: str) -> _Uniform:
         if name not in self._declared:
@@ -137,16 +198,23 @@ class Program:
     def get(self, name: str, default=None):
         return self[name] if name in self._declared else default
 
-    def apply(self, units: dict) -> None:
-        """Bind the shader and set every uniform given a value (samplers: the texture on their unit)."""
-        shader = self.shader
+    def apply(self, units: dict, images: dict | None = None, pulled: tuple = (), extra: dict | None = None):
+        """Bind the shader of ``pulled`` and set every uniform given a value (samplers: the
+        texture on their unit; images: the texture bound to their image unit), then ``extra``'s
+        (name: value, a texture for a sampler); returns the shader."""
+        shader = self.variant(pulled)
         shader.bind()
-        for name, value in self.values.items():
+        for name, value in {**self.values, **(extra or {})}.items():
             d = self._declared[name]
             if d.kind == "sampler":
-                if value not in units:
+                texture = value if isinstance(value, (Texture, _Bound)) else units.get(value)
+                if texture is None:
                     raise GpuPathUnsupported(f"no texture on unit {value} for sampler {name}")
-                shader.uniform_sampler(name, units[value].gpu)
+                shader.uniform_sampler(name, texture.gpu)
+            elif d.kind == "image":
+                if images is None or value not in images:
+                    raise GpuPathUnsupported(f"no texture on image unit {value} for image {name}")
+                shader.image(name, images[value].gpu)
             elif d.size:
                 values = np.asarray(value, dtype=np.float32).reshape(-1)
                 shader.uniform_vector_float(shader.uniform_from_name(name), float_buffer(values), 1, len(values))
@@ -154,9 +222,10 @@ class Program:
                 shader.uniform_int(name, value if np.ndim(value) == 0 else tuple(int(v) for v in value))
             else:
                 shader.uniform_float(name, float(value) if np.ndim(value) == 0 else tuple(float(v) for v in value))
+        return shader
 
     def release(self) -> None:
-        self.shader = None
+        self._shaders.clear()
 
 
 class Buffer:
@@ -164,33 +233,55 @@ class Buffer:
 
     def __init__(self, data: bytes):
         self.data = bytes(data)
+        self.instances = None  # (texture, per row) of its rows as per-instance data, once drawn so
 
     def release(self) -> None:
         self.data = b""
+        self.instances = None
 
 
 _LAYOUT = re.compile(r"^(\d+)([fx])(4)?$")
 
 
-def _parse_layout(layout: str) -> list:
-    """[(components, is_padding)] of a moderngl layout of 4-byte floats ('3f 3f 1f', '2f 5x4')."""
+def _parse_layout(layout: str) -> tuple:
+    """([(components, is_padding)], per instance) of a moderngl layout of 4-byte floats ('3f 3f 1f',
+    '2f 5x4', '3f 3f 3f 1f/i')."""
+    instanced = layout.endswith("/i")
     out = []
-    for part in layout.split():
+    for part in layout[:-2].split() if instanced else layout.split():
         found = _LAYOUT.match(part)
         if not found:
             raise GpuPathUnsupported(f"vertex layout {layout!r}: only float attributes (and padding) "
-                                     "are drawn on Blender's gpu module (per-instance data is not)")
+                                     "are drawn on Blender's gpu module")
         count, kind = int(found.group(1)), found.group(2)
-        out.append((count if kind == "f" else int(found.group(1)), kind == "x"))
-    return out
+        out.append((count, kind == "x"))
+    return out, instanced
+
+
+INSTANCE_TEXELS_PER_ROW = 4096
+
+
+def instance_texture(data: np.ndarray):
+    """(GPUTexture, instances per row) holding instance rows data (n, floats) float32 for
+    ``pull_instances``: each instance ceil(floats / 4) RGBA32F texels, bits unchanged."""
+    n, floats = data.shape
+    texels = -(-floats // 4)
+    per_row = max(1, min(max(1, n), INSTANCE_TEXELS_PER_ROW // texels))
+    rows = max(1, -(-n // per_row))
+    padded = np.zeros((rows * per_row, texels * 4), dtype=np.float32)
+    padded[:n, :floats] = data
+    return _gpu_texture((per_row * texels, rows), "RGBA32F", float_buffer(padded)), per_row
 
 
 class VertexArray:
-    """A batch of TRIS from one interleaved float buffer (or no buffer: a full-screen triangle)."""
+    """A batch of TRIS from one interleaved float buffer (or no buffer: a full-screen triangle);
+    a per-instance buffer ('/i') with an index buffer draws the indexed triangles once per
+    instance, the instance data pulled from a texture (``pull_instances``)."""
 
-    def __init__(self, ctx: "GpuContext", program: Program, content: list):
+    def __init__(self, ctx: "GpuContext", program: Program, content: list, index_buffer=None):
         self._ctx, self.program = ctx, program
         self.fullscreen = not content
+        self.pulled, self._instances = (), None
         if not content:
             fmt = gpu.types.GPUVertFormat()
             fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
@@ -201,19 +292,26 @@ class VertexArray:
         if len(content) != 1:
             raise GpuPathUnsupported("one vertex buffer per vertex array on Blender's gpu module")
         buffer, layout, *names = content[0]
-        parts = _parse_layout(layout)
+        parts, instanced = _parse_layout(layout)
+        if instanced != (index_buffer is not None):
+            raise GpuPathUnsupported("on Blender's gpu module an index buffer goes with per-instance data")
         stride = sum(count for count, _pad in parts)
         data = np.frombuffer(buffer.data, dtype=np.float32).reshape(-1, stride)
         declared = {d.name for d in program.inputs}
-        fmt, columns, at = gpu.types.GPUVertFormat(), [], 0
+        columns, at = [], 0
         names = iter(names)
         for count, pad in parts:
             if not pad:
                 name = next(names)
                 if name in declared:
-                    fmt.attr_add(id=name, comp_type="F32", len=count, fetch_mode="FLOAT")
                     columns.append((name, at, count))
             at += count
+        if instanced:
+            self._indexed_instances(buffer, data, columns, index_buffer)
+            return
+        fmt = gpu.types.GPUVertFormat()
+        for name, _start, count in columns:
+            fmt.attr_add(id=name, comp_type="F32", len=count, fetch_mode="FLOAT")
         self.vertices = len(data)
         vbo = gpu.types.GPUVertBuf(fmt, max(1, len(data)))
         for name, start, count in columns:
@@ -221,14 +319,44 @@ class VertexArray:
             vbo.attr_fill(name, column if count > 1 else column.reshape(-1))
         self._batch = gpu.types.GPUBatch(type="TRIS", buf=vbo)
 
+    def _indexed_instances(self, buffer: "Buffer", data: np.ndarray, columns: list, index_buffer) -> None:
+        """The batch of the index buffer's triangles (gl_VertexID: the index), its instances' data
+        a texture made once per buffer (a kept buffer keeps it)."""
+        indices = np.frombuffer(index_buffer.data, dtype=np.uint32)
+        fmt = gpu.types.GPUVertFormat()
+        fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
+        vbo = gpu.types.GPUVertBuf(fmt, int(indices.max()) + 1)
+        vbo.attr_fill("aov_unused", [0.0] * (int(indices.max()) + 1))
+        elements = gpu.types.GPUIndexBuf(type="TRIS", seq=[tuple(t) for t in indices.reshape(-1, 3).tolist()])
+        self._batch = gpu.types.GPUBatch(type="TRIS", buf=vbo, elem=elements)
+        self.pulled = tuple(columns)
+        if buffer.instances is None:
+            buffer.instances = instance_texture(data)
+        self._instances = buffer.instances
+        self.vertices = len(data)
+
     def render(self, mode=None, vertices: int | None = None, instances: int = 1) -> None:
-        if instances != 1:
-            raise GpuPathUnsupported("instanced draws are not available on Blender's gpu module path")
-        if self.vertices:
+        if self._instances is None and instances != 1:
+            raise GpuPathUnsupported("instanced draws need per-instance data on Blender's gpu module path")
+        if not self.vertices:
+            return
+        if self._instances is None:
             self._ctx.draw(self.program, self._batch, self.fullscreen)
+            return
+        texture, per_row = self._instances
+        self._ctx.draw(self.program, self._batch, instances=min(int(instances), self.vertices), pulled=self.pulled,
+                       extra={"aov_instances": _Bound(texture), "aov_instances_per_row": per_row})
 
     def release(self) -> None:
         self._batch = None
+        self._instances = None
+
+
+class _Bound:
+    """A bare GPUTexture given to a sampler (``Program.apply``'s extra values)."""
+
+    def __init__(self, texture):
+        self.gpu = texture
 
 
 class Texture:
@@ -251,6 +379,36 @@ class Texture:
         with fbo.bind():
             data = fbo.read_color(0, 0, w, h, self.components, 0, "FLOAT")
         return buffer_array(data).reshape(h, w, -1).tobytes()
+
+    def release(self) -> None:
+        self.gpu = None
+
+
+class TextureArray:
+    """A layered R32UI GPUTexture: the union rule's ray masks (moderngl's ``texture_array``):
+    cleared to zero, bound to an image unit for the prisms' atomics, read as a sampler by the
+    resolve, read back layer by layer (bent normals)."""
+
+    def __init__(self, ctx: "GpuContext", size: tuple):
+        self._ctx = ctx
+        self.size = tuple(int(v) for v in size)
+        self.gpu = gpu.types.GPUTexture(self.size[:2], layers=self.size[2], format="R32UI")
+        self.components, self.dtype, self.filter = 1, "u4", None
+
+    def write(self, data: bytes, viewport=None) -> None:
+        if any(data):
+            raise GpuPathUnsupported("a texture array is only ever cleared on Blender's gpu module")
+        self.gpu.clear(format="UINT", value=(0,))
+
+    def bind_to_image(self, unit: int, read: bool = True, write: bool = True) -> None:
+        self._ctx.images[unit] = self
+
+    def use(self, location: int = 0) -> None:
+        self._ctx.units[location] = self
+
+    def read(self) -> bytes:
+        """Every layer's texels (layers, rows bottom to top, columns) as uint32 bytes."""
+        return self._ctx.read_layers(self)
 
     def release(self) -> None:
         self.gpu = None
@@ -296,8 +454,7 @@ class GpuContext:
     DEPTH_TEST, CULL_FACE, BLEND = 1, 2, 4
     ZERO, ONE, SRC_COLOR = "zero", "one", "src_color"
     FUNC_ADD = "add"
-    # below camera_pass.UNION_ATOMICS_GL: the union rule's camera pass runs through the gather
-    version_code = 410
+    ATOMICS_GL, NO_ATOMICS_GL = 430, 410  # about camera_pass.UNION_ATOMICS_GL
 
     def __init__(self):
         self.units: dict = {}
@@ -310,6 +467,19 @@ class GpuContext:
         self.front_face = "ccw"
         self._programs: dict = {}
         self._fullscreen = None
+        self.images: dict = {}
+        self._clamp = False
+        self._atomics = None
+        self._barrier = None
+
+    @property
+    def version_code(self) -> int:
+        """430 where the union rule's camera pass can OR its masks with image atomics here (GL
+        features the gpu module lacks come from the GL library: ``gl_library``), 410 elsewhere:
+        that pass then runs its receivers through the gather."""
+        if self._atomics is None:
+            self._atomics = _atomics_available(self)
+        return self.ATOMICS_GL if self._atomics else self.NO_ATOMICS_GL
 
     @property
     def info(self) -> dict:
@@ -325,16 +495,27 @@ class GpuContext:
     def disable(self, flags: int) -> None:
         self._flags &= ~flags
 
-    def enable_direct(self, _name) -> None:
-        raise GpuPathUnsupported("depth clamp is not available on Blender's gpu module")
+    def enable_direct(self, name) -> None:
+        if name != GL_DEPTH_CLAMP or self.version_code < self.ATOMICS_GL:
+            raise GpuPathUnsupported("depth clamp is not available on Blender's gpu module here")
+        self._clamp = True
 
-    disable_direct = enable_direct
+    def disable_direct(self, name) -> None:
+        self._clamp = False
 
     def memory_barrier(self, *_args) -> None:
-        raise GpuPathUnsupported("memory barriers are not available on Blender's gpu module")
+        """The image atomics' writes made visible to the draws after: the gpu module issues a
+        barrier (texture fetch, image access) after each compute dispatch, so one is dispatched."""
+        if self.version_code < self.ATOMICS_GL:
+            raise GpuPathUnsupported("memory barriers are not available on Blender's gpu module here")
+        if self._barrier is None:
+            self._barrier = _compute_shader("void main() {}")
+        gpu.compute.dispatch(self._barrier, 1, 1, 1)
 
-    def texture_array(self, *_args, **_kwargs):
-        raise GpuPathUnsupported("the union rule's image atomics are not available on Blender's gpu module")
+    def texture_array(self, size: tuple, components: int = 1, dtype: str = "u4") -> TextureArray:
+        if (components, dtype) != (1, "u4") or self.version_code < self.ATOMICS_GL:
+            raise GpuPathUnsupported("the union rule's image atomics are not available on Blender's gpu module here")
+        return TextureArray(self, size)
 
     def program(self, vertex_shader: str, fragment_shader: str) -> Program:
         key = (vertex_shader, fragment_shader)
@@ -346,9 +527,7 @@ class GpuContext:
         return Buffer(data)
 
     def vertex_array(self, program: Program, content: list, index_buffer=None, **_kwargs) -> VertexArray:
-        if index_buffer is not None:
-            raise GpuPathUnsupported("indexed draws are not used on Blender's gpu module path")
-        return VertexArray(self, program, content)
+        return VertexArray(self, program, content, index_buffer)
 
     def texture(self, size: tuple, components: int, data: bytes | None = None, dtype: str = "f4") -> Texture:
         fmt = FORMATS.get((dtype, components))
@@ -383,9 +562,11 @@ class GpuContext:
     def release(self) -> None:
         self._programs.clear()
         self.units.clear()
+        self.images.clear()
 
     # -- drawing -----------------------------------------------------------------------------
-    def draw(self, program: Program, batch, fullscreen: bool = False) -> None:
+    def draw(self, program: Program, batch, fullscreen: bool = False, instances: int | None = None,
+             pulled: tuple = (), extra: dict | None = None) -> None:
         """Draw ``batch`` with ``program`` into the current framebuffer under moderngl's state.
         A full-screen triangle limited by a scissor is drawn into a viewport of the scissor's
         rectangle instead (the same fragments: gl_FragCoord is in framebuffer pixels), so that
@@ -413,8 +594,18 @@ class GpuContext:
                 gpu.state.depth_mask_set(bool(depth and fbo.depth_mask and fbo.depth is not None))
                 gpu.state.blend_set(self._blend() if self._flags & self.BLEND else "NONE")
                 gpu.state.face_culling_set(self.cull_face.upper() if self._flags & self.CULL_FACE else "NONE")
-                program.apply(self.units)
-                batch.draw(program.shader)
+                shader = program.apply(self.units, self.images, pulled, extra)
+                clamp = self._clamp
+                if clamp:
+                    gl_library().glEnable(GL_DEPTH_CLAMP)
+                try:
+                    if instances is None:
+                        batch.draw(shader)
+                    else:
+                        batch.draw_instanced(shader, instance_start=0, instance_count=int(instances))
+                finally:
+                    if clamp:
+                        gl_library().glDisable(GL_DEPTH_CLAMP)
             finally:
                 gpu.state.scissor_test_set(False)
                 gpu.state.face_culling_set("NONE")
@@ -443,6 +634,19 @@ class GpuContext:
         data = np.frombuffer(target.read(), dtype=np.float32).reshape(h, w, 4)[:, :, :c]
         return np.ascontiguousarray(data).tobytes()
 
+    def read_layers(self, source: TextureArray) -> bytes:
+        """A layered R32UI texture's texels, layer by layer: each drawn out as float bits."""
+        w, h, layers = source.size
+        target = Texture(self, gpu.types.GPUTexture((w, h), format="RGBA32F"), (w, h), 4, "f4")
+        out = []
+        for layer in range(layers):
+            fragment = ("uniform usampler2DArray values;\nlayout(location = 0) out vec4 bits;\n"
+                        "void main() { bits = vec4(uintBitsToFloat(texelFetch(values, ivec3(ivec2(gl_FragCoord.xy), "
+                        f"{layer}), 0).x)); }}\n")
+            self._draw_once(fragment, "values", source, target)
+            out.append(np.frombuffer(target.read(), dtype=np.float32).reshape(h, w, 4)[:, :, 0])
+        return np.ascontiguousarray(np.stack(out)).view(np.uint32).tobytes()
+
     def _draw_once(self, fragment: str, sampler: str, source: Texture, target: Texture) -> None:
         """One full-screen draw of ``fragment`` reading ``source`` through ``sampler`` into ``target``."""
         program = self.program(shader_source.load("fullscreen.vert"), fragment)
@@ -450,8 +654,7 @@ class GpuContext:
         fbo = Framebuffer(self, [target], None)
         with fbo.gpu.bind():
             gpu.state.viewport_set(0, 0, *target.size)
-            program.apply({-1: source})
-            self._fullscreen_batch().draw(program.shader)
+            self._fullscreen_batch().draw(program.apply({-1: source}))
 
     def _fullscreen_batch(self):
         if self._fullscreen is None:
@@ -479,3 +682,96 @@ def _gpu_texture(size: tuple, fmt: str, data):
     if data is None:
         return gpu.types.GPUTexture(size, format=fmt)
     return gpu.types.GPUTexture(size, format=fmt, data=data)
+
+
+GL_DEPTH_CLAMP = 0x864F
+_GL = []
+
+
+def gl_library():
+    """The process's OpenGL library (ctypes), for the one state the gpu module does not set,
+    depth clamp (Blender's OpenGL state manager never touches it, so it is enabled around a draw
+    and disabled after); None where Blender draws with another backend or none is found."""
+    if not _GL:
+        _GL.append(_load_gl() if gpu.platform.backend_type_get() == "OPENGL" else None)
+    return _GL[0]
+
+
+def _load_gl():
+    import ctypes
+    import ctypes.util
+    import sys
+    names = {"win32": ["opengl32"], "darwin": ["/System/Library/Frameworks/OpenGL.framework/OpenGL"]}.get(
+        sys.platform, ["libOpenGL.so.0", "libGL.so.1", ctypes.util.find_library("GL")])
+    for name in names:
+        try:
+            lib = ctypes.WinDLL(name) if sys.platform == "win32" else ctypes.CDLL(name)
+            lib.glEnable.argtypes = lib.glDisable.argtypes = [ctypes.c_uint]
+            return lib
+        except (OSError, AttributeError, TypeError):
+            continue
+    return None
+
+
+def _compute_shader(source: str):
+    info = gpu.types.GPUShaderCreateInfo()
+    info.local_group_size(1, 1, 1)
+    info.compute_source(source)
+    return gpu.shader.create_from_info(info)
+
+
+PROBE_VERTEX = """in float probe_corner;
+in float probe_bit;
+flat out int f_bit;
+void main() {
+    f_bit = int(probe_bit);
+    gl_Position = vec4(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0, 0.5, 1.0);
+}
+"""
+PROBE_FRAGMENT = """layout(early_fragment_tests) in;
+layout(r32ui) uniform coherent uimage2DArray probe;
+flat in int f_bit;
+layout(location = 0) out vec4 color;
+void main() { imageAtomicOr(probe, ivec3(0, 0, 1), uint(f_bit)); color = vec4(1.0); }
+"""
+
+
+def _atomics_available(ctx: "GpuContext") -> bool:
+    """Whether the union rule's camera pass can run here, tried on one pixel: two instances (data
+    pulled from a texture, an indexed triangle) OR their bits into layer 1 of a texture array with
+    image atomics under depth clamp, a barrier (``gpu.compute``), the layers read back: 1 | 2.
+    Needs ``GPUShaderCreateInfo.image``, ``gpu.compute`` and the OpenGL library (so, Blender's
+    OpenGL backend). ``AOV_GPU_ATOMICS=0`` says no (the gather route)."""
+    import os
+    if os.environ.get("AOV_GPU_ATOMICS", "1") == "0":
+        return False
+    if not (hasattr(gpu, "compute") and hasattr(gpu.types.GPUShaderCreateInfo, "image")) or gl_library() is None:
+        return False
+    ctx._atomics = True  # for the probe's own calls
+    made = []
+    try:
+        masks = ctx.texture_array((1, 1, 2))
+        target = ctx.texture((1, 1), 1)
+        fbo = ctx.framebuffer([target])
+        made += [masks, target, fbo]
+        masks.write(bytes(8))
+        masks.bind_to_image(0)
+        program = ctx.program(PROBE_VERTEX, PROBE_FRAGMENT)
+        program["probe"].value = 0
+        vbo = ctx.buffer(np.array([[0.0, 1.0], [0.0, 2.0]], dtype=np.float32).tobytes())
+        ibo = ctx.buffer(np.array([0, 1, 2], dtype=np.uint32).tobytes())
+        vao = ctx.vertex_array(program, [(vbo, "1f 1f/i", "probe_corner", "probe_bit")], index_buffer=ibo)
+        fbo.use()
+        ctx.enable_direct(GL_DEPTH_CLAMP)
+        vao.render(ctx.TRIANGLES, vertices=3, instances=2)
+        ctx.disable_direct(GL_DEPTH_CLAMP)
+        ctx.memory_barrier()
+        bits = np.frombuffer(masks.read(), dtype=np.uint32)
+        return bits.tolist() == [0, 3]
+    except Exception:  # noqa: BLE001 - any failure to run it means the gather route
+        return False
+    finally:
+        ctx._clamp = False
+        ctx.images.clear()
+        for obj in made:
+            obj.release()

@@ -72,13 +72,17 @@ _DECL = re.compile(
     r"(?P<qualifier>(?:(?:flat|smooth|noperspective)\s+)?(?:in|out)|uniform)\s+"
     r"(?P<type>\w+)\s+(?P<name>\w+)\s*(?:\[\s*(?P<size>\w+)\s*\])?\s*;\s*(?://.*)?$")
 _DIRECTIVE = re.compile(r"^\s*#\s*(\w+)\s*(.*?)\s*(?://.*)?$")
+# an image for load/store and atomics: its format, memory qualifiers, type and name
+_IMAGE = re.compile(
+    r"^\s*layout\s*\(\s*(?P<format>\w+)\s*\)\s*uniform\s+(?:(?:coherent|volatile|restrict)\s+)*"
+    r"(?P<type>[iu]?image\w+)\s+(?P<name>\w+)\s*;\s*(?://.*)?$")
 
 
 @dataclass(frozen=True)
 class Declaration:
-    """kind: 'in', 'out', 'uniform' or 'sampler'; interpolation: 'smooth', 'flat' or
-    'noperspective' for ins and outs; location: a fragment output's layout location or None;
-    size: an array's length (0 for none)."""
+    """kind: 'in', 'out', 'uniform', 'sampler' or 'image'; interpolation: 'smooth', 'flat' or
+    'noperspective' for ins and outs, an image's format ('r32ui'); location: a fragment output's
+    layout location or None; size: an array's length (0 for none)."""
 
     kind: str
     type: str
@@ -127,6 +131,11 @@ def split_interface(source: str) -> tuple[str, list[Declaration]]:
             elif active and word == "undef":
                 defined.pop(rest.split()[0], None)
             body.append(line)
+            continue
+        image = _IMAGE.match(line)
+        if image:
+            if active:
+                decls.append(Declaration("image", image.group("type"), image.group("name"), image.group("format")))
             continue
         found = _DECL.match(line)
         if not found:
