@@ -433,5 +433,18 @@ def main(argv=None) -> int:
         for signum, handler in previous.items():
             # None: a handler Python did not install (Blender's own); the default is what is left
             signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+    _flush_native_output()
     print(json.dumps(report, allow_nan=False))
     return 0
+
+
+def _flush_native_output() -> None:
+    """Flush C stdio's buffers, so that what Blender printed (a shader compiler's note) comes
+    before the report, which must be the last line."""
+    sys.stdout.flush()
+    if os.name == "posix":
+        import ctypes
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):
+            pass

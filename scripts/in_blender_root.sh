@@ -30,5 +30,6 @@ for extra in ${AOV_BIND:-}; do bind "$extra"; done
 status=0
 chroot "$ROOT" env -i ${AOV_BLENDER_SUITE:+AOV_BLENDER_SUITE=$AOV_BLENDER_SUITE} HOME=${AOV_HOME:-/root} PATH=/usr/local/bin:/usr/bin:/bin LANG=C.UTF-8 \
     ${DISPLAY:+DISPLAY=$DISPLAY} ${AOV_GL_BACKEND:+AOV_GL_BACKEND=$AOV_GL_BACKEND} \
+    ${AOV_GPU_ATOMICS:+AOV_GPU_ATOMICS=$AOV_GPU_ATOMICS} \
     sh -c 'cd "$0" && exec "$@"' "$PWD" "$@" || status=$?
 exit $status
