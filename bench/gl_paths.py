@@ -5,8 +5,10 @@
 Runs in a Python whose bpy has ``gpu.init()`` (pip bpy 5.x: ``.venv313``). Each path runs in a
 process of its own (one process cannot hold Blender's GPU context and a standalone moderngl one on
 the same thread): the scene is loaded, the job prepared once, baked once to compile the shaders,
-then RUNS times; the median is reported. Cases: Sibenik 320×180 camera (needs ../shared/scenes), the
-room's every-vertex bake and its floor texture at 256² (sample_blends/room.blend).
+then RUNS times; the median is reported. Cases: Sibenik 320×180 camera (needs ../shared/scenes) on
+both union routes (image atomics, the default on both paths where they run; the gather, where a
+gpu module has none: ``AOV_GPU_ATOMICS=0``), the room's every-vertex bake and its floor texture at
+256² (sample_blends/room.blend).
 """
 from __future__ import annotations
 
@@ -53,11 +55,14 @@ def one_path(case: str, path: str) -> dict:
     from aov_addon.core.steps import drive
     target = _scene(case)
     settings = KernelOptions().settings(jobs.scene_delta(bpy.context.scene))
-    if path == "gpu":
+    if path.startswith("gpu"):
         assert not gl_device.gpu_module_reason()
-    if path == "moderngl_gather":  # moderngl without image atomics: the gpu path's camera route
+    if path == "moderngl_gather":  # moderngl without image atomics: the camera's gather route
         from aov_addon.core.camera_pass import CameraPassRenderer
         CameraPassRenderer.image_atomics = property(lambda self: False)
+    if path == "gpu_gather":  # a gpu module without image atomics (Vulkan, Metal)
+        import os
+        os.environ["AOV_GPU_ATOMICS"] = "0"
     ctx = gl_device.create(path.split("_")[0])
     job = jobs.prepare(bpy.context, target, settings)
     seconds, result = [], None
@@ -87,28 +92,33 @@ def main() -> int:
             print(f"{case}: skipped (no ../shared/scenes)")
             continue
         got = {}
-        for path in ("gpu", "moderngl") + (("moderngl_gather",) if "camera" in case else ()):
+        routes = (("atomics", "gpu", "moderngl"), ("gather", "gpu_gather", "moderngl_gather")) \
+            if "camera" in case else (("", "gpu", "moderngl"),)
+        for path in [p for _route, *pair in routes for p in pair]:
             out = subprocess.run([sys.executable, __file__, "--one", case, path], capture_output=True,
                                  text=True, check=True)
             got[path] = json.loads(out.stdout.strip().splitlines()[-1])
-        diff = np.abs(np.array(got["gpu"]["values"]) - np.array(got["moderngl"]["values"]))
-        same = got.get("moderngl_gather", got["moderngl"])
-        route = np.abs(np.array(got["gpu"]["values"]) - np.array(same["values"]))
-        rows.append({"case": case, "gpu": got["gpu"]["median"], "moderngl": got["moderngl"]["median"],
-                     "max_diff": float(diff.max()), "p99_diff": float(np.percentile(diff, 99)),
-                     "over_1e-4": int((diff > 1e-4).sum()),
-                     "same_route_max_diff": float(route.max()), "values": len(diff),
-                     "renderer": got["gpu"]["renderer"]})
-        print(rows[-1])
+        for route, gpu_path, gl_path in routes:
+            diff = np.abs(np.array(got[gpu_path]["values"]) - np.array(got[gl_path]["values"]))
+            # against moderngl's default (its atomics route): what a user of each path gets
+            default = np.abs(np.array(got[gpu_path]["values"]) - np.array(got["moderngl"]["values"]))
+            rows.append({"case": case + (f" ({route} route)" if route else ""), "gpu": got[gpu_path]["median"],
+                         "moderngl": got[gl_path]["median"], "max_diff": float(diff.max()),
+                         "p99_diff": float(np.percentile(diff, 99)), "over_1e-4": int((diff > 1e-4).sum()),
+                         "vs_default_max_diff": float(default.max()), "values": len(diff),
+                         "renderer": got["gpu"]["renderer"]})
+            print(rows[-1])
     (ROOT / "bench" / "gl_paths.json").write_text(json.dumps(rows, indent=1) + "\n")
     lines = [f"# Seconds per bake of each GL path ({RUNS} runs, median; `bench/gl_paths.py`)", "",
              f"Renderer: {rows[0]['renderer'] if rows else '?'}; pip bpy {_bpy_version()}.", "",
+             "Each row: both paths on the same route; *max |Δ| against moderngl's default*: the gpu path's "
+             "values against moderngl's own route (image atomics for the camera).", "",
              "| case | gpu module (s) | moderngl (s) | gpu ÷ moderngl | max \\|Δ\\| | p99 \\|Δ\\| | \\|Δ\\| > 1e-4 "
-             "| max \\|Δ\\|, same route | values |",
+             "| max \\|Δ\\| against moderngl's default | values |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['case']} | {r['gpu']:.3f} | {r['moderngl']:.3f} | {r['gpu'] / r['moderngl']:.2f} | "
-                     f"{r['max_diff']:.1e} | {r['p99_diff']:.1e} | {r['over_1e-4']} | {r['same_route_max_diff']:.1e} | "
+                     f"{r['max_diff']:.1e} | {r['p99_diff']:.1e} | {r['over_1e-4']} | {r['vs_default_max_diff']:.1e} | "
                      f"{r['values']} |")
     (ROOT / "bench" / "gl_paths.md").write_text("\n".join(lines) + "\n")
     return 0

@@ -231,17 +231,27 @@ def write(results, out: Path):
 
 def gl_paths_section(add):
     """Blender's gpu module against moderngl, from bench/gl_paths.json (its own run)."""
+    path = Path(__file__).resolve().parent / "gl_paths.json"
+    if not path.is_file():
+        return
+    rows = json.loads(path.read_text())
     add("## The two GL paths: Blender's gpu module and moderngl")
     add("")
     add("`.venv313/bin/python bench/gl_paths.py` (pip bpy 5.3.1, llvmpipe; 5 runs after one that compiles the "
-        "shaders, median; each path in a process of its own), table in `bench/gl_paths.md`: Sibenik 320×180 "
-        "camera 0.61 s on the gpu module against 0.49 s on moderngl (1.25×: the gpu path's union camera pass "
-        "runs its G-buffer's receivers through the gather, moderngl's ORs masks with image atomics); the "
-        "room's every-vertex bake 0.019 s against 0.022 s and its floor texture at 256² 0.30 s against "
-        "0.32 s (the same gather, the same bits). Against the same route on moderngl the gpu path's camera "
-        "is bit for bit the same; against moderngl's own route 52 of 57,600 Sibenik pixels differ by more "
-        "than 1e-4 (at most 2.0e-3, single rays of the 256-ray mask on the other side of an edge), and both "
-        "routes have the same RMSE against Cycles to four decimals.")
+        "shaders, median; each path in a process of its own; table in `bench/gl_paths.md`). The camera runs "
+        "both union routes on both paths: image atomics (the default wherever they run, Blender's OpenGL "
+        "backend included) and the gather (a gpu module without them: Vulkan, Metal).")
+    add("")
+    add("| case | gpu module s | moderngl s | gpu ÷ moderngl | max \\|Δ\\|, same route | "
+        "max \\|Δ\\| against moderngl's default |")
+    add("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for r in rows:
+        add(f"| {r['case']} | {r['gpu']:.3f} | {r['moderngl']:.3f} | {r['gpu'] / r['moderngl']:.2f} | "
+            f"{r['max_diff']:.1e} | {r['vs_default_max_diff']:.1e} |")
+    add("")
+    add("Same route, same bits. The gather route differs from the atomics route only in float32 rounding: "
+        "single rays of the 256-ray mask on the other side of an edge, with the same RMSE against Cycles to "
+        "four decimals.")
     add("")
 
 

@@ -43,11 +43,12 @@ def supported(settings: BakeSettings) -> str:
     """'' when the gpu path can run these settings, else why not (the moderngl path runs them).
     Every rule runs (split: the occluders are bisected on the CPU, as for the bake; quadrature: its
     nodes are push-constant arrays, ``kernel_arrays``). The union compensation ORs ray masks with
-    image atomics, and Blender's Python gpu module has no memory barrier between draws (nor early
-    fragment tests) to make them safe: its previews run on the standalone GL worker."""
+    image atomics, which this path's draws do not: its previews run the camera pass instead (on
+    the standalone GL worker, or on the gpu module through ``blender.gpu_gl``, which has them on
+    the OpenGL backend)."""
     if settings.compensation == "union":
-        return ("the Union overlap needs image atomics with memory barriers, which Blender's gpu "
-                "module does not offer to add-ons; previewing on the standalone GL context")
+        return ("the Union overlap ORs ray masks with image atomics, which this preview path does not "
+                "draw; previewing with the camera pass on the standalone GL context")
     return ""
 
 
