@@ -4,8 +4,8 @@
   ``gpu.init()`` makes in background mode where it exists: Blender 5.2, pip bpy 5.3). No compiled wheels. It runs on
   Blender's main thread; the union rule's camera pass ORs its masks with image atomics on the
   OpenGL backend, and elsewhere sends its G-buffer's receivers through the gather
-  (``gpu_gl._atomics_available``); the Per object and Sum rules' camera pass needs
-  moderngl (their prism pass uses depth clamp and per-instance data).
+  (``gpu_gl._atomics_available``); the Per object and Sum rules' camera pass runs on moderngl
+  only (its front and back sums are not tried on the gpu module).
 - ``moderngl``: ``core.gl_context.create_context`` on a thread of the bake's own (Blender 4.2–4.5,
   pip ``bpy`` 4.5; the faster camera pass, with image atomics).
 - ``auto``: the gpu module wherever it can run the bake (the UI; background mode where
@@ -94,7 +94,7 @@ def resolve(device: str, target_kind: str = "", compensation: str = "union") -> 
         raise DeviceError(f"--device gpu cannot run here: {reason}")
     if camera_prisms:
         raise DeviceError(f"the {compensation!r} overlap rule's camera bake needs the moderngl path "
-                          "(depth clamp and per-instance data); use the Union rule, or install the AOV "
+                          "(its front and back sums are drawn there only); use the Union rule, or install the AOV "
                           "zip with wheels and --device moderngl")
     return "gpu"
 
