@@ -69,7 +69,7 @@ def test_viewport_preview_matches_the_bake(installed):
     assert report["errors"] == [], "\n".join(report["errors"]) + output[-6000:]
     assert not python_errors(output), output
     # the one expected fallback: the union overlap previews on the worker, said once
-    union_line = "AOV preview: the Union overlap needs image atomics"
+    union_line = "AOV preview: the Union overlap ORs ray masks with image atomics"
     assert output.count(union_line) == 1, output
     assert not GPU_ERROR.search("\n".join(l for l in output.splitlines() if union_line not in l)), output
     assert report["toggles_max_handlers"] <= 1 and report["handlers_after_toggles"] == 1
