@@ -563,6 +563,21 @@ def test_more_distances_pack_into_the_image_channels(boxes):
     assert np.array_equal(packed[..., 3], singles[0][..., 3]) and not np.array_equal(packed[..., 0], packed[..., 1])
 
 
+def test_bakes_at_alternating_distances_repeat_their_bits(boxes):
+    """Fifteen camera bakes in one session, the distance changing between them: each distance's
+    bakes give the same bits (a shader freed while Blender still held it as bound made a later
+    bake's new shader draw with the freed one's program: no occlusion at all)."""
+    scene = boxes
+    scene.aov.overwrite = True
+    first = {}
+    for delta in (1.0, 1.0, 0.5, 2.0, 1.0, 0.5, 2.0, 0.5, 1.0, 2.0, 2.0, 0.5, 0.5, 1.0, 1.0):
+        scene.aov.delta = delta
+        assert bpy.ops.aov.bake_camera("EXEC_DEFAULT", True) == {"FINISHED"}
+        bake = pixels(bpy.data.images["AOV"])[..., 0].copy()
+        assert bake.min() < 0.9, delta                        # the boxes occlude the floor
+        assert np.array_equal(bake, first.setdefault(delta, bake)), delta
+
+
 def test_check_against_cycles_of_a_vertex_bake(boxes):
     """Check against Cycles with the vertex target: the selected meshes baked as Bake to Vertex
     Colours does, and compared with Cycles' own AO bake of them per vertex; the check's

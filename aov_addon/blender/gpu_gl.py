@@ -51,6 +51,19 @@ FORMATS = {("f4", 1): "R32F", ("f4", 2): "RG32F", ("f4", 4): "RGBA32F", ("i4", 1
 DEPTH_TESTS = {"<": "LESS", "<=": "LESS_EQUAL", ">": "GREATER", ">=": "GREATER_EQUAL"}
 
 
+_PARKED: list = []
+
+
+def park_shader() -> None:
+    """Leave a shader Blender keeps for the whole session (a builtin) bound after our draws.
+    Blender skips binding a shader whose pointer equals its context's last bound one; one of ours
+    left there and then freed would make the next shader allocated at its address draw with the
+    freed one's program (seen: a camera bake after bakes at other distances drew no occlusion)."""
+    if not _PARKED:
+        _PARKED.append(gpu.shader.from_builtin("UNIFORM_COLOR"))
+    _PARKED[0].bind()
+
+
 class GpuPathUnsupported(AOVError, RuntimeError):
     """What a bake asked of the gpu module that it cannot do (the moderngl path can)."""
 
@@ -510,7 +523,10 @@ class GpuContext:
             raise GpuPathUnsupported("memory barriers are not available on Blender's gpu module here")
         if self._barrier is None:
             self._barrier = _compute_shader("void main() {}")
-        gpu.compute.dispatch(self._barrier, 1, 1, 1)
+        try:
+            gpu.compute.dispatch(self._barrier, 1, 1, 1)
+        finally:
+            park_shader()
 
     def texture_array(self, size: tuple, components: int = 1, dtype: str = "u4") -> TextureArray:
         if (components, dtype) != (1, "u4") or self.version_code < self.ATOMICS_GL:
@@ -607,6 +623,7 @@ class GpuContext:
                     if clamp:
                         gl_library().glDisable(GL_DEPTH_CLAMP)
             finally:
+                park_shader()
                 gpu.state.scissor_test_set(False)
                 gpu.state.face_culling_set("NONE")
                 gpu.state.blend_set(saved[0])
@@ -654,7 +671,10 @@ class GpuContext:
         fbo = Framebuffer(self, [target], None)
         with fbo.gpu.bind():
             gpu.state.viewport_set(0, 0, *target.size)
-            self._fullscreen_batch().draw(program.apply({-1: source}))
+            try:
+                self._fullscreen_batch().draw(program.apply({-1: source}))
+            finally:
+                park_shader()
 
     def _fullscreen_batch(self):
         if self._fullscreen is None:

@@ -191,6 +191,7 @@ class GpuPreviewRenderer:
             with sync_fb.bind():
                 sync_fb.read_color(0, 0, 1, 1, 1, 0, "FLOAT")
         finally:
+            gpu_gl.park_shader()  # its shaders may be freed (settings change) before Blender binds one
             gpu.state.face_culling_set("NONE")
             gpu.state.blend_set(blend)
             gpu.state.depth_test_set(depth_test)
