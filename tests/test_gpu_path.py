@@ -186,19 +186,49 @@ def test_without_moderngl_auto_runs_on_the_gpu_module(tmp_path):
     assert proc.stderr.strip().splitlines()[-1].startswith("aov: error: the moderngl path needs moderngl")
 
 
-def test_per_object_camera_bake_on_the_gpu_module_is_refused_in_one_line(tmp_path):
-    """--device gpu refuses the Per object rule's camera bake; auto runs it on moderngl, and every
-    Union bake on the gpu module."""
-    auto = _bake(ROOM, "--width", 8, "--height", 8, "--out", tmp_path / "a.exr", "--compensation", "objects",
-                 device="auto")
-    union = _bake(ROOM, "--width", 8, "--height", 8, "--out", tmp_path / "u.exr", device="auto")
-    assert auto["gl_path"] == "moderngl" and union["gl_path"] == "gpu"
-    proc = subprocess.run([sys.executable, "-m", "aov_addon", "bake", str(ROOM), "--width", "8", "--height", "8",
-                           "--out", str(tmp_path / "o.exr"), "--device", "gpu", "--compensation", "objects",
-                           "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and not (tmp_path / "o.exr").exists()
-    last = proc.stderr.strip().splitlines()[-1]
-    assert last.startswith("aov: error:") and "'objects' overlap rule's camera bake needs the moderngl path" in last
+@pytest.mark.parametrize("compensation", ["objects", "none"])
+def test_per_object_and_sum_camera_bakes_equal_the_moderngl_path(tmp_path, compensation):
+    """The Per object and Sum rules' camera pass on the gpu module (its prisms under depth clamp,
+    their front and back sums): auto runs it there and it equals the moderngl path bit for bit."""
+    reports, images = {}, {}
+    for device in ("auto", "moderngl"):
+        out = tmp_path / f"{device}.exr"
+        reports[device] = _bake(ROOM, "--width", 96, "--height", 54, "--out", out, "--compensation", compensation,
+                                device=device)
+        images[device] = read_image(out)[..., 0]
+    assert reports["auto"]["gl_path"] == "gpu" and reports["moderngl"]["gl_path"] == "moderngl"
+    assert np.abs(images["auto"] - images["moderngl"]).max() <= claims.limit("gpu_path_camera")
+    assert np.array_equal(images["auto"], images["moderngl"])
+    assert 0.3 < images["auto"][images["auto"] > 0].mean() < 0.99
+
+
+def test_without_depth_clamp_the_per_object_camera_bake_is_refused_in_one_line(tmp_path):
+    """Where the gpu module cannot draw the prisms under depth clamp (Vulkan, Metal: the one-pixel
+    try says no), --device gpu refuses the Per object camera bake in one line and writes nothing;
+    auto runs it on moderngl; the Union camera bake takes the gather route."""
+    script = textwrap.dedent("""
+        import sys
+        import bpy
+        from aov_addon.blender import gpu_gl
+        gpu_gl._PROBED.append(False)
+        from aov_addon import cli
+        sys.exit(cli.main(sys.argv[1:]))
+    """)
+
+    def bake(*args):
+        return subprocess.run([sys.executable, "-c", script, "bake", str(ROOM), "--width", "8", "--height", "8",
+                               *map(str, args), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+    refused = bake("--out", tmp_path / "o.exr", "--device", "gpu", "--compensation", "objects")
+    assert refused.returncode == 2 and not (tmp_path / "o.exr").exists()
+    last = refused.stderr.strip().splitlines()[-1]
+    assert last.startswith("aov: error: the 'objects' overlap rule's camera bake needs depth clamp"), last
+    auto = bake("--out", tmp_path / "a.exr", "--device", "auto", "--compensation", "objects")
+    union = bake("--out", tmp_path / "u.exr", "--device", "gpu")
+    assert auto.returncode == 0 and union.returncode == 0, auto.stderr[-2000:] + union.stderr[-2000:]
+    assert json.loads(auto.stdout.strip().splitlines()[-1])["gl_path"] == "moderngl"
+    report = json.loads(union.stdout.strip().splitlines()[-1])
+    assert report["gl_path"] == "gpu" and report["union"]["path"] == "gather"
 
 
 def _sphere_scene(path: Path, overrides: str = "") -> Path:

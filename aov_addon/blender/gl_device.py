@@ -1,15 +1,15 @@
 """Which GL path a bake runs on: Blender's own ``gpu`` module or a standalone moderngl context.
 
 - ``gpu``: the renderers on ``gpu_gl.GpuContext`` (Blender's GPU context: the UI's, or the one
-  ``gpu.init()`` makes in background mode where it exists: Blender 5.2, pip bpy 5.3). No compiled wheels. It runs on
-  Blender's main thread; the union rule's camera pass ORs its masks with image atomics on the
-  OpenGL backend, and elsewhere sends its G-buffer's receivers through the gather
-  (``gpu_gl._atomics_available``); the Per object and Sum rules' camera pass runs on moderngl
-  only (its front and back sums are not tried on the gpu module).
+  ``gpu.init()`` makes in background mode where it exists: Blender 5.2, pip bpy 5.3). No compiled
+  wheels. It runs on Blender's main thread. On the OpenGL backend the camera pass draws its prisms
+  as moderngl does (depth clamp, per-instance data, image atomics: ``gpu_gl.camera_features``);
+  elsewhere (Vulkan, Metal) the union rule's camera pass sends its G-buffer's receivers through
+  the gather, and the Per object and Sum rules' camera pass, which needs depth clamp, is refused.
 - ``moderngl``: ``core.gl_context.create_context`` on a thread of the bake's own (Blender 4.2–4.5,
   pip ``bpy`` 4.5; the faster camera pass, with image atomics).
 - ``auto``: the gpu module wherever it can run the bake (the UI; background mode where
-  ``gpu.init()`` exists), moderngl elsewhere (and for the Per object and Sum rules' camera bake).
+  ``gpu.init()`` exists), moderngl elsewhere.
   ``AOV_DEVICE`` (auto, gpu, moderngl) sets what auto means for a process.
 
 bpy is imported by the callers; this module imports ``gpu`` only when asked for it.
@@ -78,7 +78,7 @@ def resolve(device: str, target_kind: str = "", compensation: str = "union") -> 
         if device not in DEVICES:
             raise DeviceError(f"AOV_DEVICE must be one of {', '.join(DEVICES)}, got {device!r}")
     if device == "auto":
-        reason = "the camera bake of this overlap rule needs moderngl" if camera_prisms else gpu_module_reason()
+        reason = gpu_module_reason() or (_prisms_reason(compensation) if camera_prisms else "")
         if not reason:
             return "gpu"
         if has_moderngl():
@@ -92,11 +92,21 @@ def resolve(device: str, target_kind: str = "", compensation: str = "union") -> 
     reason = gpu_module_reason()
     if reason:
         raise DeviceError(f"--device gpu cannot run here: {reason}")
-    if camera_prisms:
-        raise DeviceError(f"the {compensation!r} overlap rule's camera bake needs the moderngl path "
-                          "(its front and back sums are drawn there only); use the Union rule, or install the AOV "
-                          "zip with wheels and --device moderngl")
+    reason = _prisms_reason(compensation) if camera_prisms else ""
+    if reason:
+        raise DeviceError(f"{reason}; use the Union rule, or install the AOV zip with wheels and --device moderngl")
     return "gpu"
+
+
+def _prisms_reason(compensation: str) -> str:
+    """'' where the gpu module draws the camera pass's prisms (sums of each rule but the union's,
+    which has its gather route), else why not."""
+    import gpu
+    from . import gpu_gl
+    if gpu_gl.camera_features():
+        return ""
+    return (f"the {compensation!r} overlap rule's camera bake needs depth clamp, which Blender's gpu module "
+            f"has on its OpenGL backend only (this is {gpu.platform.backend_type_get()})")
 
 
 def create(path: str, backend: str | None = None):

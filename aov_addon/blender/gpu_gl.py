@@ -14,7 +14,7 @@ texture arrays, framebuffers, depth test, the two blend modes they use, scissor)
   barrier call: Blender issues one after each compute dispatch, so a trivial one is dispatched.
   No depth clamp: it comes from the OpenGL library (ctypes; Blender's OpenGL state manager never
   sets it). Images for the union rule's atomics are declared like samplers. Where that all runs
-  (tried once, ``_atomics_available``: the OpenGL backend) the camera pass sees ``version_code``
+  (tried once, ``atomics_available``: the OpenGL backend) the camera pass sees ``version_code``
   430 and ORs its masks as on moderngl, bit for bit; elsewhere (Vulkan, Metal) 410, and its
   G-buffer's receivers go through the gather, as on GL 4.1 (``camera_pass.UNION_ATOMICS_GL``).
 - Integer textures read back wrongly, Blender 4.x's Buffers report strides that are not their
@@ -491,7 +491,7 @@ class GpuContext:
         features the gpu module lacks come from the GL library: ``gl_library``), 410 elsewhere:
         that pass then runs its receivers through the gather."""
         if self._atomics is None:
-            self._atomics = _atomics_available(self)
+            self._atomics = atomics_available()
         return self.ATOMICS_GL if self._atomics else self.NO_ATOMICS_GL
 
     @property
@@ -509,7 +509,7 @@ class GpuContext:
         self._flags &= ~flags
 
     def enable_direct(self, name) -> None:
-        if name != GL_DEPTH_CLAMP or self.version_code < self.ATOMICS_GL:
+        if name != GL_DEPTH_CLAMP or not (self._atomics or camera_features()):
             raise GpuPathUnsupported("depth clamp is not available on Blender's gpu module here")
         self._clamp = True
 
@@ -756,17 +756,34 @@ void main() { imageAtomicOr(probe, ivec3(0, 0, 1), uint(f_bit)); color = vec4(1.
 """
 
 
-def _atomics_available(ctx: "GpuContext") -> bool:
-    """Whether the union rule's camera pass can run here, tried on one pixel: two instances (data
-    pulled from a texture, an indexed triangle) OR their bits into layer 1 of a texture array with
-    image atomics under depth clamp, a barrier (``gpu.compute``), the layers read back: 1 | 2.
-    Needs ``GPUShaderCreateInfo.image``, ``gpu.compute`` and the OpenGL library (so, Blender's
-    OpenGL backend). ``AOV_GPU_ATOMICS=0`` says no (the gather route)."""
+_PROBED: list = []
+
+
+def camera_features() -> bool:
+    """Whether the camera pass's prisms can be drawn here as moderngl draws them: depth clamp,
+    per-instance data and image atomics (``_probe_atomics``, tried once per process: the backend
+    does not change)."""
+    if not _PROBED:
+        _PROBED.append(_probe_atomics())
+    return _PROBED[0]
+
+
+def atomics_available() -> bool:
+    """Whether the union rule's camera pass ORs its masks with image atomics here
+    (``camera_features``); ``AOV_GPU_ATOMICS=0`` says no (the gather route)."""
     import os
-    if os.environ.get("AOV_GPU_ATOMICS", "1") == "0":
-        return False
+    return os.environ.get("AOV_GPU_ATOMICS", "1") != "0" and camera_features()
+
+
+def _probe_atomics() -> bool:
+    """Tried on one pixel, on a context of its own (a pass may ask mid-way, its state bound): two
+    instances (data pulled from a texture, an indexed triangle) OR their bits into layer 1 of a
+    texture array with image atomics under depth clamp, a barrier (``gpu.compute``), the layers
+    read back: 1 | 2. Needs ``GPUShaderCreateInfo.image``, ``gpu.compute`` and the OpenGL library
+    (so, Blender's OpenGL backend)."""
     if not (hasattr(gpu, "compute") and hasattr(gpu.types.GPUShaderCreateInfo, "image")) or gl_library() is None:
         return False
+    ctx = GpuContext()
     ctx._atomics = True  # for the probe's own calls
     made = []
     try:
@@ -791,7 +808,6 @@ def _atomics_available(ctx: "GpuContext") -> bool:
     except Exception:  # noqa: BLE001 - any failure to run it means the gather route
         return False
     finally:
-        ctx._clamp = False
-        ctx.images.clear()
         for obj in made:
             obj.release()
+        ctx.release()
