@@ -137,6 +137,16 @@ def create_from_info(info: GPUShaderCreateInfo) -> "GPUShader":
     return GPUShader(prog, info.samplers, [n for _t, n in info.inputs])
 
 
+class BuiltinShader:
+    """``gpu.shader.from_builtin``'s: Blender keeps it for the session; bound, it draws nothing here."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def bind(self):
+        pass
+
+
 class GPUShader:
     def __init__(self, prog, samplers, inputs):
         self.prog, self.samplers, self.inputs, self.bound_textures = prog, samplers, inputs, {}
@@ -299,7 +309,7 @@ def _modules():
     gpu.types = types.SimpleNamespace(GPUShaderCreateInfo=GPUShaderCreateInfo, GPUStageInterfaceInfo=GPUStageInterfaceInfo,
                                       GPUTexture=GPUTexture, GPUFrameBuffer=GPUFrameBuffer, Buffer=Buffer,
                                       GPUVertFormat=GPUVertFormat, GPUVertBuf=GPUVertBuf, GPUBatch=GPUBatch)
-    gpu.shader = types.SimpleNamespace(create_from_info=create_from_info)
+    gpu.shader = types.SimpleNamespace(create_from_info=create_from_info, from_builtin=BuiltinShader)
     gpu.state = types.SimpleNamespace(
         blend_set=blend_set, depth_test_set=depth_test_set, depth_mask_set=depth_mask_set,
         face_culling_set=face_culling_set, viewport_set=viewport_set,
