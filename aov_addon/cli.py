@@ -4,7 +4,7 @@ The contract scripts rely on (keep it stable, extend it compatibly):
 
     bake SCENE.blend --target camera [--camera NAME] --delta D --falloff linear|step
          [--width W --height H] --out OUT.exr [--preview OUT.png] [--rule exact|quadrature|paper|split]
-         [--compensation union|objects|none] [--nodes N] [--sparse K] [--lod]
+         [--compensation union|objects|none] [--nodes N] [--sparse K] [--lod [auto|on|off]]
 
 writes a float32 RGBA OpenEXR (R = G = B = accessibility, A = coverage, rows top to bottom) and
 prints, as its last stdout line, one JSON object with at least ``seconds`` (the bake after the
@@ -28,7 +28,7 @@ from .core.errors import AOVError, BakeError
 from .core.kernel import DEFAULT_NODES, FALLOFFS
 from .core.options import DEVICES, TARGETS, CameraTarget, KernelOptions, TextureTarget, VertexTarget
 from .core.progress import Progress
-from .core.settings import COMPENSATIONS, DEFAULT_COMPENSATION, RULES, check_resolution
+from .core.settings import COMPENSATIONS, DEFAULT_COMPENSATION, DEFAULT_LOD, LOD_MODES, RULES, check_resolution
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,10 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
                       help="union: every direction counts once, as a ray sees the nearest surface "
                       "(the default); objects: occluding objects combine as independent "
                       "(1 − Π(1 − AOᵢ)); none: plain sum")
-    bake.add_argument("--lod", action="store_true",
+    bake.add_argument("--lod", nargs="?", choices=tuple(LOD_MODES), const="on", default=DEFAULT_LOD,
                       help="occluder levels of detail: triangles under δ/8 stand for the nearest "
                       "directions only, coarser clusters of them for the farther ones (faster on "
-                      "finely tessellated meshes; the exact rule with the union)")
+                      "finely tessellated meshes; the exact rule with the union). auto (the default): "
+                      "on where most triangles are under δ/8; --lod alone: on")
     bake.add_argument("--sparse", type=int, default=1,
                       help="camera: compute one pixel in K×K and upsample edge-aware to every pixel "
                       "(the paper's sparse sampling; default 1: every pixel)")
@@ -161,7 +162,8 @@ def options(args) -> tuple[KernelOptions, object]:
     """The parsed arguments as frozen options (the namespace goes no further than this module);
     everything checkable without the scene is checked here."""
     first, *more = args.delta if args.delta is not None else (None,)
-    kernel = KernelOptions(first, args.falloff, args.rule, args.nodes, args.compensation, tuple(more), args.lod)
+    kernel = KernelOptions(first, args.falloff, args.rule, args.nodes, args.compensation, tuple(more),
+                           LOD_MODES[args.lod])
     if args.delta is not None:
         kernel.every_settings()
     if more and args.target == "vertex":

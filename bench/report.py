@@ -167,7 +167,8 @@ def write(results, out: Path):
     heads = headline_rows(results)
     add("## Headline: Cycles' time to reach AOV's error, divided by AOV's time")
     add("")
-    add("Per scene and falloff, the default AOV (exact rule, union compensation) against Cycles AO "
+    add("Per scene and falloff, the default AOV (exact rule, union compensation, levels of detail auto: "
+        "on where most triangles are under δ/8; *(levels)* marks where they ran) against Cycles AO "
         "of the same falloff. *Cycles s* is the time Cycles needs for AOV's RMSE, interpolated in log-log "
         "between the two ladder rungs that bracket it (never extrapolated; beyond the top rung it says *not "
         "reached* and the ratio is a lower bound), at the same pixel count as AOV (see *How* for the "
@@ -182,7 +183,7 @@ def write(results, out: Path):
                                           h["row"]["falloff"], h["row"]["sparse"])):
         r = h["row"]
         add(f"| {SCENE_TITLES.get(h['scene'], h['scene'])} | {results['scenes'][h['scene']]['triangles']:,} | "
-            f"{r['width']}×{r['height']} | {r['falloff']} | {r['label']} | {f3(r['seconds'])} | {h['rmse']:.4f}{'ᵗ' if h['trusted'] else ''} | "
+            f"{r['width']}×{r['height']} | {r['falloff']} | {r['label']}{' (levels)' if r.get('levels') else ''} | {f3(r['seconds'])} | {h['rmse']:.4f}{'ᵗ' if h['trusted'] else ''} | "
             f"{'–' if h['samples'] is None else ('%.0f' % h['samples'])} | {f3(h['cycles_seconds'])} | "
             f"**{ratio_text(h['ratio'], h['relation'], results['config']['ladder'][-1])}** |")
     add("")

@@ -246,13 +246,13 @@ def hd_methods(sparse: tuple):
 
 
 def run_aov_cells(renderer, name, soup, cam_ref, delta, ref, width, runs, methods, resolution_tag):
-    from aov_addon.core.settings import BakeSettings
+    from aov_addon.core.settings import DEFAULT_LOD, BakeSettings
     factor = width / cam_ref.width
     alignment = align(cam_ref.width, cam_ref.height, factor)
     cam = aligned_camera(cam_ref, alignment)
     rows = []
     for label, falloff, rule, comp, k in methods:
-        settings = BakeSettings(delta, falloff, rule, compensation=comp)
+        settings = BakeSettings(delta, falloff, rule, compensation=comp, lod=DEFAULT_LOD)  # the user's default
         median, times, result = time_aov(renderer, soup, cam, settings, k, runs)
         err = aov_error(result, alignment, ref, falloff)
         st = result.stats
@@ -263,7 +263,7 @@ def run_aov_cells(renderer, name, soup, cam_ref, delta, ref, width, runs, method
                    seconds_prepare=st.get("seconds_prepare"), seconds_gbuffer=st.get("seconds_gbuffer"),
                    seconds_volumes=st.get("seconds_volumes"), seconds_readback=st.get("seconds_readback"),
                    seconds_upsample=st.get("seconds_upsample", 0.0),
-                   seconds_gbuffer_full=st.get("seconds_gbuffer_full", 0.0), **err)
+                   seconds_gbuffer_full=st.get("seconds_gbuffer_full", 0.0), levels="lod" in st, **err)
         rows.append(row)
         log(f"{name:8s} {cam.width}x{cam.height} {label:32s} {median:8.3f}s rmse {err['rmse']:.4f} "
             f"p99 {err['p99']:.3f} bias {err['bias']:+.4f}")
@@ -569,7 +569,7 @@ def run_bakes(cfg: Config, renderer_ctx):
         import bake_scenes
         from aov_addon.core.gather_plan import clear_plans
         from aov_addon.core.metrics import error_stats
-        from aov_addon.core.settings import BakeSettings
+        from aov_addon.core.settings import DEFAULT_LOD, BakeSettings
     except Exception as exc:  # the bake layer is missing
         return dict(rows=[], missing=f"vertex/texture bake functions not importable: {exc}")
     for name in cfg.vertex_scenes:
@@ -580,7 +580,7 @@ def run_bakes(cfg: Config, renderer_ctx):
             refp = ROOT / "tests" / "references" / f"cycles_bake_{name}.npz"
             ref = np.load(refp) if refp.is_file() else None
             for falloff in ("linear", "step"):
-                settings = BakeSettings(info.delta, falloff)
+                settings = BakeSettings(info.delta, falloff, lod=DEFAULT_LOD)
                 times = []
                 for _ in range(cfg.bake_runs):
                     clear_plans()  # cold: the grid is binned again

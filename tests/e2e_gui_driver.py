@@ -98,7 +98,7 @@ def setup_own():
     obj = bpy.data.objects["BoxLarge"]
     obj.aov.distance_scale, obj.aov.falloff = 1.6, "STEP"
     aov = bpy.context.scene.aov
-    aov.lod, aov.image_name = True, "AOV Own"
+    aov.lod, aov.image_name = "on", "AOV Own"
 
 
 def check_own():
@@ -107,7 +107,7 @@ def check_own():
     obj = bpy.data.objects["BoxLarge"]
     assert abs(obj["aov_distance_scale"] - 1.6) < 1e-6 and obj["aov_falloff"] == "STEP"
     obj.aov.distance_scale, obj.aov.falloff = 1.0, "SCENE"
-    bpy.context.scene.aov.lod = False
+    bpy.context.scene.aov.lod = "auto"
 
 
 def setup_cancel():

@@ -187,9 +187,13 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     assert obj["aov_falloff"] == "STEP" and object_falloff(obj) == 2
     from aov_addon.blender.scene_options import settings_from_scene
     s = settings_from_scene(scene)
-    assert (s.delta, s.falloff, s.rule, s.compensation, s.lod) == (0.25, "linear", "exact", "union", False)
-    scene.aov.lod = True   # the panel's Levels of Detail reaches the bake's settings
-    assert settings_from_scene(scene).lod
+    assert (s.delta, s.falloff, s.rule, s.compensation, s.lod) == (0.25, "linear", "exact", "union", "auto")
+    for mode, lod in (("on", True), ("off", False), ("auto", "auto")):
+        scene.aov.lod = mode   # the panel's Levels of Detail reaches the bake's settings
+        assert settings_from_scene(scene).lod == lod and type(settings_from_scene(scene).lod) is type(lod)
+    for stored, mode in ((1, "on"), (0, "off")):   # a file saved when it was a checkbox keeps its choice
+        scene["aov"]["lod"] = stored
+        assert scene.aov.lod == mode
 
 
 # -- the camera operator -----------------------------------------------------------------------

@@ -38,6 +38,9 @@ if {mesh!r} == "box":
     bpy.ops.mesh.primitive_cube_add(size=1, location=(0, 0, 0.5))
     if {nan_vertex!r}:
         bpy.context.object.data.vertices[0].co = (float('nan'), 0.0, 0.0)
+elif {mesh!r} == "sphere":   # a finely tessellated sphere (edges about δ/12 at δ 1) on a plane
+    bpy.ops.mesh.primitive_plane_add(size=6)
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=0.7, location=(0, 0, 0.72))
 elif {mesh!r} == "empty":
     me = bpy.data.meshes.new("empty")
     scene.collection.objects.link(bpy.data.objects.new("empty", me))
@@ -259,16 +262,20 @@ def test_same_bits_in_two_processes(tmp_path):
 @needs.bpy
 def test_lod_changes_nothing_without_small_triangles_and_reports_its_prisms(tmp_path):
     """--lod on the boxes (no triangle under δ/8): the same image bit for bit, and the JSON's lod
-    says so (no level prisms); on a vertex bake it reports true."""
+    says so (no level prisms); on a vertex bake it reports true. The default (auto) resolves to
+    off there, as --lod off does, and the JSON says both the mode and what it resolved to."""
     outs = {}
-    for flag in ((), ("--lod",)):
+    for flag in ((), ("--lod",), ("--lod", "off")):
         out = tmp_path / f"boxes{len(flag)}.exr"
         proc = run_cli("bake", BOXES, "--delta", "1.0", "--width", "64", "--height", "36", "--out", out,
                        "--quiet", *flag)
         assert proc.returncode == 0, proc.stderr
         outs[flag] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
     assert np.array_equal(outs[()][0], outs[("--lod",)][0])
-    assert outs[()][1]["lod"] is False
+    assert np.array_equal(outs[()][0], outs[("--lod", "off")][0])
+    assert outs[()][1]["lod"] is False and outs[()][1]["lod_mode"] == "auto"
+    assert outs[("--lod", "off")][1]["lod"] is False and outs[("--lod", "off")][1]["lod_mode"] == "off"
+    assert outs[("--lod",)][1]["lod_mode"] == "on"
     assert outs[("--lod",)][1]["lod"]["prisms_levels"] == 0 and outs[("--lod",)][1]["lod"]["prisms_whole"] > 0
     proc = run_cli("bake", BOXES, "--target", "vertex", "--objects", "Floor", "--delta", "1.0", "--lod",
                    "--save", tmp_path / "v.blend", "--quiet")
@@ -277,6 +284,27 @@ def test_lod_changes_nothing_without_small_triangles_and_reports_its_prisms(tmp_
     proc = run_cli("bake", BOXES, "--delta", "1.0", "--lod", "--rule", "paper", "--out", tmp_path / "p.exr")
     assert proc.returncode == 2 and "levels of detail need the exact rule" in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "p.exr").exists()
+
+
+@needs.bpy
+def test_auto_levels_on_a_finely_tessellated_mesh(tmp_path):
+    """The default (--lod auto) on a sphere of triangles under δ/8: the levels run, the same bits
+    as --lod on, and the JSON says so; --lod off bakes without them."""
+    scene = make_blend(tmp_path / "sphere.blend", mesh="sphere")
+    outs = {}
+    for flag in ((), ("--lod",), ("--lod", "off")):
+        out = tmp_path / f"s{len(flag)}.exr"
+        proc = run_cli("bake", scene, "--delta", "1.0", "--width", "64", "--height", "36", "--out", out,
+                       "--quiet", *flag)
+        assert proc.returncode == 0, proc.stderr
+        outs[flag] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    auto, on, off = outs[()], outs[("--lod",)], outs[("--lod", "off")]
+    assert auto[1]["lod_mode"] == "auto" and auto[1]["lod"]["prisms_levels"] > 100
+    assert np.array_equal(auto[0], on[0]) and auto[1]["lod"] == on[1]["lod"]
+    assert off[1]["lod"] is False and not np.array_equal(auto[0], off[0])
+    covered = off[0][..., 3] > 0.5
+    assert (off[0][..., 0][covered] < 0.9).any()
+    assert np.abs(auto[0][..., 0] - off[0][..., 0])[covered].max() < 0.1   # levels, not another scene
 
 
 @needs.bpy

@@ -204,6 +204,47 @@ def test_lod_needs_the_exact_rule_and_the_union():
         BakeSettings(1.0, "linear", compensation="objects", lod=True)
 
 
+def test_auto_levels_where_most_triangles_are_small(renderer):
+    """lod "auto": levels where at least AUTO_SHARE of the casting triangles are under SMALL·δ,
+    so the sphere on its floor (two floor triangles, 1,280 small ones) bakes as with levels on,
+    bit for bit, and as without where a shorter δ makes its triangles large; never for other rules."""
+    soup, cam = lod_scene()
+    for falloff in ("linear", "step"):
+        auto = renderer.render(soup, cam, BakeSettings(1.0, falloff, lod="auto"))
+        on = renderer.render(soup, cam, BakeSettings(1.0, falloff, lod=True))
+        assert auto.stats["lod"]["prisms_levels"] > 100
+        assert np.array_equal(auto.accessibility, on.accessibility)
+    edges = lod.longest_edges(soup.positions)
+    short = 0.99 * float(edges.min()) / lod.SMALL          # a δ under which no triangle is small
+    assert not lod.wanted(soup, BakeSettings(short, "linear", lod="auto"))
+    off = renderer.render(soup, cam, BakeSettings(short, "linear"))
+    auto = renderer.render(soup, cam, BakeSettings(short, "linear", lod="auto"))
+    assert "lod" not in auto.stats and np.array_equal(auto.accessibility, off.accessibility)
+    assert not lod.wanted(soup, BakeSettings(1.0, "linear", "paper", lod="auto"))
+    assert not lod.wanted(soup, BakeSettings(1.0, "linear", compensation="objects", lod="auto"))
+
+
+def test_auto_levels_turn_on_at_their_share():
+    """The share is counted over the casting valid triangles: just under it no levels, at it levels."""
+    small = np.tile(np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]]), (10, 1, 1))
+    large = np.tile(np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0], [0.0, 5.0, 0.0]]), (10, 1, 1))
+    settings = BakeSettings(1.0, "linear", lod="auto")
+    share = int(np.ceil(lod.AUTO_SHARE * 20))
+    at = TriangleSoup.from_positions(np.concatenate([small[:share], large[:20 - share]]))
+    under = TriangleSoup.from_positions(np.concatenate([small[:share - 1], large[:21 - share]]))
+    assert lod.wanted(at, settings) and not lod.wanted(under, settings)
+    cast_off = dataclasses.replace(at, casts=np.arange(20) >= share)  # the small ones cast nothing
+    assert not lod.wanted(cast_off, settings)
+
+
+def test_lod_modes_normalise():
+    """on/off/auto and numpy booleans become True/False/"auto"; anything else is one clear error."""
+    assert BakeSettings(1.0, lod="on").lod is True and BakeSettings(1.0, lod="off").lod is False
+    assert BakeSettings(1.0, lod=np.bool_(True)).lod is True and BakeSettings(1.0, lod="auto").lod == "auto"
+    with pytest.raises(SettingsError, match="lod must be one of auto, on, off"):
+        BakeSettings(1.0, lod="sometimes")
+
+
 def test_a_shells_box_holds_every_receiver_it_occludes():
     """The shrunk prisms are safe: for random triangles (slivers and ones larger than δ among
     them) and receivers, the kernel clipped to a radius r is 0 wherever the receiver lies outside

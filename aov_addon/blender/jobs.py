@@ -21,7 +21,7 @@ import bpy
 import numpy as np
 
 from ..core import camera as camera_model
-from ..core import image_io
+from ..core import image_io, lod
 from ..core.alpha import ALPHA_NEEDS_UNION
 from ..core.errors import BakeError
 from ..core.grading import grade
@@ -67,6 +67,9 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
             from .texture_bake import prepare_texture_bake
             job = prepare_texture_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
     job.report["dropped_triangles"], job.warnings = dropped(soup)
+    # what the levels of detail resolve to for this scene (the camera's report adds their prisms)
+    job.report["lod"] = lod.wanted(soup, every[0])
+    job.report["lod_mode"] = {True: "on", False: "off"}.get(every[0].lod, every[0].lod)
     job.warnings += soup.warnings
     if soup.alpha is not None and any(s.compensation != "union" for s in every):
         job.warnings.append(ALPHA_NEEDS_UNION)   # every target bakes them opaque then

@@ -15,7 +15,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
                        PointerProperty, StringProperty)
 
 from ..core.kernel import DEFAULT_NODES, MIN_NODES
-from ..core.settings import DEFAULT_COMPENSATION
+from ..core.settings import DEFAULT_COMPENSATION, DEFAULT_LOD
 from ..core.soup import OBJECT_FALLOFFS
 
 DEFAULT_DELTA = 1.0
@@ -160,12 +160,16 @@ class AOVSceneSettings(bpy.types.PropertyGroup):
                 "product over objects of (1 − their occlusion); within one object a sum"),
                ("none", "Sum", "The plain sum over all triangles, clamped")],
         default=DEFAULT_COMPENSATION)
-    lod: BoolProperty(
+    # numbered so that a file saved when this was a checkbox (off 0, on 1) keeps its choice
+    lod: EnumProperty(
         name="Levels of Detail",
         description="Triangles under δ/8 stand for the nearest directions only and coarser "
         "clusters of them for the farther ones: faster on finely tessellated meshes, within a few "
         "thousandths of the exact result (Exact rule, Union overlap)",
-        default=False)
+        items=[("off", "Off", "Every triangle exact", 0),
+               ("on", "On", "Levels of detail for every triangle under δ/8", 1),
+               ("auto", "Auto", "On where most triangles are under δ/8 (a finely tessellated scene)", 2)],
+        default=DEFAULT_LOD)
     target: EnumProperty(
         name="Target", description="What the Bake button bakes",
         items=[("CAMERA", "Camera", "The camera's view, one value per pixel, into an image"),

@@ -11,14 +11,14 @@ from ..core import image_io
 from ..core.errors import BakeError
 from ..core.grading import check_grading
 from ..core.options import CameraTarget, TextureTarget, VertexTarget
-from ..core.settings import BakeSettings
+from ..core.settings import LOD_MODES, BakeSettings
 
 
 def settings_from_scene(scene) -> BakeSettings:
     """The scene's AOV settings as the frozen ``BakeSettings`` (raises ``SettingsError``)."""
     aov = scene.aov
     return BakeSettings(aov.delta, aov.falloff, aov.rule, aov.nodes, aov.compensation,
-                        aov.lod)
+                        LOD_MODES[aov.lod])
 
 
 def every_settings_from_scene(scene) -> list[BakeSettings]:

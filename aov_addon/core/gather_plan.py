@@ -86,7 +86,7 @@ class Occluders:
             step = None if step is None else step[parent]
             alpha = None if alpha is None else alpha.take(parent, barycentric(whole[parent], positions))
         shell = None
-        levels = lod.levels_of(soup, settings.delta) if settings is not None and settings.lod else None
+        levels = lod.levels_of(soup, settings.delta) if settings is not None and lod.wanted(soup, settings) else None
         # without a triangle small enough for levels the gather runs its program without them
         if levels is not None and (len(levels) or (levels.exact_outer[keep] < 1.0).any()):
             shell = np.zeros((len(keep), 2), np.float32)

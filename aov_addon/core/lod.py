@@ -45,6 +45,9 @@ BIG = 1.0      # a triangle whose longest edge is at least this many cells stays
 # goes as (size + 2δ)², so a triangle near δ's size gains little from a shorter reach, and the
 # levels' own triangles cost about as much as the ones they replace there (bench/lod.md)
 SMALL = 1.0 / 8.0
+# auto: levels where at least this share of the casting triangles is under SMALL·δ (a finely
+# tessellated scene); where fewer are, the levels' build costs about what they save (bench/lod.md)
+AUTO_SHARE = 0.5
 _EIGEN_KEEP = 0.05  # quadric directions weaker than this fraction of the strongest are left free
 LEVELS_KEEP = 2
 LEVELS_MAX_BYTES = 256 << 20
@@ -69,6 +72,22 @@ class Levels:
     def nbytes(self) -> int:
         return int(sum(a.nbytes for a in (self.exact_outer, self.positions, self.two_sided,
                                            self.object_index, self.shell)))
+
+
+def wanted(soup: TriangleSoup, settings) -> bool:
+    """Whether a bake with ``settings`` (``BakeSettings``) draws levels of detail for ``soup``:
+    ``lod`` True, or "auto" with the exact rule and the union where at least AUTO_SHARE of the
+    casting valid triangles are under SMALL·δ."""
+    if settings.lod != "auto":
+        return settings.lod is True
+    if settings.rule != "exact" or settings.compensation != "union":
+        return False
+    casting = soup.casts & soup.valid
+    total = int(casting.sum())
+    if total == 0:
+        return False
+    small = int((longest_edges(soup.positions[casting]) < SMALL * float(settings.delta)).sum())
+    return small >= AUTO_SHARE * total
 
 
 def levels_of(soup: TriangleSoup, delta: float) -> Levels:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .kernel import DEFAULT_NODES
-from .settings import DEFAULT_COMPENSATION, BakeSettings
+from .settings import DEFAULT_COMPENSATION, DEFAULT_LOD, BakeSettings
 
 TARGETS = ("camera", "vertex", "texture")
 # the GL paths a bake can run on (blender/gl_device.py): Blender's gpu module, a standalone
@@ -34,7 +34,7 @@ class KernelOptions:
     nodes: int = DEFAULT_NODES
     compensation: str = DEFAULT_COMPENSATION
     more_deltas: tuple = ()             # up to three more δ, packed into G, B, A (camera, texture)
-    lod: bool = False                   # occluder levels of detail (core/lod.py; the camera target)
+    lod: bool | str = DEFAULT_LOD       # occluder levels of detail (settings.LOD_MODES, core/lod.py)
 
     def every_settings(self, scene_delta: float | None = None) -> list[BakeSettings]:
         """``settings`` at δ and at each of ``more_deltas``."""

@@ -77,6 +77,7 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         kept = _PREPARED.get(key)
         if kept is not None:
             return kept, True
+    use_levels = lod.wanted(soup, settings)   # decided on the scene's own triangles, before any cut
     # triangles hundreds of δ across, cut so that float32 holds them near the receivers (precision)
     cut = precision.cut_soup(soup, settings.delta, precision.from_camera(cam, settings.delta))
     if cut is not soup:
@@ -86,9 +87,7 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         drawn, occluders = cull_for_camera(view, cam, settings.delta)
     else:
         drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
-    levels = None
-    if settings.lod:
-        levels = lod.levels_of(soup, settings.delta)
+    levels = lod.levels_of(soup, settings.delta) if use_levels else None
     prisms = view_prisms(soup, view, occluders, settings, cam.projection, soup_key if quad_pairs else None,
                          levels, cam)
     prepared = PreparedView(view, drawn, occluders, prisms)

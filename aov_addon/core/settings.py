@@ -20,6 +20,11 @@ SPLIT_EDGE = 0.5  # in units of δ
 # independent occluders; union: every direction counted once (core/raymask.py)
 COMPENSATIONS = ("none", "objects", "union")
 DEFAULT_COMPENSATION = "union"
+# occluder levels of detail (core/lod.py): True (on), False (off), or "auto": on where the scene is
+# finely tessellated (``lod.wanted``). The command line and the panel default to auto; the core
+# API's default stays off (exact).
+LOD_MODES = {"auto": "auto", "on": True, "off": False}
+DEFAULT_LOD = "auto"
 MAX_PIXELS = 16384 * 16384
 
 
@@ -34,7 +39,7 @@ class BakeSettings:
     rule: str = "exact"
     nodes: int = DEFAULT_NODES
     compensation: str = DEFAULT_COMPENSATION
-    lod: bool = False  # occluder levels of detail (core/lod.py): the exact rule and the union only
+    lod: bool | str = False  # levels of detail (LOD_MODES): on needs the exact rule and the union
 
     def __post_init__(self):
         try:
@@ -49,7 +54,13 @@ class BakeSettings:
             raise SettingsError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         if self.compensation not in COMPENSATIONS:
             raise SettingsError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {self.compensation!r}")
-        if self.lod and (self.rule != "exact" or self.compensation != "union"):
+        lod = LOD_MODES.get(self.lod, self.lod) if isinstance(self.lod, str) else self.lod
+        if isinstance(lod, (bool, np.bool_)):
+            lod = bool(lod)
+        elif lod != "auto":
+            raise SettingsError(f"lod must be one of {', '.join(LOD_MODES)} (or True, False), got {self.lod!r}")
+        object.__setattr__(self, "lod", lod)
+        if self.lod is True and (self.rule != "exact" or self.compensation != "union"):
             raise SettingsError(f"levels of detail need the exact rule and the union compensation, got rule "
                                 f"{self.rule!r} and compensation {self.compensation!r}")
         if not MIN_NODES <= int(self.nodes) <= 16:
