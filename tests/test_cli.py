@@ -259,18 +259,25 @@ def test_same_bits_in_two_processes(tmp_path):
 
 
 
+def _lod_modes(scene, tmp_path) -> dict:
+    """{flags: (image, JSON)} of the camera bake of ``scene`` at δ 1 under the default --lod
+    (auto), --lod alone and --lod off."""
+    outs = {}
+    for flag in ((), ("--lod",), ("--lod", "off")):
+        out = tmp_path / f"lod{len(flag)}.exr"
+        proc = run_cli("bake", scene, "--delta", "1.0", "--width", "64", "--height", "36", "--out", out,
+                       "--quiet", *flag)
+        assert proc.returncode == 0, proc.stderr
+        outs[flag] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    return outs
+
+
 @needs.bpy
 def test_lod_changes_nothing_without_small_triangles_and_reports_its_prisms(tmp_path):
     """--lod on the boxes (no triangle under δ/8): the same image bit for bit, and the JSON's lod
     says so (no level prisms); on a vertex bake it reports true. The default (auto) resolves to
     off there, as --lod off does, and the JSON says both the mode and what it resolved to."""
-    outs = {}
-    for flag in ((), ("--lod",), ("--lod", "off")):
-        out = tmp_path / f"boxes{len(flag)}.exr"
-        proc = run_cli("bake", BOXES, "--delta", "1.0", "--width", "64", "--height", "36", "--out", out,
-                       "--quiet", *flag)
-        assert proc.returncode == 0, proc.stderr
-        outs[flag] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    outs = _lod_modes(BOXES, tmp_path)
     assert np.array_equal(outs[()][0], outs[("--lod",)][0])
     assert np.array_equal(outs[()][0], outs[("--lod", "off")][0])
     assert outs[()][1]["lod"] is False and outs[()][1]["lod_mode"] == "auto"
@@ -291,13 +298,7 @@ def test_auto_levels_on_a_finely_tessellated_mesh(tmp_path):
     """The default (--lod auto) on a sphere of triangles under δ/8: the levels run, the same bits
     as --lod on, and the JSON says so; --lod off bakes without them."""
     scene = make_blend(tmp_path / "sphere.blend", mesh="sphere")
-    outs = {}
-    for flag in ((), ("--lod",), ("--lod", "off")):
-        out = tmp_path / f"s{len(flag)}.exr"
-        proc = run_cli("bake", scene, "--delta", "1.0", "--width", "64", "--height", "36", "--out", out,
-                       "--quiet", *flag)
-        assert proc.returncode == 0, proc.stderr
-        outs[flag] = (read_image(out), json.loads(proc.stdout.strip().splitlines()[-1]))
+    outs = _lod_modes(scene, tmp_path)
     auto, on, off = outs[()], outs[("--lod",)], outs[("--lod", "off")]
     assert auto[1]["lod_mode"] == "auto" and auto[1]["lod"]["prisms_levels"] > 100
     assert np.array_equal(auto[0], on[0]) and auto[1]["lod"] == on[1]["lod"]
