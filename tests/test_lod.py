@@ -225,7 +225,9 @@ def test_auto_levels_where_most_triangles_are_small(renderer):
 
 
 def test_auto_levels_turn_on_at_their_share():
-    """The share is counted over the casting valid triangles: just under it no levels, at it levels."""
+    """The share is counted over the casting valid triangles, of those levels may stand for: just
+    under it no levels, at it levels; none where the small ones cast nothing or keep a distance
+    scale of their own."""
     small = np.tile(np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]]), (10, 1, 1))
     large = np.tile(np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0], [0.0, 5.0, 0.0]]), (10, 1, 1))
     settings = BakeSettings(1.0, "linear", lod="auto")
@@ -235,6 +237,8 @@ def test_auto_levels_turn_on_at_their_share():
     assert lod.wanted(at, settings) and not lod.wanted(under, settings)
     cast_off = dataclasses.replace(at, casts=np.arange(20) >= share)  # the small ones cast nothing
     assert not lod.wanted(cast_off, settings)
+    own_scale = dataclasses.replace(at, object_scales=np.array([2.0]))  # they stay exact: no share
+    assert not lod.wanted(own_scale, settings)
 
 
 def test_lod_modes_normalise():

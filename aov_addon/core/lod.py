@@ -77,28 +77,34 @@ class Levels:
 def wanted(soup: TriangleSoup, settings) -> bool:
     """Whether a bake with ``settings`` (``BakeSettings``) draws levels of detail for ``soup``:
     ``lod`` True, or "auto" with the exact rule and the union where at least AUTO_SHARE of the
-    casting valid triangles are under SMALL·δ."""
+    casting valid triangles are under SMALL·δ and can take part (``taking_part``)."""
     if settings.lod != "auto":
         return settings.lod is True
     if settings.rule != "exact" or settings.compensation != "union":
         return False
-    casting = soup.casts & soup.valid
-    total = int(casting.sum())
+    total = int((soup.casts & soup.valid).sum())
     if total == 0:
         return False
-    small = int((longest_edges(soup.positions[casting]) < SMALL * float(settings.delta)).sum())
+    part = taking_part(soup)
+    small = int((longest_edges(soup.positions[part]) < SMALL * float(settings.delta)).sum())
     return small >= AUTO_SHARE * total
+
+
+def taking_part(soup: TriangleSoup) -> np.ndarray:
+    """(n,) bool: the casting valid triangles that levels may stand for. An object with a distance
+    scale or falloff of its own stays exact (its shells would be its own); a level's surface has
+    no UVs, so alpha-masked triangles stay exact too."""
+    scales = soup.triangle_scales
+    occludes = soup.casts & soup.valid & (True if scales is None else scales == 1.0)
+    if soup.object_falloffs is not None:
+        occludes &= soup.per_triangle(soup.object_falloffs) == 0
+    return occludes & ~soup.alpha_masked
 
 
 def levels_of(soup: TriangleSoup, delta: float) -> Levels:
     """``build_levels`` of the soup's casting valid triangles, kept by the digest of what they
     read and δ."""
-    scales = soup.triangle_scales
-    # an object with a distance scale or falloff of its own stays exact (its shells would be its own)
-    occludes = soup.casts & soup.valid & (True if scales is None else scales == 1.0)
-    if soup.object_falloffs is not None:
-        occludes &= soup.per_triangle(soup.object_falloffs) == 0
-    occludes &= ~soup.alpha_masked   # a level's surface has no UVs: alpha-masked triangles stay exact
+    occludes = taking_part(soup)
     key = (digest(soup.positions, soup.two_sided, soup.object_index, occludes), float(delta))
     kept = _LEVELS.get(key)
     if kept is None:
