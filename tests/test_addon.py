@@ -191,8 +191,11 @@ def test_settings_are_the_custom_properties_the_command_line_reads(boxes):
     for mode, lod in (("on", True), ("off", False), ("auto", "auto")):
         scene.aov.lod = mode   # the panel's Levels of Detail reaches the bake's settings
         assert settings_from_scene(scene).lod == lod and type(settings_from_scene(scene).lod) is type(lod)
-    for stored, mode in ((1, "on"), (0, "off")):   # a file saved when it was a checkbox keeps its choice
-        scene["aov"]["lod"] = stored
+    # a file saved when it was a checkbox keeps its choice (the stored 0/1 read as the enum's number;
+    # Blender 5 keeps add-on properties apart from the custom ones)
+    stored_props = scene.bl_system_properties_get() if hasattr(scene, "bl_system_properties_get") else scene
+    for stored, mode in ((1, "on"), (0, "off")):
+        stored_props["aov"]["lod"] = stored
         assert scene.aov.lod == mode
 
 
