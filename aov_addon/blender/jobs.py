@@ -31,7 +31,7 @@ from ..core.packing import delta_attributes, each_delta, packed_report
 from ..core.pass_options import PRISM_CHUNK, PassOptions
 from ..core.prepared import PreparedBake, run
 from ..core.raymask import bent_normals
-from ..core.settings import BakeSettings, check_resolution
+from ..core.settings import LOD_NAMES, BakeSettings, check_resolution
 from ..core.soup import OBJECT_FALLOFFS, dropped
 from . import images
 from .bent_outputs import bent_target, check_bent, write_bent_normals
@@ -55,9 +55,12 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
                         "targets, not --target vertex (yet)")
     if len(every) > 4:
         raise BakeError(f"at most four distances pack into R, G, B, A; got {len(every)}")
-    settings = every[0] if len(every) == 1 else every
+    mode = LOD_NAMES[every[0].lod]
     with as_rendered(context) as depsgraph:   # the scene Cycles renders, not the viewport's
         soup = extract_soup(depsgraph)
+        # levels of detail decided once for this scene (auto: lod.wanted), not again by each pass
+        every = [replace(s, lod=lod.wanted(soup, s)) for s in every]
+        settings = every[0] if len(every) == 1 else every
         if target.kind == "camera":
             job = _prepare_camera(context.scene, soup, target, every, memory_limit)
         elif target.kind == "vertex":
@@ -67,9 +70,8 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
             from .texture_bake import prepare_texture_bake
             job = prepare_texture_bake(depsgraph, target, settings, memory_limit=memory_limit, soup=soup)
     job.report["dropped_triangles"], job.warnings = dropped(soup)
-    # what the levels of detail resolve to for this scene (the camera's report adds their prisms)
-    job.report["lod"] = lod.wanted(soup, every[0])
-    job.report["lod_mode"] = {True: "on", False: "off"}.get(every[0].lod, every[0].lod)
+    # what the levels of detail resolved to (the camera's report adds their prisms) and the mode asked
+    job.report["lod"], job.report["lod_mode"] = every[0].lod, mode
     job.warnings += soup.warnings
     if soup.alpha is not None and any(s.compensation != "union" for s in every):
         job.warnings.append(ALPHA_NEEDS_UNION)   # every target bakes them opaque then

@@ -24,6 +24,7 @@ DEFAULT_COMPENSATION = "union"
 # finely tessellated (``lod.wanted``). The command line and the panel default to auto; the core
 # API's default stays off (exact).
 LOD_MODES = {"auto": "auto", "on": True, "off": False}
+LOD_NAMES = {value: name for name, value in LOD_MODES.items()}
 DEFAULT_LOD = "auto"
 MAX_PIXELS = 16384 * 16384
 
