@@ -94,13 +94,64 @@ def test_levels_stay_on_a_smooth_surface():
     assert len(counts) >= 2 and all(a > b for a, b in zip(counts, counts[1:])), counts
 
 
+def patch_in_ring(inner=0.4, outer=1.0, n=16, seed=0):
+    """The plane z = 0, [−outer, outer]²: a fine patch [−inner, inner]² (n × n jittered squares cut
+    in two, edges about δ/14 for δ = 1) ringed by fans of large triangles (over δ/4: exact in every
+    shell) that share the patch's boundary vertices: (m, 3, 3) float64."""
+    rng = np.random.default_rng(seed)
+    g = np.linspace(-inner, inner, n + 1)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    jitter = rng.uniform(-0.3, 0.3, x.shape + (2,)) * (g[1] - g[0])
+    jitter[[0, -1]] = 0.0
+    jitter[:, [0, -1]] = 0.0
+    v = np.stack([x + jitter[..., 0], y + jitter[..., 1], np.zeros_like(x)], axis=-1)
+    tris = []
+    for i in range(n):
+        for j in range(n):
+            a, b, c, d = v[i, j], v[i + 1, j], v[i + 1, j + 1], v[i, j + 1]
+            tris += [(a, b, c), (a, c, d)]
+    rim = [v[:, 0], v[-1, :], v[::-1, -1], v[0, ::-1]]          # the patch's boundary, in turn
+    corners = np.array([(-outer, -outer, 0.0), (outer, -outer, 0.0), (outer, outer, 0.0), (-outer, outer, 0.0)])
+    for s, side in enumerate(rim):
+        tris += [(side[i], corners[s], side[i + 1]) for i in range(n)]
+        tris.append((side[-1], corners[s], corners[(s + 1) % 4]))
+    return np.array(tris, dtype=np.float64)
+
+
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_levels_meet_the_exact_triangles_they_border(falloff):
+    """Where a level's triangles border triangles that stay exact in its shell, the shared corners
+    keep their place: the plane of a fine patch in a ring of large triangles, with levels, occludes
+    as one quad does (float64 gather, receivers facing it from 0.05 δ to 0.9 δ above). Clustered
+    freely, the patch's rim moved off the ring's edges and the directions through the cracks were
+    lost (RMSE 0.034 step)."""
+    plane = patch_in_ring()
+    soup = TriangleSoup.from_positions(plane, two_sided=True, names=["plane"])
+    levels = lod.build_levels(plane, np.ones(len(plane), bool), np.zeros(len(plane), np.int32),
+                              np.ones(len(plane), bool), 1.0)
+    assert (levels.exact_outer == 1.0).sum() >= 64 and len(levels) > 100
+    rng = np.random.default_rng(1)
+    pos = np.c_[rng.uniform(-0.6, 0.6, (300, 2)), rng.uniform(0.05, 0.9, 300)]
+    nrm = np.tile((0.0, 0.0, -1.0), (300, 1))
+    on, off = BakeSettings(1.0, falloff, lod=True), BakeSettings(1.0, falloff)
+    got = gather_numpy(pos, nrm, Occluders.from_soup(soup, on), on)
+    quad = TriangleSoup.from_positions(np.array([[(-1, -1, 0), (1, -1, 0), (1, 1, 0)],
+                                                 [(-1, -1, 0), (1, 1, 0), (-1, 1, 0)]], float),
+                                       two_sided=True, names=["quad"])
+    want = gather_numpy(pos, nrm, Occluders.from_soup(quad, off), off)
+    assert (want < 0.8).sum() > 150
+    limit = {"linear": claims.limit("lod.plane_rim.linear"), "step": claims.limit("lod.plane_rim.step")}
+    assert np.sqrt(np.mean((got - want) ** 2)) <= limit[falloff]
+
+
 def icosphere_of(subdivisions, radius):
     from test_union import icosphere
     return icosphere(subdivisions, radius)
 
 
 def test_large_triangles_stay_exact():
-    """Triangles of δ/8 and more take no part: no levels, every exact shell the whole of (0, δ]."""
+    """Triangles larger than the last level's cells (δ/4) are not clustered: no levels, every
+    exact shell the whole of (0, δ]."""
     sphere = icosphere_of(2, 3.0)   # edges about 0.6
     levels = lod.build_levels(sphere, np.ones(len(sphere), bool), np.zeros(len(sphere), np.int32),
                               np.ones(len(sphere), bool), 1.0)

@@ -39,3 +39,24 @@ def test_closed_cube_beside_an_open_plane():
     assert closed[:6].all()
     assert not closed[6]
     assert not closed[7:].any()
+
+
+def test_weld_gives_equal_positions_one_id_and_different_ones_none():
+    """A jittered grid's corners (the grid coordinates that collided under a product hash of the
+    coordinates' words), repeated in random order, −0.0 as 0.0: one id per distinct position, and
+    the same ids as numpy's exact unique."""
+    from aov_addon.core.topology import corner_keys, weld
+    rng = np.random.default_rng(4)
+    g = np.linspace(-0.4, 0.4, 17)
+    grid = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), axis=-1).reshape(-1, 3)
+    grid[rng.random(len(grid)) < 0.3] += rng.uniform(-0.01, 0.01, 3)
+    corners = grid[rng.integers(0, len(grid), 5000)]
+    corners[corners == 0.0] = -0.0
+    ids = weld(corners)
+    _, exact = np.unique(corners + 0.0, axis=0, return_inverse=True)
+    exact = exact.reshape(-1)
+    assert ids.max() + 1 == exact.max() + 1 == len(np.unique(corners + 0.0, axis=0))
+    # the same partition: each id one exact position and each exact position one id
+    assert len(np.unique(np.stack([ids, exact], axis=1), axis=0)) == exact.max() + 1
+    keys = corner_keys(np.unique(corners + 0.0, axis=0))
+    assert len(np.unique(keys)) == len(keys)

@@ -12,9 +12,10 @@ occlusion, so where a level's surface is the exact one (a plane) nothing changes
 error is the surface's displacement seen from at least r_{k−1}·δ.
 
 A triangle larger than a level's cells (``BIG``·cell) is not clustered there: it stays exact up to
-the first level whose cells are larger than it, as one shell [0, r) (``Levels.exact_outer``), and
-only triangles under ``SMALL``·δ take part at all, so the large triangles of walls and floors are
-drawn as without levels.
+the first level whose cells are larger than it, as one shell [0, r) (``Levels.exact_outer``), so
+a triangle over a quarter of δ (the last level's cells) is drawn as without levels: the large
+triangles of walls and floors. Each level clusters the exact triangles that have joined by then (not
+the level below), so a triangle joining late keeps its corners' cells with its neighbours.
 
 Clustering (Lindstrom's vertex clustering with quadrics): the corners of a level's triangles are
 binned into grid cells, each cell's corners move to the point that minimises the squared distances
@@ -37,18 +38,20 @@ from .cache import BoundedCache
 from .digest import digest
 from .precision import longest_edges
 from .soup import TriangleSoup
+from .topology import weld
 
 RADII = (1.0 / 16.0, 1.0 / 8.0, 1.0 / 4.0, 1.0 / 2.0, 1.0)  # shell edges, units of δ
 CELL = 0.5     # a level's cell edge, in units of the inner radius of its shell
 BIG = 1.0      # a triangle whose longest edge is at least this many cells stays exact there
-# only triangles whose longest edge is under this fraction of δ take part: a prism's screen area
+# auto counts the triangles whose longest edge is under this fraction of δ: a prism's screen area
 # goes as (size + 2δ)², so a triangle near δ's size gains little from a shorter reach, and the
-# levels' own triangles cost about as much as the ones they replace there (bench/lod.md)
+# levels' own triangles cost about as much as the ones they replace there (bench/lod.md); all that
+# take part join the levels where those run, or the clustered surface cracks where they border
 SMALL = 1.0 / 8.0
 # auto: levels where at least this share of the casting triangles is under SMALL·δ (a finely
 # tessellated scene); where fewer are, the levels' build costs about what they save (bench/lod.md)
 AUTO_SHARE = 0.5
-_EIGEN_KEEP = 0.05  # quadric directions weaker than this fraction of the strongest are left free
+_EIGEN_KEEP = 0.01  # quadric directions weaker than this fraction of the strongest are left free
 LEVELS_KEEP = 2
 LEVELS_MAX_BYTES = 256 << 20
 
@@ -144,42 +147,54 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
     # the first level whose cells are larger than the triangle: it is clustered from there on
     small = longest[:, None] < BIG * cells[None, :]      # (n, K)
     first = np.where(small.any(axis=1), np.argmax(small, axis=1) + 1, len(radii))
-    first = np.where(occludes & (longest < SMALL * delta), first, len(radii))
+    first = np.where(occludes, first, len(radii))
     exact_outer = radii[first - 1].astype(np.float32)
     parts = []
-    # level k clusters level k − 1 (its cells are half as large) with the triangles that join at k:
-    # a clustered surface clustered again on cells twice as large is the surface clustered there
-    prev, prev_src = np.zeros((0, 3, 3)), np.zeros(0, np.int64)
+    # a corner shared with a triangle that is still exact in a level's shell keeps its place there,
+    # so the clustered surface meets that triangle's edges without a crack (a vertex's last level
+    # before all of its triangles have joined: the largest ``first`` among them, minus one)
+    vertex = weld(p.reshape(-1, 3))
+    last_exact = np.zeros(int(vertex.max()) + 1 if n else 0, np.int64)
+    np.maximum.at(last_exact, vertex, np.repeat(first, 3))
+    pinned_until = last_exact[vertex].reshape(n, 3)
+    # level k clusters the exact triangles that have joined by k, not level k − 1's: each cell's
+    # point minimises the quadric of the triangles it stands for
     for k in range(1, len(radii)):
-        joining = np.nonzero(occludes & (first == k))[0]
-        members = np.concatenate([prev_src, joining])
+        members = np.nonzero(occludes & (first <= k))[0]
         if len(members) == 0:
             continue
-        tri, keep = cluster(np.concatenate([prev, p[joining]]), two_sided[members], cells[k - 1])
+        pinned = np.where(pinned_until[members] > k, vertex.reshape(n, 3)[members] + 1, 0)
+        tri, keep = cluster(p[members], two_sided[members], cells[k - 1], pinned)
         src = members[keep]
         shell = np.tile(np.array([radii[k - 1], radii[k]], dtype=np.float32), (len(tri), 1))
         parts.append((tri, two_sided[src], object_index[src], shell))
-        prev, prev_src = tri, src
     if not parts:
         return Levels(exact_outer, np.zeros((0, 3, 3)), np.zeros(0, bool), np.zeros(0, np.int32),
                       np.zeros((0, 2), np.float32))
     return Levels(exact_outer, *(np.concatenate(a) for a in zip(*parts)))
 
 
-def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float):
+def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float, pinned: np.ndarray | None = None):
     """Vertex clustering of triangles p (m, 3, 3) on a grid of edge ``cell`` (module doc): (the
     clustered triangles (q, 3, 3), the rows of p (q,) they come from). Triangles that collapse
     (two corners in one cell) and repeats of one triangle (the same cells, the same orientation
-    where one-sided) are dropped."""
+    where one-sided) are dropped. pinned (m, 3) int64: 0, or the id of a corner that stays where it
+    is (its own cell, shared by the corners of that id)."""
     m = len(p)
     corners = p.reshape(-1, 3)
     cell_xyz = np.floor(corners / cell).astype(np.int64)
     side = np.repeat(two_sided.astype(np.int64), 3)
     keys = np.concatenate([cell_xyz, side[:, None]], axis=1)
+    pin = None
+    if pinned is not None and pinned.any():
+        pin = pinned.reshape(-1) > 0
+        keys = np.concatenate([keys, pinned.reshape(-1, 1)], axis=1)
     _, cell_of = _unique_rows(keys)
     cells = int(cell_of.max()) + 1 if m else 0
+    points = _cell_points(p, cell_of.reshape(m, 3), cells, cell)
+    if pin is not None:
+        points[cell_of[pin]] = corners[pin]     # a pinned corner keeps its place
     cell_of = cell_of.reshape(m, 3)
-    points = _cell_points(p, cell_of, cells, cell)
     a, b, c = cell_of[:, 0], cell_of[:, 1], cell_of[:, 2]
     alive = np.nonzero((a != b) & (b != c) & (c != a))[0]
     ids = cell_of[alive]

@@ -17,6 +17,7 @@ import numpy as np
 
 from .cache import BoundedCache
 from .tolerance import TOL
+from .topology import corner_keys
 
 # soups whose pairs are kept (a bake, then the next frame or preview of the same geometry)
 PAIRS_KEEP = 2
@@ -67,11 +68,8 @@ def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.nda
     candidate &= two_sided[:-1] == two_sided[1:]
     # corners compared by a 64-bit hash of their coordinates' bits (one comparison instead of 3;
     # the positions of the shared corners are compared below)
-    words = (p + 0.0).view(np.uint64)  # + 0.0: -0.0 hashes as 0.0
-    # odd multipliers are bijections: equal corners give equal keys, and a collision only costs a
-    # pair (the exact comparison below rejects it)
-    key = (words[:, :, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (words[:, :, 1] * np.uint64(0xBF58476D1CE4E5B9))
-    key ^= words[:, :, 2] * np.uint64(0x94D049BB133111EB)
+    # (a collision only costs a pair: the exact comparison below rejects it)
+    key = corner_keys(p)
     same = key[:-1, :, None] == key[1:, None, :]  # (n - 1, 3, 3): corner k of a is corner j of b
     rows = np.nonzero(candidate & same.any(axis=(1, 2)))[0]
     a, b, same = a[rows], b[rows], same[rows]

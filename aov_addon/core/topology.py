@@ -1,4 +1,5 @@
-"""Mesh topology on plain index arrays: which faces belong to closed surfaces.
+"""Mesh topology on plain index arrays: which corners are one vertex, which faces belong to closed
+surfaces.
 
 bpy cannot be imported here. Sidedness is decided per connected surface, so a closed column inside
 an otherwise open mesh (Sibenik is one open mesh) is still one-sided.
@@ -6,6 +7,41 @@ an otherwise open mesh (Sibenik is one open mesh) is still one-sided.
 from __future__ import annotations
 
 import numpy as np
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser: every bit of z (uint64) reaches every bit of the result."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def corner_keys(corners: np.ndarray) -> np.ndarray:
+    """(...) uint64 hash of each corner (..., 3) float64's coordinate bits: equal positions give
+    equal keys (−0.0 as 0.0), different ones collide as rarely as random 64-bit keys (a product of
+    the words alone does not: grid coordinates collided; callers that must not merge positions
+    compare them too)."""
+    words = (np.asarray(corners, dtype=np.float64) + 0.0).view(np.uint64)
+    with np.errstate(over="ignore"):
+        key = _mix(words[..., 0])
+        key = _mix(key ^ words[..., 1])
+        return _mix(key ^ words[..., 2])
+
+
+def weld(corners: np.ndarray) -> np.ndarray:
+    """(k,) int64: an id of each corner (k, 3) float64 by its exact position, the same for equal
+    positions (a soup's corners of one mesh vertex), never for different ones: sorted by
+    ``corner_keys``, a new id wherever the position changes."""
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 3) + 0.0
+    if len(corners) == 0:
+        return np.zeros(0, np.int64)
+    order = np.argsort(corner_keys(corners), kind="stable")
+    ordered = corners[order]
+    new = np.ones(len(order), bool)
+    new[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
+    ids = np.empty(len(order), np.int64)
+    ids[order] = np.cumsum(new) - 1
+    return ids
 
 
 def connected_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
