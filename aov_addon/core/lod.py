@@ -14,8 +14,9 @@ error is the surface's displacement seen from at least r_{k−1}·δ.
 A triangle larger than a level's cells (``BIG``·cell) is not clustered there: it stays exact up to
 the first level whose cells are larger than it, as one shell [0, r) (``Levels.exact_outer``), so
 a triangle over a quarter of δ (the last level's cells) is drawn as without levels: the large
-triangles of walls and floors. Each level clusters the exact triangles that have joined by then (not
-the level below), so a triangle joining late keeps its corners' cells with its neighbours.
+triangles of walls and floors. A level clusters the level below with the triangles that join there,
+and a corner shared with a triangle still exact in the level's shell keeps its place, so the
+clustered surface meets it without a crack.
 
 Clustering (Lindstrom's vertex clustering with quadrics): the corners of a level's triangles are
 binned into grid cells, each cell's corners move to the point that minimises the squared distances
@@ -151,23 +152,28 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
     exact_outer = radii[first - 1].astype(np.float32)
     parts = []
     # a corner shared with a triangle that is still exact in a level's shell keeps its place there,
-    # so the clustered surface meets that triangle's edges without a crack (a vertex's last level
-    # before all of its triangles have joined: the largest ``first`` among them, minus one)
+    # so the clustered surface meets that triangle's edges without a crack; the triangles that are
+    # still exact only get fewer from level to level, so a corner kept at level k is still where it
+    # was when level k + 1 clusters level k's triangles with those that join there (each corner
+    # carries its vertex's id + 1 while it is kept, 0 once it is a cell's point)
     vertex = weld(p.reshape(-1, 3))
-    last_exact = np.zeros(int(vertex.max()) + 1 if n else 0, np.int64)
-    np.maximum.at(last_exact, vertex, np.repeat(first, 3))
-    pinned_until = last_exact[vertex].reshape(n, 3)
-    # level k clusters the exact triangles that have joined by k, not level k − 1's: each cell's
-    # point minimises the quadric of the triangles it stands for
+    first_of_corner = np.repeat(first, 3)
+    corner_ids = vertex.reshape(n, 3) + 1
+    prev, prev_src, prev_ids = np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
     for k in range(1, len(radii)):
-        members = np.nonzero(occludes & (first <= k))[0]
+        joining = np.nonzero(occludes & (first == k))[0]
+        members = np.concatenate([prev_src, joining])
         if len(members) == 0:
             continue
-        pinned = np.where(pinned_until[members] > k, vertex.reshape(n, 3)[members] + 1, 0)
-        tri, keep = cluster(p[members], two_sided[members], cells[k - 1], pinned)
+        ids = np.concatenate([prev_ids, corner_ids[joining]])
+        exact_here = np.bincount(vertex, weights=first_of_corner > k, minlength=int(vertex.max()) + 1) > 0
+        pinned = np.where((ids > 0) & exact_here[np.maximum(ids - 1, 0)], ids, 0)
+        tri, keep, kept_ids = cluster(np.concatenate([prev, p[joining]]), two_sided[members],
+                                      cells[k - 1], pinned)
         src = members[keep]
         shell = np.tile(np.array([radii[k - 1], radii[k]], dtype=np.float32), (len(tri), 1))
         parts.append((tri, two_sided[src], object_index[src], shell))
+        prev, prev_src, prev_ids = tri, src, kept_ids
     if not parts:
         return Levels(exact_outer, np.zeros((0, 3, 3)), np.zeros(0, bool), np.zeros(0, np.int32),
                       np.zeros((0, 2), np.float32))
@@ -179,21 +185,23 @@ def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float, pinned: np.ndarra
     clustered triangles (q, 3, 3), the rows of p (q,) they come from). Triangles that collapse
     (two corners in one cell) and repeats of one triangle (the same cells, the same orientation
     where one-sided) are dropped. pinned (m, 3) int64: 0, or the id of a corner that stays where it
-    is (its own cell, shared by the corners of that id)."""
+    is (its own cell, shared by the corners of that id); the third result is its value at the
+    clustered triangles' corners (q, 3)."""
     m = len(p)
     corners = p.reshape(-1, 3)
     cell_xyz = np.floor(corners / cell).astype(np.int64)
     side = np.repeat(two_sided.astype(np.int64), 3)
     keys = np.concatenate([cell_xyz, side[:, None]], axis=1)
-    pin = None
-    if pinned is not None and pinned.any():
-        pin = pinned.reshape(-1) > 0
+    pinned = np.zeros((m, 3), np.int64) if pinned is None else pinned
+    pin = pinned.reshape(-1) > 0
+    if pin.any():
         keys = np.concatenate([keys, pinned.reshape(-1, 1)], axis=1)
     _, cell_of = _unique_rows(keys)
     cells = int(cell_of.max()) + 1 if m else 0
     points = _cell_points(p, cell_of.reshape(m, 3), cells, cell)
-    if pin is not None:
-        points[cell_of[pin]] = corners[pin]     # a pinned corner keeps its place
+    points[cell_of[pin]] = corners[pin]     # a pinned corner keeps its place
+    cell_pin = np.zeros(cells, np.int64)
+    cell_pin[cell_of] = pinned.reshape(-1)
     cell_of = cell_of.reshape(m, 3)
     a, b, c = cell_of[:, 0], cell_of[:, 1], cell_of[:, 2]
     alive = np.nonzero((a != b) & (b != c) & (c != a))[0]
@@ -204,7 +212,7 @@ def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float, pinned: np.ndarra
     canon = np.where(two_sided[alive][:, None], np.sort(ids, axis=1), cyc)
     first = np.sort(_unique_rows(canon)[0])
     rows = alive[first]
-    return points[cell_of[rows]], rows
+    return points[cell_of[rows]], rows, cell_pin[cell_of[rows]]
 
 
 def _unique_rows(rows: np.ndarray):
