@@ -299,8 +299,9 @@ def lod_section(add):
                         for on in others if on["lod"]
                         for off in [next(r for r in others if r["scene"] == on["scene"]
                                          and r["target"] == on["target"] and not r["lod"])])
-            + ". Sibenik has few triangles under δ/8 (`lod.SMALL`): its levels change little there and "
-            "their build costs more than they save; the bunny's preview gains what its camera pass does.")
+            + ". Sibenik has few triangles under δ/8 (`lod.SMALL`), so auto leaves its levels off: on, "
+            "its triangles under δ/4 join them and add prisms and the build; the bunny's preview gains "
+            "what its camera pass does.")
     add("")
 
 
