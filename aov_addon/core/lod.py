@@ -165,7 +165,8 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
         if len(members) == 0:
             continue
         ids = np.concatenate([prev_ids, corner_ids[joining]])
-        exact_here = np.bincount(vertex, weights=first_of_corner > k, minlength=len(vertex)) > 0
+        # (one entry more than the ids: no object welded leaves none)
+        exact_here = np.bincount(vertex, weights=first_of_corner > k, minlength=len(vertex) + 1) > 0
         pinned = np.where((ids > 0) & exact_here[np.maximum(ids - 1, 0)], ids, 0)
         tri, keep, kept_ids = cluster(np.concatenate([prev, p[joining]]), two_sided[members],
                                       cells[k - 1], pinned)
