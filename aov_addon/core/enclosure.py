@@ -32,7 +32,7 @@ import numpy as np
 
 from .kernel import _dot, _safe_normalize, edge_on_floor
 from .tolerance import TOL
-from .topology import connected_components
+from .topology import connected_components, weld
 
 
 def ball_solid_angle(p) -> np.ndarray:
@@ -126,11 +126,9 @@ def surface_labels(positions: np.ndarray, object_index: np.ndarray, one_sided: n
     if len(idx) == 0:
         return labels
     obj = np.asarray(object_index, dtype=np.int64)[idx]
-    corners = np.ascontiguousarray(positions[idx].reshape(-1, 3))
-    rows = np.empty((len(corners), 4))
-    rows[:, 0] = np.repeat(obj, 3).astype(np.float64)
-    rows[:, 1:] = corners + 0.0  # −0.0 and 0.0 weld
-    _, vertex = np.unique(rows, axis=0, return_inverse=True)
+    # corners welded by exact position (topology.weld), then apart by object
+    welded = weld(positions[idx].reshape(-1, 3))
+    _, vertex = np.unique(np.repeat(obj, 3) * (int(welded.max()) + 1) + welded, return_inverse=True)
     vertex = vertex.reshape(-1, 3).astype(np.int64)
     a = vertex
     b = vertex[:, [1, 2, 0]]

@@ -157,7 +157,7 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
     # was when level k + 1 clusters level k's triangles with those that join there (each corner
     # carries its vertex's id + 1 while it is kept, 0 once it is a cell's point). Only the objects
     # whose triangles join at different levels can have such corners: the others are not welded.
-    corner_ids, vertex, first_of_corner = _mixed_corners(p, first, object_index)
+    corner_ids, last_join = _mixed_corners(p, first, object_index)
     prev, prev_src, prev_ids = np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
     for k in range(1, len(radii)):
         joining = np.nonzero(occludes & (first == k))[0]
@@ -165,9 +165,7 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
         if len(members) == 0:
             continue
         ids = np.concatenate([prev_ids, corner_ids[joining]])
-        # (one entry more than the ids: no object welded leaves none)
-        exact_here = np.bincount(vertex, weights=first_of_corner > k, minlength=len(vertex) + 1) > 0
-        pinned = np.where((ids > 0) & exact_here[np.maximum(ids - 1, 0)], ids, 0)
+        pinned = np.where(last_join[ids] > k, ids, 0)
         tri, keep, kept_ids = cluster(np.concatenate([prev, p[joining]]), two_sided[members],
                                       cells[k - 1], pinned)
         src = members[keep]
@@ -181,13 +179,13 @@ def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.
 
 
 def _mixed_corners(p: np.ndarray, first: np.ndarray, object_index: np.ndarray):
-    """The corners (n, 3) of the triangles p (n, 3, 3) in objects whose triangles join the levels
-    at different ones (``first`` (n,)), welded: (their vertex id + 1, 0 elsewhere (n, 3); the
-    welded corners' vertex ids (w,) and their triangles' ``first`` (w,))."""
+    """The corners of the triangles p (n, 3, 3) in objects whose triangles join the levels at
+    different ones (``first`` (n,)), welded: (their vertex id + 1, 0 elsewhere (n, 3); per id + 1,
+    the last level its vertex's triangles join (v + 1,), 0 at 0)."""
     n = len(p)
     ids = np.zeros((n, 3), np.int64)
     if n == 0:
-        return ids, np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return ids, np.zeros(1, np.int64)
     objects = np.asarray(object_index, dtype=np.int64)
     span = int(objects.max()) + 1
     lo = np.full(span, np.iinfo(np.int64).max)
@@ -197,7 +195,9 @@ def _mixed_corners(p: np.ndarray, first: np.ndarray, object_index: np.ndarray):
     rows = np.nonzero((lo != hi)[objects])[0]
     vertex = weld(p[rows].reshape(-1, 3))
     ids[rows] = vertex.reshape(-1, 3) + 1
-    return ids, vertex, np.repeat(first[rows], 3)
+    last_join = np.zeros(len(vertex) + 1, np.int64)
+    np.maximum.at(last_join, vertex + 1, np.repeat(first[rows], 3))
+    return ids, last_join
 
 
 def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float, pinned: np.ndarray | None = None):

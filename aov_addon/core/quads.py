@@ -66,9 +66,8 @@ def find_pairs(positions: np.ndarray, eligible: np.ndarray, object_index: np.nda
     a, b = p[:-1], p[1:]
     candidate = eligible[:-1] & eligible[1:] & (object_index[:-1] == object_index[1:])
     candidate &= two_sided[:-1] == two_sided[1:]
-    # corners compared by a 64-bit hash of their coordinates' bits (one comparison instead of 3;
-    # the positions of the shared corners are compared below)
-    # (a collision only costs a pair: the exact comparison below rejects it)
+    # corners compared by a 64-bit hash of their coordinates' bits (one comparison instead of 3; a
+    # collision only costs a pair: the positions of the shared corners are compared below)
     key = corner_keys(p)
     same = key[:-1, :, None] == key[1:, None, :]  # (n - 1, 3, 3): corner k of a is corner j of b
     rows = np.nonzero(candidate & same.any(axis=(1, 2)))[0]
