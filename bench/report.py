@@ -340,7 +340,11 @@ def how_section(add, results):
         "bunny and curtains in `bench/references/`, made the same way). The reference's noise is removed: "
         "MSE against the mean of the two seeds minus MSE(ref₁, ref₂)/4, i.e. "
         "MSE − MSE(ref₁, ref₂)/2 for one seed's noise (`core/metrics.error_stats`). Pixels covered "
-        "in both.")
+        "in both: AOV covers the pixel and every Cycles sample of it hit a surface (alpha 1; "
+        "`core/metrics.compared_pixels`). Cycles' AO pass is premultiplied by alpha, so a pixel whose centre "
+        "lies within 0.005 px of a silhouette holds its hit fraction times an AO and no AO of one point "
+        "matches it: the references have 0–233 such pixels (curtains 233 of 38,098 covered), and before "
+        "they were left out a single one of them held a quarter of the bunny's step error.")
     add("* **Any resolution against one reference.** A pixel's AOV value, and a Cycles pixel's estimate at N "
         "samples, depend only on the surface point under the pixel centre (and that pixel's own samples). "
         "So renders at ½×, ¼× or 4× the reference resolution use a camera shifted by a fraction of a pixel "

@@ -209,9 +209,9 @@ def cycles_artifacts(name, falloff, shape):
 def errors(image, covered, alignment, ref, falloff):
     """error_stats on every pixel covered in both, and (``*_trusted``) without the pixels where
     the referee contradicts Cycles."""
-    from aov_addon.core.metrics import error_stats
+    from aov_addon.core.metrics import compared_pixels, error_stats
     a, b = alignment.ref(ref[f"{falloff}_a"]), alignment.ref(ref[f"{falloff}_b"])
-    mask = covered & (alignment.ref(ref["coverage"]) > 0.5)
+    mask = compared_pixels(covered, alignment.ref(ref["coverage"]))
     out = error_stats(image, a, b, mask)
     trusted = mask & ~alignment.ref(ref["artifacts"][falloff])
     t = error_stats(image, a, b, trusted)

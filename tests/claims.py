@@ -181,18 +181,18 @@ CLAIMS: dict[str, Claim] = {
 }
 
 CLAIMS.update(_table_rows("cycles.camera", "tests/test_cycles_camera.py::test_matches_cycles", {
-    "boxes.linear": ("| boxes | linear | 0.0011 | 0.0011 | 0.015 | 0.098 | +0.0000 |", 0.0013, 0.0011, 0.0000),
-    "boxes.step": ("| boxes | step | 0.0014 | 0.0014 | 0.013 | 0.150 | -0.0000 |", 0.0016, 0.0014, 0.0000),
+    "boxes.linear": ("| boxes | linear | 0.0010 | 0.0010 | 0.015 | 0.098 | +0.0000 |", 0.0012, 0.0010, 0.0000),
+    "boxes.step": ("| boxes | step | 0.0012 | 0.0012 | 0.013 | 0.150 | -0.0000 |", 0.0014, 0.0012, 0.0000),
     "room.linear": ("| room | linear | 0.0050 | 0.0046 | 0.012 | 0.517 | +0.0001 |", 0.0058, 0.0050, 0.0001),
     "room.step": ("| room | step | 0.0048 | 0.0045 | 0.011 | 0.532 | -0.0000 |", 0.0056, 0.0048, 0.0000),
-    "layers.linear": ("| layers | linear | 0.0021 | 0.0014 | 0.013 | 0.289 | +0.0000 |", 0.0025, 0.0021, 0.0000),
-    "layers.step": ("| layers | step | 0.0022 | 0.0015 | 0.012 | 0.304 | +0.0000 |", 0.0026, 0.0022, 0.0000),
+    "layers.linear": ("| layers | linear | 0.0019 | 0.0011 | 0.013 | 0.289 | -0.0000 |", 0.0022, 0.0019, 0.0000),
+    "layers.step": ("| layers | step | 0.0020 | 0.0012 | 0.012 | 0.304 | +0.0000 |", 0.0023, 0.0020, 0.0000),
     "sibenik.linear": ("| sibenik | linear | 0.0315 | 0.0063 | 0.027 | 0.995 | +0.0013 |", 0.0365, 0.0315, 0.0013),
     "sibenik.step": ("| sibenik | step | 0.0336 | 0.0067 | 0.045 | 0.955 | +0.0008 |", 0.0390, 0.0336, 0.0008),
 }, 0.001, ZERO_BIAS))
-for _key, _trusted in {"boxes.linear": (0.0013, 0.0011), "boxes.step": (0.0016, 0.0014),
+for _key, _trusted in {"boxes.linear": (0.0012, 0.0010), "boxes.step": (0.0014, 0.0012),
                        "room.linear": (0.0053, 0.0046), "room.step": (0.0052, 0.0045),
-                       "layers.linear": (0.0017, 0.0014), "layers.step": (0.0018, 0.0015),
+                       "layers.linear": (0.0013, 0.0011), "layers.step": (0.0014, 0.0012),
                        "sibenik.linear": (0.0073, 0.0063), "sibenik.step": (0.0078, 0.0067)}.items():
     CLAIMS[f"cycles.camera.{_key}.trusted"] = Claim(CLAIMS[f"cycles.camera.{_key}.rmse"].readme, *_trusted,
                                                     "tests/test_cycles_camera.py::test_matches_cycles")
@@ -222,11 +222,12 @@ for _key, (_row, _dropped, _control, _control_aov) in {
 
 CHECK_TEST = "tests/test_check_cycles.py::test_the_check_is_the_reference_view_up_to_its_noise"
 ONE_PAIR = ("one 128-sample pair of Cycles renders: its noise-removed RMSE scatters by ±0.001 around "
-            "AOV's error; the limit is the committed reference's, with the camera test's headroom")
+            "AOV's error; the limit is the committed reference's before its partially covered pixels were "
+            "left out (0.0002 more), with the camera test's headroom")
 CLAIMS["check_cycles.boxes.step.rmse"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
-                                               CLAIMS["cycles.camera.boxes.step.rmse"].limit, 0.0010, CHECK_TEST, ONE_PAIR)
+                                               0.0016, 0.0010, CHECK_TEST, ONE_PAIR)
 CLAIMS["check_cycles.boxes.linear.rmse"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
-                                                 CLAIMS["cycles.camera.boxes.linear.rmse"].limit, 0.0012, CHECK_TEST, ONE_PAIR)
+                                                 0.0013, 0.0012, CHECK_TEST, ONE_PAIR)
 for _f in ("step", "linear"):
     CLAIMS[f"check_cycles.boxes.{_f}.bias"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
                                                     CLAIMS[f"cycles.camera.boxes.{_f}.bias"].limit, None, CHECK_TEST)

@@ -8,7 +8,7 @@ import pytest
 
 import claims
 import needs
-from aov_addon.core.metrics import error_stats
+from aov_addon.core.metrics import compared_pixels, error_stats
 from aov_addon.core.settings import BakeSettings
 from scenes import needs_scene
 
@@ -66,7 +66,7 @@ def bake_and_compare(renderer, scene_cache, name, falloff, trusted_only=False, *
     ref = np.load(ref_path)
     assert float(ref["delta"]) == delta and ref["coverage"].shape == (cam.height, cam.width)
     result = renderer.render(soup, cam, BakeSettings(delta, falloff, **settings))
-    mask = result.coverage & (ref["coverage"] > 0.5)
+    mask = compared_pixels(result.coverage, ref["coverage"])
     if trusted_only:
         mask &= ~cycles_artifacts(name, falloff, mask.shape)
     # the G-buffer and Cycles agree on which pixels hold geometry
@@ -89,6 +89,30 @@ def test_matches_cycles(renderer, scene_cache, name, falloff):
     print(f"{name} {falloff} trusted: {trusted}")
     assert trusted["pixels"] >= 0.99 * stats["pixels"]
     assert trusted["rmse"] <= LIMITS[f"{name}.{falloff}.trusted"], trusted
+
+
+@pytest.mark.parametrize("name", ["boxes", "layers"])
+def test_pixels_some_cycles_samples_miss_are_not_compared(renderer, scene_cache, name):
+    """Where some of a pixel's Cycles samples miss every surface (0 < alpha < 1: its centre within
+    0.005 px of a silhouette) Cycles' AO pass is alpha times an AO: there AOV times alpha matches
+    it and AOV alone does not, so those pixels are left out of every comparison
+    (metrics.compared_pixels), and each of them would move the RMSE by far more than its share."""
+    if name not in scene_cache:
+        scene_cache[name] = load(name)
+    soup, cam, delta = scene_cache[name]
+    ref = np.load(REFS / f"cycles_{name}.npz")
+    result = renderer.render(soup, cam, BakeSettings(delta, "step"))
+    alpha = ref["coverage"].astype(np.float64)
+    partial = result.coverage & (alpha > 0.0) & (alpha < 1.0)
+    assert partial.sum() >= 5
+    truth = 0.5 * (ref["step_a"].astype(np.float64) + ref["step_b"])
+    plain = np.abs(result.accessibility - truth)[partial].mean()
+    premultiplied = np.abs(result.accessibility * alpha - truth)[partial].mean()
+    print(f"{name}: {partial.sum()} partial pixels, |AOV − Cycles| {plain:.4f}, |AOV·alpha − Cycles| {premultiplied:.4f}")
+    assert premultiplied <= 0.25 * plain and plain > 0.01
+    compared = compared_pixels(result.coverage, ref["coverage"])
+    assert not compared[partial].any()
+    assert compared.sum() == (result.coverage & (alpha == 1.0)).sum()
 
 
 def rms(values) -> float:
@@ -177,7 +201,7 @@ def test_joined_objects_bake_as_the_separate_ones(renderer, name):
             if compensation == "union":
                 assert rmse <= 0.005, rmse
                 stats = error_stats(b.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"],
-                                    b.coverage & (ref["coverage"] > 0.5))
+                                    compared_pixels(b.coverage, ref["coverage"]))
                 assert stats["rmse"] <= LIMITS[f"{name}.{falloff}.rmse"], stats
             else:
                 assert rmse > 0.002, rmse   # the test can tell: joining changes the per-object rule

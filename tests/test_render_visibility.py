@@ -109,7 +109,7 @@ def test_bake_matches_a_cycles_render_of_the_same_file(renderer):
     """Our camera bake (step) from the rendered scene against Cycles AO of the file (128 spp, two
     seeds, their noise removed); the viewport's scene, what bakes used to read, is far off."""
     import cycles_reference as cr
-    from aov_addon.core.metrics import error_stats
+    from aov_addon.core.metrics import compared_pixels, error_stats
     scene = build()
     cam = camera_params(scene)
     settings = BakeSettings(DELTA, "step")
@@ -118,9 +118,8 @@ def test_bake_matches_a_cycles_render_of_the_same_file(renderer):
     old = renderer.render(extract_soup(bpy.context.evaluated_depsgraph_get()), cam, settings)
     a, alpha = cr.render_ao(scene, distance=DELTA, samples=128, seed=1, return_alpha=True)
     b = cr.render_ao(scene, distance=DELTA, samples=128, seed=2)
-    mask = ours.coverage & (alpha > 0.5)
-    now = error_stats(ours.accessibility, a, b, mask)
-    before = error_stats(old.accessibility, a, b, old.coverage & (alpha > 0.5))
+    now = error_stats(ours.accessibility, a, b, compared_pixels(ours.coverage, alpha))
+    before = error_stats(old.accessibility, a, b, compared_pixels(old.coverage, alpha))
     print("rendered scene", now["rmse"], "viewport scene", before["rmse"])
     assert (ours.coverage != (alpha > 0.5)).mean() < 0.02
     assert now["rmse"] <= claims.limit("render.visibility"), now

@@ -9,7 +9,8 @@ measured and taken out, as the tests do: ``rmse`` = √(MSE − MSE(a, b)/4) aga
 ``rmse_raw`` without that (core/metrics.py).
 
 The error map is a float32 RGBA OpenEXR: R = AOV − Cycles (signed: negative where AOV is darker),
-G = Cycles, B = AOV, A = 1 where both cover the pixel.
+G = Cycles, B = AOV, A = 1 on the compared pixels (``metrics.compared_pixels``: both cover it, every
+Cycles sample hit).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import time
 import numpy as np
 
 from ..core.errors import BakeError
-from ..core.metrics import error_stats
+from ..core.metrics import compared_pixels, error_stats
 from . import cycles_ao
 
 MAX_DISTANCES = 16
@@ -37,8 +38,10 @@ def truth_distances(settings, samples: int) -> tuple[list, int]:
 
 
 def cycles_truth(scene, camera, width: int, height: int, settings, samples: int, scene_materials: bool = False):
-    """(a, b, coverage (H, W) bool, seconds): two Cycles truths of the view, samples/2 each;
-    scene_materials: with the scene's own materials (their alpha), not a plain diffuse."""
+    """(a, b, alpha (H, W), seconds): two Cycles truths of the view, samples/2 each, and the least
+    alpha of their renders (``metrics.compared_pixels``: a pixel that some samples of some render
+    missed holds no AO); scene_materials: with the scene's own materials (their alpha), not a
+    plain diffuse."""
     distances, per = truth_distances(settings, samples)
     t0 = time.perf_counter()
     truths, alpha = [], None
@@ -50,15 +53,15 @@ def cycles_truth(scene, camera, width: int, height: int, settings, samples: int,
                                       width=width, height=height, camera=camera,
                                       override_materials=not scene_materials)
             total = total + result.ao.astype(np.float64)
-            alpha = result.alpha if alpha is None else alpha
+            alpha = result.alpha if alpha is None else np.minimum(alpha, result.alpha)
         truths.append(total / len(distances))
-    return truths[0], truths[1], alpha > 0.5, time.perf_counter() - t0
+    return truths[0], truths[1], alpha, time.perf_counter() - t0
 
 
-def compare(accessibility, coverage, a, b, truth_coverage) -> tuple[dict, np.ndarray]:
+def compare(accessibility, coverage, a, b, truth_alpha) -> tuple[dict, np.ndarray]:
     """(stats, error map (H, W, 4) float32) of AOV's ``accessibility`` against Cycles' two
-    half renders ``a``, ``b`` over the pixels both cover."""
-    mask = np.asarray(coverage, bool) & truth_coverage
+    half renders ``a``, ``b`` over the pixels both cover (``metrics.compared_pixels``)."""
+    mask = compared_pixels(coverage, truth_alpha)
     if not mask.any():
         raise BakeError("no pixel is covered in both the bake and the Cycles render; nothing to compare")
     acc = np.asarray(accessibility, np.float64)

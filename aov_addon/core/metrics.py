@@ -8,6 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from .tolerance import TOL
+
+
+def compared_pixels(covered: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels a bake covers (``covered``) that every Cycles sample hit as well
+    (``alpha``, its coverage, at least TOL.cycles_full_alpha): elsewhere Cycles' AO is the hit
+    fraction times an AO (the pass is premultiplied), which no AO of one point can match."""
+    return np.asarray(covered, dtype=bool) & (np.asarray(alpha, dtype=np.float64) >= TOL.cycles_full_alpha)
+
 
 def error_stats(result: np.ndarray, ref_a: np.ndarray, ref_b: np.ndarray, mask: np.ndarray) -> dict:
     """result, ref_a, ref_b : (H, W) float; mask : (H, W) bool pixels to compare."""

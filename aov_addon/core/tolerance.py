@@ -26,6 +26,12 @@ class Tolerances:
     # Guards the divisions by |a × b| in the edge terms; in units of δ², far below any
     # contributing edge (its term is bounded by π whatever the guard).
     cross_floor: float = 1e-30
+    # A Cycles pixel is compared only where its alpha is at least this: the AO pass is
+    # premultiplied by alpha, so where some of a pixel's samples miss every surface (its centre
+    # within 0.005 px of a silhouette, with the references' 0.01 px filter) it holds the hit
+    # fraction times the AO, not an AO. Below 1 by float16's rounding of the stored alpha (2⁻¹¹);
+    # a pixel at this alpha is off by at most 1e-3 of its AO.
+    cycles_full_alpha: float = 1.0 - 1e-3
     # Prisms are inflated by this fraction of δ so that float32 rounding of their corners never
     # cuts a receiver that the kernel would count.
     prism_margin: float = 1e-3
