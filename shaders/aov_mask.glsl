@@ -124,17 +124,6 @@ void aov_edge_candidates(vec3 e, inout uvec4 lo, inout uvec4 hi) {
 }
 #endif
 
-// The exact test on each candidate ray of word `word` (rays 32 word + i for the set bits i).
-uint aov_test_word(uint candidates, int word, AovMaskShape shape) {
-    uint bits = 0u;
-    while (candidates != 0u) {
-        int i = findLSB(candidates);
-        candidates &= candidates - 1u;
-        if (aov_ray_blocked(AOV_RAYS[32 * word + i], shape)) bits |= 1u << uint(i);
-    }
-    return bits;
-}
-
 // The rays (aov_rays.glsl) of the receiver at the origin with unit normal n that meet the convex
 // polygon (p0, p1, p2[, p3]) within their length (step: within 1): words 0-3 in lo, 4-7 in hi, bit i
 // of word w is ray 32 w + i. Each ray is decided by the exact test (aov_ray_blocked); the edge table

@@ -287,6 +287,16 @@ def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return m, _dot(m, p[np.arange(len(p)), nearest]), area2
 
 
+def beyond_ball(p: np.ndarray) -> np.ndarray:
+    """(k,) bool: the bounding ball of each polygon p (k, c, 3) about its centroid lies outside the
+    unit ball, by the GLSL aov_beyond's margin: every point of it is farther than δ, so its
+    occlusion is exactly 0 (the distance range below can take a speck's foot for inside it)."""
+    g = p.mean(axis=1)
+    r = np.sqrt(np.max(_dot(p - g[:, None], p - g[:, None]), axis=1))
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(_dot(g, g)) - r > 1.0 + 1e-4
+
+
 def polygon_distance_range(poly: np.ndarray, m: np.ndarray, h: np.ndarray):
     """Nearest distance d (k,) from the origin to the padded polygon, and its farthest corner D.
     The foot of the origin counts as inside unless an edge's side test says outside by more than
@@ -342,6 +352,7 @@ def occlusion(p, n, two_sided=True, falloff: str = "linear", rule: str = "exact"
     alive &= two_sided | (h < 0.0)  # one-sided: the receiver must be in front (m·(0 − p₀) > 0)
     alive &= np.abs(h) < 1.0
     alive &= np.all(np.isfinite(p), axis=(1, 2))
+    alive &= ~beyond_ball(p)
     poly, count = clip_to_tangent_plane(np.where(alive[:, None, None], p, 0.0), n)
     alive &= count >= 3
     near, far = polygon_distance_range(poly, m, h)
