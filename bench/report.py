@@ -778,7 +778,23 @@ def perf_section(add, results):
         "ball that faces the eye (0.57 of the box's screen area on the bunny; the same bits): the bunny's "
         "volumes 2.56 → 2.26 s (1.02 s with levels of detail, from 1.06), the curtains' 1.14 → 1.22 s "
         "and Sibenik's 0.43 → 0.49 s, as a tangent plane rejects fewer receivers in front than a box's "
-        "faces: not kept.")
+        "faces: not kept. The union's masks (shaders with parts removed, bunny 160×90 step with levels: "
+        "volumes ≈ 0.95 s, of which rasterizing, the G-buffer fetch and blending 0.21 s, the kernel "
+        "≈ 0.49 s, the masks ≈ 0.27 s, their candidate loop 0.1 s of it; Sibenik 1280×720 linear: masks "
+        "≈ 1.3 s, the loop ≈ 0.8 s): skipping the loop for rays surely blocked (surely inside every edge "
+        "plane by the table's sure sets, the farthest corner within 98 % of the ray's length and the "
+        "shell): Sibenik 3.1 → 3.7 s, the bunny no better (few of Sibenik's triangles end inside the "
+        "δ-ball, and the fetches cost more than the loop saves); dropping the linear rays shorter than "
+        "the plane's distance (rank masks from two delta swaps, no fetches): 28 % fewer candidates on "
+        "Sibenik, the same time; two candidates a loop turn: 3.0 → 3.25 s. Levels of detail with cells of "
+        "a whole inner radius on the nearer levels, or BIG 1.5–2: more prisms (88–136k) or more error "
+        "(levels against exact 0.0025–0.0035 step), none faster at the same error; shells overlapping "
+        "by 10–20 % of their inner radius (the union then counting the overlap once): the bias halves "
+        "and the RMSE against exact grows (step 0.0023 → 0.0025–0.0026), not kept. The CPU's "
+        "preparation of the 1.7M-triangle bunny is about half page faults on this VM (fresh large "
+        "numpy temporaries: `GLIBC_TUNABLES=glibc.malloc.mmap_max=0` cuts its 18–21 s to 9–12.5 s, the "
+        "70k bunny's 0.25 s to 0.23 s): a setting of the process, not of the add-on (Blender's own "
+        "allocator is not glibc's), so not set.")
     add("")
 
 
