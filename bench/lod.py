@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/lod.py          # writes bench/lod.md and bench/lod.json
     .venv/bin/python bench/lod.py --sibenik-bakes   # only Sibenik's bakes and the previews, into them
+    .venv/bin/python bench/lod.py --tessellation    # only the bunny tessellated finer, into them
 
 The camera pass of each scene at the bench's table resolution (bench/run_bench.py: its references,
 alignment and error measure; the bunny at 160 px wide), with and without ``--lod``, interleaved run
@@ -77,9 +78,9 @@ def scene_rows(renderer, name: str) -> list:
 
 def tessellation_rows(renderer, levels=(0, 1, 2)) -> list:
     """The same surface tessellated finer at fixed δ: the bunny on its floor with a Simple
-    subdivision of each level (69k, 278k, 1.1M triangles; its shape unchanged, so the bench's
+    subdivision of each level (69k, 417k, 1.7M triangles; its shape unchanged, so the bench's
     Cycles reference still holds), the step camera pass at 160 px wide, with and without levels
-    (one run each after one that compiles; without levels only up to 278k: 1.1M takes a minute)."""
+    (one run each after one that compiles; without levels only up to 417k: 1.7M takes a minute)."""
     import bpy
 
     import scenes
@@ -104,7 +105,8 @@ def tessellation_rows(renderer, levels=(0, 1, 2)) -> list:
             _, [seconds], result = rb.time_aov(renderer, soup, view, settings, 1, 1)
             err = rb.aov_error(result, alignment, ref, "step")
             rows.append(dict(subdivision=level, triangles=int(soup.valid.sum()), lod=lod, seconds=seconds,
-                             seconds_volumes=result.stats["seconds_volumes"], prisms=result.stats["prisms"],
+                             seconds_volumes=result.stats["seconds_volumes"],
+                             seconds_prepare=result.stats["seconds_prepare"], prisms=result.stats["prisms"],
                              rmse=err["rmse"]))
             rb.log(f"tessellation {level} {rows[-1]['triangles']} lod={lod} {seconds:.3f}s rmse {err['rmse']:.4f}")
     return rows
@@ -177,9 +179,9 @@ def sibenik_rows(renderer) -> list:
     return rows
 
 
-def slope(rows: list, lod: bool) -> float | None:
-    """The log-log slope of seconds against triangles of the rows with/without levels."""
-    pts = [(r["triangles"], r["seconds"]) for r in rows if r["lod"] == lod]
+def slope(rows: list, lod: bool, key: str = "seconds") -> float | None:
+    """The log-log slope of the rows' ``key`` (seconds) against triangles with/without levels."""
+    pts = [(r["triangles"], r[key]) for r in rows if r["lod"] == lod and key in r]
     if len(pts) < 2:
         return None
     x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
@@ -302,12 +304,16 @@ def markdown(rows: list, missing: list, machine: str, bakes: list = (), tess: li
         with_l, without = slope(tess, True), slope(tess, False)
         out += ["", "The same surface tessellated finer at fixed δ (the bunny with a Simple subdivision, "
                 "step, 160×90, one run each after one that compiles; RMSE against the bench's reference):", "",
-                "| triangles | levels | seconds | volumes s | prisms | RMSE |", "| --- | --- | --- | --- | --- | --- |"]
+                "| triangles | levels | seconds | prepare s | volumes s | prisms | RMSE |",
+                "| --- | --- | --- | --- | --- | --- | --- |"]
         for row in tess:
+            prepare = f"{row['seconds_prepare']:.3f}" if "seconds_prepare" in row else "–"
             out.append(f"| {row['triangles']:,} | {'on' if row['lod'] else 'off'} | {row['seconds']:.3f} | "
-                       f"{row['seconds_volumes']:.3f} | {row['prisms']:,} | {row['rmse']:.4f} |")
+                       f"{prepare} | {row['seconds_volumes']:.3f} | {row['prisms']:,} | {row['rmse']:.4f} |")
+        volumes = slope(tess, True, "seconds_volumes")
         out += ["", f"Log-log slope of seconds against triangles: with levels {with_l:.2f}"
-                + ("" if without is None else f", without {without:.2f}") + "."]
+                + ("" if without is None else f", without {without:.2f}")
+                + ("" if volumes is None else f"; of the volumes alone with levels {volumes:.2f}") + "."]
     if missing:
         out += ["", "Not in this run (no scene file or reference here): " + ", ".join(missing) + "."]
     return "\n".join(out) + "\n"
@@ -317,10 +323,14 @@ def main(argv=None) -> int:
     from aov_addon.core.camera_pass import CameraPassRenderer
     renderer = CameraPassRenderer()
     machine = f"{renderer.ctx.info['GL_RENDERER']}, 2 cores"
-    if (argv if argv is not None else sys.argv[1:]) == ["--sibenik-bakes"]:
-        # only Sibenik's bakes and the previews, into the last full run's lod.json
+    args = argv if argv is not None else sys.argv[1:]
+    if args in (["--sibenik-bakes"], ["--tessellation"]):
+        # only Sibenik's bakes and the previews, or the tessellation rows, into the last full run's lod.json
         data = json.loads((BENCH / "lod.json").read_text())
-        data["others"] = sibenik_rows(renderer) if rb.scene_available("sibenik") else []
+        if args == ["--sibenik-bakes"]:
+            data["others"] = sibenik_rows(renderer) if rb.scene_available("sibenik") else []
+        else:
+            data["tessellation"] = tessellation_rows(renderer) if rb.scene_available("bunny") else []
         (BENCH / "lod.json").write_text(json.dumps(data, indent=1) + "\n")
         (BENCH / "lod.md").write_text(markdown(data["rows"], data["missing"], machine, data["bakes"],
                                                data["tessellation"], data["others"]))

@@ -94,6 +94,25 @@ def test_levels_stay_on_a_smooth_surface():
     assert len(counts) >= 2 and all(a > b for a, b in zip(counts, counts[1:])), counts
 
 
+@pytest.mark.parametrize("scale", [1.0, 1e12])
+def test_cell_ids_bin_as_the_grid_rows_do(scale):
+    """The clustering's cell ids (one packed key per corner, ranked by a sort of key and position)
+    group corners exactly as the unique rows of (floor(corner / cell), labels) do, in the same
+    order; far coordinates (1e12 cells across: past the packed key's range) take the rows' way."""
+    rng = np.random.default_rng(3)
+    corners = rng.uniform(-1.0, 1.0, (20000, 3)) * scale
+    corners[5000:10000] = corners[:5000]                       # shared corners
+    corners[:100] = np.floor(corners[:100] / 0.05) * 0.05      # on cell boundaries
+    side = rng.integers(0, 2, 20000).astype(np.int64)
+    pin = np.where(rng.uniform(size=20000) < 0.1, rng.integers(1, 50, 20000), 0).astype(np.int64)
+    for labels in ([side], [side, pin]):
+        rows = np.concatenate([np.floor(corners / 0.05).astype(np.int64), np.stack(labels, axis=1)], axis=1)
+        _, expected = np.unique(rows, axis=0, return_inverse=True)
+        assert np.array_equal(lod._cell_ids(corners, 0.05, labels), expected.reshape(-1))
+    keys = rng.integers(0, 1000, 5000).astype(np.int64)
+    assert np.array_equal(lod._ranks(keys.copy(), 1000.0), np.unique(keys, return_inverse=True)[1].reshape(-1))
+
+
 def patch_in_ring(inner=0.4, outer=1.0, n=16, seed=0):
     """The plane z = 0, [−outer, outer]²: a fine patch [−inner, inner]² (n × n jittered squares cut
     in two, edges about δ/14 for δ = 1) ringed by fans of large triangles (over δ/4: exact in every

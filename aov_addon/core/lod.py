@@ -209,14 +209,10 @@ def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float, pinned: np.ndarra
     clustered triangles' corners (q, 3)."""
     m = len(p)
     corners = p.reshape(-1, 3)
-    cell_xyz = np.floor(corners / cell).astype(np.int64)
-    side = np.repeat(two_sided.astype(np.int64), 3)
-    keys = np.concatenate([cell_xyz, side[:, None]], axis=1)
     pinned = np.zeros((m, 3), np.int64) if pinned is None else pinned
     pin = pinned.reshape(-1) > 0
-    if pin.any():
-        keys = np.concatenate([keys, pinned.reshape(-1, 1)], axis=1)
-    _, cell_of = _unique_rows(keys)
+    labels = [np.repeat(two_sided.astype(np.int64), 3)] + ([pinned.reshape(-1)] if pin.any() else [])
+    cell_of = _cell_ids(corners, cell, labels)
     cells = int(cell_of.max()) + 1 if m else 0
     points = _cell_points(p, cell_of.reshape(m, 3), cells, cell)
     points[cell_of[pin]] = corners[pin]     # a pinned corner keeps its place
@@ -233,6 +229,53 @@ def cluster(p: np.ndarray, two_sided: np.ndarray, cell: float, pinned: np.ndarra
     first = np.sort(_unique_rows(canon)[0])
     rows = alive[first]
     return points[cell_of[rows]], rows, cell_pin[cell_of[rows]]
+
+
+def _cell_ids(corners: np.ndarray, cell: float, labels: list) -> np.ndarray:
+    """(k,) int64: a dense id of each corner's (k, 3) grid cell of edge ``cell`` and labels (each
+    (k,) int64; a cell of one label is not one of another), in the order of (x, y, z, labels…).
+    One packed int64 key per corner where the ranges fit (a large soup's first level bins millions
+    of corners: the key's temporaries, not the sort, were most of its time)."""
+    grid = np.divide(corners, cell)
+    np.floor(grid, out=grid)
+    if not len(grid):
+        return np.zeros(0, np.int64)
+    lo = grid.min(axis=0)
+    span = grid.max(axis=0) - lo + 1.0
+    label_lo = [int(c.min()) for c in labels]
+    label_span = [int(c.max()) - low + 1 for c, low in zip(labels, label_lo)]
+    total = float(np.prod(span)) * float(np.prod(np.asarray(label_span, dtype=np.float64)))
+    if not (total < 2.0 ** 62 and span.max() < 2.0 ** 53):    # also NaN; else not exact as floats
+        rows = np.concatenate([grid.astype(np.int64), np.stack(labels, axis=1)], axis=1)
+        return _unique_rows(rows)[1]
+    packed = np.zeros(len(grid), np.int64)
+    for j in range(3):
+        packed *= int(span[j])
+        packed += (grid[:, j] - lo[j]).astype(np.int64)
+    for column, low, width in zip(labels, label_lo, label_span):
+        packed *= width
+        packed += column - low
+    return _ranks(packed, total)
+
+
+def _ranks(keys: np.ndarray, span: float) -> np.ndarray:
+    """(k,) int64: each key's rank among the distinct keys (k,) int64 in [0, span), which it
+    overwrites. Where the position fits beside the key in one int64, a sort of the values (several
+    times faster than the argsort np.unique does) gives the order; two buffers of k are all it adds."""
+    bits = max(int(len(keys) - 1).bit_length(), 1)
+    if not len(keys) or span * 2.0 ** bits >= 2.0 ** 63:
+        return np.unique(keys, return_inverse=True)[1].reshape(-1)
+    keyed = np.left_shift(keys, bits, out=keys)
+    order = np.arange(len(keys), dtype=np.int64)
+    keyed |= order
+    keyed.sort()
+    np.bitwise_and(keyed, (1 << bits) - 1, out=order)
+    keyed >>= bits
+    rank = np.zeros(len(keys), np.int64)
+    np.not_equal(keyed[1:], keyed[:-1], out=rank[1:])
+    np.cumsum(rank, out=rank)
+    keyed[order] = rank
+    return keyed
 
 
 def _unique_rows(rows: np.ndarray):

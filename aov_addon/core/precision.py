@@ -88,9 +88,17 @@ def split_far_triangles(positions: np.ndarray, delta: float, receivers) -> tuple
 def longest_edges(p: np.ndarray) -> np.ndarray:
     """(n,) the longest edge of each triangle (n, 3, 3)."""
     p = np.asarray(p, dtype=np.float64).reshape(-1, 3, 3)
+    if not len(p):
+        return np.zeros(0)
+    # one (n, 3) edge buffer reused: on a large soup the temporaries, not the arithmetic, cost
+    edge = np.empty((len(p), 3))
+    longest = None
     with np.errstate(invalid="ignore", over="ignore"):
-        e = p - p[:, [1, 2, 0]]
-        return np.sqrt(np.einsum("nij,nij->ni", e, e).max(axis=1)) if len(p) else np.zeros(0)
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            np.subtract(p[:, i], p[:, j], out=edge)
+            length2 = np.einsum("ni,ni->n", edge, edge)
+            longest = length2 if longest is None else np.maximum(longest, length2, out=longest)
+        return np.sqrt(longest, out=longest)
 
 
 def needs_split(positions: np.ndarray, delta: float) -> bool:

@@ -9,11 +9,17 @@ from __future__ import annotations
 import numpy as np
 
 
-def _mix(z: np.ndarray) -> np.ndarray:
-    """splitmix64's finaliser: every bit of z (uint64) reaches every bit of the result."""
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return z ^ (z >> np.uint64(31))
+def _mix(z: np.ndarray, scratch: np.ndarray) -> None:
+    """splitmix64's finaliser, in place: every bit of z (uint64) reaches every bit of the result.
+    scratch: a uint64 array of z's shape (on millions of corners the temporaries cost most)."""
+    np.right_shift(z, np.uint64(30), out=scratch)
+    z ^= scratch
+    z *= np.uint64(0xBF58476D1CE4E5B9)
+    np.right_shift(z, np.uint64(27), out=scratch)
+    z ^= scratch
+    z *= np.uint64(0x94D049BB133111EB)
+    np.right_shift(z, np.uint64(31), out=scratch)
+    z ^= scratch
 
 
 def corner_keys(corners: np.ndarray) -> np.ndarray:
@@ -21,11 +27,17 @@ def corner_keys(corners: np.ndarray) -> np.ndarray:
     equal keys (−0.0 as 0.0), different ones collide as rarely as random 64-bit keys (a product of
     the words alone does not: grid coordinates collided; callers that must not merge positions
     compare them too)."""
-    words = (np.asarray(corners, dtype=np.float64) + 0.0).view(np.uint64)
+    c = np.asarray(corners, dtype=np.float64)
+    key = np.add(c[..., 0], 0.0).view(np.uint64)     # + 0.0: −0.0 as 0.0
+    word = np.empty_like(key)
+    scratch = np.empty_like(key)
     with np.errstate(over="ignore"):
-        key = _mix(words[..., 0])
-        key = _mix(key ^ words[..., 1])
-        return _mix(key ^ words[..., 2])
+        _mix(key, scratch)
+        for axis in (1, 2):
+            np.add(c[..., axis], 0.0, out=word.view(np.float64))
+            key ^= word
+            _mix(key, scratch)
+    return key
 
 
 def weld(corners: np.ndarray) -> np.ndarray:
