@@ -188,7 +188,7 @@ CLAIMS.update(_table_rows("cycles.camera", "tests/test_cycles_camera.py::test_ma
     "layers.linear": ("| layers | linear | 0.0019 | 0.0011 | 0.013 | 0.289 | -0.0000 |", 0.0022, 0.0019, 0.0000),
     "layers.step": ("| layers | step | 0.0020 | 0.0012 | 0.012 | 0.304 | +0.0000 |", 0.0023, 0.0020, 0.0000),
     "sibenik.linear": ("| sibenik | linear | 0.0315 | 0.0063 | 0.027 | 0.995 | +0.0013 |", 0.0365, 0.0315, 0.0013),
-    "sibenik.step": ("| sibenik | step | 0.0336 | 0.0067 | 0.045 | 0.955 | +0.0008 |", 0.0390, 0.0336, 0.0008),
+    "sibenik.step": ("| sibenik | step | 0.0335 | 0.0067 | 0.045 | 0.955 | +0.0008 |", 0.0390, 0.0335, 0.0008),
 }, 0.001, ZERO_BIAS))
 for _key, _trusted in {"boxes.linear": (0.0012, 0.0010), "boxes.step": (0.0014, 0.0012),
                        "room.linear": (0.0053, 0.0046), "room.step": (0.0052, 0.0045),
@@ -250,6 +250,20 @@ CLAIMS.update(_table_rows("bake.texture", "tests/test_texture_bake_blender.py::t
     "bunny.step": ("| bunny | texture 128² S=1 | step | 16384 | 0.0027 | 0.0106 | 0.1187 | +0.0000 |", 0.0033, 0.0027, 0.0000),
     "bunny.linear": ("| bunny | texture 128² S=1 | linear | 16384 | 0.0030 | 0.0124 | 0.1249 | +0.0000 |", 0.0036, 0.0030, 0.0000),
 }, 0.0005, ZERO_BIAS))
+
+_UNTUNED = {"teapot": ("6,322 | 0.5", 0.0008, 0.0010), "suzanne": ("970 | 0.3", 0.0020, 0.0020),
+            "tudorhouse": ("965 | 150", 0.0113, 0.0104), "cornell": ("138 | 2", 0.0022, 0.0022),
+            "sponza_ivy": ("15,141 | 0.3", 0.0083, 0.0084)}
+for _scene, (_cells, _linear, _step) in _UNTUNED.items():
+    for _f, _rmse in (("linear", _linear), ("step", _step)):
+        CLAIMS[f"untuned.{_scene}.{_f}.rmse"] = Claim(f"| {_scene} | {_cells} | {_f} | {_rmse:.4f} |",
+                                                      round(1.15 * _rmse + 0.0002, 4), _rmse,
+                                                      "tests/test_untuned.py::test_untuned_scene_matches_cycles")
+CLAIMS["untuned.parts"] = Claim("split into loose parts the default is within 0.0000–0.0001 of the joined scene",
+                                0.001, 0.0001,
+                                "tests/test_untuned.py::test_untuned_scene_split_into_loose_parts_bakes_as_joined",
+                                "under the 0.0017 Suzanne had while its depth buffer fought (a few pixels "
+                                "of 38,000), so that the test tells those from none; the issue's bound is 0.005")
 
 
 _ALPHA = "an alpha-textured leaf card and a clipped fence"

@@ -172,6 +172,87 @@ def load_sponza_curtains(width: int = 320, height: int = 180):
     return _setup(scene, width, height, CURTAINS_DELTA, CURTAINS_CAMERA, clip=(0.05, 100.0))
 
 
+# Scenes no setting was tuned on (bench/untuned.py): δ about a sixth of the subject's height, a
+# floor at its lowest point (four times its extent) unless it is a room, the camera framing it
+# from the front-right and above (a room: from inside, near one wall).
+UNTUNED = {
+    "teapot": dict(delta=0.5, floor=True),
+    "suzanne": dict(delta=0.3, floor=True),
+    "tudorhouse": dict(delta=150.0, floor=True),
+    "cornell": dict(delta=2.0, floor=False,
+                    camera=dict(location=(0.0, -4.8, 5.0), target=(0.0, 5.0, 4.0), lens=14.0)),
+    "sponza_ivy": dict(delta=0.3, floor=True),
+}
+
+
+def _world_corners(objects):
+    """(k, 3) float64: the world positions of the mesh objects' vertices."""
+    import numpy as np
+
+    out = []
+    for obj in (o for o in objects if o.type == "MESH"):
+        co = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+        obj.data.vertices.foreach_get("co", co)
+        m = np.array(obj.matrix_world, dtype=np.float64)
+        out.append(co.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T + m[:3, 3])
+    return np.concatenate(out)
+
+
+def load_untuned(name: str, width: int = 320, height: int = 180):
+    """One of UNTUNED's scenes as it comes (OBJ Y-up imported Z-up; glTF as Blender imports it)
+    with its floor and camera; ``aov_delta`` = its δ. Returns the scene."""
+    import bpy
+    import numpy as np
+
+    spec = UNTUNED[name]
+    scene = _reset()
+    if name == "sponza_ivy":
+        path = scene_path(name)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is not there: the shared scenes are expected in {SCENES}")
+        before = set(bpy.data.objects)
+        bpy.ops.import_scene.gltf(filepath=str(path))
+        objects = [o for o in bpy.data.objects if o not in before]
+    else:
+        objects = _import_obj(name)
+    bpy.context.view_layer.update()
+    p = _world_corners(objects)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    centre, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    if spec["floor"]:
+        r = 2.0 * float(max(hi[0] - lo[0], hi[1] - lo[1]))
+        floor = bpy.data.meshes.new("Floor")
+        floor.from_pydata([(centre[0] - r, centre[1] - r, lo[2]), (centre[0] + r, centre[1] - r, lo[2]),
+                           (centre[0] + r, centre[1] + r, lo[2]), (centre[0] - r, centre[1] + r, lo[2])],
+                          [], [(0, 1, 2, 3)])
+        floor.update()
+        scene.collection.objects.link(bpy.data.objects.new("Floor", floor))
+    camera = spec.get("camera")
+    if camera is None:
+        # 35 mm lens: the vertical half-angle of a 16:9 frame is about 16°, so 3.3 radii hold it
+        away = np.array([1.2, -1.8, 0.9]) / np.linalg.norm([1.2, -1.8, 0.9])
+        camera = dict(location=tuple(centre + 3.3 * radius * away), target=tuple(centre), lens=35.0)
+    return _setup(scene, width, height, spec["delta"], camera, clip=(radius * 1e-3, radius * 20.0))
+
+
+def split_loose_parts() -> int:
+    """Every mesh object of the scene but the floor split into its loose parts (Blender's
+    Separate › By Loose Parts), one object each; returns the mesh objects after."""
+    import bpy
+
+    meshes = [o for o in bpy.context.scene.objects if o.type == "MESH" and o.name != "Floor"]
+    for obj in meshes:
+        bpy.ops.object.select_all(action="DESELECT")
+        obj.select_set(True)
+        bpy.context.view_layer.objects.active = obj
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        bpy.ops.mesh.separate(type="LOOSE")
+        bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.context.view_layer.update()
+    return sum(1 for o in bpy.context.scene.objects if o.type == "MESH")
+
+
 def preview(scene, path):
     """Render a quick Workbench look at the scene's framing to ``path`` (PNG)."""
     import bpy
@@ -187,4 +268,4 @@ def preview(scene, path):
 
 __all__ = ["SCENES", "FILES", "scene_path", "scene_available", "needs_scene", "load_sibenik",
            "load_bunny_on_floor", "load_sponza_curtains", "preview", "SIBENIK_CAMERA", "SIBENIK_DELTA", "BUNNY_CAMERA",
-           "BUNNY_DELTA", "BUNNY_SCALE", "CURTAINS_CAMERA", "CURTAINS_DELTA"]
+           "BUNNY_DELTA", "BUNNY_SCALE", "CURTAINS_CAMERA", "CURTAINS_DELTA", "UNTUNED", "load_untuned", "split_loose_parts"]

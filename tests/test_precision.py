@@ -155,3 +155,85 @@ def test_any_delta_in_the_gather(renderer, falloff):
         results.append(got)
     assert results[0].min() > 0.999 and results[-1].max() < 0.999
     assert np.abs(results[-1] - results[4]).max() <= 1e-4
+
+
+def eave_over_wall() -> TriangleSoup:
+    """A wall (x = 0, facing +x, 20 wide, 10 high) and an eave from its top edge out and down to
+    x = 2, z = −4.5, one mesh of two-sided quads: the eave hides the wall's upper part, closer to the
+    camera than the wall by less than a depth step of a 0.01 clip_start seen from 1,000 away."""
+    wall = np.array([[[0, -10, -10], [0, 10, -10], [0, 10, 0]], [[0, -10, -10], [0, 10, 0], [0, -10, 0]]], float)
+    eave = np.array([[[0, -10, 0], [0, 10, 0], [2, 10, -4.5]], [[0, -10, 0], [2, 10, -4.5], [2, -10, -4.5]]],
+                    float)
+    return TriangleSoup.from_positions(np.concatenate([wall, eave]), two_sided=True, names=["house"])
+
+
+@pytest.mark.parametrize("projection", ["PERSP", "ORTHO"])
+def test_the_gbuffer_sees_the_nearer_of_two_surfaces_a_hair_apart(renderer, projection):
+    """Seen from 1,000 away with clip_start 0.01 and clip_end 1e8, a depth buffer over the camera's
+    clip range cannot tell the eave from the wall behind it near their edge (a step of 6 units
+    there, perspective or orthographic), and the G-buffer showed the wall under the eave at half
+    of its pixels, fully occluded by it (as on the Tudor house, bench/untuned.md). The pass's
+    depth range is the drawn geometry's: no receiver lies behind the eave along its view ray
+    (float64 ray–triangle tests)."""
+    soup = eave_over_wall()
+    eye = np.array([1000.0, -300.0, 300.0])
+    world = look_at(eye, (0.0, 0.0, -3.0))
+    cam = CameraParams(world, projection, lens=1500.0, ortho_scale=24.0, width=96, height=64,
+                       clip_start=0.01, clip_end=1e8)
+    result = renderer.render(soup, cam, BakeSettings(1.0, "step"))
+    covered = result.coverage.astype(bool)
+    rot, origin = world[:3, :3], world[:3, 3]
+    points = result.position[covered].astype(np.float64) @ rot.T + origin      # world
+    on_wall = np.abs(points[:, 0]) < 1e-2
+    assert on_wall.sum() > 100 and (~on_wall).sum() > 100
+    # the view ray of each wall receiver, from the eye (orthographic: from the camera's plane)
+    forward = -rot[:, 2]
+    starts = (np.broadcast_to(eye, points.shape) if projection == "PERSP"
+              else points - np.outer((points - eye) @ forward, forward))[on_wall]
+    ends = points[on_wall]
+    hidden = np.zeros(len(ends), bool)
+    for tri in soup.positions[2:].astype(np.float64):                        # the eave
+        a, e1, e2 = tri[0], tri[1] - tri[0], tri[2] - tri[0]
+        d = ends - starts
+        pv = np.cross(d, e2)
+        det = pv @ e1
+        tv = starts - a
+        u = np.einsum("ij,ij->i", tv, pv) / det
+        qv = np.cross(tv, e1)
+        v = np.einsum("ij,ij->i", d, qv) / det
+        t = (qv @ e2) / det
+        hidden |= (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < 1 - 1e-6)
+    assert hidden.sum() == 0, f"{hidden.sum()} of {len(ends)} wall pixels lie behind the eave"
+
+
+@pytest.mark.parametrize("projection", ["PERSP", "ORTHO"])
+def test_visible_near_is_the_nearest_point_inside_the_frustum(projection):
+    """view.visible_near against a dense sampling of each triangle (the corners, 60 × 60 barycentric
+    points): never above the sampled minimum inside the frustum's side and near planes, and within
+    the sampling's spacing of it; triangles reaching behind the eye and across the whole view
+    included, and one wholly outside counts nothing."""
+    from aov_addon.core import camera as camera_model
+    from aov_addon.core.view import visible_near
+    cam = CameraParams(look_at((0.0, -10.0, 3.0), (0.0, 0.0, 0.0)), projection, ortho_scale=6.0,
+                       width=64, height=36, clip_start=0.5, clip_end=100.0)
+    planes = camera_model.frustum_planes(cam)
+    world_to_cam = np.linalg.inv(cam.world_from_camera)
+    rng = np.random.default_rng(5)
+    g = np.linspace(0.0, 1.0, 61)
+    u, v = np.meshgrid(g, g)
+    keep = u + v <= 1.0
+    bary = np.stack([1 - u[keep] - v[keep], u[keep], v[keep]], axis=1)
+    cases = [quad_triangles((0, 0, 0), 50, 50)[:1],                  # a floor under and behind the eye
+             rng.uniform(-6, 6, (40, 3, 3)),
+             np.array([[[100.0, 0, 0], [101, 0, 0], [100, 1, 0]]])]   # outside the view
+    for world in cases:
+        p = np.einsum("ij,kvj->kvi", world_to_cam[:3, :3], world) + world_to_cam[:3, 3]
+        got = visible_near(p, planes)
+        points = np.einsum("sv,kvi->ksi", bary, p).reshape(-1, 3)
+        inside = ((points @ planes[:5, :3].T + planes[:5, 3]) >= 0).all(axis=1)
+        if not inside.any():
+            assert got == np.inf
+            continue
+        sampled = float((-points[inside][:, 2]).min())
+        spacing = float(np.max(np.linalg.norm(p - p[:, [1, 2, 0]], axis=2))) / 60
+        assert got <= sampled + 1e-9 and got >= sampled - spacing, (got, sampled, spacing)

@@ -27,7 +27,7 @@ from .prisms import BOX_INDICES, prism_reach, prisms_containing_eye, prisms_reac
 from .settings import BakeSettings, check_resolution, extent_of, for_extent
 from .soup import CameraParams, TriangleSoup
 from .steps import drive, rescaled
-from .view import ViewGeometry
+from .view import ViewGeometry, depth_projection
 
 __all__ = ["CameraPassRenderer", "CameraResult", "read_rows", "union_bands", "PRISM_CHUNK"]
 
@@ -293,7 +293,7 @@ class CameraPassRenderer(GLRenderer):
             stats["lod"] = {"prisms_whole": int(whole.sum()),
                             "prisms_exact_nearer": int((~whole & (prisms.shell[:, 0] == 0.0)).sum()),
                             "prisms_levels": int((prisms.shell[:, 0] > 0.0).sum())}
-        return _Pass(settings, options, cam, camera_model.projection_matrix(cam), size, prepared,
+        return _Pass(settings, options, cam, depth_projection(cam, *prepared.depth), size, prepared,
                      eye_inside, stats)
 
     def _union_path(self, run: _Pass) -> str | None:

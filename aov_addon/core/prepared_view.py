@@ -20,7 +20,7 @@ from .pass_options import PassOptions
 from .prisms import Prisms, view_prisms
 from .settings import BakeSettings
 from .soup import CameraParams, TriangleSoup
-from .view import ViewGeometry, cull_for_camera, to_camera_space
+from .view import ViewGeometry, cull_for_camera, depth_range, to_camera_space
 
 # prepared views kept for unchanged geometry and camera, and the CPU memory they may hold together
 PREPARED_KEEP = 2
@@ -32,13 +32,14 @@ _PREPARED = BoundedCache(PREPARED_KEEP, PREPARED_MAX_BYTES)
 @dataclass
 class PreparedView:
     """What a camera pass needs before the GPU, for one soup, camera and δ: the camera-space view,
-    the masks (n,) bool of the triangles drawn into the G-buffer and of the occluders, and the
-    occluders' prisms."""
+    the masks (n,) bool of the triangles drawn into the G-buffer and of the occluders, the
+    occluders' prisms, and the depth buffer's (near, far) (``view.depth_range``)."""
 
     view: ViewGeometry
     drawn: np.ndarray
     occluders: np.ndarray
     prisms: Prisms
+    depth: tuple
 
     @property
     def nbytes(self) -> int:
@@ -90,7 +91,7 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
     levels = lod.levels_of(soup, settings.delta) if use_levels else None
     prisms = view_prisms(soup, view, occluders, settings, cam.projection, soup_key if quad_pairs else None,
                          levels, cam)
-    prepared = PreparedView(view, drawn, occluders, prisms)
+    prepared = PreparedView(view, drawn, occluders, prisms, depth_range(view, drawn, cam))
     if key is not None:
         _PREPARED.put(key, prepared, prepared.nbytes)
     return prepared, False

@@ -23,14 +23,14 @@ import time
 
 import numpy as np
 
-from .camera import projection_matrix, view_plane
+from .camera import view_plane
 from .camera_pass import CameraPassRenderer, CameraResult, read_rows
 from .errors import BakeError
 from .prepared_view import prepare
 from .settings import BakeSettings, check_resolution
 from .soup import CameraParams, TriangleSoup
 from .steps import drive, rescaled
-from .view import cull_for_camera, to_camera_space
+from .view import cull_for_camera, depth_projection, depth_range, to_camera_space
 
 SIGMA_PLANE = 0.05     # plane distance scale, in units of δ
 NORMAL_POWER = 8.0
@@ -190,11 +190,12 @@ def full_gbuffer(renderer: CameraPassRenderer, soup: TriangleSoup, cam: CameraPa
     W, H = check_resolution(cam.width, cam.height)
     if settings is not None:
         prepared, _ = prepare(soup, cam, settings)
-        view, drawn = prepared.view, prepared.drawn
+        view, drawn, depth = prepared.view, prepared.drawn, prepared.depth
     else:
         view = to_camera_space(soup, cam)
         drawn, _ = cull_for_camera(view, cam, delta)
-    made = renderer.render_gbuffer(view, drawn, projection_matrix(cam), (W, H))
+        depth = depth_range(view, drawn, cam)
+    made = renderer.render_gbuffer(view, drawn, depth_projection(cam, *depth), (W, H))
     try:
         renderer.ctx.finish()
         pos = read_rows(made[1], W, H)

@@ -72,6 +72,85 @@ def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) ->
     return (d.max(axis=1) < -margin).any(axis=1)
 
 
+# the narrowed clip planes keep this share of the drawn depth range clear of them
+DEPTH_SLACK = 1e-3
+# frustum edges: the lines where two of its planes (left, right, bottom, top, near) meet
+_FRUSTUM_EDGES = ((0, 2), (0, 3), (1, 2), (1, 3), (4, 0), (4, 1), (4, 2), (4, 3))
+
+
+def depth_range(view: ViewGeometry, drawn: np.ndarray, cam: CameraParams) -> tuple[float, float]:
+    """(near, far) for the depth buffer of the triangles ``drawn`` (n,) bool of ``view``: the
+    camera's clip range narrowed to the depths of what it sees of them. The depth buffer resolves
+    z²/near (perspective) or far − near (orthographic): with a small clip_start two surfaces a hair
+    apart far away fight, and the G-buffer may show the one behind (a wall under its eave), where
+    Cycles' ray sees the front one. Nothing the camera's range keeps is clipped: near is the nearest
+    point of a drawn triangle inside the frustum (``visible_near``), far its farthest corner, each
+    within the camera's range."""
+    if not drawn.any():
+        return cam.clip_start, cam.clip_end
+    positions = view.positions[drawn].astype(np.float64)
+    hi = float((-positions[..., 2]).max())
+    lo = visible_near(positions, camera_model.frustum_planes(cam))
+    slack = DEPTH_SLACK * max(hi - lo, 0.0) + 1e-6 * max(abs(lo), abs(hi))
+    near, far = max(cam.clip_start, lo - slack), min(cam.clip_end, hi + slack)
+    return (near, far) if far > near else (cam.clip_start, cam.clip_end)
+
+
+def depth_projection(cam: CameraParams, near: float, far: float) -> np.ndarray:
+    """(4, 4) the camera's projection (``camera.projection_matrix``) with the depth row of the clip
+    range (near, far) (``depth_range``): the x and y rows stay the camera's bit for bit, so no
+    pixel changes what covers it."""
+    m = camera_model.projection_matrix(cam)
+    if cam.projection == "ORTHO":
+        m[2, 2], m[2, 3] = -2.0 / (far - near), -(far + near) / (far - near)
+    else:
+        m[2, 2], m[2, 3] = -(far + near) / (far - near), -2.0 * far * near / (far - near)
+    return m
+
+
+def visible_near(positions: np.ndarray, planes: np.ndarray) -> float:
+    """The least depth (−z) of the triangles positions (k, 3, 3) float64 camera space inside the
+    frustum's side and near planes (planes (6, 4), ``camera.frustum_planes``): the minimum of a
+    linear function over each triangle ∩ frustum is at one of its vertices, which are the corners
+    inside, the edges' crossings of a plane inside the others, and the frustum's edges' crossings
+    of the triangle. A floor reaching behind the camera counts from where the frustum starts."""
+    with np.errstate(all="ignore"):     # edges parallel to a plane: inf and NaN, never candidates
+        return _visible_near(positions, planes)
+
+
+def _visible_near(positions: np.ndarray, planes: np.ndarray) -> float:
+    scale = float(np.abs(positions).max()) + float(np.abs(planes[:5, 3]).max())
+    tol = 1e-9 * scale
+    n, d = planes[:5, :3], planes[:5, 3]
+
+    def inside(points):           # (..., 3) -> (...) bool, within all five planes
+        return ((points @ n.T + d) >= -tol).all(axis=-1)
+
+    side = positions @ n.T + d                                   # (k, 3, 5)
+    border = ~(side >= -tol).all(axis=(1, 2))
+    best = float((-positions[~border][..., 2]).min()) if (~border).any() else np.inf
+    p, s = positions[border], side[border]
+    if not len(p):
+        return best
+    candidates = [np.where(inside(p), -p[..., 2], np.inf)]         # corners
+    for i, j in ((0, 1), (1, 2), (2, 0)):                         # edges crossing a plane
+        a, b, sa, sb = p[:, i], p[:, j], s[:, i], s[:, j]
+        t = sa / (sa - sb)                                        # (q, 5)
+        x = a[:, None] + t[..., None] * (b - a)[:, None]
+        ok = (sa * sb < 0) & inside(x)
+        candidates.append(np.where(ok, -x[..., 2], np.inf))
+    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])      # frustum edges crossing it
+    for i, j in _FRUSTUM_EDGES:
+        direction = np.cross(n[i], n[j])
+        origin = np.linalg.solve(np.stack([n[i], n[j], direction]), np.array([-d[i], -d[j], 0.0]))
+        t = np.einsum("qi,qi->q", normal, p[:, 0] - origin) / (normal @ direction)
+        x = origin + t[:, None] * direction
+        bary = [np.einsum("qi,qi->q", np.cross(p[:, (k + 1) % 3] - p[:, k], x - p[:, k]), normal) for k in range(3)]
+        ok = np.isfinite(t) & (bary[0] >= 0) & (bary[1] >= 0) & (bary[2] >= 0) & inside(x)
+        candidates.append(np.where(ok, -x[:, 2], np.inf)[:, None])
+    return min(best, float(np.concatenate([c.reshape(len(p), -1) for c in candidates], axis=1).min()))
+
+
 def cull_for_camera(view: ViewGeometry, cam: CameraParams, delta: float):
     """Masks of the triangles to rasterize into the G-buffer and to extrude into prisms
     (``outside_frustum`` with margins 0 and δ, the corners' plane distances computed once)."""
