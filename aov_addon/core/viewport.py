@@ -83,8 +83,7 @@ def render_preview(renderer, soup: TriangleSoup, cam: CameraParams, settings: Ba
 
 def upsample_on_gpu(renderer, soup: TriangleSoup, cam: CameraParams, settings: BakeSettings, k: int):
     from . import upsample
-    from .camera import projection_matrix
-    from .view import cull_for_camera, to_camera_space
+    from .view import cull_for_camera, depth_projection, depth_range, to_camera_space
     ctx = renderer.ctx
     W, H = cam.width, cam.height
     t0 = time.perf_counter()
@@ -106,7 +105,8 @@ def upsample_on_gpu(renderer, soup: TriangleSoup, cam: CameraParams, settings: B
         c_nrm = texture(np.concatenate([low.normal, valid], axis=-1), 4)
         view = to_camera_space(soup, cam)
         drawn, _ = cull_for_camera(view, cam, settings.delta)
-        gfbo, pos_tex, nrm_tex, depth = renderer.render_gbuffer(view, drawn, projection_matrix(cam), (W, H))
+        projection = depth_projection(cam, *depth_range(view, drawn, cam))
+        gfbo, pos_tex, nrm_tex, depth = renderer.render_gbuffer(view, drawn, projection, (W, H))
         made += [gfbo, pos_tex, nrm_tex, depth]
         out_tex = ctx.texture((W, H), 1, dtype="f4")
         out_fbo = ctx.framebuffer(color_attachments=[out_tex])
