@@ -30,7 +30,7 @@ import numpy as np
 
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "tests" / "references")]
 
 import bpy  # noqa: E402
 
@@ -38,6 +38,7 @@ SPP = 1024               # Cycles' truth: two halves of SPP / 2
 LADDER = (16, 64, 256, 1024)   # Cycles' samples a pixel for the speed comparison
 RUNS = 3
 WIDTH, HEIGHT = 320, 180
+REFEREE_RAYS = 1024      # BVH rays a disputed pixel (tests/references/make_referee.py's rule)
 
 
 def log(*args):
@@ -57,6 +58,23 @@ def aov(renderer, soup, cam, settings):
         result = renderer.render(soup, cam, settings)
         times.append(time.perf_counter() - t)
     return statistics.median(times), result
+
+
+def cycles_artifacts(scene, cam, result, truth, mask, delta: float, falloff: str) -> np.ndarray:
+    """(H, W) bool: the compared pixels where AOV and Cycles differ by more than the referee's
+    threshold and Blender's BVH, from AOV's own receiver, differs from Cycles by more than it too
+    (Cycles' AO rays hitting a coincident twin face: make_referee.py)."""
+    from make_referee import THRESHOLD, bvh_accessibility, directions
+
+    from aov_addon.core import camera as camera_model
+    ys, xs = np.nonzero(mask & (np.abs(result.accessibility - truth) > THRESHOLD))
+    bvh = bvh_accessibility(scene, bpy.context.evaluated_depsgraph_get(), result,
+                            camera_model.normalized_world_from_camera(cam), ys, xs, delta,
+                            directions(REFEREE_RAYS))[falloff]
+    out = np.zeros(mask.shape, dtype=bool)
+    bad = np.abs(bvh - truth[ys, xs]) > THRESHOLD
+    out[ys[bad], xs[bad]] = True
+    return out
 
 
 def cycles_rung(scene, settings, samples: int):
@@ -125,13 +143,16 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
             img, sec = cycles_rung(scene, settings, n)
             rungs.append((n, sec, error_stats(img, a, b, mask)["rmse"]))
         c_s, c_spp, reached = cycles_at(rungs, stats["rmse"])
+        artifacts = cycles_artifacts(scene, cam, result, 0.5 * (a + b), mask, delta, falloff)
+        trusted = error_stats(result.accessibility, a, b, mask & ~artifacts)
         joined[falloff], truths[falloff] = result, (a, b, alpha)
         rows.append(dict(scene=name, falloff=falloff, delta=delta, triangles=int(soup.valid.sum()),
                          objects=int(len(set(soup.object_index.tolist()))), pixels=int(mask.sum()),
                          seconds=seconds, rmse=stats["rmse"], bias=stats["bias"], p99=stats["p99"],
+                         rmse_trusted=trusted["rmse"], artifacts=int(artifacts.sum()),
                          lod=bool(result.stats.get("lod")), truth_seconds=truth_s, rungs=rungs,
                          cycles_seconds=c_s, cycles_spp=c_spp, reached=reached, speedup=c_s / seconds))
-        log(f"{name:10s} {falloff:6s} AOV {seconds:.3f}s rmse {stats['rmse']:.4f} bias {stats['bias']:+.4f}; "
+        log(f"{name:10s} {falloff:6s} AOV {seconds:.3f}s rmse {stats['rmse']:.4f} (trusted {trusted['rmse']:.4f}, {int(artifacts.sum())} left out) bias {stats['bias']:+.4f}; "
             f"Cycles {c_spp:.0f} spp {c_s:.2f}s for it: {c_s / seconds:.1f}x")
     if save:
         log(f"{name}: wrote {save_truths(name, delta, truths)}")
@@ -158,14 +179,17 @@ def markdown(rows: list, machine: str, missing: list) -> str:
            "in two halves (noise removed), over every pixel both cover whose Cycles samples all hit. *Cycles s "
            f"for it*: one seed at {', '.join(map(str, LADDER))} samples, log-log between the rungs that bracket "
            f"AOV's RMSE (> : not reached at {LADDER[-1]}, a lower bound). AOV: median of {RUNS} cold runs. "
-           "*Loose parts*: the meshes split into their loose parts, one object each.", "",
-           "| scene | triangles | δ | falloff | levels | pixels | AOV s | RMSE | bias | p99 | Cycles spp for it | "
-           "Cycles s | speed-up | loose parts | parts vs joined | parts RMSE |",
-           "| --- | ---: | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+           "*Loose parts*: the meshes split into their loose parts, one object each. *RMSE ᵗ*: without the "
+           f"pixels (*left out*) where Blender's BVH ({REFEREE_RAYS} rays from AOV's receiver, "
+           "tests/references/make_referee.py's rule) contradicts Cycles.", "",
+           "| scene | triangles | δ | falloff | levels | pixels | AOV s | RMSE | RMSE ᵗ | left out | bias | p99 | "
+           "Cycles spp for it | Cycles s | speed-up | loose parts | parts vs joined | parts RMSE |",
+           "| --- | ---: | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         bound = "" if r["reached"] else "> "
         out.append(f"| {r['scene']} | {r['triangles']:,} | {r['delta']:g} | {r['falloff']} | "
                    f"{'on' if r['lod'] else 'off'} | {r['pixels']:,} | {r['seconds']:.3f} | {r['rmse']:.4f} | "
+                   f"{r['rmse_trusted']:.4f} | {r['artifacts']} | "
                    f"{r['bias']:+.4f} | {r['p99']:.3f} | {bound}{r['cycles_spp']:.0f} | {bound}{r['cycles_seconds']:.2f} | "
                    f"{bound}{r['speedup']:.1f}× | {r.get('parts', '–')} | {r.get('parts_vs_joined', float('nan')):.4f} | "
                    f"{r.get('parts_rmse', float('nan')):.4f} |")

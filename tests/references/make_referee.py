@@ -40,9 +40,34 @@ def directions(count: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u)], axis=1)
 
 
+def bvh_accessibility(scene, depsgraph, result, world, ys, xs, delta: float, local) -> dict:
+    """{"step", "linear": (k,)} Blender's BVH accessibility at the camera pass's receivers of
+    pixels (ys, xs) (``result``'s position and normal, camera space; world: the camera's world
+    matrix): rays ``local`` (directions about +z) from 1e-5 δ above each along its normal."""
+    from mathutils import Vector
+
+    out = {"step": [], "linear": []}
+    for y, x in zip(ys, xs):
+        p = world[:3, :3] @ result.position[y, x].astype(np.float64) + world[:3, 3]
+        n = world[:3, :3] @ result.normal[y, x].astype(np.float64)
+        n /= np.linalg.norm(n)
+        t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        t /= np.linalg.norm(t)
+        b = np.cross(n, t)
+        origin = Vector(p + 1e-5 * delta * n)
+        hits = np.full(len(local), np.inf)
+        for k, (lx, ly, lz) in enumerate(local):
+            ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(lx * t + ly * b + lz * n),
+                                              distance=delta)
+            if ok:
+                hits[k] = (Vector(location) - origin).length
+        out["step"].append(1.0 - np.mean(hits < delta))
+        out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
+    return {f: np.array(v) for f, v in out.items()}
+
+
 def main() -> int:
     import bpy
-    from mathutils import Vector
 
     from aov_addon.blender.extract import camera_params, extract_soup
     from aov_addon.core import camera as camera_model
@@ -74,33 +99,12 @@ def main() -> int:
             bad |= covered & (np.abs(result.accessibility - cyc[falloff]) > THRESHOLD)
         world = camera_model.normalized_world_from_camera(cam)
 
-        def trace(ys, xs):
-            """BVH accessibility (step, linear) at the receivers of pixels (ys, xs)."""
-            out = {"step": [], "linear": []}
-            for y, x in zip(ys, xs):
-                p = world[:3, :3] @ result.position[y, x].astype(np.float64) + world[:3, 3]
-                n = world[:3, :3] @ result.normal[y, x].astype(np.float64)
-                n /= np.linalg.norm(n)
-                t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-                t /= np.linalg.norm(t)
-                b = np.cross(n, t)
-                origin = Vector(p + 1e-5 * delta * n)
-                hits = np.full(len(local), np.inf)
-                for k, (lx, ly, lz) in enumerate(local):
-                    ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(lx * t + ly * b + lz * n),
-                                                      distance=delta)
-                    if ok:
-                        hits[k] = (Vector(location) - origin).length
-                out["step"].append(1.0 - np.mean(hits < delta))
-                out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
-            return {f: np.array(v) for f, v in out.items()}
-
         ys, xs = np.nonzero(bad)
-        out = trace(ys, xs)
+        out = bvh_accessibility(scene, depsgraph, result, world, ys, xs, delta, local)
         covered = np.argwhere(result.coverage & (ref["coverage"] > 0.5))
         pick = covered[np.sort(np.random.default_rng(0).choice(len(covered), CONTROL, replace=False))]
         cy, cx = pick[:, 0], pick[:, 1]
-        control = trace(cy, cx)
+        control = bvh_accessibility(scene, depsgraph, result, world, cy, cx, delta, local)
         np.savez_compressed(ROOT / "tests" / "references" / f"referee_{name}.npz",
                             y=ys, x=xs, step=out["step"], linear=out["linear"],
                             cycles_step=cyc["step"][ys, xs], cycles_linear=cyc["linear"][ys, xs],
