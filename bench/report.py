@@ -80,8 +80,13 @@ def time_to_reach(target, curve, model, pixels, entry=None):
     last rung: seconds is that rung's time, a lower bound)."""
     if not curve or model is None:
         return None, "?", None
-    pts = [(max(score(entry, r) if entry else r["rmse"], 1e-9),
-            model_seconds(model, pixels, r["renders"], r["samples"]), r["samples"]) for r in curve]
+    return reach(target, [(max(score(entry, r) if entry else r["rmse"], 1e-9),
+                           model_seconds(model, pixels, r["renders"], r["samples"]), r["samples"])
+                          for r in curve])
+
+
+def reach(target, pts):
+    """``time_to_reach`` along measured points [(rmse, seconds, samples)], fewest samples first."""
     if target >= pts[0][0]:
         return pts[0][1], "<=", pts[0][2]
     for (e0, t0, s0), (e1, t1, s1) in zip(pts, pts[1:]):

@@ -21,7 +21,6 @@ leaf cards on a floor), each as it comes, δ about a sixth of its height, the ca
 from __future__ import annotations
 
 import json
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -30,9 +29,12 @@ import numpy as np
 
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "tests" / "references")]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "tests" / "references"), str(BENCH)]
 
 import bpy  # noqa: E402
+
+import report  # noqa: E402
+import run_bench as rb  # noqa: E402
 
 SPP = 1024               # Cycles' truth: two halves of SPP / 2
 LADDER = (16, 64, 256, 1024)   # Cycles' samples a pixel for the speed comparison
@@ -43,21 +45,6 @@ REFEREE_RAYS = 1024      # BVH rays a disputed pixel (tests/references/make_refe
 
 def log(*args):
     print(time.strftime("%H:%M:%S"), *args, flush=True)
-
-
-def aov(renderer, soup, cam, settings):
-    """(median seconds of RUNS cold runs, the last result)."""
-    import dataclasses
-
-    from aov_addon.core.prepared_view import clear_prepared
-    renderer.render(soup, dataclasses.replace(cam, width=8, height=8), settings)  # compiles
-    times, result = [], None
-    for _ in range(RUNS):
-        clear_prepared()
-        t = time.perf_counter()
-        result = renderer.render(soup, cam, settings)
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), result
 
 
 def cycles_artifacts(scene, cam, result, truth, mask, delta: float, falloff: str) -> np.ndarray:
@@ -92,18 +79,6 @@ def cycles_rung(scene, settings, samples: int):
     return total / len(distances), seconds
 
 
-def cycles_at(rungs: list, rmse: float):
-    """(seconds, spp, reached) Cycles needs for ``rmse``: log-log between the bracketing rungs
-    [(spp, seconds, rmse)], the top rung's (a lower bound) where none reaches it."""
-    for (n0, t0, e0), (n1, t1, e1) in zip(rungs, rungs[1:]):
-        if e1 <= rmse <= e0 and e0 > e1:
-            f = np.log(e0 / rmse) / np.log(e0 / e1)
-            return float(np.exp(np.log(t0) + f * np.log(t1 / t0))), float(np.exp(np.log(n0) + f * np.log(n1 / n0))), True
-    if rmse >= rungs[0][2]:
-        return rungs[0][1], rungs[0][0], True   # at or below the first rung: its time bounds it
-    return rungs[-1][1], rungs[-1][0], False
-
-
 REFERENCES = ROOT / "tests" / "references"
 
 
@@ -134,7 +109,7 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
     rows, joined, truths = [], {}, {}
     for falloff in ("linear", "step"):
         settings = BakeSettings(delta, falloff)
-        seconds, result = aov(renderer, soup, cam, settings)
+        seconds, _, result = rb.time_aov(renderer, soup, cam, settings, 1, RUNS)
         a, b, alpha, truth_s = cycles_truth(scene, scene.camera, WIDTH, HEIGHT, settings, SPP)
         stats, _ = compare(result.accessibility, result.coverage, a, b, alpha)
         mask = compared_pixels(result.coverage, alpha)
@@ -142,7 +117,8 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
         for n in LADDER:
             img, sec = cycles_rung(scene, settings, n)
             rungs.append((n, sec, error_stats(img, a, b, mask)["rmse"]))
-        c_s, c_spp, reached = cycles_at(rungs, stats["rmse"])
+        c_s, relation, c_spp = report.reach(stats["rmse"], [(e, sec, n) for n, sec, e in rungs])
+        reached = relation != ">"
         artifacts = cycles_artifacts(scene, cam, result, 0.5 * (a + b), mask, delta, falloff)
         trusted = error_stats(result.accessibility, a, b, mask & ~artifacts)
         joined[falloff], truths[falloff] = result, (a, b, alpha)
@@ -160,7 +136,7 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
     soup_parts = extract_soup(bpy.context.evaluated_depsgraph_get())
     for row in rows:
         settings = BakeSettings(delta, row["falloff"])
-        _, result = aov(renderer, soup_parts, cam, settings)
+        _, _, result = rb.time_aov(renderer, soup_parts, cam, settings, 1, RUNS)
         base = joined[row["falloff"]]
         both = base.coverage.astype(bool) & result.coverage.astype(bool)
         d = (result.accessibility - base.accessibility)[both].astype(np.float64)
