@@ -29,6 +29,9 @@ flat in float f_alpha;  // its row in the alpha records (aov_alpha.glsl), −1: 
 #endif
 #ifdef AOV_LOD
 flat in vec2 f_shell;  // the distances [inner, outer) it stands for (kernel.shell_occlusion)
+// AOV_LOD_INNER: every instance of the draw has an inner distance (a level's shell) and subtracts
+// the kernel within it; without, every one is exact from 0 (a runtime test would not save the
+// second kernel: software GL runs both sides of a branch under a mask)
 #endif
 layout(location = 0) out vec4 out_occlusion;
 void main() {
@@ -48,9 +51,10 @@ void main() {
     vec3 pd = (f_d - x) * inv_reach;
 #ifdef AOV_LOD
     float occlusion = aov_occlusion_quad_within(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5, coplanar, f_shell.y);
-    if (f_shell.x > 0.0)
-        occlusion = max(occlusion - aov_occlusion_quad_within(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5,
-                                                              coplanar, f_shell.x), 0.0);
+#ifdef AOV_LOD_INNER
+    occlusion = max(occlusion - aov_occlusion_quad_within(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5,
+                                                          coplanar, f_shell.x), 0.0);
+#endif
 #else
     float occlusion = aov_occlusion_quad(pa, pb, pc, pd, normal.xyz, f_two_sided > 0.5, coplanar);
 #endif
@@ -58,9 +62,10 @@ void main() {
 #else
 #ifdef AOV_LOD
     float occlusion = aov_occlusion_within(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar, f_shell.y);
-    if (f_shell.x > 0.0)
-        occlusion = max(occlusion - aov_occlusion_within(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar,
-                                                         f_shell.x), 0.0);
+#ifdef AOV_LOD_INNER
+    occlusion = max(occlusion - aov_occlusion_within(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar,
+                                                     f_shell.x), 0.0);
+#endif
 #else
     float occlusion = aov_occlusion(pa, pb, pc, normal.xyz, f_two_sided > 0.5, coplanar);
 #endif

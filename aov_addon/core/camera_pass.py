@@ -97,14 +97,16 @@ class _Pass:
 
 
 def _draw_classes(run: _Pass) -> np.ndarray:
-    """(k,) int8 per prism: 8 · drawn by its entry faces + 4 · quad + 2 · plain program (with levels
-    of detail, the prisms of whole shells [0, 1]) + its object's own falloff (that falloff's program)."""
+    """(k,) int8 per prism: 16 · a level's shell with an inner distance + 8 · drawn by its entry
+    faces + 4 · quad + 2 · plain program (with levels of detail, the prisms of whole shells
+    [0, 1]) + its object's own falloff (that falloff's program)."""
     prisms = run.prepared.prisms
     whole = np.ones(len(prisms), dtype=bool) if prisms.shell is None else \
         (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
+    inner = np.zeros(len(prisms), dtype=bool) if prisms.shell is None else prisms.shell[:, 0] > 0.0
     own = np.zeros(len(prisms), dtype=bool) if prisms.step is None else \
         prisms.step != (run.settings.falloff == "step")
-    return (8 * ~run.eye_inside + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
+    return (16 * inner + 8 * ~run.eye_inside + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
 
 
 class CameraPassRenderer(GLRenderer):
@@ -502,12 +504,12 @@ class CameraPassRenderer(GLRenderer):
             run.draw_class = _draw_classes(run)
         classes = run.draw_class[rows]
         other = replace(run.settings, falloff="linear" if run.settings.falloff == "step" else "step")
-        for entry, quad, plain, own_falloff in itertools.product((True, False), (False, True), (True, False),
-                                                                 (False, True)):
-            code = 8 * entry + 4 * quad + 2 * plain + own_falloff
+        for inner, entry, quad, plain, own_falloff in itertools.product(
+                (False, True), (True, False), (False, True), (True, False), (False, True)):
+            code = 16 * inner + 8 * entry + 4 * quad + 2 * plain + own_falloff
             drawn = rows[classes == code]
             key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
-                   entry, quad, plain, own_falloff)
+                   entry, quad, plain, own_falloff, inner)
             self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
                                     prisms.two_sided[drawn], run.projection,
                                     other if own_falloff else run.settings, entry,
@@ -556,10 +558,21 @@ class CameraPassRenderer(GLRenderer):
         tables bound to kernel_program.ALPHA_UNITS (−1: opaque; the union rule's), None: all opaque."""
         if len(positions) == 0:
             return 0
+        inner = shell is not None and bool(shell[0, 0] > 0.0)
+        if shell is not None and np.any((shell[:, 0] > 0.0) != inner):
+            # one program subtracts the inner shell's kernel, one does not: a draw for each
+            split = shell[:, 0] > 0.0
+            alpha = None if alpha is None else np.asarray(alpha)
+            return sum(self.accumulate_volumes(target_fbo, pos_tex, nrm_tex, positions[rows], two_sided[rows],
+                                               projection, settings, entry, None, back_face_culling, masks,
+                                               mask_direct, shell[rows],
+                                               None if scale is None else scale[rows],
+                                               None if alpha is None else alpha[rows])
+                       for rows in (~split, split))
         ctx = self.ctx
         corners = positions.shape[1]
         prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct, shell is not None,
-                                   scale is not None, alpha is not None)
+                                   scale is not None, alpha is not None, inner)
         prog["projection"].write(projection.T.astype("f4").tobytes())
         prog["reach"].value = float(prism_reach(settings))
         prog["inv_delta"].value = float(1.0 / settings.delta)
@@ -610,14 +623,16 @@ class CameraPassRenderer(GLRenderer):
         return len(positions)
 
     def _prism_program(self, settings: BakeSettings, corners: int, back_face_culling: bool, masks,
-                       mask_direct: bool, shells: bool = False, scales: bool = False, alpha: bool = False):
+                       mask_direct: bool, shells: bool = False, scales: bool = False, alpha: bool = False,
+                       inner: bool = False):
         """The prisms' program for triangles (corners 3) or quads (4), with the union rule's masks
         bound where ``masks`` (see ``accumulate_volumes``) are given; shells: each instance has
-        its shell (levels of detail)."""
+        its shell (levels of detail); inner: each of those has an inner distance."""
         defines = {**kernel_defines(settings), "AOV_QUAD": corners == 4,
                    "AOV_FULL_BOXES": not back_face_culling, "AOV_UNION": masks is not None,
                    "AOV_MASK_DIRECT": masks is not None and mask_direct, "AOV_LOD": shells,
-                   "AOV_SCALE": scales, **(alpha_defines() if alpha else {})}
+                   "AOV_LOD_INNER": shells and inner, "AOV_SCALE": scales,
+                   **(alpha_defines() if alpha else {})}
         prog = self.program("prism.vert", "prism.frag", defines)
         if alpha:
             set_alpha_units(prog)
