@@ -577,14 +577,24 @@ def limit_section(add, results):
         "much of the kernel's throughput the pass turns into occlusion.")
     add("")
     add("Where the rest goes: the prisms are boxes around each triangle's δ-neighbourhood drawn with "
-        "a depth test that rejects the receivers on one side of them only (in front: entry faces), so "
-        "most fragments the kernel is run on are receivers seen through a prism (behind it), in a box "
+        "a depth test that rejects the receivers on one side of them only (in front: entry faces; "
+        "behind: exit faces, chosen per prism where the pixels are many, *Performance work*), so "
+        "most fragments the kernel is run on are receivers seen through a prism, in a box "
         "corner outside the δ-ball, or with the triangle below their tangent plane; they return 0 (*contributing pairs* is the fraction that adds "
         "anything). On llvmpipe such fragments are not free: the shader runs as SIMD over blocks of "
-        "fragments and a block takes the kernel's longest path if any of its lanes does, so an early "
-        "return saves time only where a whole block returns. Rasterization and blending alone "
-        "(*raster+blend only*: the same prisms with a shader that adds 1) are a small part; the "
-        "pass's G-buffer, preparation and readback are in each scene's table.")
+        "fragments, every `if` runs both of its sides under a mask, and only a loop stops once no "
+        "lane of its block needs another turn; so an early return or `discard` saves nothing "
+        "but the masks' loop and the atomics. Measured on Sibenik at 1280×720 (linear, entry faces "
+        "only; shaders with parts removed, one process each): of the volumes' 3.7 s, rasterizing the "
+        "boxes with every fragment rejected by the depth test takes 0.25 s, a shader that only reads "
+        "the G-buffer and adds 0 takes 0.42 s, the kernel about 1.75 s, the masks 1.16 s and their "
+        "atomics 0.35 s; a `discard` at the shader's top leaves 2.1 s (the kernel still runs, masked). "
+        "Of the 37 M fragments the depth test passes (40 a pixel), 52 % are receivers behind the box, "
+        "5 % in a corner outside the ball, 28 % inside it with nothing to add, 15 % contribute. So "
+        "the time follows the fragments the depth test passes; a test inside the shader (the point "
+        "inside the box, the ball, the tangent plane) saves nothing measurable. Rasterization and "
+        "blending alone (*raster+blend only*: the same prisms with a shader that adds 1) are a small "
+        "part; the pass's G-buffer, preparation and readback are in each scene's table.")
     add("")
 
 
@@ -708,6 +718,17 @@ def perf_section(add, results):
         "(per direction of a hemisphere map, the rays surely and maybe inside a plane of that normal) "
         "leaves only the rays that may pass all of a polygon's edges to the exact test: the same bits "
         "as testing every ray (*every ray tested*), several times faster on llvmpipe.")
+    add("* **Exit faces where the G-buffer sees the receivers behind a prism** "
+        "(`prisms.prisms_seen_through`, the `face_choice` option): entry faces reject the receivers in "
+        "front of a prism, exit faces those behind it; after the G-buffer, nine points of each box "
+        "(its corners and centre) are looked up in it, and a prism with more receivers behind it than "
+        "in front (a column's triangle seen against the far wall) is drawn by its exit faces. Either "
+        "is exact (the same image to float32 rounding: the order of the additions changes). On "
+        "llvmpipe a fragment the depth test rejects costs only its rasterization, while one it "
+        "passes costs the kernel's whole path (see *The limit*). The choice costs about 3 µs of CPU "
+        "a prism and saves in proportion to the pixels a prism covers, so the pass makes it only "
+        "where the pixels are at least `pass_options.FACE_CHOICE_PIXELS` (8) times the prisms "
+        "(here: Sibenik at 1280×720; not at the headline's 320×180, nor on the bunny's 160×90).")
     add("* **Entry faces** (`prisms.prisms_containing_eye`): a prism that does not contain the eye "
         "is drawn by its front faces with the depth test *face in front of the receiver*, so the "
         "hardware rejects the receivers in front of it (before: back faces behind the receiver, which "
@@ -767,9 +788,7 @@ def perf_section(add, results):
         "the fan's solid angles as the argument of one complex product (slower), dropping the exact "
         "near-distance early-out (slower: a SIMD block whose lanes all return skips the rest); "
         "octagons in front of each triangle's bounding ball instead of boxes "
-        "for small triangles (5 % fewer fragments on Sibenik, slower overall), and choosing exit faces "
-        "per prism from the G-buffer (16 % fewer shaded fragments, the same CPU time: on llvmpipe a "
-        "fragment the depth test rejects still costs its rasterization); a fast path for polygons whose "
+        "for small triangles (5 % fewer fragments on Sibenik, slower overall); a fast path for polygons whose "
         "corners are all inside the δ-ball (no roots, no arcs; an early return): Sibenik 1280×720 "
         "linear volumes 2.32 → 2.84 s, slower; the distance to the unclipped polygon tested before the "
         "clip: 2.68 → 3.89 s, slower (llvmpipe pays for every path a SIMD block may take); 8,192, "
@@ -800,6 +819,18 @@ def perf_section(add, results):
         "numpy temporaries: `GLIBC_TUNABLES=glibc.malloc.mmap_max=0` cuts its 18–21 s to 9–12.5 s, the "
         "70k bunny's 0.25 s to 0.23 s): a setting of the process, not of the add-on (Blender's own "
         "allocator is not glibc's), so not set.")
+    add("* Measured and not kept, with the cost model of *The limit* (Sibenik 1280×720 linear unless "
+        "said): a test inside the shader that discards the receivers outside the box before the "
+        "kernel (the same image, the same time); each box drawn as one screen rectangle at its "
+        "nearest depth (2 triangles instead of 12: the bunny's volumes 1.10 → 1.14–1.24 s, more "
+        "fragments pass); hexaprisms (the triangle grown by δ as a hexagon): 11 % less screen area "
+        "than the boxes (measured in numpy) for 20 triangles instead of 12, not built; sparse "
+        "sampling with refinement (the pixels whose upsampled value is in doubt, 29 % at 1/2², "
+        "computed exactly by a pass whose G-buffer keeps only them: 0.0020 RMSE from the full pass): "
+        "the refinement alone took 2.4–2.6 s of the full pass's 3.7 s, as those pixels touch 44 % "
+        "of the 4×4 blocks and the prisms crowd at the edges they lie on; alpha-masked triangles "
+        "drawn apart from the opaque (whose program then skips the alpha lookups): no bench scene "
+        "has alpha, and the order of the additions breaks the alpha-1-is-opaque bit-for-bit test.")
     add("")
 
 

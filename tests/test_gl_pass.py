@@ -79,6 +79,25 @@ def test_entry_faces_equal_exit_faces(renderer, eye):
     assert fast.stats["prisms_around_eye"] < fast.stats["prisms"]
 
 
+@pytest.mark.parametrize("falloff", ["linear", "step"])
+def test_face_choice_changes_the_faces_not_the_image(renderer, falloff):
+    """Prisms the G-buffer sees mostly in front of their receivers (the floating box over the
+    floor) are drawn by their exit faces: the same image as every prism by its entry faces, to
+    float32 rounding; below FACE_CHOICE_PIXELS pixels a prism the pass does not choose."""
+    from aov_addon.core.pass_options import FACE_CHOICE_PIXELS
+    soup, cam = boxes_soup(), boxes_camera(96, 54)
+    settings = BakeSettings(1.0, falloff)
+    chosen = renderer.render(soup, cam, settings)
+    plain = renderer.render(soup, cam, settings, PassOptions(face_choice=False))
+    assert chosen.stats["prisms"] * FACE_CHOICE_PIXELS <= 96 * 54
+    assert chosen.stats["prisms_exit_faces"] > chosen.stats["prisms_around_eye"]
+    assert "prisms_exit_faces" not in plain.stats
+    assert (plain.accessibility[plain.coverage] < 0.9).sum() > 100
+    assert np.abs(chosen.accessibility - plain.accessibility).max() <= 1e-6
+    small = renderer.render(soup, boxes_camera(16, 9), settings)
+    assert "prisms_exit_faces" not in small.stats
+
+
 def test_object_compensation_matches_numpy(renderer):
     """Compensation 'objects': accessibility = Π over objects of (1 − min(1, max(Σ front, Σ back)))."""
     soup = boxes_soup()

@@ -5,34 +5,13 @@ import numpy as np
 import pytest
 
 from aov_addon.core import kernel
-from aov_addon.core.prisms import prism_reach
+from aov_addon.core.prisms import box_frames, prism_reach
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
 
 
 def unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def box_frames(p, reach, two_sided):
-    """prism_box.glsl's box of each polygon p (k, c, 3) (c = 3: aov_prism_corner, 4:
-    aov_prism_corner_quad) in float64, without rounding slack: (corner a (k, 3), axes (k, 3, 3)
-    rows e, w, m, lower and upper extents (k, 3) along them from a)."""
-    sides = np.roll(p, -1, axis=1) - p                       # a→b, b→c, … in the shader's order
-    lengths2 = np.einsum("kcj,kcj->kc", sides, sides)
-    e = unit(sides[np.arange(len(p)), np.argmax(lengths2, axis=1)])  # the first longest side
-    if p.shape[1] == 4:
-        m = unit(np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1]))
-    else:
-        m = unit(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
-    w = np.cross(m, e)
-    grow = reach + TOL.prism_margin_size * np.sqrt(lengths2.max(axis=1))
-    rel = p - p[:, :1]
-    flat = np.stack([np.einsum("kcj,kj->kc", rel, e), np.einsum("kcj,kj->kc", rel, w)], axis=2)
-    back = np.where(two_sided, grow, (grow - reach) + TOL.prism_margin * reach)
-    lo = np.concatenate([np.minimum(flat.min(axis=1), 0.0) - grow[:, None], -back[:, None]], axis=1)
-    hi = np.concatenate([np.maximum(flat.max(axis=1), 0.0) + grow[:, None], grow[:, None]], axis=1)
-    return p[:, 0], np.stack([e, w, m], axis=1), lo, hi
 
 
 def in_boxes(x, p, reach, two_sided):
@@ -117,3 +96,32 @@ def test_boxes_of_a_shell_reach_its_outer_radius(falloff):
         occ[at] = occlusion(tri[at], x[at], n[at], two[at], falloff, float(r))
     assert occ[~inside].max(initial=0.0) == 0.0, np.argwhere(~inside & (occ > 0))[:5].ravel()
     assert (occ > 0).sum() > 2_000 and ((occ > 0) & (margin < 0.02)).sum() > 50
+
+
+def test_seen_through_picks_the_side_with_more_receivers_rejected():
+    """prisms_seen_through: a small triangle floating in front of a far wall (its receivers
+    behind its box) takes exit faces; behind a nearer wall (receivers in front) or lying on the
+    wall (receivers inside its box) it keeps its entry faces; a box reaching behind the eye too."""
+    from aov_addon.core.prisms import Prisms, box_corners, prisms_seen_through
+    H, W = 60, 80
+    f = 1.0 / np.tan(np.radians(30))
+    projection = np.array([[f * H / W, 0, 0, 0], [0, f, 0, 0], [0, 0, -1.0, -0.2], [0, 0, -1, 0]])
+
+    def wall_at(z):
+        pos = np.zeros((H, W, 4), np.float32)
+        pos[..., 2], pos[..., 3] = -z, 1.0
+        return pos
+
+    tri = np.array([[-0.1, -0.1, -5.0], [0.1, -0.1, -5.0], [0.0, 0.1, -5.0]])
+    near_eye = tri + np.array([0.0, 0.0, 4.8])            # its box reaches behind the eye
+    positions = np.stack([tri, near_eye])[:, [0, 1, 2, 2]].astype(np.float32)
+    prisms = Prisms(positions, np.ones(2, bool), np.zeros(2, np.int64), np.zeros(2, bool), np.zeros(2, bool), [])
+    reach, two = np.full(2, 0.3), np.ones(2, bool)
+    corners = box_corners(positions[:, :3], reach, two)
+    assert np.allclose(np.sort(-corners[0, :, 2])[[0, -1]], [4.7, 5.3], atol=1e-3)
+    assert (-corners[1, :, 2]).min() < 0.0
+    assert list(prisms_seen_through(prisms, reach, two, projection, wall_at(20.0))) == [True, False]
+    assert list(prisms_seen_through(prisms, reach, two, projection, wall_at(2.0))) == [False, False]
+    assert list(prisms_seen_through(prisms, reach, two, projection, wall_at(5.0))) == [False, False]
+    nothing = np.zeros((H, W, 4), np.float32)            # no receiver: every point is behind
+    assert list(prisms_seen_through(prisms, reach, two, projection, nothing)) == [True, False]

@@ -21,9 +21,10 @@ from .gather_plan import Occluders
 from .gl_context import check_errors
 from .gl_renderer import GLRenderer
 from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
-from .pass_options import PRISM_CHUNK, PassOptions
+from .pass_options import FACE_CHOICE_PIXELS, PRISM_CHUNK, PassOptions
 from .prepared_view import PreparedView, prepare
-from .prisms import BOX_INDICES, prism_reach, prisms_containing_eye, prisms_reaching_receivers
+from .prisms import (BOX_INDICES, box_reaches, prism_reach, prisms_containing_eye, prisms_reaching_receivers,
+                     prisms_seen_through)
 from .settings import BakeSettings, check_resolution, extent_of, for_extent
 from .soup import CameraParams, TriangleSoup
 from .steps import drive, rescaled
@@ -89,7 +90,7 @@ class _Pass:
     projection: np.ndarray
     size: tuple
     prepared: PreparedView
-    eye_inside: np.ndarray
+    exit_faces: np.ndarray  # (k,) bool: each prism drawn by its exit faces (else by its entry faces)
     stats: dict
     masks: np.ndarray | None = None   # (H, W, words) uint32 rows in GL order (``PassOptions.bent``)
     unblocked: np.ndarray | None = None  # (H, W, 3) the gather route's ``CameraResult.unblocked``
@@ -106,7 +107,7 @@ def _draw_classes(run: _Pass) -> np.ndarray:
     inner = np.zeros(len(prisms), dtype=bool) if prisms.shell is None else prisms.shell[:, 0] > 0.0
     own = np.zeros(len(prisms), dtype=bool) if prisms.step is None else \
         prisms.step != (run.settings.falloff == "step")
-    return (16 * inner + 8 * ~run.eye_inside + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
+    return (16 * inner + 8 * ~run.exit_faces + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
 
 
 class CameraPassRenderer(GLRenderer):
@@ -236,9 +237,13 @@ class CameraPassRenderer(GLRenderer):
                 pos = read_rows(pos_tex, w, h)
                 reaches, bounds = prisms_reaching_receivers(run.prepared.prisms.positions, pos, run.settings)
             run.stats["prisms_reaching_receivers"] = int(reaches.sum())
+            route = self._union_path(run)
+            if route != "gather" and self._chooses_faces(run):
+                pos = read_rows(pos_tex, w, h) if pos is None else pos
+                self._choose_faces(run, pos)
             t2 = time.perf_counter()
             run.stats["seconds_gbuffer"] = t2 - t1
-            if self._union_path(run) == "gather":
+            if route == "gather":
                 # no image atomics (GL 4.1, macOS): the G-buffer's receivers go through the gather,
                 # which ORs each receiver's masks in its own registers
                 pos = read_rows(pos_tex, w, h) if pos is None else pos
@@ -297,6 +302,30 @@ class CameraPassRenderer(GLRenderer):
                             "prisms_levels": int((prisms.shell[:, 0] > 0.0).sum())}
         return _Pass(settings, options, cam, depth_projection(cam, *prepared.depth), size, prepared,
                      eye_inside, stats)
+
+    @staticmethod
+    def _chooses_faces(run: _Pass) -> bool:
+        """Whether the pass picks each prism's faces from its G-buffer (``PassOptions.face_choice``):
+        where its prisms cover enough pixels each for the choice to pay for its CPU time."""
+        w, h = run.size
+        prisms = len(run.prepared.prisms)
+        return (run.options.face_choice and run.options.entry_faces and prisms > 0
+                and w * h >= FACE_CHOICE_PIXELS * prisms)
+
+    @staticmethod
+    def _choose_faces(run: _Pass, pos: np.ndarray) -> None:
+        """Draw by their exit faces the prisms whose G-buffer receivers lie behind them more often
+        than in front (``prisms_seen_through``; pos (H, W, 4) rows top to bottom)."""
+        t = time.perf_counter()
+        prisms, options = run.prepared.prisms, run.options
+        reaches = box_reaches(run.settings, len(prisms), prisms.shell, prisms.scale)
+        # the boxes as drawn: without the back-face cull, every box reaches behind its plane
+        two_sided = prisms.two_sided | (not options.back_face_culling)
+        seen = prisms_seen_through(prisms, reaches, two_sided, run.projection, pos)
+        run.exit_faces = run.exit_faces | seen
+        run.draw_class = None
+        run.stats["prisms_exit_faces"] = int(run.exit_faces.sum())
+        run.stats["seconds_face_choice"] = time.perf_counter() - t
 
     def _union_path(self, run: _Pass) -> str | None:
         """'atomics' or 'gather' for the union rule (recorded in the stats), None for the others."""
@@ -508,8 +537,8 @@ class CameraPassRenderer(GLRenderer):
                 (False, True), (True, False), (False, True), (True, False), (False, True)):
             code = 16 * inner + 8 * entry + 4 * quad + 2 * plain + own_falloff
             drawn = rows[classes == code]
-            key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, *where,
-                   entry, quad, plain, own_falloff, inner)
+            key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, self._chooses_faces(run),
+                   *where, entry, quad, plain, own_falloff, inner)
             self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
                                     prisms.two_sided[drawn], run.projection,
                                     other if own_falloff else run.settings, entry,

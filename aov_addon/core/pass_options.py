@@ -15,6 +15,11 @@ PRISM_CHUNK = 8192
 # off by default, as on the benchmark's scenes it culls under 1 % of the prisms beyond the
 # δ-expanded frustum and its readback and min/max cost more than that saves (bench/REPORT.md)
 RECEIVER_CULLING = False
+# pick each prism's entry or exit faces from the G-buffer (``PassOptions.face_choice``) only where
+# the pixels are at least this many times the prisms: the choice costs ~3 µs of CPU a prism, and it
+# saves shading in proportion to the pixels a prism covers (Sibenik at 1280×720, 30 pixels a prism:
+# volumes −13 %; at 320×180, 2 a prism, the choice cost more than it saved)
+FACE_CHOICE_PIXELS = 8
 
 
 @dataclass(frozen=True)
@@ -42,6 +47,10 @@ class PassOptions:
     """True: the union rule tests every ray for its masks (no edge table; the same bits, slower)"""
     bent: bool = False
     """True: the union rule's ray masks come back too, as ``CameraResult.unblocked`` (bent normals)"""
+    face_choice: bool = True
+    """False: every prism drawn by its entry faces but those around the eye (exit faces where
+    ``prisms_seen_through`` finds the receivers mostly behind a prism: the same image to float32
+    rounding, the order of the additions aside)"""
     union_path: str | None = None
     """how the union rule runs: 'atomics' (masks ORed by image atomics, GL 4.2) or 'gather' (the
     G-buffer's receivers through the gather); None: atomics where the context has them"""

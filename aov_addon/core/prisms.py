@@ -120,9 +120,7 @@ def view_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, s
         shell = _shells(np.float32(0.0), per_prism(outer, np.float32(1.0)))
         shell[~exact] = lod_shell
     scale = per_prism(view.scales, np.float32(1.0))
-    reaches = reach * (1.0 if shell is None else shell[:, 1].astype(np.float64)) \
-        * (1.0 if scale is None else scale.astype(np.float64))
-    reaches = np.broadcast_to(reaches, (len(positions),))
+    reaches = box_reaches(settings, len(positions), shell, scale)
     tris = slice(0, len(tri_pos))
     eye_inside = np.concatenate([prisms_containing_eye(tri_pos, reaches[tris], projection, tri_two),
                                  prisms_containing_eye(quad_pos, reaches[len(tri_pos):], projection,
@@ -198,6 +196,81 @@ def quad_prisms(soup: TriangleSoup, view: ViewGeometry, occluders: np.ndarray, d
     covered[first[use]] = True
     covered[second[use]] = True
     return corners.astype(np.float32), first[use], covered
+
+
+def box_reaches(settings: BakeSettings, k: int, shell: np.ndarray | None = None,
+                scale: np.ndarray | None = None) -> np.ndarray:
+    """(k,) float64 how far each of k prisms' boxes reaches from its polygon: ``prism_reach``
+    times its shell's outer distance (levels of detail) and its object's distance scale."""
+    reaches = prism_reach(settings) * (1.0 if shell is None else shell[:, 1].astype(np.float64)) \
+        * (1.0 if scale is None else scale.astype(np.float64))
+    return np.broadcast_to(reaches, (k,))
+
+
+def box_frames(p: np.ndarray, reach, two_sided) -> tuple:
+    """prism_box.glsl's box of each polygon p (k, c, 3) (c = 3: aov_prism_corner, 4:
+    aov_prism_corner_quad) in float64, without rounding slack: (corner a (k, 3), axes (k, 3, 3)
+    rows e, w, m, lower and upper extents (k, 3) along them from a); reach scalar or (k,),
+    two_sided (k,) bool."""
+    p = np.asarray(p, dtype=np.float64)
+    sides = np.roll(p, -1, axis=1) - p                       # a→b, b→c, … in the shader's order
+    lengths2 = np.einsum("kcj,kcj->kc", sides, sides)
+    e = sides[np.arange(len(p)), np.argmax(lengths2, axis=1)]  # the first longest side
+    if p.shape[1] == 4:
+        m = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+    else:
+        m = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    e = e / np.maximum(np.linalg.norm(e, axis=1), 1e-300)[:, None]
+    m = m / np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
+    w = np.cross(m, e)
+    grow = reach + TOL.prism_margin_size * np.sqrt(lengths2.max(axis=1))
+    rel = p - p[:, :1]
+    flat = np.stack([np.einsum("kcj,kj->kc", rel, e), np.einsum("kcj,kj->kc", rel, w)], axis=2)
+    back = np.where(two_sided, grow, (grow - reach) + TOL.prism_margin * reach)
+    lo = np.concatenate([np.minimum(flat.min(axis=1), 0.0) - grow[:, None], -back[:, None]], axis=1)
+    hi = np.concatenate([np.maximum(flat.max(axis=1), 0.0) + grow[:, None], grow[:, None]], axis=1)
+    return p[:, 0], np.stack([e, w, m], axis=1), lo, hi
+
+
+def box_corners(p: np.ndarray, reach, two_sided) -> np.ndarray:
+    """(k, 8, 3) float64 the corners of ``box_frames``' boxes, corner id x + 2y + 4z as in
+    prism_box.glsl."""
+    a, axes, lo, hi = box_frames(p, reach, two_sided)
+    ids = np.arange(8)
+    pick = np.stack([(ids >> bit) & 1 for bit in range(3)], axis=1).astype(bool)   # (8, 3)
+    coords = np.where(pick[None], hi[:, None, :], lo[:, None, :])                  # (k, 8, 3)
+    return a[:, None, :] + np.einsum("kvi,kij->kvj", coords, axes)
+
+
+def prisms_seen_through(prisms: Prisms, reaches: np.ndarray, two_sided: np.ndarray, projection: np.ndarray,
+                        gbuffer_position: np.ndarray) -> np.ndarray:
+    """(k,) bool: the prisms better drawn by their exit faces. Of nine points of each box (its
+    corners and centre, projected by ``projection`` (4, 4) onto the G-buffer (H, W, 4) rows top
+    to bottom, w = receives), more see a receiver behind the box (farther than its farthest
+    corner, or none) than in front of it (nearer than its nearest): the exit faces' depth test
+    rejects the receivers behind, as the entry faces' rejects those in front, before any shading.
+    Either is exact; a box with a point behind the eye keeps its faces. reaches (k,): the boxes'
+    (``box_reaches``); two_sided (k,): which boxes reach behind their plane."""
+    k = len(prisms)
+    corners = np.empty((k, 8, 3))
+    for quad in (False, True):
+        rows = np.nonzero(prisms.is_quad == quad)[0]
+        if len(rows):
+            corners[rows] = box_corners(prisms.corners(rows, quad), reaches[rows], two_sided[rows])
+    depth = -corners[:, :, 2]                               # the camera looks down −z
+    points = np.concatenate([corners, corners.mean(axis=1, keepdims=True)], axis=1)
+    clip = points @ projection[:3, :3].T + projection[:3, 3]
+    w = points @ projection[3, :3] + projection[3, 3]
+    ahead = (w > 1e-6).all(axis=1)
+    H, W = gbuffer_position.shape[:2]
+    ndc = clip[:, :, :2] / np.where(w > 1e-6, w, 1.0)[:, :, None]
+    col = np.clip(((ndc[:, :, 0] + 1.0) * (0.5 * W)).astype(np.int64), 0, W - 1)
+    row = np.clip(H - 1 - ((ndc[:, :, 1] + 1.0) * (0.5 * H)).astype(np.int64), 0, H - 1)
+    seen = gbuffer_position[row, col]
+    receiver = np.where(seen[:, :, 3] > 0.5, -seen[:, :, 2], np.inf)
+    behind = (receiver > depth.max(axis=1)[:, None]).sum(axis=1)
+    front = (receiver < depth.min(axis=1)[:, None]).sum(axis=1)
+    return ahead & (behind > front)
 
 
 def prisms_containing_eye(positions: np.ndarray, reach, projection: str,
