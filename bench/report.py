@@ -830,7 +830,12 @@ def perf_section(add, results):
         "the refinement alone took 2.4–2.6 s of the full pass's 3.7 s, as those pixels touch 44 % "
         "of the 4×4 blocks and the prisms crowd at the edges they lie on; alpha-masked triangles "
         "drawn apart from the opaque (whose program then skips the alpha lookups): no bench scene "
-        "has alpha, and the order of the additions breaks the alpha-1-is-opaque bit-for-bit test.")
+        "has alpha, and the order of the additions breaks the alpha-1-is-opaque bit-for-bit test; "
+        "a level's kernel within its inner distance taken off by a second draw of its triangles in "
+        "boxes of that reach (one kernel a fragment instead of two): the bunny's volumes the same "
+        "(1.02 / 1.13 s step / linear against 1.01 / 1.15 s), as the smaller boxes' fragments cost "
+        "what the second kernel did; 27 points of each box looked up for the face choice instead "
+        "of 9: 1 % fewer fragments for three times its CPU.")
     add("")
 
 
