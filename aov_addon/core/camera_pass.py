@@ -98,16 +98,14 @@ class _Pass:
 
 
 def _draw_classes(run: _Pass) -> np.ndarray:
-    """(k,) int8 per prism: 16 · a level's shell with an inner distance + 8 · drawn by its entry
-    faces + 4 · quad + 2 · plain program (with levels of detail, the prisms of whole shells
-    [0, 1]) + its object's own falloff (that falloff's program)."""
+    """(k,) int8 per prism: 8 · drawn by its entry faces + 4 · quad + 2 · plain program (with levels
+    of detail, the prisms of whole shells [0, 1]) + its object's own falloff (that falloff's program)."""
     prisms = run.prepared.prisms
     whole = np.ones(len(prisms), dtype=bool) if prisms.shell is None else \
         (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
-    inner = np.zeros(len(prisms), dtype=bool) if prisms.shell is None else prisms.shell[:, 0] > 0.0
     own = np.zeros(len(prisms), dtype=bool) if prisms.step is None else \
         prisms.step != (run.settings.falloff == "step")
-    return (16 * inner + 8 * ~run.exit_faces + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
+    return (8 * ~run.exit_faces + 4 * prisms.is_quad + 2 * whole + own).astype(np.int8)
 
 
 class CameraPassRenderer(GLRenderer):
@@ -533,12 +531,12 @@ class CameraPassRenderer(GLRenderer):
             run.draw_class = _draw_classes(run)
         classes = run.draw_class[rows]
         other = replace(run.settings, falloff="linear" if run.settings.falloff == "step" else "step")
-        for inner, entry, quad, plain, own_falloff in itertools.product(
-                (False, True), (True, False), (False, True), (True, False), (False, True)):
-            code = 16 * inner + 8 * entry + 4 * quad + 2 * plain + own_falloff
+        for entry, quad, plain, own_falloff in itertools.product((True, False), (False, True), (True, False),
+                                                                 (False, True)):
+            code = 8 * entry + 4 * quad + 2 * plain + own_falloff
             drawn = rows[classes == code]
             key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, self._chooses_faces(run),
-                   *where, entry, quad, plain, own_falloff, inner)
+                   *where, entry, quad, plain, own_falloff)
             self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
                                     prisms.two_sided[drawn], run.projection,
                                     other if own_falloff else run.settings, entry,
@@ -589,15 +587,17 @@ class CameraPassRenderer(GLRenderer):
             return 0
         inner = shell is not None and bool(shell[0, 0] > 0.0)
         if shell is not None and np.any((shell[:, 0] > 0.0) != inner):
-            # one program subtracts the inner shell's kernel, one does not: a draw for each
+            # one program subtracts the inner shell's kernel, one does not: a draw for each, each
+            # with its own kept buffer
             split = shell[:, 0] > 0.0
             alpha = None if alpha is None else np.asarray(alpha)
             return sum(self.accumulate_volumes(target_fbo, pos_tex, nrm_tex, positions[rows], two_sided[rows],
-                                               projection, settings, entry, None, back_face_culling, masks,
-                                               mask_direct, shell[rows],
+                                               projection, settings, entry,
+                                               None if keep is None else (keep[0], (*keep[1], part)),
+                                               back_face_culling, masks, mask_direct, shell[rows],
                                                None if scale is None else scale[rows],
                                                None if alpha is None else alpha[rows])
-                       for rows in (~split, split))
+                       for part, rows in (("exact", ~split), ("levels", split)))
         ctx = self.ctx
         corners = positions.shape[1]
         prog = self._prism_program(settings, corners, back_face_culling, masks, mask_direct, shell is not None,

@@ -301,35 +301,19 @@ def prisms_containing_eye(positions: np.ndarray, reach, projection: str,
 
 
 def _eye_in_boxes(positions: np.ndarray, reach: float, two_sided, widen: float) -> np.ndarray:
-    """The exact float64 test of ``prisms_containing_eye``."""
+    """The exact float64 test of ``prisms_containing_eye``: the eye (the origin) in ``box_frames``'
+    box grown by ``widen`` and by how much larger the float32 box may be (its rounding relative
+    to its size)."""
     p = positions.astype(np.float64)
-    a = p[:, 0]
-    # sides in the shader's order (a→b, b→c, ...); its frame: the longest side (first of equals)
-    edges = np.roll(p, -1, axis=1) - p
-    lengths2 = np.einsum("kij,kij->ki", edges, edges)
-    longest = np.argmax(lengths2, axis=1)
-    along = edges[np.arange(len(p)), longest]
-    size = np.sqrt(lengths2.max(axis=1))
-    e = along / np.maximum(size, 1e-300)[:, None]
-    if p.shape[1] == 4:
-        m = np.cross(p[:, 2] - a, p[:, 3] - p[:, 1])
-    else:
-        m = np.cross(p[:, 1] - a, p[:, 2] - a)
-    m /= np.maximum(np.linalg.norm(m, axis=1), 1e-300)[:, None]
-    w = np.cross(m, e)
+    two = np.ones(len(p), dtype=bool) if two_sided is None else two_sided
+    a, axes, lo, hi = box_frames(p, reach, two)
+    sides = np.roll(p, -1, axis=1) - p
+    size = np.sqrt(np.einsum("kij,kij->ki", sides, sides).max(axis=1))
     grow = reach + TOL.prism_margin_size * size
-    # the float32 box may be larger than the float64 one by rounding relative to its size
     slack = grow * 1e-3 + 1e-5 * (size + np.linalg.norm(a, axis=1))
-    back = grow if two_sided is None else np.where(two_sided, grow, (grow - reach) + TOL.prism_margin * reach)
-    height = np.einsum("ki,ki->k", -a, m)
-    inside = (height <= grow + widen + slack) & (height >= -back - widen - slack)
-    relative = p - a[:, None, :]
-    for axis in (e, w):
-        corners = np.einsum("kvi,ki->kv", relative, axis)  # corner a gives 0
-        eye = np.einsum("ki,ki->k", -a, axis)
-        side = grow + widen + slack
-        inside &= (eye >= corners.min(axis=1) - side) & (eye <= corners.max(axis=1) + side)
-    return inside
+    eye = np.einsum("kij,kj->ki", axes, -a)
+    side = (widen + slack)[:, None]
+    return np.all((eye >= lo - side) & (eye <= hi + side), axis=1)
 
 
 def prisms_reaching_receivers(occ_pos: np.ndarray, gbuffer_position: np.ndarray, settings: BakeSettings):
