@@ -23,7 +23,7 @@ from aov_addon.core import camera as camera_model
 from aov_addon.core import shader_source
 from aov_addon.core.camera_pass import CameraPassRenderer
 from aov_addon.core.kernel_program import kernel_defines, set_kernel_uniforms
-from aov_addon.core.prisms import BOX_INDICES, occluder_arrays, prisms_containing_eye
+from aov_addon.core.prisms import BOX_STRIP, occluder_arrays, prisms_containing_eye
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
 from aov_addon.core.view import cull_for_camera, to_camera_space
@@ -171,7 +171,7 @@ def run(renderer: CameraPassRenderer, soup, cam, delta: float, micro, name: str)
             for entry, vao, n in draws:
                 ctx.cull_face = "back" if entry else "front"
                 ctx.depth_func = "<=" if entry else ">="
-                vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=n)
+                vao.render(ctx.TRIANGLE_STRIP, vertices=len(BOX_STRIP), instances=n)
             ctx.finish()
         out["count_seconds"] = _timed(count_draw)
         counts = np.frombuffer(sum_tex.read(), np.float32).reshape(H, W, 2)[:, :, 0]

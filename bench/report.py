@@ -773,9 +773,22 @@ def perf_section(add, results):
         "this report is timed cold.")
     add("* **Frustum culling** (`view.cull_for_camera`, on in every other row): triangles outside the "
         "view are not rasterized and prisms more than δ outside it are not drawn.")
-    add("* **Bounded memory**: prisms go to the GPU in draws of 8,192 and G-buffer triangles in draws "
-        "of 262,144, so vertex buffers stay under 32 MB at any triangle count; the pass's textures "
-        "take 48 bytes a pixel (*GPU MB*: the peak of both; 8 MP: ~390 MB).")
+    add("* **Bounded memory**: prisms go to the GPU in draws of 8,192 at 1280×720 and above (more below, "
+        "next item) and G-buffer triangles in draws of 262,144, so vertex buffers stay under 32 MB at "
+        "any triangle count; the pass's textures take 48 bytes a pixel (*GPU MB*: the peak of both; "
+        "8 MP: ~390 MB).")
+    add("* **Draws as large as the pixels allow** (`pass_options.prisms_per_draw`): a draw's time goes "
+        "with the pixels its prisms cover, so below 1280×720 a draw takes 8,192 prisms times how many "
+        "times fewer pixels the pass has (at most 131,072), and the time between progress steps stays "
+        "about what it is at 1280×720. llvmpipe spends ~3 ms on a draw apart from its prisms (its "
+        "vertex work runs on the calling thread): the bunny subdivided to 1.7M triangles (1.9M "
+        "prisms) at 160×90 took 237 draws and 5.7–5.9 s of volumes, 15 draws 4.2 s; at 320×180 "
+        "Sibenik's pass 0.77 → 0.71 s and the curtains' 1.47 → 1.41 s (A/B, 3 runs each). At "
+        "1280×720 nothing changes (the draws' size made no difference there, below). "
+        "**Boxes as one triangle strip** (`prisms.BOX_STRIP`, 14 corners): the vertex shader runs 14 "
+        "times an instance instead of 36 (llvmpipe shades every index of an instanced draw): the "
+        "boxes' fixed cost (the pass at 16×9) 0.22 → 0.16 s for the bunny's 91k prisms, 2.64 → "
+        "2.45 s for 1.9M; together, the bunny's default pass 1.40 → 1.31 s (step, 160×90).")
     add("* **Early-outs only where exact**: the kernel returns 0 for a triangle whose bounding ball "
         "(about its centroid) lies outside the δ-ball (the corners of its box; 2–6 % less CPU in three "
         "interleaved A/B runs, same bits), farther than δ from the "
@@ -792,8 +805,9 @@ def perf_section(add, results):
         "corners are all inside the δ-ball (no roots, no arcs; an early return): Sibenik 1280×720 "
         "linear volumes 2.32 → 2.84 s, slower; the distance to the unclipped polygon tested before the "
         "clip: 2.68 → 3.89 s, slower (llvmpipe pays for every path a SIMD block may take); 8,192, "
-        "65,536 or 1,048,576 prisms per draw: the same time (2.56 / 2.64 / 2.57 s), so the finish "
-        "between draws that keeps a cancel responsive costs nothing measurable; the receiver bounds cull "
+        "65,536 or 1,048,576 prisms per draw: the same time (2.56 / 2.64 / 2.57 s) at 1280×720, so the finish "
+        "between draws that keeps a cancel responsive costs nothing measurable there (below it, "
+        "where prisms cover few pixels each, larger draws pay: *Draws as large as the pixels allow*); the receiver bounds cull "
         "on a grid instead of one box (a prism kept where a visible receiver's cell of a grid of half its "
         "reach, grown by 2 cells, meets its triangle's cells): it culls 10 % of the bunny's prisms "
         "(38 % with levels of detail), 8–13 % of Sibenik's and the curtains', and saves 1–10 % of the "
@@ -835,7 +849,19 @@ def perf_section(add, results):
         "boxes of that reach (one kernel a fragment instead of two): the bunny's volumes the same "
         "(1.02 / 1.13 s step / linear against 1.01 / 1.15 s), as the smaller boxes' fragments cost "
         "what the second kernel did; 27 points of each box looked up for the face choice instead "
-        "of 9: 1 % fewer fragments for three times its CPU.")
+        "of 9: 1 % fewer fragments for three times its CPU; depth slabs in the stencil buffer (the "
+        "receivers' depths cut into 32–200 slabs, each prism drawn with a stencil test that rejects "
+        "the receivers beyond its box's far slab, entry faces, or nearer than its near slab, exit "
+        "faces: both sides of the box rejected before shading, exact): Sibenik's volumes the same or "
+        "slower (320×180: 0.50 → 0.64–0.75 s; 1280×720: 3.52 → 3.63–3.98 s), as the receivers a box "
+        "passes lie just behind it (the surface it stands on, seen at a grazing angle), in its own "
+        "slab; the stencil is early (a test that never passes leaves 0.37 s of 3.3 s); receivers on "
+        "a prism's own plane (where its kernel is exactly 0) rejected by the stencil (254 plane ids "
+        "from the G-buffer; 52 % of Sibenik's pixels, 23 % of its prisms): at most 10 % of the "
+        "volumes' GPU time for 1.2 s of CPU at 1280×720, not kept; a fence instead of the finish "
+        "after each draw (one draw in flight): the same time; the gather route for the bunny's "
+        "camera pass (no prisms: each receiver loops over the triangles near it): 1.26–1.78 s of "
+        "volumes against 1.08–1.16 s (69k triangles), 9.1–13.3 s against 6.4 s (1.7M).")
     add("")
 
 

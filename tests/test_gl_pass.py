@@ -189,6 +189,25 @@ def test_chunked_steps_equal_one_draw_and_cancel_cleans_up(renderer):
     assert again.accessibility.tobytes() == whole.accessibility.tobytes()
 
 
+def test_prisms_per_draw_grow_as_the_pixels_shrink(renderer):
+    """A draw takes PRISM_CHUNK prisms from CHUNK_PIXELS up, proportionally more below (at most
+    MAX_CHUNK); a given chunk is kept; the pass draws with it and gives the image of 5-prism draws."""
+    from aov_addon.core.pass_options import CHUNK_PIXELS, MAX_CHUNK, PRISM_CHUNK, prisms_per_draw
+    assert prisms_per_draw(CHUNK_PIXELS) == prisms_per_draw(4 * CHUNK_PIXELS) == PRISM_CHUNK
+    assert prisms_per_draw(CHUNK_PIXELS // 4) == 4 * PRISM_CHUNK
+    assert prisms_per_draw(160 * 90) == prisms_per_draw(1) == MAX_CHUNK
+    assert prisms_per_draw(160 * 90, 5) == 5
+    sizes = [prisms_per_draw(p) for p in (1, 100, 14400, 57600, 230400, CHUNK_PIXELS, 10 ** 8)]
+    assert sizes == sorted(sizes, reverse=True)
+    soup, cam = boxes_soup(), boxes_camera(32, 18)
+    settings = BakeSettings(1.0, "linear")
+    auto = renderer.render(soup, cam, settings)
+    assert auto.stats["prisms_per_draw"] == MAX_CHUNK
+    small = renderer.render(soup, cam, settings, PassOptions(chunk=5))
+    assert small.stats["prisms_per_draw"] == 5
+    assert np.abs(auto.accessibility - small.accessibility).max() <= 1e-6
+
+
 def test_view_culling_drops_far_triangles(renderer):
     soup = boxes_soup()
     far = TriangleSoup.from_positions(np.array([[[500, 500, 0], [501, 500, 0], [500, 501, 0]]], float),

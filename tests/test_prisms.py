@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from aov_addon.core import kernel
-from aov_addon.core.prisms import box_frames, prism_reach
+from aov_addon.core.prisms import BOX_INDICES, BOX_STRIP, box_frames, prism_reach
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
 
@@ -125,3 +125,35 @@ def test_seen_through_picks_the_side_with_more_receivers_rejected():
     assert list(prisms_seen_through(prisms, reach, two, projection, wall_at(5.0))) == [False, False]
     nothing = np.zeros((H, W, 4), np.float32)            # no receiver: every point is behind
     assert list(prisms_seen_through(prisms, reach, two, projection, nothing)) == [True, False]
+
+
+def test_box_strip_draws_the_triangle_lists_faces_wound_the_same_way():
+    """The strip's 12 triangles (GL swaps the first two corners of every odd one) cover each face of
+    BOX_INDICES' box once, wound outward as there, so the face culling keeps the same faces."""
+    corner = np.array([[(i >> bit) & 1 for bit in range(3)] for i in range(8)], dtype=float)
+
+    def faces(triangles):
+        """{(outward axis, side): set of corners} and each triangle's (axis, side) in order."""
+        out = []
+        for t in triangles:
+            a, b, c = corner[list(t)]
+            normal = np.cross(b - a, c - a)
+            axis = int(np.argmax(np.abs(normal)))
+            assert np.count_nonzero(normal) == 1            # a half of one face, not a cut
+            out.append(((axis, bool(normal[axis] > 0)), frozenset(int(i) for i in t)))
+        return out
+
+    listed = faces(BOX_INDICES.reshape(-1, 3))
+    strip = [tuple(BOX_STRIP[i:i + 3]) if i % 2 == 0 else (BOX_STRIP[i + 1], BOX_STRIP[i], BOX_STRIP[i + 2])
+             for i in range(len(BOX_STRIP) - 2)]
+    stripped = faces(strip)
+    assert len(stripped) == len(listed) == 12
+    for drawn in (listed, stripped):
+        by_face = {}
+        for face, ids in drawn:
+            by_face.setdefault(face, []).append(ids)
+        assert len(by_face) == 6 and all(len(v) == 2 and len(v[0] | v[1]) == 4 for v in by_face.values())
+        # the outward side of a face is the side its corners lie on
+        for (axis, positive), halves in by_face.items():
+            assert {int(corner[i][axis]) for i in halves[0] | halves[1]} == {int(positive)}
+    assert {face for face, _ in stripped} == {face for face, _ in listed}

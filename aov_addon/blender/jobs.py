@@ -28,7 +28,7 @@ from ..core.grading import grade
 from ..core.grading import report as grading_report
 from ..core.options import CameraTarget, KernelOptions
 from ..core.packing import delta_attributes, each_delta, packed_report
-from ..core.pass_options import PRISM_CHUNK, PassOptions
+from ..core.pass_options import CHUNK_PIXELS, PassOptions, prisms_per_draw
 from ..core.prepared import PreparedBake, run
 from ..core.raymask import bent_normals
 from ..core.settings import LOD_NAMES, BakeSettings, check_resolution
@@ -88,15 +88,17 @@ def prepare(context, target, settings, memory_limit: int | None = None) -> Prepa
     return job
 
 
-def _memory_chunk(fixed_bytes: int, limit: int | None, what: str) -> int:
-    """Prisms per draw call that fit the memory limit next to ``fixed_bytes``."""
+def _memory_chunk(fixed_bytes: int, limit: int | None, what: str, pixels: int = CHUNK_PIXELS) -> int:
+    """Prisms per draw call of a pass of ``pixels`` (``prisms_per_draw``) that fit the memory
+    limit next to ``fixed_bytes``."""
+    chunk = prisms_per_draw(pixels)
     if limit is None:
-        return PRISM_CHUNK
+        return chunk
     if fixed_bytes + MIN_CHUNK * PRISM_BYTES > limit:
         raise BakeError(f"the {what} needs about {fixed_bytes / 2**20:.0f} MB of GPU memory, more than "
                         f"the limit of {limit / 2**20:.0f} MB; lower the resolution or raise "
                         "the GPU memory limit in the add-on's preferences")
-    return int(min(PRISM_CHUNK, (limit - fixed_bytes) // PRISM_BYTES))
+    return int(min(chunk, (limit - fixed_bytes) // PRISM_BYTES))
 
 
 def _camera_view(scene, target: CameraTarget):
@@ -127,7 +129,7 @@ def _prepare_camera(scene, soup, target: CameraTarget, every: list, memory_limit
     if len(soup) == 0 or not soup.valid.any():
         where = Path(bpy.data.filepath).name or "the scene"
         raise BakeError(f"{where} has no visible mesh with faces to bake; show or add the objects to bake")
-    chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake")
+    chunk = _memory_chunk(w * h * CAMERA_BYTES_PER_PIXEL, memory_limit, f"{w}×{h} camera bake", w * h)
 
     settings = every[0]
     bent_where = bent_target(target)

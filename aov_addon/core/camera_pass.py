@@ -21,9 +21,9 @@ from .gather_plan import Occluders
 from .gl_context import check_errors
 from .gl_renderer import GLRenderer
 from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
-from .pass_options import FACE_CHOICE_PIXELS, PRISM_CHUNK, PassOptions
+from .pass_options import FACE_CHOICE_PIXELS, PRISM_CHUNK, PassOptions, prisms_per_draw
 from .prepared_view import PreparedView, prepare
-from .prisms import (BOX_INDICES, box_reaches, prism_reach, prisms_containing_eye, prisms_reaching_receivers,
+from .prisms import (BOX_STRIP, box_reaches, prism_reach, prisms_containing_eye, prisms_reaching_receivers,
                      prisms_seen_through)
 from .settings import BakeSettings, check_resolution, extent_of, for_extent
 from .soup import CameraParams, TriangleSoup
@@ -81,8 +81,8 @@ def read_rows(tex, width: int, height: int, components: int = 4) -> np.ndarray:
 @dataclass
 class _Pass:
     """What one camera pass draws with: its settings (δ as used), options, camera and its projection
-    matrix, size (W, H), the prepared view, which prisms are drawn by their exit faces, and the
-    stats it fills in."""
+    matrix, size (W, H), the prepared view, which prisms are drawn by their exit faces, the stats it
+    fills in and the prisms of a draw call (``prisms_per_draw``)."""
 
     settings: BakeSettings
     options: PassOptions
@@ -95,6 +95,7 @@ class _Pass:
     masks: np.ndarray | None = None   # (H, W, words) uint32 rows in GL order (``PassOptions.bent``)
     unblocked: np.ndarray | None = None  # (H, W, 3) the gather route's ``CameraResult.unblocked``
     draw_class: np.ndarray | None = None  # (k,) int8 each prism's program and faces (_draw_classes)
+    chunk: int = PRISM_CHUNK
 
 
 def _draw_classes(run: _Pass) -> np.ndarray:
@@ -116,7 +117,7 @@ class CameraPassRenderer(GLRenderer):
         super().__init__(ctx)
         self.shader_dir = shader_dir
         self._programs: dict = {}
-        self._box = self.ctx.buffer(BOX_INDICES.tobytes())
+        self._box = self.ctx.buffer(BOX_STRIP.tobytes())
         self._kept_for = None  # the ViewGeometry whose buffers are kept
         self._kept: dict = {}
         self._kept_bytes = 0
@@ -126,7 +127,7 @@ class CameraPassRenderer(GLRenderer):
     # -- programs and GPU memory ------------------------------------------------------------
     @property
     def box_indices(self):
-        """The index buffer of a prism's box (``prisms.BOX_INDICES``)."""
+        """The index buffer of a prism's box, a triangle strip (``prisms.BOX_STRIP``)."""
         return self._box
 
     @property
@@ -288,10 +289,12 @@ class CameraPassRenderer(GLRenderer):
             eye_inside = np.where(prisms.is_quad, prisms_containing_eye(prisms.positions, reach, cam.projection),
                                   prisms_containing_eye(prisms.positions[:, :3], reach, cam.projection))
         stats["prisms_around_eye"] = int(prisms.eye_inside.sum())
+        chunk = prisms_per_draw(size[0] * size[1], options.chunk)
+        stats["prisms_per_draw"] = chunk
         # peak GPU memory: the pass's textures, the largest vertex buffer of the G-buffer (120 bytes
         # a triangle) or of the prisms (40 bytes a triangle instance, 52 a quad), and the index buffer
         stats["gpu_bytes"] = int(size[0] * size[1] * BYTES_PER_PIXEL + max(
-            120 * min(int(prepared.drawn.sum()), GBUFFER_CHUNK), 52 * min(len(prisms), options.chunk)))
+            120 * min(int(prepared.drawn.sum()), GBUFFER_CHUNK), 52 * min(len(prisms), chunk)))
         stats["groups"] = len(prisms.groups)
         if prisms.shell is not None:
             whole = (prisms.shell[:, 0] == 0.0) & (prisms.shell[:, 1] == 1.0)
@@ -299,7 +302,7 @@ class CameraPassRenderer(GLRenderer):
                             "prisms_exact_nearer": int((~whole & (prisms.shell[:, 0] == 0.0)).sum()),
                             "prisms_levels": int((prisms.shell[:, 0] > 0.0).sum())}
         return _Pass(settings, options, cam, depth_projection(cam, *prepared.depth), size, prepared,
-                     eye_inside, stats)
+                     eye_inside, stats, chunk=chunk)
 
     @staticmethod
     def _chooses_faces(run: _Pass) -> bool:
@@ -465,7 +468,7 @@ class CameraPassRenderer(GLRenderer):
         if prisms.alpha_row is not None:
             made += alpha_textures(ctx, prisms.alpha_records, prisms.alpha_table)
         to_world = camera_model.normalized_world_from_camera(run.cam)[:3, :3]
-        chunk = run.options.chunk
+        chunk = run.chunk
         total = max(1, len(prisms)) * len(bands)
         done = 0
         yield 0.05, "occlusion volumes"
@@ -535,7 +538,7 @@ class CameraPassRenderer(GLRenderer):
                                                                  (False, True)):
             code = 8 * entry + 4 * quad + 2 * plain + own_falloff
             drawn = rows[classes == code]
-            key = ("prisms", options.chunk, options.entry_faces, options.back_face_culling, self._chooses_faces(run),
+            key = ("prisms", run.chunk, options.entry_faces, options.back_face_culling, self._chooses_faces(run),
                    *where, entry, quad, plain, own_falloff)
             self.accumulate_volumes(sum_fbo, gbuffer[1], gbuffer[2], prisms.corners(drawn, quad),
                                     prisms.two_sided[drawn], run.projection,
@@ -643,7 +646,7 @@ class CameraPassRenderer(GLRenderer):
         ctx.depth_func = "<=" if entry else ">="
         ctx.blend_func = ctx.ONE, ctx.ONE
         ctx.blend_equation = ctx.FUNC_ADD
-        vao.render(ctx.TRIANGLES, vertices=len(BOX_INDICES), instances=len(positions))
+        vao.render(ctx.TRIANGLE_STRIP, vertices=len(BOX_STRIP), instances=len(positions))
         ctx.disable_direct(0x864F)
         ctx.disable(ctx.CULL_FACE | ctx.BLEND)
         vao.release()

@@ -9,8 +9,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# prisms per draw call: bounds GPU memory and the time between progress steps
+# prisms per draw call at CHUNK_PIXELS pixels or more: bounds GPU memory and the time between
+# progress steps
 PRISM_CHUNK = 8192
+# a draw's time goes with the pixels its prisms cover, so with the image's pixels: below this many
+# a draw takes proportionally more prisms (``prisms_per_draw``, at most MAX_CHUNK). Software GL
+# spends ~3 ms on each draw apart from its prisms: the bunny subdivided to 1.7M triangles at
+# 160×90 took 237 draws and 5.7 s of volumes, 15 draws 4.2 s (bench/REPORT.md, Performance work)
+CHUNK_PIXELS = 1280 * 720
+MAX_CHUNK = 1 << 17
 # draw only the prisms within reach of the visible receivers' bounds (``prisms_reaching_receivers``):
 # off by default, as on the benchmark's scenes it culls under 1 % of the prisms beyond the
 # δ-expanded frustum and its readback and min/max cost more than that saves (bench/REPORT.md)
@@ -26,8 +33,9 @@ FACE_CHOICE_PIXELS = 8
 class PassOptions:
     """Options of ``CameraPassRenderer.steps``; the defaults are the fastest exact pass."""
 
-    chunk: int = PRISM_CHUNK
-    """prisms per draw call (and between two progress steps)"""
+    chunk: int | None = None
+    """prisms per draw call (and between two progress steps); None: ``prisms_per_draw`` of the
+    pass's pixels"""
     entry_faces: bool = True
     """False: every prism drawn by its exit faces (the slower reference path)"""
     frustum_culling: bool = True
@@ -54,3 +62,11 @@ class PassOptions:
     union_path: str | None = None
     """how the union rule runs: 'atomics' (masks ORed by image atomics, GL 4.2) or 'gather' (the
     G-buffer's receivers through the gather); None: atomics where the context has them"""
+
+
+def prisms_per_draw(pixels: int, chunk: int | None = None) -> int:
+    """The prisms a draw call of a pass of ``pixels`` takes: ``chunk`` where given, else PRISM_CHUNK
+    scaled up by how many times fewer pixels than CHUNK_PIXELS it has, at most MAX_CHUNK."""
+    if chunk is not None:
+        return int(chunk)
+    return int(min(MAX_CHUNK, PRISM_CHUNK * max(1, CHUNK_PIXELS // max(int(pixels), 1))))

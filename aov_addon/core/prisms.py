@@ -29,6 +29,9 @@ BOX_INDICES = np.array([
     0, 4, 2, 2, 4, 6,   # x = 0
     1, 3, 5, 3, 7, 5,   # x = 1
 ], dtype=np.int32)
+# the same 12 triangles as one strip of 14 corners (GL winds a strip's odd triangles the other way
+# round; each face keeps its outward winding): an instance runs the vertex shader 14 times, not 36
+BOX_STRIP = np.array([0, 1, 4, 5, 7, 1, 3, 0, 2, 4, 6, 7, 2, 3], dtype=np.int32)
 
 
 def prism_reach(settings: BakeSettings) -> float:
