@@ -163,6 +163,24 @@ def test_levels_meet_the_exact_triangles_they_border(falloff):
     assert np.sqrt(np.mean((got - want) ** 2)) <= limit[falloff]
 
 
+def test_pinned_corners_found_by_the_odd_triangles_alone(monkeypatch):
+    """Welding only the corners that the triangles joining at another level than most of their
+    object's have (``lod.ODD_SHARE``) gives the levels that welding every corner gives, bit for bit:
+    a fine patch in a ring of large triangles, and the ring's triangles being most of the mesh."""
+    plane = patch_in_ring()
+    ring_heavy = np.concatenate([plane[-68:], plane[:40]])
+    for tris in (plane, ring_heavy):
+        built = []
+        for share in (0.0, 1.0):
+            monkeypatch.setattr(lod, "ODD_SHARE", share)
+            built.append(lod.build_levels(tris, np.ones(len(tris), bool), np.zeros(len(tris), np.int32),
+                                          np.ones(len(tris), bool), 1.0))
+        every, odd = built
+        assert len(every) > 0
+        for field in ("exact_outer", "positions", "two_sided", "object_index", "shell"):
+            assert np.array_equal(getattr(every, field), getattr(odd, field))
+
+
 def icosphere_of(subdivisions, radius):
     from test_union import icosphere
     return icosphere(subdivisions, radius)

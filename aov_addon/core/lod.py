@@ -39,7 +39,7 @@ from .cache import BoundedCache
 from .digest import digest
 from .precision import longest_edges
 from .soup import TriangleSoup
-from .topology import weld
+from .topology import corner_keys, weld
 
 RADII = (1.0 / 16.0, 1.0 / 8.0, 1.0 / 4.0, 1.0 / 2.0, 1.0)  # shell edges, units of δ
 CELL = 0.5     # a level's cell edge, in units of the inner radius of its shell
@@ -53,6 +53,9 @@ SMALL = 1.0 / 8.0
 # tessellated scene); where fewer are, the levels' build costs about what they save (bench/lod.md)
 AUTO_SHARE = 0.5
 _EIGEN_KEEP = 0.01  # quadric directions weaker than this fraction of the strongest are left free
+# _mixed_corners welds only the corners of the triangles that join at another level than most of
+# their object's where those are under this share (else the look-up costs more than it spares)
+ODD_SHARE = 0.25
 LEVELS_KEEP = 2
 LEVELS_MAX_BYTES = 256 << 20
 
@@ -193,10 +196,34 @@ def _mixed_corners(p: np.ndarray, first: np.ndarray, object_index: np.ndarray):
     np.minimum.at(lo, objects, first)
     np.maximum.at(hi, objects, first)
     rows = np.nonzero((lo != hi)[objects])[0]
-    vertex = weld(p[rows].reshape(-1, 3))
-    ids[rows] = vertex.reshape(-1, 3) + 1
+    # a vertex whose triangles join at different levels has one that joins at another level than
+    # most of its object's: only the corners where such a triangle has one need an id (the others
+    # are never pinned), which spares welding every corner of a mesh with a few odd triangles
+    levels = int(first.max()) + 1
+    per_object = np.bincount(objects * levels + first, minlength=span * levels).reshape(span, levels)
+    odd = first[rows] != np.argmax(per_object, axis=1)[objects[rows]]
+    keys = corner_keys(p[rows])                                   # (r, 3)
+    if len(rows) and odd.mean() < ODD_SHARE:
+        odd_keys = np.unique(keys[odd])
+        # a bit table of the keys' low bits first (a random look-up into a few MB, where a sorted
+        # search takes ~17), then the exact key among the few that pass
+        bits = np.uint64((1 << 22) - 1)
+        table = np.zeros(1 << 22, bool)
+        table[odd_keys & bits] = True
+        maybe = np.nonzero(table[(keys & bits).reshape(-1)])[0]
+        at = np.minimum(np.searchsorted(odd_keys, keys.reshape(-1)[maybe]), len(odd_keys) - 1)
+        wanted = np.zeros(keys.size, bool)
+        wanted[maybe] = odd_keys[at] == keys.reshape(-1)[maybe]  # hash matches; weld compares positions
+        wanted = np.nonzero(wanted)[0]
+    else:
+        wanted = slice(None)
+    corners = p[rows].reshape(-1, 3)[wanted]
+    vertex = weld(corners, keys.reshape(-1)[wanted])
+    corner_ids = np.zeros(keys.size, np.int64)
+    corner_ids[wanted] = vertex + 1
+    ids[rows] = corner_ids.reshape(keys.shape)
     last_join = np.zeros(len(vertex) + 1, np.int64)
-    np.maximum.at(last_join, vertex + 1, np.repeat(first[rows], 3))
+    np.maximum.at(last_join, vertex + 1, np.repeat(first[rows], 3)[wanted])
     return ids, last_join
 
 

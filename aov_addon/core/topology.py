@@ -40,14 +40,16 @@ def corner_keys(corners: np.ndarray) -> np.ndarray:
     return key
 
 
-def weld(corners: np.ndarray) -> np.ndarray:
+def weld(corners: np.ndarray, keys: np.ndarray | None = None) -> np.ndarray:
     """(k,) int64: an id of each corner (k, 3) float64 by its exact position, the same for equal
     positions (a soup's corners of one mesh vertex), never for different ones: sorted by
-    ``corner_keys``, a new id wherever the position changes."""
+    ``corner_keys`` (keys: theirs where the caller has them), a new id wherever the position
+    changes."""
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 3) + 0.0
     if len(corners) == 0:
         return np.zeros(0, np.int64)
-    order = np.argsort(corner_keys(corners), kind="stable")
+    keys = corner_keys(corners) if keys is None else np.asarray(keys).reshape(-1)
+    order = np.argsort(keys, kind="stable")
     ordered = corners[order]
     new = np.ones(len(order), bool)
     new[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
