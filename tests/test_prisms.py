@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from aov_addon.core import kernel
-from aov_addon.core.prisms import BOX_INDICES, BOX_STRIP, box_frames, prism_reach
+from aov_addon.core.prisms import BOX_INDICES, BOX_STRIP, box_frames, prism_reach, strip_triangles
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
 
@@ -146,6 +146,7 @@ def test_box_strip_draws_the_triangle_lists_faces_wound_the_same_way():
     listed = faces(BOX_INDICES.reshape(-1, 3))
     strip = [tuple(BOX_STRIP[i:i + 3]) if i % 2 == 0 else (BOX_STRIP[i + 1], BOX_STRIP[i], BOX_STRIP[i + 2])
              for i in range(len(BOX_STRIP) - 2)]
+    assert strip_triangles(BOX_STRIP).tolist() == [list(t) for t in strip]   # what the gpu module draws
     stripped = faces(strip)
     assert len(stripped) == len(listed) == 12
     for drawn in (listed, stripped):

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..core import shader_source
 from ..core.errors import AOVError
+from ..core.prisms import strip_triangles
 
 TYPES = {"float": "FLOAT", "vec2": "VEC2", "vec3": "VEC3", "vec4": "VEC4", "mat3": "MAT3",
          "mat4": "MAT4", "int": "INT", "ivec2": "IVEC2", "ivec3": "IVEC3", "ivec4": "IVEC4",
@@ -288,13 +289,14 @@ def instance_texture(data: np.ndarray):
 
 class VertexArray:
     """A batch of TRIS from one interleaved float buffer (or no buffer: a full-screen triangle);
-    a per-instance buffer ('/i') with an index buffer draws the indexed triangles once per
-    instance, the instance data pulled from a texture (``pull_instances``)."""
+    a per-instance buffer ('/i') with an index buffer draws the indexed triangles (or the strip's,
+    as its render's mode says) once per instance, the instance data pulled from a texture
+    (``pull_instances``)."""
 
     def __init__(self, ctx: "GpuContext", program: Program, content: list, index_buffer=None):
         self._ctx, self.program = ctx, program
         self.fullscreen = not content
-        self.pulled, self._instances = (), None
+        self.pulled, self._instances, self._indices, self._mode = (), None, None, None
         if not content:
             fmt = gpu.types.GPUVertFormat()
             fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
@@ -333,20 +335,28 @@ class VertexArray:
         self._batch = gpu.types.GPUBatch(type="TRIS", buf=vbo)
 
     def _indexed_instances(self, buffer: "Buffer", data: np.ndarray, columns: list, index_buffer) -> None:
-        """The batch of the index buffer's triangles (gl_VertexID: the index), its instances' data
-        a texture made once per buffer (a kept buffer keeps it)."""
-        indices = np.frombuffer(index_buffer.data, dtype=np.uint32)
-        fmt = gpu.types.GPUVertFormat()
-        fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
-        vbo = gpu.types.GPUVertBuf(fmt, int(indices.max()) + 1)
-        vbo.attr_fill("aov_unused", [0.0] * (int(indices.max()) + 1))
-        elements = gpu.types.GPUIndexBuf(type="TRIS", seq=[tuple(t) for t in indices.reshape(-1, 3).tolist()])
-        self._batch = gpu.types.GPUBatch(type="TRIS", buf=vbo, elem=elements)
+        """The index buffer kept for the batch its render's mode makes (``_indexed_batch``), its
+        instances' data a texture made once per buffer (a kept buffer keeps it)."""
+        self._indices = np.frombuffer(index_buffer.data, dtype=np.uint32)
         self.pulled = tuple(columns)
         if buffer.instances is None:
             buffer.instances = instance_texture(data)
         self._instances = buffer.instances
         self.vertices = len(data)
+
+    def _indexed_batch(self, mode) -> None:
+        """The batch of the indexed triangles (gl_VertexID: the index): a strip's as a TRIS index
+        buffer, wound as GL winds a strip (``prisms.strip_triangles``)."""
+        if self._mode == mode:
+            return
+        indices = self._indices
+        tris = strip_triangles(indices) if mode == GpuContext.TRIANGLE_STRIP else indices.reshape(-1, 3)
+        fmt = gpu.types.GPUVertFormat()
+        fmt.attr_add(id="aov_unused", comp_type="F32", len=1, fetch_mode="FLOAT")
+        vbo = gpu.types.GPUVertBuf(fmt, int(indices.max()) + 1)
+        vbo.attr_fill("aov_unused", [0.0] * (int(indices.max()) + 1))
+        elements = gpu.types.GPUIndexBuf(type="TRIS", seq=[tuple(t) for t in tris.tolist()])
+        self._batch, self._mode = gpu.types.GPUBatch(type="TRIS", buf=vbo, elem=elements), mode
 
     def render(self, mode=None, vertices: int | None = None, instances: int = 1) -> None:
         if self._instances is None and instances != 1:
@@ -356,12 +366,13 @@ class VertexArray:
         if self._instances is None:
             self._ctx.draw(self.program, self._batch, self.fullscreen)
             return
+        self._indexed_batch(mode)
         texture, per_row = self._instances
         self._ctx.draw(self.program, self._batch, instances=min(int(instances), self.vertices), pulled=self.pulled,
                        extra={"aov_instances": _Bound(texture), "aov_instances_per_row": per_row})
 
     def release(self) -> None:
-        self._batch = None
+        self._batch, self._mode = None, None
         self._instances = None
 
 
@@ -462,7 +473,7 @@ class Framebuffer:
 class GpuContext:
     """The context the renderers are given (``ctx``): makes the objects above and draws them."""
 
-    TRIANGLES = "TRIS"
+    TRIANGLES, TRIANGLE_STRIP = "TRIS", "TRI_STRIP"
     NEAREST, LINEAR = "nearest", "linear"
     DEPTH_TEST, CULL_FACE, BLEND = 1, 2, 4
     ZERO, ONE, SRC_COLOR = "zero", "one", "src_color"

@@ -34,6 +34,16 @@ BOX_INDICES = np.array([
 BOX_STRIP = np.array([0, 1, 4, 5, 7, 1, 3, 0, 2, 4, 6, 7, 2, 3], dtype=np.int32)
 
 
+def strip_triangles(strip: np.ndarray) -> np.ndarray:
+    """(t, 3): the triangles a triangle strip (t + 2,) draws, wound as GL winds them (the first two
+    corners of every odd one swapped): for a GL without strips in index buffers."""
+    strip = np.asarray(strip).reshape(-1)
+    i = np.arange(len(strip) - 2)
+    odd = i % 2 == 1
+    return np.stack([np.where(odd, strip[i + 1], strip[i]), np.where(odd, strip[i], strip[i + 1]),
+                     strip[i + 2]], axis=1)
+
+
 def prism_reach(settings: BakeSettings) -> float:
     """How far a prism's box reaches from its triangle: δ grown by the float32 margin."""
     return settings.delta * (1.0 + TOL.prism_margin)

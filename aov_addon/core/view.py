@@ -74,6 +74,8 @@ def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) ->
 
 # the narrowed clip planes keep this share of the drawn depth range clear of them
 DEPTH_SLACK = 1e-3
+# triangles a piece of depth_range's work takes (bounded temporaries)
+VISIBLE_CHUNK = 1 << 17
 # frustum edges: the lines where two of its planes (left, right, bottom, top, near) meet
 _FRUSTUM_EDGES = ((0, 2), (0, 3), (1, 2), (1, 3), (4, 0), (4, 1), (4, 2), (4, 3))
 
@@ -88,9 +90,10 @@ def depth_range(view: ViewGeometry, drawn: np.ndarray, cam: CameraParams) -> tup
     within the camera's range."""
     if not drawn.any():
         return cam.clip_start, cam.clip_end
-    positions = view.positions[drawn].astype(np.float64)
-    hi = float((-positions[..., 2]).max())
-    lo = visible_near(positions, camera_model.frustum_planes(cam))
+    rows = np.nonzero(drawn)[0]
+    chunks = [rows[i:i + VISIBLE_CHUNK] for i in range(0, len(rows), VISIBLE_CHUNK)]
+    hi = max(float(-view.positions[c, :, 2].min()) for c in chunks)
+    lo = visible_near(view.positions, camera_model.frustum_planes(cam), chunks)
     slack = DEPTH_SLACK * max(hi - lo, 0.0) + 1e-6 * max(abs(lo), abs(hi))
     near, far = max(cam.clip_start, lo - slack), min(cam.clip_end, hi + slack)
     return (near, far) if far > near else (cam.clip_start, cam.clip_end)
@@ -108,19 +111,23 @@ def depth_projection(cam: CameraParams, near: float, far: float) -> np.ndarray:
     return m
 
 
-def visible_near(positions: np.ndarray, planes: np.ndarray) -> float:
+def visible_near(positions: np.ndarray, planes: np.ndarray, chunks: list | None = None) -> float:
     """The least depth (−z) of the triangles positions (k, 3, 3) float64 camera space inside the
     frustum's side and near planes (planes (6, 4), ``camera.frustum_planes``): the minimum of a
     linear function over each triangle ∩ frustum is at one of its vertices, which are the corners
     inside, the edges' crossings of a plane inside the others, and the frustum's edges' crossings
-    of the triangle. A floor reaching behind the camera counts from where the frustum starts."""
+    of the triangle. A floor reaching behind the camera counts from where the frustum starts.
+    chunks: lists of rows of positions to take (any float dtype), VISIBLE_CHUNK at a time (None:
+    all of them): a million triangles' (k, 3, 5) plane distances are 120 MB of fresh pages."""
+    if chunks is None:
+        chunks = [slice(None)]
+    scale = max(float(np.abs(positions[c]).max()) for c in chunks) + float(np.abs(planes[:5, 3]).max())
     with np.errstate(all="ignore"):     # edges parallel to a plane: inf and NaN, never candidates
-        return _visible_near(positions, planes)
+        return min(_visible_near(np.asarray(positions[c], dtype=np.float64), planes, 1e-9 * scale)
+                   for c in chunks)
 
 
-def _visible_near(positions: np.ndarray, planes: np.ndarray) -> float:
-    scale = float(np.abs(positions).max()) + float(np.abs(planes[:5, 3]).max())
-    tol = 1e-9 * scale
+def _visible_near(positions: np.ndarray, planes: np.ndarray, tol: float) -> float:
     n, d = planes[:5, :3], planes[:5, 3]
 
     def inside(points):           # (..., 3) -> (...) bool, within all five planes
