@@ -202,7 +202,8 @@ def _mixed_corners(p: np.ndarray, first: np.ndarray, object_index: np.ndarray):
     levels = int(first.max()) + 1
     per_object = np.bincount(objects * levels + first, minlength=span * levels).reshape(span, levels)
     odd = first[rows] != np.argmax(per_object, axis=1)[objects[rows]]
-    keys = corner_keys(p[rows])                                   # (r, 3)
+    mixed = p[rows]
+    keys = corner_keys(mixed)                                     # (r, 3)
     if len(rows) and odd.mean() < ODD_SHARE:
         odd_keys = np.unique(keys[odd])
         # a bit table of the keys' low bits first (a random look-up into a few MB, where a sorted
@@ -217,8 +218,7 @@ def _mixed_corners(p: np.ndarray, first: np.ndarray, object_index: np.ndarray):
         wanted = np.nonzero(wanted)[0]
     else:
         wanted = slice(None)
-    corners = p[rows].reshape(-1, 3)[wanted]
-    vertex = weld(corners, keys.reshape(-1)[wanted])
+    vertex = weld(mixed.reshape(-1, 3)[wanted], keys.reshape(-1)[wanted])
     corner_ids = np.zeros(keys.size, np.int64)
     corner_ids[wanted] = vertex + 1
     ids[rows] = corner_ids.reshape(keys.shape)
