@@ -1,6 +1,12 @@
-"""The small shared helpers of core: the bounded cache, the digest that keys it, the normal matrix."""
-import numpy as np
+"""The small shared helpers of core: the bounded cache, the digest that keys it, the normal matrix,
+work beside the caller's thread."""
+import threading
+import time
 
+import numpy as np
+import pytest
+
+from aov_addon.core.beside import beside
 from aov_addon.core.cache import BoundedCache
 from aov_addon.core.digest import digest
 from aov_addon.core.transform import normal_matrix
@@ -43,9 +49,10 @@ def test_normal_matrix_is_the_inverse_transpose_up_to_a_positive_scale():
     assert d0 == 0.0 and np.array_equal(flat @ [0.0, 0.0, 1.0], [0.0, 0.0, 2.0])
 
 
-def test_extent_of_is_the_finite_points_bounding_diagonal():
+def test_extent_of_is_the_finite_points_bounding_diagonal(monkeypatch):
     """settings.extent_of against the diagonal of the finite points' box, computed directly;
-    several sets, non-finite corners left out, nothing finite: 0."""
+    several sets, non-finite corners left out, nothing finite: 0; in pieces of 7 points the same."""
+    from aov_addon.core import settings as settings_module
     from aov_addon.core.settings import extent_of
     rng = np.random.default_rng(3)
     a = rng.normal(size=(200, 3, 3)) * [1.0, 5.0, 0.1]
@@ -55,4 +62,28 @@ def test_extent_of_is_the_finite_points_bounding_diagonal():
     pts = pts[np.isfinite(pts).all(axis=1)]
     want = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
     assert extent_of(a, b) == want
+    monkeypatch.setattr(settings_module, "EXTENT_CHUNK", 7)
+    assert extent_of(a, b) == want and extent_of(a.astype(np.float32)) == extent_of(a.astype(np.float32).astype(float))
     assert extent_of(np.full((4, 3), np.nan)) == 0.0 and extent_of(np.zeros((0, 3))) == 0.0
+
+
+def test_beside_runs_the_work_on_another_thread_and_waits_for_it():
+    """beside: the work's value from another thread than the caller's; its error raised by
+    result(); leaving the block waits for work whose value was never asked for; None: no work."""
+    caller = threading.get_ident()
+    with beside(lambda a, b: (threading.get_ident(), a + b), 2, 3) as job:
+        worker, value = job.result()
+    assert value == 5 and worker != caller
+    finished = threading.Event()
+
+    def slow():
+        time.sleep(0.2)
+        finished.set()
+    with beside(slow):
+        pass
+    assert finished.is_set()
+    with pytest.raises(ZeroDivisionError):
+        with beside(lambda: 1 / 0) as job:
+            job.result()
+    with beside(None, 1) as job:
+        assert job is None

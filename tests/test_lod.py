@@ -236,6 +236,47 @@ def test_lod_same_bits_twice(renderer):
     assert np.isfinite(first.accessibility).all()
 
 
+
+def test_prepared_view_the_same_in_pieces_and_beside_its_levels(monkeypatch):
+    """prepare builds the levels on a thread beside the view's work, and the view's per-triangle
+    work runs view.VISIBLE_CHUNK triangles at a time: a chunk of 7 triangles and the levels built
+    first on the caller's thread give every array bit for bit (two triangles left out as invalid, so
+    the pieces take rows of the soup)."""
+    from contextlib import contextmanager
+
+    from aov_addon.core import prepared_view, view as view_module
+    from aov_addon.core.prepared_view import prepare
+    soup, cam = lod_scene()
+    soup.valid[[5, 300]] = False
+    settings = BakeSettings(1.0, "linear", lod=True)
+
+    def arrays(prepared):
+        v, p = prepared.view, prepared.prisms
+        out = [prepared.drawn, prepared.occluders, np.asarray(prepared.depth)]
+        out += [getattr(v, f) for f in ("positions", "normals", "face_normals", "two_sided", "casts",
+                                        "receives", "object_index", "source_index")]
+        return out + [p.positions, p.two_sided, p.object_index, p.is_quad, p.eye_inside, p.shell]
+
+    clear_prepared()
+    whole = arrays(prepare(soup, cam, settings)[0])
+
+    @contextmanager
+    def first_then_block(work, *args):
+        done = work(*args) if work is not None else None
+        class Done:
+            def result(self):
+                return done
+        yield None if work is None else Done()
+
+    monkeypatch.setattr(view_module, "VISIBLE_CHUNK", 7)
+    monkeypatch.setattr(prepared_view, "beside", first_then_block)
+    clear_prepared()
+    pieces = arrays(prepare(soup, cam, settings)[0])
+    clear_prepared()
+    assert len(whole[3]) > 3 * 7 and int(whole[-1][:, 0].astype(bool).sum()) > 100   # levels drawn
+    for a, b in zip(whole, pieces):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+
 @pytest.mark.parametrize("falloff", ["linear", "step"])
 def test_lod_against_exact_on_a_tessellated_sphere(renderer, falloff):
     """The levels' error: the sphere on its floor with and without levels, every covered pixel."""

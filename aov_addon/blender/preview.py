@@ -303,7 +303,7 @@ def _gpu_update(context, region, rv3d, settings, scale, state, key) -> bool:
             _gpu_renderer = GpuPreviewRenderer()
         soup = _scene_soup(context)
         # a δ far beyond the scene runs as the camera pass runs it (settings.for_extent)
-        settings = for_extent(settings, extent_of(soup.positions[soup.valid]))
+        settings = for_extent(settings, extent_of(soup.valid_positions))
         if by_gather:  # no moderngl (the wheel-free zip): the bake's camera pass on the gpu module
             texture, result_stats = _gather_preview(context, region, rv3d, soup, settings)
         elif soup.object_scales is not None:

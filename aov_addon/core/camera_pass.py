@@ -267,7 +267,7 @@ class CameraPassRenderer(GLRenderer):
         if options.bent and settings.compensation != "union":
             raise ValueError("bent normals come from the union rule's ray masks")
         stats: dict = {}
-        used = for_extent(settings, extent_of(soup.positions[soup.valid]))
+        used = for_extent(settings, extent_of(soup.valid_positions))
         if used != settings:
             stats["settings_used"] = {"delta": used.delta, "falloff": used.falloff}
             # a δ beyond the scene reaches everything: levels of detail would gain nothing

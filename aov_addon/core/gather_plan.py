@@ -17,6 +17,7 @@ import numpy as np
 
 from . import lod, precision
 from .alpha import TriangleAlpha, barycentric
+from .beside import beside
 from .cache import BoundedCache
 from .digest import digest
 from .enclosure import surface_labels
@@ -73,7 +74,12 @@ class Occluders:
         positions = soup.positions[keep]
         two_sided = soup.two_sided[keep]
         obj = soup.object_index[keep]
-        surface = surface_labels(positions, obj, ~two_sided)
+        use_levels = settings is not None and lod.wanted(soup, settings)
+        # the levels are built beside the closed surfaces' labels (each a pure function of the soup)
+        with beside(lod.levels_of if use_levels else None, soup, None if settings is None else settings.delta) \
+                as levels_job:
+            surface = surface_labels(positions, obj, ~two_sided)
+            levels = None if levels_job is None else levels_job.result()
         scale = None if soup.triangle_scales is None else soup.triangle_scales[keep]
         steps = None if settings is None else soup.triangle_steps(settings.falloff)
         step = None if steps is None else steps[keep]
@@ -86,7 +92,6 @@ class Occluders:
             step = None if step is None else step[parent]
             alpha = None if alpha is None else alpha.take(parent, barycentric(whole[parent], positions))
         shell = None
-        levels = lod.levels_of(soup, settings.delta) if settings is not None and lod.wanted(soup, settings) else None
         # without a triangle small enough for levels the gather runs its program without them
         if levels is not None and (len(levels) or (levels.exact_outer[keep] < 1.0).any()):
             shell = np.zeros((len(keep), 2), np.float32)

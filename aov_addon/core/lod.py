@@ -81,10 +81,11 @@ class Levels:
                                            self.object_index, self.shell)))
 
 
-def wanted(soup: TriangleSoup, settings) -> bool:
+def wanted(soup: TriangleSoup, settings, longest: np.ndarray | None = None) -> bool:
     """Whether a bake with ``settings`` (``BakeSettings``) draws levels of detail for ``soup``:
     ``lod`` True, or "auto" with the exact rule and the union where at least AUTO_SHARE of the
-    casting valid triangles are under SMALL·δ and can take part (``taking_part``)."""
+    casting valid triangles are under SMALL·δ and can take part (``taking_part``). longest (n,):
+    the soup's ``precision.longest_edges`` where the caller has them."""
     if settings.lod != "auto":
         return settings.lod is True
     if settings.rule != "exact" or settings.compensation != "union":
@@ -93,7 +94,8 @@ def wanted(soup: TriangleSoup, settings) -> bool:
     if total == 0:
         return False
     part = taking_part(soup)
-    small = int((longest_edges(soup.positions[part]) < SMALL * float(settings.delta)).sum())
+    longest = longest_edges(soup.positions[part]) if longest is None else longest[part]
+    small = int((longest < SMALL * float(settings.delta)).sum())
     return small >= AUTO_SHARE * total
 
 
@@ -108,14 +110,14 @@ def taking_part(soup: TriangleSoup) -> np.ndarray:
     return occludes & ~soup.alpha_masked
 
 
-def levels_of(soup: TriangleSoup, delta: float) -> Levels:
+def levels_of(soup: TriangleSoup, delta: float, longest: np.ndarray | None = None) -> Levels:
     """``build_levels`` of the soup's casting valid triangles, kept by the digest of what they
-    read and δ."""
+    read and δ. longest (n,): the soup's ``precision.longest_edges`` where the caller has them."""
     occludes = taking_part(soup)
     key = (digest(soup.positions, soup.two_sided, soup.object_index, occludes), float(delta))
     kept = _LEVELS.get(key)
     if kept is None:
-        kept = build_levels(soup.positions, soup.two_sided, soup.object_index, occludes, float(delta))
+        kept = build_levels(soup.positions, soup.two_sided, soup.object_index, occludes, float(delta), longest)
         _LEVELS.put(key, kept, kept.nbytes)
     return kept
 
@@ -141,13 +143,15 @@ def glsl_defines() -> dict:
 
 
 def build_levels(positions: np.ndarray, two_sided: np.ndarray, object_index: np.ndarray,
-                 occludes: np.ndarray, delta: float) -> Levels:
-    """The levels of the triangles ``occludes`` (n,) bool of positions (n, 3, 3) world."""
+                 occludes: np.ndarray, delta: float, longest: np.ndarray | None = None) -> Levels:
+    """The levels of the triangles ``occludes`` (n,) bool of positions (n, 3, 3) world (longest
+    (n,): their ``precision.longest_edges``, None: computed here)."""
     p = np.asarray(positions, dtype=np.float64)
     n = len(p)
     radii = np.asarray(RADII, dtype=np.float64)
     cells = CELL * radii[:-1] * delta                    # level k = 1 … K: cells[k − 1]
-    longest = longest_edges(p) if n else np.zeros(0)
+    if longest is None:
+        longest = longest_edges(p) if n else np.zeros(0)
     # the first level whose cells are larger than the triangle: it is clustered from there on
     small = longest[:, None] < BIG * cells[None, :]      # (n, K)
     first = np.where(small.any(axis=1), np.argmax(small, axis=1) + 1, len(radii))

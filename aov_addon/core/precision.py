@@ -101,9 +101,10 @@ def longest_edges(p: np.ndarray) -> np.ndarray:
         return np.sqrt(longest, out=longest)
 
 
-def needs_split(positions: np.ndarray, delta: float) -> bool:
-    """Whether any finite triangle is larger than SIZE·δ (the cheap test before the real work)."""
-    longest = longest_edges(positions)
+def needs_split(positions: np.ndarray, delta: float, longest: np.ndarray | None = None) -> bool:
+    """Whether any finite triangle is larger than SIZE·δ (the cheap test before the real work);
+    longest: the triangles' ``longest_edges`` where the caller has them."""
+    longest = longest_edges(positions) if longest is None else longest
     with np.errstate(invalid="ignore"):
         return bool((np.isfinite(longest) & (longest > SIZE * float(delta))).any())
 
@@ -128,12 +129,13 @@ def from_camera(cam, delta: float):
     return receivers
 
 
-def cut_soup(soup, delta: float, receivers):
+def cut_soup(soup, delta: float, receivers, longest: np.ndarray | None = None):
     """``soup`` with its triangles that need it cut into pieces (``split_far_triangles``): the
     others in their order, then the pieces with their parents' object, material, flags and the
-    parents' shading normals interpolated; the soup itself where nothing needs cutting."""
+    parents' shading normals interpolated; the soup itself where nothing needs cutting. longest
+    (n,): the soup's ``longest_edges`` where the caller has them."""
     from .soup import TriangleSoup
-    if not needs_split(soup.positions[soup.valid], delta):
+    if not needs_split(soup.valid_positions, delta, None if longest is None else longest[soup.valid]):
         return soup
     positions = np.where(soup.valid[:, None, None], soup.positions, np.nan)
     pieces, parent, bary = split_far_triangles(positions, delta, receivers)

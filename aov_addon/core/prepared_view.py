@@ -9,11 +9,13 @@ are kept, so that bakes and frames of unchanged geometry from the same view skip
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from . import camera as camera_model
 from . import lod, precision, quads
+from .beside import beside
 from .cache import BoundedCache
 from .digest import digest
 from .pass_options import PassOptions
@@ -78,20 +80,31 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
         kept = _PREPARED.get(key)
         if kept is not None:
             return kept, True
-    use_levels = lod.wanted(soup, settings)   # decided on the scene's own triangles, before any cut
+    longest = precision.longest_edges(soup.positions)   # read by the next three
+    use_levels = lod.wanted(soup, settings, longest)   # decided on the scene's own triangles, before any cut
     # triangles hundreds of δ across, cut so that float32 holds them near the receivers (precision)
-    cut = precision.cut_soup(soup, settings.delta, precision.from_camera(cam, settings.delta))
+    cut = precision.cut_soup(soup, settings.delta, precision.from_camera(cam, settings.delta), longest)
     if cut is not soup:
-        soup, soup_key = cut, soup_digest(cut)
-    view = to_camera_space(soup, cam)
-    if options.frustum_culling:
-        drawn, occluders = cull_for_camera(view, cam, settings.delta)
-    else:
-        drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
-    levels = lod.levels_of(soup, settings.delta) if use_levels else None
+        soup, soup_key, longest = cut, soup_digest(cut), None
+    # the levels and the quad pairs depend on the soup alone, and are kept by its digest: the
+    # larger of them (the levels where they run) is made beside the view's work, the other by the
+    # caller's thread meanwhile (on a finely tessellated mesh each is seconds)
+    soup_work = [work for work, wanted in ((partial(lod.levels_of, soup, settings.delta, longest), use_levels),
+                                           (partial(quads.soup_pairs, soup, soup_key), quad_pairs)) if wanted]
+    with beside(soup_work[0] if soup_work else None) as side_job:
+        view = to_camera_space(soup, cam)
+        if options.frustum_culling:
+            drawn, occluders = cull_for_camera(view, cam, settings.delta)
+        else:
+            drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
+        depth = depth_range(view, drawn, cam)
+        for work in soup_work[1:]:
+            work()
+        made = None if side_job is None else side_job.result()   # raises what the work raised
+        levels = made if use_levels else None
     prisms = view_prisms(soup, view, occluders, settings, cam.projection, soup_key if quad_pairs else None,
                          levels, cam)
-    prepared = PreparedView(view, drawn, occluders, prisms, depth_range(view, drawn, cam))
+    prepared = PreparedView(view, drawn, occluders, prisms, depth)
     if key is not None:
         _PREPARED.put(key, prepared, prepared.nbytes)
     return prepared, False

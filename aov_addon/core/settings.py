@@ -90,15 +90,22 @@ def for_extent(settings: BakeSettings, extent: float) -> BakeSettings:
     return settings
 
 
+# points a piece of extent_of's work takes (bounded temporaries on a large soup)
+EXTENT_CHUNK = 1 << 18
+
+
 def extent_of(*point_sets) -> float:
-    """The diagonal of the bounding box of the finite points of every (…, 3) array given."""
+    """The diagonal of the bounding box of the finite points of every (…, 3) array given, taken
+    EXTENT_CHUNK points at a time (minima and maxima are exact: the same value as at once)."""
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for p in point_sets:
-        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
-        finite = np.isfinite(p).all(axis=1)
-        p = p if finite.all() else p[finite]   # a copy only where some point is not finite
-        if len(p):
-            lo, hi = np.minimum(lo, p.min(axis=0)), np.maximum(hi, p.max(axis=0))
+    for points in point_sets:
+        points = np.asarray(points).reshape(-1, 3)
+        for start in range(0, len(points), EXTENT_CHUNK):
+            p = np.asarray(points[start:start + EXTENT_CHUNK], dtype=np.float64)
+            finite = np.isfinite(p).all(axis=1)
+            p = p if finite.all() else p[finite]   # a copy only where some point is not finite
+            if len(p):
+                lo, hi = np.minimum(lo, p.min(axis=0)), np.maximum(hi, p.max(axis=0))
     return float(np.linalg.norm(hi - lo)) if np.isfinite(lo).all() else 0.0
 
 

@@ -88,6 +88,12 @@ class TriangleSoup:
         return per_object[np.clip(self.object_index[rows], 0, len(per_object) - 1)]
 
     @property
+    def valid_positions(self) -> np.ndarray:
+        """(v, 3, 3) the valid triangles' positions: the array itself where every one is valid (no
+        copy of a large soup)."""
+        return self.positions if self.valid.all() else self.positions[self.valid]
+
+    @property
     def alpha_masked(self) -> np.ndarray:
         """(n,) bool: the triangles whose alpha is not 1 everywhere (all False without alpha)."""
         return np.zeros(len(self), bool) if self.alpha is None else self.alpha.masked

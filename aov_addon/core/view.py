@@ -39,23 +39,42 @@ class ViewGeometry:
     alpha: tuple | None = None
 
 
+# triangles a piece of the per-triangle work takes (bounded temporaries: to_camera_space,
+# depth_range, cull_for_camera)
+VISIBLE_CHUNK = 1 << 17
+
+
 def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | None = None) -> ViewGeometry:
-    """Valid triangles of ``soup`` (optionally only ``keep``) in camera space."""
+    """Valid triangles of ``soup`` (optionally only ``keep``) in camera space, VISIBLE_CHUNK
+    triangles at a time (a million triangles' float64 temporaries are hundreds of MB of fresh
+    pages; the same bits as at once)."""
     mask = soup.valid.copy()
     if keep is not None:
         mask &= keep
     idx = np.nonzero(mask)[0]
     m = camera_model.camera_from_world(cam)
     rot = m[:3, :3]
-    # one (3n, 3) × (3, 3) product each (a stack of n 3×3 products is a slow loop)
-    pos = (soup.positions[idx].reshape(-1, 3) @ rot.T).reshape(-1, 3, 3) + m[:3, 3]
-    # shading normals are float32 unit vectors: rotated and renormalized in float32
-    nrm = (soup.normals[idx].reshape(-1, 3) @ rot.T.astype(np.float32)).reshape(-1, 3, 3)
-    length = np.sqrt(np.einsum("nci,nci->nc", nrm, nrm))[..., None]
-    fn = face_normals(pos)
-    nrm = np.where(length > 1e-12, nrm / np.maximum(length, np.float32(1e-30)), fn[:, None, :])
+    rot32 = rot.T.astype(np.float32)
+    n = len(idx)
+    pos32 = np.empty((n, 3, 3), np.float32)
+    nrm32 = np.empty((n, 3, 3), np.float32)
+    fn32 = np.empty((n, 3), np.float32)
+    every = n == len(mask)
+    for start in range(0, n, VISIBLE_CHUNK):
+        part = slice(start, start + VISIBLE_CHUNK)
+        rows = part if every else idx[part]
+        # one (3k, 3) × (3, 3) product each (a stack of k 3×3 products is a slow loop)
+        pos = (soup.positions[rows].reshape(-1, 3) @ rot.T).reshape(-1, 3, 3)
+        pos += m[:3, 3]
+        # shading normals are float32 unit vectors: rotated and renormalized in float32
+        nrm = (soup.normals[rows].reshape(-1, 3) @ rot32).reshape(-1, 3, 3)
+        length = np.sqrt(np.einsum("nci,nci->nc", nrm, nrm))[..., None]
+        fn = face_normals(pos)
+        nrm32[part] = np.where(length > 1e-12, nrm / np.maximum(length, np.float32(1e-30)), fn[:, None, :])
+        pos32[part] = pos
+        fn32[part] = fn
     scales = soup.per_triangle(soup.object_scales, idx)
-    return ViewGeometry(pos.astype(np.float32), nrm.astype(np.float32), fn.astype(np.float32),
+    return ViewGeometry(pos32, nrm32, fn32,
                         soup.two_sided[idx], soup.casts[idx], soup.receives[idx],
                         soup.object_index[idx], idx, None if scales is None else scales.astype(np.float32),
                         soup.per_triangle(soup.object_falloffs, idx), view_tables(soup.alpha, idx))
@@ -74,8 +93,6 @@ def outside_frustum(positions: np.ndarray, planes: np.ndarray, margin: float) ->
 
 # the narrowed clip planes keep this share of the drawn depth range clear of them
 DEPTH_SLACK = 1e-3
-# triangles a piece of depth_range's work takes (bounded temporaries)
-VISIBLE_CHUNK = 1 << 17
 # frustum edges: the lines where two of its planes (left, right, bottom, top, near) meet
 _FRUSTUM_EDGES = ((0, 2), (0, 3), (1, 2), (1, 3), (4, 0), (4, 1), (4, 2), (4, 3))
 
