@@ -267,12 +267,16 @@ def _cell_ids(corners: np.ndarray, cell: float, labels: list) -> np.ndarray:
     (k,) int64; a cell of one label is not one of another), in the order of (x, y, z, labels…).
     One packed int64 key per corner where the ranges fit (a large soup's first level bins millions
     of corners: the key's temporaries, not the sort, were most of its time)."""
-    grid = np.divide(corners, cell)
-    np.floor(grid, out=grid)
-    if not len(grid):
+    if not len(corners):
         return np.zeros(0, np.int64)
-    lo = grid.min(axis=0)
-    span = grid.max(axis=0) - lo + 1.0
+    # one coordinate at a time, arrays of length k: numpy's loops over a (k, 3) array run 3
+    # elements at a time
+    grid = np.empty((len(corners), 3))
+    for j in range(3):
+        np.divide(corners[:, j], cell, out=grid[:, j])
+        np.floor(grid[:, j], out=grid[:, j])
+    lo = np.array([grid[:, j].min() for j in range(3)])
+    span = np.array([grid[:, j].max() for j in range(3)]) - lo + 1.0
     label_lo = [int(c.min()) for c in labels]
     label_span = [int(c.max()) - low + 1 for c, low in zip(labels, label_lo)]
     total = float(np.prod(span)) * float(np.prod(np.asarray(label_span, dtype=np.float64)))
@@ -328,20 +332,29 @@ def _cell_points(p: np.ndarray, cell_of: np.ndarray, cells: int, cell: float) ->
     """(cells, 3): each cell's point, the minimiser of its triangles' area-weighted plane quadric
     about the mean of its corners (directions the planes do not constrain stay at the mean); the
     mean where the minimiser would leave the cell's neighbourhood."""
-    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])        # length = 2 × area
-    area2 = np.linalg.norm(normal, axis=1)
-    unit = normal / np.maximum(area2, 1e-300)[:, None]
+    # the normal (length = 2 × area) written out per coordinate, arrays of length m (numpy's loops
+    # over an (m, 3) array run 3 elements at a time)
+    u = [p[:, 1, i] - p[:, 0, i] for i in range(3)]
+    v = [p[:, 2, i] - p[:, 0, i] for i in range(3)]
+    normal = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+    area2 = np.sqrt(normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2])
+    floor = np.maximum(area2, 1e-300)
+    unit = np.stack([c / floor for c in normal], axis=1)
     offset = np.einsum("mi,mi->m", unit, p[:, 0])
+    # each corner slot's cells as its own contiguous array (a strided index is copied by every
+    # bincount that reads it)
+    slots = [np.ascontiguousarray(cell_of[:, k]) for k in range(3)]
+
     def per_cell(weights):
         """(cells,) the sum of a per-triangle value over each cell's corners (a triangle counts
         once for each of its corners in the cell): one bincount per corner slot, no repeated copies."""
-        return sum(np.bincount(cell_of[:, k], weights=weights, minlength=cells) for k in range(3))
+        return sum(np.bincount(slot, weights=weights, minlength=cells) for slot in slots)
 
-    count = sum(np.bincount(cell_of[:, k], minlength=cells) for k in range(3)).astype(np.float64)
-    mean = np.stack([sum(np.bincount(cell_of[:, k], weights=p[:, k, i], minlength=cells) for k in range(3))
+    count = sum(np.bincount(slot, minlength=cells) for slot in slots).astype(np.float64)
+    mean = np.stack([sum(np.bincount(slots[k], weights=p[:, k, i], minlength=cells) for k in range(3))
                      for i in range(3)], axis=1)
     mean /= np.maximum(count, 1.0)[:, None]
-    wu = area2[:, None] * unit                                   # (m, 3) area-weighted normals
+    wu = np.stack([area2 * unit[:, i] for i in range(3)], axis=1)   # (m, 3) area-weighted normals
     quad = np.zeros((cells, 3, 3))
     lin = np.zeros((cells, 3))
     for i in range(3):

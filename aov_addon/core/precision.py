@@ -37,14 +37,16 @@ class PrecisionError(AOVError, MemoryError):
     """Cutting the huge triangles down would need more than MAX_PIECES pieces."""
 
 
-def split_far_triangles(positions: np.ndarray, delta: float, receivers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def split_far_triangles(positions: np.ndarray, delta: float, receivers,
+                        longest: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pieces (m, 3, 3) float64, parent (m,) int64, barycentric (m, 3, 3) float64 of each piece's
     corners in its parent) of the triangles that need cutting (see the module), without the pieces
     beyond reach of every receiver; the other triangles are not in the result (callers keep them
-    as they are, and drop those that were cut). Winding is kept."""
+    as they are, and drop those that were cut). Winding is kept. longest (n,): the triangles'
+    ``longest_edges`` where the caller has them."""
     p = np.asarray(positions, dtype=np.float64).reshape(-1, 3, 3)
     size = SIZE * float(delta)
-    longest = longest_edges(p)
+    longest = longest_edges(p) if longest is None else longest
     with np.errstate(invalid="ignore"):
         todo = np.nonzero(np.isfinite(longest) & (longest > size))[0]
     done_b, done_parent = [], []
@@ -134,11 +136,12 @@ def cut_soup(soup, delta: float, receivers, longest: np.ndarray | None = None):
     others in their order, then the pieces with their parents' object, material, flags and the
     parents' shading normals interpolated; the soup itself where nothing needs cutting. longest
     (n,): the soup's ``longest_edges`` where the caller has them."""
-    from .soup import TriangleSoup
+    from .soup import TriangleSoup, valid_triangles
     if not needs_split(soup.valid_positions, delta, None if longest is None else longest[soup.valid]):
         return soup
     positions = np.where(soup.valid[:, None, None], soup.positions, np.nan)
-    pieces, parent, bary = split_far_triangles(positions, delta, receivers)
+    pieces, parent, bary = split_far_triangles(positions, delta, receivers,
+                                               None if longest is None else np.where(soup.valid, longest, np.nan))
     keep = np.ones(len(soup), dtype=bool)
     keep[parent] = False
     normals = np.einsum("kij,kjx->kix", bary, soup.normals[parent].astype(np.float64))
@@ -152,6 +155,7 @@ def cut_soup(soup, delta: float, receivers, longest: np.ndarray | None = None):
                         both(soup.material_index, soup.material_index[parent]),
                         both(soup.two_sided, soup.two_sided[parent]), both(soup.casts, soup.casts[parent]),
                         both(soup.receives, soup.receives[parent]), list(soup.object_names),
+                        valid=both(soup.valid, valid_triangles(pieces)),   # the kept rows' as they were
                         object_scales=soup.object_scales, object_falloffs=soup.object_falloffs,
                         alpha=None if soup.alpha is None else soup.alpha.take_with_pieces(keep, parent, bary))
 

@@ -300,11 +300,18 @@ def prisms_containing_eye(positions: np.ndarray, reach, projection: str,
         return inside
     # only boxes whose bounding ball about their first corner holds the eye need the exact test:
     # the box reaches at most √3 (corner spread + grow) from that corner (1 % margin for float32)
-    first = positions[:, :1].astype(np.float32)
-    spread = np.sqrt(((positions - first) ** 2).sum(axis=2).max(axis=1))
+    # per coordinate, arrays of length k (numpy's loops over (k, c, 3) run 3 elements at a time)
+    first = [positions[:, 0, i].astype(np.float32) for i in range(3)]
+    spread2 = None
+    for c in range(positions.shape[1]):
+        d = [positions[:, c, i] - first[i] for i in range(3)]
+        d2 = d[0] ** 2 + d[1] ** 2 + d[2] ** 2
+        spread2 = d2 if spread2 is None else np.maximum(spread2, d2)
+    spread = np.sqrt(spread2)
     bound = 1.01 * np.sqrt(3.0) * (spread * (1.0 + 2 * TOL.prism_margin_size) + reach + widen)
-    bound += 1e-4 * np.sqrt((first[:, 0] ** 2).sum(axis=1)) + 1e-6
-    near = np.nonzero((first[:, 0] ** 2).sum(axis=1) <= bound ** 2)[0]
+    eye2 = first[0] ** 2 + first[1] ** 2 + first[2] ** 2
+    bound += 1e-4 * np.sqrt(eye2) + 1e-6
+    near = np.nonzero(eye2 <= bound ** 2)[0]
     if len(near) == 0:
         return inside
     reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (len(positions),))

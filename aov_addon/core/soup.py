@@ -176,16 +176,20 @@ def face_normals(positions: np.ndarray) -> np.ndarray:
     returns   : (n, 3) float64
     """
     p = np.asarray(positions, dtype=np.float64)
-    u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    c = np.empty_like(u)  # u × v, written out (np.cross is several times slower on (n, 3))
-    c[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-    c[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-    c[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    # u × v written out per coordinate, arrays of length n (np.cross is several times slower on
+    # (n, 3), and numpy's loops over an (n, 3) array run 3 elements at a time)
+    u = [p[:, 1, i] - p[:, 0, i] for i in range(3)]
+    v = [p[:, 2, i] - p[:, 0, i] for i in range(3)]
+    c = np.empty((len(p), 3))
+    c[:, 0] = u[1] * v[2] - u[2] * v[1]
+    c[:, 1] = u[2] * v[0] - u[0] * v[2]
+    c[:, 2] = u[0] * v[1] - u[1] * v[0]
     length = np.sqrt(np.einsum("ij,ij->i", c, c))
-    out = np.zeros_like(c)
-    out[:, 2] = 1.0
     ok = length > 0
-    out[ok] = c[ok] / length[ok, None]
+    safe = np.where(ok, length, 1.0)
+    out = np.empty_like(c)
+    for i in range(3):
+        out[:, i] = np.where(ok, c[:, i] / safe, 1.0 if i == 2 else 0.0)
     return out
 
 

@@ -63,14 +63,22 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     for start in range(0, n, VISIBLE_CHUNK):
         part = slice(start, start + VISIBLE_CHUNK)
         rows = part if every else idx[part]
-        # one (3k, 3) × (3, 3) product each (a stack of k 3×3 products is a slow loop)
-        pos = (soup.positions[rows].reshape(-1, 3) @ rot.T).reshape(-1, 3, 3)
-        pos += m[:3, 3]
+        # one (3k, 3) × (3, 3) product each (a stack of k 3×3 products is a slow loop), then each
+        # coordinate on its own: numpy's loops over a (…, 3) array run 3 elements at a time
+        pos = soup.positions[rows].reshape(-1, 3) @ rot.T
+        for i in range(3):
+            pos[:, i] += m[i, 3]
+        pos = pos.reshape(-1, 3, 3)
         # shading normals are float32 unit vectors: rotated and renormalized in float32
-        nrm = (soup.normals[rows].reshape(-1, 3) @ rot32).reshape(-1, 3, 3)
-        length = np.sqrt(np.einsum("nci,nci->nc", nrm, nrm))[..., None]
+        nrm = soup.normals[rows].reshape(-1, 3) @ rot32
+        length = np.sqrt(np.einsum("ci,ci->c", nrm, nrm))
+        safe = np.maximum(length, np.float32(1e-30))
         fn = face_normals(pos)
-        nrm32[part] = np.where(length > 1e-12, nrm / np.maximum(length, np.float32(1e-30)), fn[:, None, :])
+        out = nrm32[part].reshape(-1, 3)
+        for i in range(3):
+            np.divide(nrm[:, i], safe, out=out[:, i])
+        flat = np.nonzero(~(length > 1e-12))[0]       # no shading normal: the face's
+        out[flat] = fn[flat // 3]
         pos32[part] = pos
         fn32[part] = fn
     scales = soup.per_triangle(soup.object_scales, idx)
@@ -107,8 +115,11 @@ def depth_range(view: ViewGeometry, drawn: np.ndarray, cam: CameraParams) -> tup
     within the camera's range."""
     if not drawn.any():
         return cam.clip_start, cam.clip_end
-    rows = np.nonzero(drawn)[0]
-    chunks = [rows[i:i + VISIBLE_CHUNK] for i in range(0, len(rows), VISIBLE_CHUNK)]
+    if drawn.all():      # pieces as slices: no copies
+        chunks = [slice(i, i + VISIBLE_CHUNK) for i in range(0, len(drawn), VISIBLE_CHUNK)]
+    else:
+        rows = np.nonzero(drawn)[0]
+        chunks = [rows[i:i + VISIBLE_CHUNK] for i in range(0, len(rows), VISIBLE_CHUNK)]
     hi = max(float(-view.positions[c, :, 2].min()) for c in chunks)
     lo = visible_near(view.positions, camera_model.frustum_planes(cam), chunks)
     slack = DEPTH_SLACK * max(hi - lo, 0.0) + 1e-6 * max(abs(lo), abs(hi))
@@ -138,7 +149,8 @@ def visible_near(positions: np.ndarray, planes: np.ndarray, chunks: list | None 
     all of them): a million triangles' (k, 3, 5) plane distances are 120 MB of fresh pages."""
     if chunks is None:
         chunks = [slice(None)]
-    scale = max(float(np.abs(positions[c]).max()) for c in chunks) + float(np.abs(planes[:5, 3]).max())
+    scale = max(max(float(positions[c].max()), -float(positions[c].min())) for c in chunks) \
+        + float(np.abs(planes[:5, 3]).max())
     with np.errstate(all="ignore"):     # edges parallel to a plane: inf and NaN, never candidates
         return min(_visible_near(np.asarray(positions[c], dtype=np.float64), planes, 1e-9 * scale)
                    for c in chunks)
@@ -152,7 +164,9 @@ def _visible_near(positions: np.ndarray, planes: np.ndarray, tol: float) -> floa
 
     side = positions @ n.T + d                                   # (k, 3, 5)
     border = ~(side >= -tol).all(axis=(1, 2))
-    best = float((-positions[~border][..., 2]).min()) if (~border).any() else np.inf
+    # the nearest corner of each triangle inside, as one array of length k (not a copy of them)
+    z = np.maximum(np.maximum(positions[:, 0, 2], positions[:, 1, 2]), positions[:, 2, 2])
+    best = float(-z[~border].max()) if (~border).any() else np.inf
     p, s = positions[border], side[border]
     if not len(p):
         return best
@@ -182,12 +196,19 @@ def cull_for_camera(view: ViewGeometry, cam: CameraParams, delta: float):
     n = len(view.positions)
     # per triangle and plane, the signed distance of its corner farthest inside: (n, 6), in float32
     # (one (3n, 3) × (3, 6) product), so a triangle is culled only beyond its rounding
-    distances = view.positions.reshape(-1, 3) @ planes[:, :3].T.astype(np.float32)
-    inside = distances.reshape(n, 3, 6).max(axis=1) + planes[:, 3].astype(np.float32)
-    scale = (float(np.abs(view.positions).max()) if n else 0.0) + float(np.abs(planes[:, 3]).max())
+    distances = (view.positions.reshape(-1, 3) @ planes[:, :3].T.astype(np.float32)).reshape(n, 3, 6)
+    # per plane, arrays of length n (numpy's loops over (n, 3, 6) run a few elements at a time)
+    offsets = planes[:, 3].astype(np.float32)
+    inside = [np.maximum(np.maximum(distances[:, 0, j], distances[:, 1, j]), distances[:, 2, j]) + offsets[j]
+              for j in range(6)]
+    scale = (max(float(view.positions.max()), -float(view.positions.min())) if n else 0.0) \
+        + float(np.abs(planes[:, 3]).max())
     slack = 1e-6 * scale
-    drawn = ~(inside < -slack).any(axis=1)
+    least = inside[0].copy()
+    for j in range(1, 6):
+        np.minimum(least, inside[j], out=least)
+    drawn = ~(least < -slack)
     # an occluder reaches δ (times its object's distance scale) beyond its corners
     reach = np.full(n, float(delta)) if view.scales is None else delta * view.scales.astype(np.float64)
-    occluders = view.casts & ~(inside < -(reach + slack)[:, None]).any(axis=1)
+    occluders = view.casts & ~(least < -(reach + slack))
     return drawn, occluders
