@@ -33,6 +33,8 @@ MAX_CHUNK_RECEIVERS = 1 << 18  # receivers per GPU upload
 MAX_CHUNK_REFS = 1 << 22       # cell entries (triangle references) per GPU upload
 MAX_CHUNK_BYTES = 128 << 20    # GPU memory of one upload's textures (GatherChunk.gpu_bytes)
 TILE_CELLS = 64                # a chunk's receivers lie in one tile of TILE_CELLS³ cells (32 δ)
+_TILE_BITS = TILE_CELLS.bit_length() - 1
+assert TILE_CELLS == 1 << _TILE_BITS
 PLANS_KEEP = 2                 # grids (chunk plans) kept for unchanged receivers and geometry
 PLANS_MAX_BYTES = 512 << 20    # ... and the CPU memory they may hold together
 _ENUMERATE_BATCH = 1 << 22     # candidate (triangle, cell) pairs tested at once on the CPU
@@ -310,6 +312,9 @@ class _Planner:
         self.nrm = nrm
         self.off = np.einsum("ij,ij->i", nrm, tri[:, 0])
         self.candidates = np.nonzero(keep)[0]
+        # the candidates' cell ranges per coordinate, contiguous (every chunk filters them)
+        self.cand_lo = [np.ascontiguousarray(self.tlo[self.candidates, j]) for j in range(3)]
+        self.cand_hi = [np.ascontiguousarray(self.thi[self.candidates, j]) for j in range(3)]
         self.rank = _sort_rank(self.occ) if len(self.occ) else np.zeros(0, dtype=np.int64)
         # triangles too large for float32 relative to a chunk are clipped to each cell they reach
         self.huge = (precision.longest_edges(tri) > precision.SIZE * float(settings.delta) if len(tri)
@@ -317,9 +322,16 @@ class _Planner:
 
     def cell_key(self, c: np.ndarray) -> np.ndarray:
         """Cells (n, 3) ordered tile by tile (TILE_CELLS³ cells each), then within the tile."""
-        t, l = c // TILE_CELLS, c % TILE_CELLS
-        tile = (t[:, 0] * self.tiles[1] + t[:, 1]) * self.tiles[2] + t[:, 2]
-        return (tile * TILE_CELLS + l[:, 0]) * TILE_CELLS ** 2 + l[:, 1] * TILE_CELLS + l[:, 2]
+        return self.key_of(c[:, 0], c[:, 1], c[:, 2])
+
+    def key_of(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``cell_key`` of the cells given by their coordinates, each (n,) (arrays of length n:
+        numpy's loops over an (n, 3) array run 3 elements at a time)."""
+        # TILE_CELLS is a power of two: // and % of int64 by it are a shift and a mask (for negative
+        # values too), several times faster than numpy's integer division
+        b, low = _TILE_BITS, TILE_CELLS - 1
+        tile = ((x >> b) * self.tiles[1] + (y >> b)) * self.tiles[2] + (z >> b)
+        return (((tile << b) + (x & low)) << 2 * b) + ((y & low) << b) + (z & low)
 
     # -- chunks ------------------------------------------------------------------------------
     def split(self, c0: int, c1: int):
@@ -412,8 +424,10 @@ class _Planner:
         keys = self.cell_keys[c0:c1]
         coords = self.cell_xyz[c0:c1]
         blo, bhi = coords.min(axis=0), coords.max(axis=0)
-        cand = self.candidates
-        cand = cand[np.all((self.thi[cand] >= blo) & (self.tlo[cand] <= bhi), axis=1)]
+        reach = np.ones(len(self.candidates), dtype=bool)
+        for j in range(3):
+            reach &= (self.cand_hi[j] >= blo[j]) & (self.cand_lo[j] <= bhi[j])
+        cand = self.candidates[reach]
         if len(cand) == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
         a = np.maximum(self.tlo[cand], blo)
@@ -459,12 +473,12 @@ class _Planner:
             n = total[sel]
             which = np.repeat(np.arange(stop - start), n)
             offs = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-            e = ext[sel][which]
-            cz = offs % e[:, 2]
-            cy = (offs // e[:, 2]) % e[:, 1]
-            cx = offs // (e[:, 2] * e[:, 1])
-            cc = a[sel][which] + np.stack([cx, cy, cz], axis=1)
-            k = self.cell_key(cc)
+            # per coordinate, arrays of the batch's length
+            ez, ey = ext[sel, 2][which], ext[sel, 1][which]
+            cz = offs % ez
+            cy = (offs // ez) % ey
+            cx = offs // (ez * ey)
+            k = self.key_of(a[sel, 0][which] + cx, a[sel, 1][which] + cy, a[sel, 2][which] + cz)
             at = np.searchsorted(keys, k)
             hit = (at < len(keys)) & (keys[np.minimum(at, len(keys) - 1)] == k)
             out_cell.append(at[hit])
