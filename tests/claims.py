@@ -118,6 +118,9 @@ CLAIMS: dict[str, Claim] = {
     "fuzz.edge_on.linear": Claim("1.3e-4 a hair off the plane", 3.5e-4, 1.35e-4, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.touching.step": Claim("8.8e-4 touching a corner", 2e-3, 8.82e-4, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
     "fuzz.touching.linear": Claim("8.8e-4 touching a corner", 2e-3, 8.82e-4, "tests/test_fuzz.py::test_glsl_kernel_against_its_twin"),
+    # over 10⁷ cases (pytest -m slow) the tail across the tangent plane is longer than over 10⁶
+    "fuzz10.straddling.step": Claim("5.8e-6 across the tangent plane (step) over 10⁷", 1.5e-5, 5.75e-6,
+                                    "tests/test_fuzz.py::test_glsl_kernel_against_its_twin_on_ten_million_cases"),
     "fuzz.twin_mpmath": Claim("within 2.1e-8. The fuzzing", 5e-8, 2.1e-8, "tests/test_fuzz.py::test_twin_against_mpmath_on_random_cases"),
     # -- huge inputs (docs/design.md: Any δ; Huge triangles)
     "precision.any_delta": Claim("the camera pass and the gather equal the float64 kernel at that δ within 1e-4", 1e-4, None,

@@ -152,7 +152,8 @@ def test_glsl_kernel_against_its_twin(gl_renderer, falloff):
 def test_glsl_kernel_against_its_twin_on_ten_million_cases(gl_renderer, falloff):
     worst = worst_over(gl_renderer.ctx, falloff, range(1000, 1100))
     print(f"worst |GL - twin| over 10^7 {falloff} cases: {worst}")
-    assert all(worst[c] <= GL_VS_TWIN[f"{c}.{falloff}"] for c in worst), worst
+    limits = {**GL_VS_TWIN, **claims.group("fuzz10")}   # the longer tails of 10⁷ cases
+    assert all(worst[c] <= limits[f"{c}.{falloff}"] for c in worst), worst
 
 
 def huge_cases(rng, count):
