@@ -38,7 +38,7 @@ import numpy as np
 from .cache import BoundedCache
 from .digest import digest
 from .precision import longest_edges
-from .soup import TriangleSoup
+from .soup import TriangleSoup, face_cross
 from .topology import corner_keys, weld
 
 RADII = (1.0 / 16.0, 1.0 / 8.0, 1.0 / 4.0, 1.0 / 2.0, 1.0)  # shell edges, units of δ
@@ -332,11 +332,7 @@ def _cell_points(p: np.ndarray, cell_of: np.ndarray, cells: int, cell: float) ->
     """(cells, 3): each cell's point, the minimiser of its triangles' area-weighted plane quadric
     about the mean of its corners (directions the planes do not constrain stay at the mean); the
     mean where the minimiser would leave the cell's neighbourhood."""
-    # the normal (length = 2 × area) written out per coordinate, arrays of length m (numpy's loops
-    # over an (m, 3) array run 3 elements at a time)
-    u = [p[:, 1, i] - p[:, 0, i] for i in range(3)]
-    v = [p[:, 2, i] - p[:, 0, i] for i in range(3)]
-    normal = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+    normal = face_cross(p)                                        # length = 2 × area
     area2 = np.sqrt(normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2])
     floor = np.maximum(area2, 1e-300)
     unit = np.stack([c / floor for c in normal], axis=1)

@@ -87,21 +87,22 @@ def prepare(soup: TriangleSoup, cam: CameraParams, settings: BakeSettings,
     if cut is not soup:
         soup, soup_key, longest = cut, soup_digest(cut), None
     # the levels and the quad pairs depend on the soup alone, and are kept by its digest: the
-    # larger of them (the levels where they run) is made beside the view's work, the other by the
-    # caller's thread meanwhile (on a finely tessellated mesh each is seconds)
-    soup_work = [work for work, wanted in ((partial(lod.levels_of, soup, settings.delta, longest), use_levels),
-                                           (partial(quads.soup_pairs, soup, soup_key), quad_pairs)) if wanted]
-    with beside(soup_work[0] if soup_work else None) as side_job:
+    # levels where they run (the larger), else the pairs, are made beside the view's work, the pairs
+    # then by the caller's thread meanwhile (on a finely tessellated mesh each is seconds)
+    levels_work = partial(lod.levels_of, soup, settings.delta, longest) if use_levels else None
+    pairs_work = partial(quads.soup_pairs, soup, soup_key) if quad_pairs else None
+    side_work, own_work = (levels_work, pairs_work) if use_levels else (pairs_work, None)
+    with beside(side_work) as side_job:
         view = to_camera_space(soup, cam)
         if options.frustum_culling:
             drawn, occluders = cull_for_camera(view, cam, settings.delta)
         else:
             drawn, occluders = np.ones(len(view.positions), dtype=bool), view.casts.copy()
         depth = depth_range(view, drawn, cam)
-        for work in soup_work[1:]:
-            work()
+        if own_work is not None:
+            own_work()
         made = None if side_job is None else side_job.result()   # raises what the work raised
-        levels = made if use_levels else None
+    levels = made if use_levels else None
     prisms = view_prisms(soup, view, occluders, settings, cam.projection, soup_key if quad_pairs else None,
                          levels, cam)
     prepared = PreparedView(view, drawn, occluders, prisms, depth)

@@ -169,6 +169,15 @@ def steps_of(codes: np.ndarray | None, falloff: str) -> np.ndarray | None:
     return None if np.all(steps == (falloff == "step")) else steps
 
 
+def face_cross(p: np.ndarray) -> list:
+    """The three coordinates, each (n,), of (p1 − p0) × (p2 − p0) for triangles p (n, 3, 3): written
+    out per coordinate, arrays of length n (np.cross is several times slower on (n, 3), and numpy's
+    loops over an (n, 3) array run 3 elements at a time)."""
+    u = [p[:, 1, i] - p[:, 0, i] for i in range(3)]
+    v = [p[:, 2, i] - p[:, 0, i] for i in range(3)]
+    return [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+
+
 def face_normals(positions: np.ndarray) -> np.ndarray:
     """Unit face normals by the right-hand rule; (0, 0, 1) where the area is zero.
 
@@ -176,14 +185,7 @@ def face_normals(positions: np.ndarray) -> np.ndarray:
     returns   : (n, 3) float64
     """
     p = np.asarray(positions, dtype=np.float64)
-    # u × v written out per coordinate, arrays of length n (np.cross is several times slower on
-    # (n, 3), and numpy's loops over an (n, 3) array run 3 elements at a time)
-    u = [p[:, 1, i] - p[:, 0, i] for i in range(3)]
-    v = [p[:, 2, i] - p[:, 0, i] for i in range(3)]
-    c = np.empty((len(p), 3))
-    c[:, 0] = u[1] * v[2] - u[2] * v[1]
-    c[:, 1] = u[2] * v[0] - u[0] * v[2]
-    c[:, 2] = u[0] * v[1] - u[1] * v[0]
+    c = np.stack(face_cross(p), axis=1)
     length = np.sqrt(np.einsum("ij,ij->i", c, c))
     ok = length > 0
     safe = np.where(ok, length, 1.0)

@@ -44,6 +44,15 @@ class ViewGeometry:
 VISIBLE_CHUNK = 1 << 17
 
 
+def row_pieces(mask: np.ndarray) -> list:
+    """The rows ``mask`` (n,) bool in pieces of VISIBLE_CHUNK: (the piece's place among them, a
+    slice; its rows, a slice where every row is in the mask, so no copy is made, else indices)."""
+    if mask.all():
+        return [(slice(i, i + VISIBLE_CHUNK),) * 2 for i in range(0, len(mask), VISIBLE_CHUNK)]
+    rows = np.nonzero(mask)[0]
+    return [(slice(i, i + VISIBLE_CHUNK), rows[i:i + VISIBLE_CHUNK]) for i in range(0, len(rows), VISIBLE_CHUNK)]
+
+
 def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | None = None) -> ViewGeometry:
     """Valid triangles of ``soup`` (optionally only ``keep``) in camera space, VISIBLE_CHUNK
     triangles at a time (a million triangles' float64 temporaries are hundreds of MB of fresh
@@ -59,10 +68,7 @@ def to_camera_space(soup: TriangleSoup, cam: CameraParams, keep: np.ndarray | No
     pos32 = np.empty((n, 3, 3), np.float32)
     nrm32 = np.empty((n, 3, 3), np.float32)
     fn32 = np.empty((n, 3), np.float32)
-    every = n == len(mask)
-    for start in range(0, n, VISIBLE_CHUNK):
-        part = slice(start, start + VISIBLE_CHUNK)
-        rows = part if every else idx[part]
+    for part, rows in row_pieces(mask):
         # one (3k, 3) × (3, 3) product each (a stack of k 3×3 products is a slow loop), then each
         # coordinate on its own: numpy's loops over a (…, 3) array run 3 elements at a time
         pos = soup.positions[rows].reshape(-1, 3) @ rot.T
@@ -115,11 +121,7 @@ def depth_range(view: ViewGeometry, drawn: np.ndarray, cam: CameraParams) -> tup
     within the camera's range."""
     if not drawn.any():
         return cam.clip_start, cam.clip_end
-    if drawn.all():      # pieces as slices: no copies
-        chunks = [slice(i, i + VISIBLE_CHUNK) for i in range(0, len(drawn), VISIBLE_CHUNK)]
-    else:
-        rows = np.nonzero(drawn)[0]
-        chunks = [rows[i:i + VISIBLE_CHUNK] for i in range(0, len(rows), VISIBLE_CHUNK)]
+    chunks = [rows for _, rows in row_pieces(drawn)]
     hi = max(float(-view.positions[c, :, 2].min()) for c in chunks)
     lo = visible_near(view.positions, camera_model.frustum_planes(cam), chunks)
     slack = DEPTH_SLACK * max(hi - lo, 0.0) + 1e-6 * max(abs(lo), abs(hi))
