@@ -190,19 +190,19 @@ CLAIMS.update(_table_rows("cycles.camera", "tests/test_cycles_camera.py::test_ma
     "room.step": ("| room | step | 0.0048 | 0.0045 | 0.011 | 0.532 | -0.0000 |", 0.0056, 0.0048, 0.0000),
     "layers.linear": ("| layers | linear | 0.0019 | 0.0011 | 0.013 | 0.289 | -0.0000 |", 0.0022, 0.0019, 0.0000),
     "layers.step": ("| layers | step | 0.0020 | 0.0012 | 0.012 | 0.304 | +0.0000 |", 0.0023, 0.0020, 0.0000),
-    "sibenik.linear": ("| sibenik | linear | 0.0315 | 0.0063 | 0.027 | 0.995 | +0.0013 |", 0.0365, 0.0315, 0.0013),
-    "sibenik.step": ("| sibenik | step | 0.0335 | 0.0067 | 0.045 | 0.955 | +0.0008 |", 0.0390, 0.0335, 0.0008),
+    "sibenik.linear": ("| sibenik | linear | 0.0295 | 0.0042 | 0.018 | 0.995 | +0.0017 |", 0.0340, 0.0295, 0.0017),
+    "sibenik.step": ("| sibenik | step | 0.0293 | 0.0039 | 0.014 | 0.955 | +0.0015 |", 0.0337, 0.0293, 0.0015),
 }, 0.001, ZERO_BIAS))
 for _key, _trusted in {"boxes.linear": (0.0012, 0.0010), "boxes.step": (0.0014, 0.0012),
                        "room.linear": (0.0053, 0.0046), "room.step": (0.0052, 0.0045),
                        "layers.linear": (0.0013, 0.0011), "layers.step": (0.0014, 0.0012),
-                       "sibenik.linear": (0.0073, 0.0063), "sibenik.step": (0.0078, 0.0067)}.items():
+                       "sibenik.linear": (0.0048, 0.0042), "sibenik.step": (0.0045, 0.0039)}.items():
     CLAIMS[f"cycles.camera.{_key}.trusted"] = Claim(CLAIMS[f"cycles.camera.{_key}.rmse"].readme, *_trusted,
                                                     "tests/test_cycles_camera.py::test_matches_cycles")
-CLAIMS["cycles.camera.sibenik.linear.bias"] = Claim(CLAIMS["cycles.camera.sibenik.linear.rmse"].readme, 0.0023,
-                                                    0.0013, "tests/test_cycles_camera.py::test_matches_cycles")
-CLAIMS["cycles.camera.sibenik.step.bias"] = Claim(CLAIMS["cycles.camera.sibenik.step.rmse"].readme, 0.0018,
-                                                  0.0008, "tests/test_cycles_camera.py::test_matches_cycles")
+CLAIMS["cycles.camera.sibenik.linear.bias"] = Claim(CLAIMS["cycles.camera.sibenik.linear.rmse"].readme, 0.0027,
+                                                    0.0017, "tests/test_cycles_camera.py::test_matches_cycles")
+CLAIMS["cycles.camera.sibenik.step.bias"] = Claim(CLAIMS["cycles.camera.sibenik.step.rmse"].readme, 0.0025,
+                                                  0.0015, "tests/test_cycles_camera.py::test_matches_cycles")
 
 REFEREE_TEST = "tests/test_cycles_camera.py::test_the_referee_backs_the_pixels_it_drops"
 NOTHING_DROPPED = ("at most one pixel dropped, where we match the referee to rounding: the limit catches a "
@@ -215,8 +215,8 @@ for _key, (_row, _dropped, _control, _control_aov) in {
     "room.step": ("| room | step | 3 | 0.0009 | 0.224 | 0.0050 | 0.0038 |", (0.0015, 0.0009, ""), 0.0056, 0.0046),
     "layers.linear": ("| layers | linear | 1 | 0.0000 | 0.289 | 0.0026 | 0.0007 |", (0.005, 0.0, NOTHING_DROPPED), 0.0030, 0.0010),
     "layers.step": ("| layers | step | 1 | 0.0000 | 0.304 | 0.0035 | 0.0017 |", (0.005, 0.0, NOTHING_DROPPED), 0.0040, 0.0021),
-    "sibenik.linear": ("| sibenik | linear | 278 | 0.065 | 0.450 | 0.0104 | 0.0062 |", (0.075, 0.0650, ""), 0.0115, 0.0072),
-    "sibenik.step": ("| sibenik | step | 350 | 0.057 | 0.427 | 0.0143 | 0.0025 |", (0.066, 0.0569, ""), 0.0158, 0.0030),
+    "sibenik.linear": ("| sibenik | linear | 188 | 0.054 | 0.513 | 0.0073 | 0.0019 |", (0.062, 0.0544, ""), 0.0084, 0.0024),
+    "sibenik.step": ("| sibenik | step | 191 | 0.054 | 0.507 | 0.0077 | 0.0018 |", (0.062, 0.0539, ""), 0.0089, 0.0023),
 }.items():
     _measured = [float(v) for v in _row.strip("| ").split(" | ")[5:]]
     CLAIMS[f"cycles.camera.{_key}.dropped"] = Claim(_row, _dropped[0], _dropped[1], REFEREE_TEST, _dropped[2])
@@ -255,7 +255,7 @@ CLAIMS.update(_table_rows("bake.texture", "tests/test_texture_bake_blender.py::t
 }, 0.0005, ZERO_BIAS))
 
 _UNTUNED = {"teapot": ("6,322 | 0.5", 0.0008, 0.0010), "suzanne": ("970 | 0.3", 0.0020, 0.0020),
-            "tudorhouse": ("965 | 150", 0.0113, 0.0104), "cornell": ("138 | 2", 0.0022, 0.0022),
+            "tudorhouse": ("965 | 150", 0.0130, 0.0126), "cornell": ("138 | 2", 0.0022, 0.0022),
             "sponza_ivy": ("15,141 | 0.3", 0.0083, 0.0084)}
 for _scene, (_cells, _linear, _step) in _UNTUNED.items():
     for _f, _rmse in (("linear", _linear), ("step", _step)):

@@ -26,6 +26,7 @@ from ..core.soup import OBJECT_FALLOFFS, CameraParams, TriangleSoup
 from ..core.topology import closed_faces
 from ..core.transform import normal_matrix
 from .alpha_materials import corner_uvs, material_alpha
+from .shading import shading_normals
 
 __all__ = ["extract_soup", "camera_params", "object_settings", "as_rendered", "missing_libraries"]
 
@@ -136,10 +137,9 @@ def _read_mesh(mesh, uv_maps=()) -> _MeshData | None:
     mesh.loop_triangles.foreach_get("loops", tri_loops)
     material = np.empty(nt, dtype=np.int32)
     mesh.loop_triangles.foreach_get("material_index", material)
-    corner_normals = np.empty(nl * 3, dtype=np.float32)
-    mesh.corner_normals.foreach_get("vector", corner_normals)
     edge_index = np.empty(nl, dtype=np.int32)
     mesh.loops.foreach_get("edge_index", edge_index)
+    corner_normals = shading_normals(mesh, edge_index, tri_loops)
     npoly = len(mesh.polygons)
     loop_total = np.empty(npoly, dtype=np.int32)
     mesh.polygons.foreach_get("loop_total", loop_total)
@@ -152,7 +152,7 @@ def _read_mesh(mesh, uv_maps=()) -> _MeshData | None:
     return _MeshData(
         co=co.reshape(nv, 3),
         tri_verts=tri_verts.reshape(nt, 3),
-        tri_normals=corner_normals.reshape(nl, 3)[tri_loops.reshape(nt, 3)],
+        tri_normals=corner_normals[tri_loops.reshape(nt, 3)],
         material=material,
         closed=closed,
         uvs={name: corner_uvs(mesh, tri_loops.reshape(nt, 3), name) for name in uv_maps} or None,

@@ -13,6 +13,7 @@ from ..core.bake_targets import ReceiverMesh
 from ..core.errors import AOVError
 from ..core.transform import normal_matrix
 from .extract import object_settings
+from .shading import shading_normals
 
 __all__ = ["TargetError", "find_objects", "read_receiver", "topology_matches", "link_to_soup"]
 
@@ -46,20 +47,19 @@ def _matrix(obj_eval) -> np.ndarray:
 
 
 def mesh_arrays(mesh) -> dict:
-    """co (v, 3) float32, corner_vertex (l,) int32, corner_normals (l, 3) float32, triangles (t, 3)
-    int32 corners of the loop triangles, of any mesh."""
+    """co (v, 3) float32, corner_vertex (l,) int32, corner_normals (l, 3) float32 (as Cycles shades
+    them: ``shading.shading_normals``), triangles (t, 3) int32 corners of the loop triangles, of any
+    mesh."""
     nv, nl, nt = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles)
     co = np.empty(nv * 3, dtype=np.float32)
     mesh.vertices.foreach_get("co", co)
     corner_vertex = np.empty(nl, dtype=np.int32)
     mesh.loops.foreach_get("vertex_index", corner_vertex)
-    normals = np.empty(nl * 3, dtype=np.float32)
-    if nl:
-        mesh.corner_normals.foreach_get("vector", normals)
+    normals = shading_normals(mesh)
     tri = np.empty(nt * 3, dtype=np.int32)
     mesh.loop_triangles.foreach_get("loops", tri)
     return {"co": co.reshape(nv, 3), "corner_vertex": corner_vertex,
-            "corner_normals": normals.reshape(nl, 3), "triangles": tri.reshape(nt, 3)}
+            "corner_normals": normals, "triangles": tri.reshape(nt, 3)}
 
 
 def read_uv(mesh, uv_name: str, object_name: str) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Referee for the camera references: where the AOV camera pass and Cycles disagree by more than
 0.15 on a pixel, trace that pixel's receiver again with Blender's own BVH (``Scene.ray_cast``, an
-independent tracer: origin 1e-5 δ above the surface along the shading normal, so a coincident twin
-face is not hit at t ≈ 0 as Cycles' AO rays hit it), 2048 cosine-distributed stratified rays; and
+independent tracer: origin 1e-5 δ off the surface along the geometric normal, on the side each ray
+leaves to, so a coincident twin face is not hit at t ≈ 0 as Cycles' AO rays hit it), 2048
+cosine-distributed stratified rays about the shading normal; and
 the same at CONTROL covered pixels drawn at random (seeded), chosen without AOV, where the
 referee is checked against Cycles.
 
@@ -43,10 +44,13 @@ def directions(count: int) -> np.ndarray:
 def bvh_accessibility(scene, depsgraph, result, world, ys, xs, delta: float, local) -> dict:
     """{"step", "linear": (k,)} Blender's BVH accessibility at the camera pass's receivers of
     pixels (ys, xs) (``result``'s position and normal, camera space; world: the camera's world
-    matrix): rays ``local`` (directions about +z) from 1e-5 δ above each along its normal."""
+    matrix): rays ``local`` (directions about +z) about the shading normal, each from 1e-5 δ off the
+    surface along its geometric normal, on the side the ray leaves to: as Cycles' rays start on the
+    surface and never hit it again, a ray below a tilted shading normal's surface goes on below it."""
     from mathutils import Vector
 
     out = {"step": [], "linear": []}
+    eye = world[:3, 3]
     for y, x in zip(ys, xs):
         p = world[:3, :3] @ result.position[y, x].astype(np.float64) + world[:3, 3]
         n = world[:3, :3] @ result.normal[y, x].astype(np.float64)
@@ -54,16 +58,32 @@ def bvh_accessibility(scene, depsgraph, result, world, ys, xs, delta: float, loc
         t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
         t /= np.linalg.norm(t)
         b = np.cross(n, t)
-        origin = Vector(p + 1e-5 * delta * n)
+        geometric = _geometric_normal(scene, depsgraph, eye, p, n)
         hits = np.full(len(local), np.inf)
         for k, (lx, ly, lz) in enumerate(local):
-            ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(lx * t + ly * b + lz * n),
-                                              distance=delta)
+            direction = lx * t + ly * b + lz * n
+            origin = Vector(p + (1e-5 * delta if direction @ geometric >= 0.0 else -1e-5 * delta) * geometric)
+            ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(direction), distance=delta)
             if ok:
                 hits[k] = (Vector(location) - origin).length
         out["step"].append(1.0 - np.mean(hits < delta))
         out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
     return {f: np.array(v) for f, v in out.items()}
+
+
+def _geometric_normal(scene, depsgraph, eye, p, n) -> np.ndarray:
+    """The unit normal of the face under the receiver p (world), from the camera's ray through it,
+    on the side of the shading normal n; n itself where that ray finds no face there."""
+    from mathutils import Vector
+
+    view = p - eye
+    distance = float(np.linalg.norm(view))
+    ok, location, normal, *_ = scene.ray_cast(depsgraph, Vector(eye), Vector(view / distance))
+    if not ok or (Vector(location) - Vector(p)).length > 1e-4 * max(distance, 1.0):
+        return n
+    g = np.array(normal, dtype=np.float64)
+    g /= np.linalg.norm(g)
+    return g if g @ n >= 0.0 else -g
 
 
 def main() -> int:
