@@ -845,7 +845,15 @@ def perf_section(add, results):
         "preparation of the 1.7M-triangle bunny is about half page faults on this VM (fresh large "
         "numpy temporaries: `GLIBC_TUNABLES=glibc.malloc.mmap_max=0` cuts its 18–21 s to 9–12.5 s, the "
         "70k bunny's 0.25 s to 0.23 s): a setting of the process, not of the add-on (Blender's own "
-        "allocator is not glibc's), so not set.")
+        "allocator is not glibc's), so not set. A second depth bound on every prism (each receiver's "
+        "view depth in 255 slabs in the stencil buffer, one bit-plane pass each, and each prism drawn "
+        "with the stencil test against its box's farthest slab, or its nearest for exit faces, in "
+        "draws of one slab each through the GL library, as moderngl has no stencil state): it "
+        "rejects the 25–41 % of the fragments the depth test passes that lie behind the box "
+        "(curtains, bunny, Sibenik), but those are the kernel's cheapest, the near-distance "
+        "early-out: without levels the bunny's volumes 2.74 → 2.60 s, with them 1.07 → 1.40 s "
+        "(60 draws; 1.04 → 1.11 s with draws of at least 4,096 prisms), the curtains 1.24 → 1.25 s, "
+        "Sibenik 1280×720 3.48 → 3.81 s: not kept.")
     add("* Measured and not kept, with the cost model of *The limit* (Sibenik 1280×720 linear unless "
         "said): a test inside the shader that discards the receivers outside the box before the "
         "kernel (the same image, the same time); each box drawn as one screen rectangle at its "

@@ -7,8 +7,10 @@ Needs Cycles' per-corner Sibenik bakes at 256 samples, seeds 1 and 2, from
 ``bench/bake_targets.py`` (its Cycles cache). Picks ``--random`` face corners at random (seed 0)
 and the ``--worst`` corners where our point-mode bake differs most from Cycles, and traces each
 corner's receiver again with Blender's own BVH (``Scene.ray_cast``, an independent tracer), from
-the point we bake (the corner ``TOL.corner_inset``·δ inside its face) lifted 1e-5 δ along its
-normal, ``--rays`` stratified cosine-weighted directions, step falloff at δ:
+the point we bake (the corner ``TOL.corner_inset``·δ inside its face), ``--rays`` stratified
+cosine-weighted directions about its shading normal, each from 1e-5 δ off the surface along the
+face's geometric normal on the side the ray leaves to (as Cycles' rays start on the surface and
+never hit it again), step falloff at δ:
 
 * ``first hit``: 1 − the fraction of rays that hit anything within δ: the true accessibility at
   the point, what Cycles estimates (Cycles bakes a corner at a point nudged towards its
@@ -44,6 +46,18 @@ from mathutils import Vector  # noqa: E402
 
 MAX_CROSSINGS = 16      # surfaces counted per ray at most (a ray along a face could hit it forever)
 STEP_PAST = 1e-5        # units of δ: how far past a hit the ray goes on
+
+
+def corner_face_normals(mesh) -> np.ndarray:
+    """(l, 3) float64 the unit geometric normal of each corner's first loop triangle (a
+    ``ReceiverMesh``)."""
+    p = mesh.triangle_positions()
+    normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+    corners, first = np.unique(mesh.triangles.ravel(), return_index=True)
+    out = np.zeros((len(mesh.corner_vertex), 3))
+    out[corners] = normals[first // 3]
+    return out
 
 
 def main(argv=None) -> int:
@@ -91,6 +105,7 @@ def main(argv=None) -> int:
     parts = [vertex_receivers(m, "point", inset=TOL.corner_inset * delta) for m in meshes]
     points = np.concatenate([p.positions[p.sample_receiver] for p in parts])
     normals = np.concatenate([p.normals[p.sample_receiver] for p in parts])
+    geometric = np.concatenate([corner_face_normals(m)[p.sample_corner] for m, p in zip(meshes, parts)])
     rng = np.random.default_rng(0)
     random = rng.choice(len(ours), args.random, replace=False)
     worst = np.argsort(-np.abs(ours - cycles), kind="stable")[:args.worst]
@@ -105,11 +120,12 @@ def main(argv=None) -> int:
         t = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
         t /= np.linalg.norm(t)
         b = np.cross(n, t)
-        origin = points[c] + 1e-5 * delta * n
+        g = geometric[c] if geometric[c] @ n >= 0.0 else -geometric[c]
         hit_any = 0
         count = np.zeros(len(names))
         for lx, ly, lz in local:
             d = lx * t + ly * b + lz * n
+            origin = points[c] + (1e-5 * delta if d @ g >= 0.0 else -1e-5 * delta) * g
             travelled, o, hit_first = 0.0, origin, True
             for _ in range(MAX_CROSSINGS):
                 if travelled >= delta:

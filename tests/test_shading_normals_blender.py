@@ -1,8 +1,8 @@
-"""Bakes shade with the normals Cycles renders (blender/shading.py, core/shading_normals.py), checked
+"""The camera pass shades with the normals Cycles renders (blender/shading.py, core/shading_normals.py), checked
 against Cycles' own Normal pass: a floor and a wall that meet at a vertex but share no edge (a
 T-junction, as on the Sibenik cathedral), smooth-shaded with a sharp edge elsewhere, so that the
 mesh's normals are per corner and Cycles shades the floor near that vertex with the wall's normal
-where Blender's corner normals (what bakes read before) keep the floor's."""
+where Blender's corner normals (what it read before) keep the floor's."""
 import numpy as np
 import pytest
 
@@ -55,7 +55,7 @@ def angles(ours, cycles, covered):
     return np.degrees(np.arccos(cosine))[covered]
 
 
-def test_the_bake_shades_with_the_normals_cycles_renders(renderer, monkeypatch):
+def test_the_camera_pass_shades_with_the_normals_cycles_renders(renderer, monkeypatch):
     scene, mesh = build()
     assert mesh.normals_domain == "CORNER"
     cycles = cr.render(scene, distance=1.0, samples=4, seed=1, normals=True)
@@ -64,7 +64,7 @@ def test_the_bake_shades_with_the_normals_cycles_renders(renderer, monkeypatch):
     covered = ours.coverage & (cycles.alpha > 0.999)
     assert covered.sum() > SIZE * SIZE // 4
     now = angles(world_normals(ours, scene), cycles.normal, covered)
-    # Blender's corner normals, as the bakes read them before
+    # Blender's corner normals, as the pass read them before
     monkeypatch.setattr(extract, "shading_normals", lambda m, *a: _corner_normals(m))
     old = renderer.render(extract_soup(bpy.context.evaluated_depsgraph_get()), camera_params(scene), settings)
     before = angles(world_normals(old, scene), cycles.normal, covered)

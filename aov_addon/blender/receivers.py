@@ -13,7 +13,6 @@ from ..core.bake_targets import ReceiverMesh
 from ..core.errors import AOVError
 from ..core.transform import normal_matrix
 from .extract import object_settings
-from .shading import shading_normals
 
 __all__ = ["TargetError", "find_objects", "read_receiver", "topology_matches", "link_to_soup"]
 
@@ -47,19 +46,24 @@ def _matrix(obj_eval) -> np.ndarray:
 
 
 def mesh_arrays(mesh) -> dict:
-    """co (v, 3) float32, corner_vertex (l,) int32, corner_normals (l, 3) float32 (as Cycles shades
-    them: ``shading.shading_normals``), triangles (t, 3) int32 corners of the loop triangles, of any
-    mesh."""
+    """co (v, 3) float32, corner_vertex (l,) int32, corner_normals (l, 3) float32, triangles (t, 3)
+    int32 corners of the loop triangles, of any mesh. The normals are Blender's corner normals, not
+    the one per vertex Cycles shades with (``shading.shading_normals``, which the camera pass
+    reads): against Cycles' AO bake of every Sibenik vertex they measured closer (0.0604 against
+    0.0626; the floor's 1024² texture 0.0014 either way), though Cycles' normal bake follows that
+    rule there too (docs/accuracy.md)."""
     nv, nl, nt = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles)
     co = np.empty(nv * 3, dtype=np.float32)
     mesh.vertices.foreach_get("co", co)
     corner_vertex = np.empty(nl, dtype=np.int32)
     mesh.loops.foreach_get("vertex_index", corner_vertex)
-    normals = shading_normals(mesh)
+    normals = np.empty(nl * 3, dtype=np.float32)
+    if nl:
+        mesh.corner_normals.foreach_get("vector", normals)
     tri = np.empty(nt * 3, dtype=np.int32)
     mesh.loop_triangles.foreach_get("loops", tri)
     return {"co": co.reshape(nv, 3), "corner_vertex": corner_vertex,
-            "corner_normals": normals, "triangles": tri.reshape(nt, 3)}
+            "corner_normals": normals.reshape(nl, 3), "triangles": tri.reshape(nt, 3)}
 
 
 def read_uv(mesh, uv_name: str, object_name: str) -> np.ndarray:
