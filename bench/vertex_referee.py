@@ -63,7 +63,7 @@ def corner_face_normals(mesh) -> np.ndarray:
 def main(argv=None) -> int:
     import bake_targets as bt
     import scenes
-    from make_referee import directions
+    from make_referee import directions, ray_origin
 
     from aov_addon.blender.extract import extract_soup
     from aov_addon.blender.receivers import link_to_soup
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
         count = np.zeros(len(names))
         for lx, ly, lz in local:
             d = lx * t + ly * b + lz * n
-            origin = points[c] + (1e-5 * delta if d @ g >= 0.0 else -1e-5 * delta) * g
+            origin = ray_origin(points[c], d, g, delta)
             travelled, o, hit_first = 0.0, origin, True
             for _ in range(MAX_CROSSINGS):
                 if travelled >= delta:

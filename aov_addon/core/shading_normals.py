@@ -42,17 +42,19 @@ def corner_groups(corner_vert: np.ndarray, corner_edge: np.ndarray, face_start: 
     split edges are split."""
     corners = len(corner_vert)
     corner_vert = np.asarray(corner_vert, dtype=np.int64)
+    vertices = int(corner_vert.max(initial=-1)) + 1
+    corner_edge = np.asarray(corner_edge, dtype=np.int64)
     face_start = np.asarray(face_start, dtype=np.int64)
     face_size = np.asarray(face_size, dtype=np.int64)
     face = np.repeat(np.arange(len(face_size)), face_size)
     previous = face_start[face] + (np.arange(corners) - face_start[face] - 1) % face_size[face]
     # each corner touches its own edge and its predecessor's, both at its vertex: corners at the
     # same vertex of the same edge are joined unless that edge is split
-    edge = np.concatenate([corner_edge, corner_edge[previous]]).astype(np.int64)
+    edge = np.concatenate([corner_edge, corner_edge[previous]])
     corner = np.tile(np.arange(corners, dtype=np.int64), 2)
     kept = ~split[edge]
     edge, corner = edge[kept], corner[kept]
-    key = edge * (int(corner_vert.max()) + 1) + corner_vert[corner]   # (edge, vertex) as one number
+    key = edge * vertices + corner_vert[corner]   # (edge, vertex) as one number
     order = np.argsort(key, kind="stable")
     key, corner = key[order], corner[order]
     joined = key[1:] == key[:-1]
@@ -67,7 +69,7 @@ def corner_groups(corner_vert: np.ndarray, corner_edge: np.ndarray, face_start: 
         if np.array_equal(new, label):
             break
         label = new
-    touches = np.zeros(int(corner_vert.max(initial=-1)) + 1, dtype=bool)
+    touches = np.zeros(vertices, dtype=bool)
     touches[np.asarray(edge_verts)[split].ravel()] = True
     # a vertex on no split edge is not split, whatever its fans: one group, labelled past the corners
     return np.where(touches[corner_vert], label, corners + corner_vert)
@@ -80,8 +82,8 @@ def cycles_corner_normals(corner_normals: np.ndarray, corner_vert: np.ndarray, c
     corner_normals = np.asarray(corner_normals, dtype=np.float32).reshape(-1, 3)
     if len(corner_normals) == 0:
         return corner_normals.copy()
-    groups = corner_groups(np.asarray(corner_vert), np.asarray(corner_edge), np.asarray(face_start),
-                           np.asarray(face_size), np.asarray(split, dtype=bool), edge_verts)
+    groups = corner_groups(corner_vert, corner_edge, face_start, face_size, np.asarray(split, dtype=bool),
+                           edge_verts)
     flat = np.asarray(tri_corners, dtype=np.int64).ravel()
     written = np.full(len(corner_normals), -1, dtype=np.int64)
     np.maximum.at(written, flat, np.arange(len(flat)))   # each corner's last write

@@ -62,13 +62,19 @@ def bvh_accessibility(scene, depsgraph, result, world, ys, xs, delta: float, loc
         hits = np.full(len(local), np.inf)
         for k, (lx, ly, lz) in enumerate(local):
             direction = lx * t + ly * b + lz * n
-            origin = Vector(p + (1e-5 * delta if direction @ geometric >= 0.0 else -1e-5 * delta) * geometric)
+            origin = Vector(ray_origin(p, direction, geometric, delta))
             ok, location, *_ = scene.ray_cast(depsgraph, origin, Vector(direction), distance=delta)
             if ok:
                 hits[k] = (Vector(location) - origin).length
         out["step"].append(1.0 - np.mean(hits < delta))
         out["linear"].append(1.0 - np.mean(np.maximum(0.0, 1.0 - hits / delta)))
     return {f: np.array(v) for f, v in out.items()}
+
+
+def ray_origin(p: np.ndarray, direction: np.ndarray, geometric: np.ndarray, delta: float) -> np.ndarray:
+    """Where a ray from the surface point p leaving along ``direction`` starts: 1e-5 δ off the
+    surface along its unit geometric normal, on the side the ray leaves to."""
+    return p + (1e-5 * delta if direction @ geometric >= 0.0 else -1e-5 * delta) * geometric
 
 
 def _geometric_normal(scene, depsgraph, eye, p, n) -> np.ndarray:
