@@ -141,24 +141,29 @@ def split_floor():
     return cathedral, floor
 
 
-class _CyclesCache:
+class CyclesCache:
     """Cycles' Sibenik bakes, kept in ``cache_dir`` (one npz per bake, float32; not committed:
     ``out/`` is ignored) so that a rerun of our side reuses them. A bake is keyed by samples, seed,
-    δ, size, the vertex/corner/floor counts and Blender's version; its recorded seconds come back
+    δ, size, the vertex/corner/floor counts, the meshes' digest and Blender's version; its recorded seconds come back
     with it (``cached`` is set in the rows that reused one). Vertex bakes keep the per-corner
     values too (``corners_<n>_<seed>``: what Cycles baked at each face corner)."""
 
     def __init__(self, cache_dir, delta, size, objects):
         self.dir = Path(cache_dir) if cache_dir else None
+        import scenes
+
         counts = "-".join(f"{len(o.data.vertices)}.{len(o.data.loops)}" for o in objects)
-        self.key = f"d{delta:g}_s{size}_{counts}_b{bpy.app.version_string.split()[0]}"
+        # the meshes' digest too: an import that came out otherwise (tests/scenes.py) never reads
+        # another mesh's bakes corner for corner
+        self.key = (f"d{delta:g}_s{size}_{counts}_m{scenes._mesh_digest(objects)[:8]}"
+                    f"_b{bpy.app.version_string.split()[0]}")
         self.objects = objects
         self.used = False
         self.made = []          # when the reused bakes were made (UTC)
         if self.dir:
             self.dir.mkdir(parents=True, exist_ok=True)
 
-    def _path(self, kind, n, seed):
+    def path(self, kind, n, seed):
         return self.dir / f"cycles_sibenik_{kind}_{n}_{seed}_{self.key}.npz" if self.dir else None
 
     def _load(self, path):
@@ -170,7 +175,7 @@ class _CyclesCache:
         return np.load(path)
 
     def vertices(self, n, seed, bake):
-        path = self._path("vertex", n, seed)
+        path = self.path("vertex", n, seed)
         d = self._load(path)
         if d is not None:
             return d["values"].astype(np.float64), float(d["seconds"])
@@ -187,7 +192,7 @@ class _CyclesCache:
         return values, seconds
 
     def texture(self, n, seed, bake):
-        path = self._path("texture", n, seed)
+        path = self.path("texture", n, seed)
         d = self._load(path)
         if d is not None:
             return d["values"].astype(np.float64), d["covered"], float(d["seconds"])
@@ -214,7 +219,7 @@ def sibenik(ctx, samples: list[int], size: int, cache_dir=None, cycles_only: boo
     # samples is its noise, measured from the two seeds (RMSE(a − b)/√2); the pair at the highest
     # count is the reference for ours (its noise removed by error_stats)
     pairs_v, pairs_t = {}, {}
-    cache = _CyclesCache(cache_dir, delta, size, objects)
+    cache = CyclesCache(cache_dir, delta, size, objects)
     for n in samples:
         pairs_v[n] = [cache.vertices(n, seed, lambda n=n, seed=seed: cyc.bake_vertices(objects, n, seed, delta))
                       for seed in (1, 2)]

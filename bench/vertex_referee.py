@@ -1,6 +1,6 @@
 """Referee for the Sibenik vertex bake: where and why the AOV vertex bake and Cycles disagree.
 
-    .venv/bin/python bench/vertex_referee.py [--cache out/bake_targets_cache] [--rays 256]
+    .venv/bin/python bench/vertex_referee.py [--cache out/bake_targets_cache] [--size 1024] [--rays 256]
         [--random 400] [--worst 200] [--out bench/vertex_referee]
 
 Needs Cycles' per-corner Sibenik bakes at 256 samples, seeds 1 and 2, from
@@ -29,7 +29,6 @@ Writes ``--out``.json and .md.
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 import sys
 import time
@@ -46,18 +45,6 @@ from mathutils import Vector  # noqa: E402
 
 MAX_CROSSINGS = 16      # surfaces counted per ray at most (a ray along a face could hit it forever)
 STEP_PAST = 1e-5        # units of δ: how far past a hit the ray goes on
-
-
-def corner_face_normals(mesh) -> np.ndarray:
-    """(l, 3) float64 the unit geometric normal of each corner's first loop triangle (a
-    ``ReceiverMesh``)."""
-    p = mesh.triangle_positions()
-    normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
-    corners, first = np.unique(mesh.triangles.ravel(), return_index=True)
-    out = np.zeros((len(mesh.corner_vertex), 3))
-    out[corners] = normals[first // 3]
-    return out
 
 
 def main(argv=None) -> int:
@@ -77,6 +64,7 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cache", default=str(ROOT / "out" / "bake_targets_cache"))
+    parser.add_argument("--size", type=int, default=1024, help="the texture size of the cached bakes' key")
     parser.add_argument("--rays", type=int, default=256)
     parser.add_argument("--random", type=int, default=400)
     parser.add_argument("--worst", type=int, default=200)
@@ -96,16 +84,19 @@ def main(argv=None) -> int:
     results, stats = drive(vertex_bake_steps(GatherRenderer(create_context()), meshes, occ, settings, "point"))
     seconds = time.perf_counter() - t0
     ours = np.concatenate([r.corner for r in results]).astype(np.float64)
+    cache = bt.CyclesCache(args.cache, delta, args.size, [cathedral, floor])
     pairs = []
     for seed in (1, 2):
-        (path,) = glob.glob(str(Path(args.cache) / f"cycles_sibenik_vertex_256_{seed}_*.npz"))
+        path = cache.path("vertex", 256, seed)
+        if not path.exists():
+            raise SystemExit(f"{path} is missing: run bench/bake_targets.py --sibenik --cycles-only first")
         pairs.append(np.load(path)["corners"].astype(np.float64))
     cycles = 0.5 * (pairs[0] + pairs[1])
     # the point and normal each corner was baked at
     parts = [vertex_receivers(m, "point", inset=TOL.corner_inset * delta) for m in meshes]
     points = np.concatenate([p.positions[p.sample_receiver] for p in parts])
     normals = np.concatenate([p.normals[p.sample_receiver] for p in parts])
-    geometric = np.concatenate([corner_face_normals(m)[p.sample_corner] for m, p in zip(meshes, parts)])
+    geometric = np.concatenate([m.corner_face_normals()[p.sample_corner] for m, p in zip(meshes, parts)])
     rng = np.random.default_rng(0)
     random = rng.choice(len(ours), args.random, replace=False)
     worst = np.argsort(-np.abs(ours - cycles), kind="stable")[:args.worst]

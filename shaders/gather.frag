@@ -11,7 +11,9 @@
 // Layout (every table is a 2D texture AOV_GATHER_WIDTH wide, entry i at (i % width, i / width)):
 //   receiver_position  RGBA32F  xyz relative to the chunk origin, w = the receiver's cell
 //   receiver_normal    RGBA32F  xyz unit shading normal; w = 0: does not receive; 1: receives,
-//                               no object of its own given; 3 + its own object (−1: not here)
+//                               no object of its own given; ±(3 + its own object) (−1: not here),
+//                               negative where the shading normal points behind the receiver's
+//                               face (the side the twin rule tells its face's orientation by)
 //   cells              RG32I    (first ref, ref count) per cell
 //   refs               RG32I    (triangle index, end of its run): sorted per cell by (object,
 //                               surface, triangle); a run is the entries of one (object, surface),
@@ -25,8 +27,9 @@
 // State (two RGBA32F targets, same layout as the receivers):
 //   state0 = (accessibility so far, sum of the current object, current object, next entry k)
 //   state1 = (solid angle of the current run, its first entry, flags, contact)
-//   flags = phase + 4·blocked + 8·flip; phase 0: at a run's head, 1: summing the solid angle of a
-//   one-sided run (inside test), 2: summing occlusion, 3: done (state0.x is the result).
+//   flags = phase + 4·blocked + 8·flip + 16·(twin triangles it lies on, up to 2); phase 0: at a
+//   run's head, 1: summing the solid angle of a one-sided run (inside test), 2: summing occlusion,
+//   3: done (state0.x is the result).
 // AOV_UNION (compensation "union"): no per-object products; state0.x holds the rays the entries
 // block counted with repeats (B) until the walk ends, two RGBA32UI targets the OR of their ray masks
 // (mask0: words 0-3, mask1: 4-7), and the result is 1 − min(1, S·U/B) (aov_mask.glsl).
@@ -34,8 +37,10 @@
 // AOV_COMPENSATION_OBJECTS, AOV_UNION, AOV_INSIDE_TEST with AOV_INSIDE_OFFSET and AOV_INSIDE_THRESHOLD,
 // AOV_GATHER_EYE with AOV_EYE_COPLANAR_PER_DISTANCE (receivers from a camera's G-buffer)
 // (aov_addon/core/enclosure.py), AOV_CONTACT (units of δ: a receiver this close to another object's
-// face is in contact with it), AOV_LOD with AOV_LOD_EDGES and AOV_LOD_RADII (levels of detail: each
-// triangle stands for the directions that meet it within its shell, kernel.shell_occlusion).
+// face, a twin of its own or a face of its own crossing its tangent plane is in contact with it)
+// with AOV_CONTACT_PARALLEL (TOL.contact_parallel), AOV_LOD with AOV_LOD_EDGES and AOV_LOD_RADII
+// (levels of detail: each triangle stands for the directions that meet it within its shell,
+// kernel.shell_occlusion).
 #include "aov_kernel.glsl"
 #include "aov_inside.glsl"
 #ifdef AOV_UNION
@@ -84,21 +89,25 @@ bool aov_lod_two_sided(float w) {
 }
 #endif
 
-// How far the receiver (origin) is from lying on the triangle: the larger of its distance to the
-// plane and of how far its foot is outside the extent (0 inside). A receiver on another object's
-// face (a floor under a crate's coincident bottom) is fully occluded by that object, as Cycles'
-// rays that start on a face hit it.
-float aov_face_distance(vec3 a, vec3 b, vec3 c) {
+// Where the receiver (origin) lies against the triangle: (its distance to the plane, how far its
+// foot is outside the extent: negative inside), and the triangle's unit normal. A receiver on
+// another object's face (a floor under a crate's coincident bottom) is fully occluded by that
+// object, as Cycles' rays that start on a face hit it; so is a receiver inside a twin of its own
+// face (a face of its own object in its plane facing against its face: a wall modelled with both
+// sides in one mesh): strictly inside one of the twin's triangles, or on two of them at once (an
+// edge inside the twin). On one alone it is on the twin's border, beside it (a neighbour wound the
+// other way), and stays open.
+vec2 aov_face_offsets(vec3 a, vec3 b, vec3 c, out vec3 m) {
     vec3 cr = cross(b - a, c - a);
     float len = length(cr);
-    if (!(len > 0.0)) return 1e30;
-    vec3 m = cr / len;
+    m = len > 0.0 ? cr / len : vec3(0.0);
+    if (!(len > 0.0)) return vec2(1e30);
     float h = dot(m, a);
     vec3 f = m * h;
     float out_ab = -dot(m, cross(b - a, f - a)) / length(b - a);
     float out_bc = -dot(m, cross(c - b, f - b)) / length(c - b);
     float out_ca = -dot(m, cross(a - c, f - c)) / length(a - c);
-    return max(abs(h), max(0.0, max(out_ab, max(out_bc, out_ca))));
+    return vec2(abs(h), max(out_ab, max(out_bc, out_ca)));
 }
 
 void main() {
@@ -117,8 +126,9 @@ void main() {
     vec4 position = texelFetch(receiver_position, texel, 0);
     vec3 x = position.xyz;
     vec3 n = normal.xyz;
-    bool own_known = normal.w > 1.5;
-    float own = normal.w - 3.0;
+    bool own_known = abs(normal.w) > 1.5;
+    float own = abs(normal.w) - 3.0;
+    float face_side = normal.w < 0.0 ? -1.0 : 1.0;   // the receiver's face normal along n or against it
     // float32 positions relative to the chunk origin are good to a few ulps of that distance
     float coplanar = aov_coplanar_threshold(length(x), inv_delta);
 #ifdef AOV_GATHER_EYE
@@ -159,6 +169,7 @@ void main() {
     bool blocked = (flags & 4) != 0;
     bool flip = (flags & 8) != 0;
     bool contact = s1.w > 0.5;
+    int touches = (flags >> 4) & 3;   // twin triangles the receiver lies on, up to 2
     vec3 xi = x + AOV_INSIDE_OFFSET * n / inv_delta;
 
     for (int step = 0; step < AOV_GATHER_STEPS && phase != 3; ++step) {
@@ -248,10 +259,27 @@ void main() {
 #else
             bool exact = true;
 #endif
-            if (own_known && object != own && exact) {
-                float away = aov_face_distance(a, b, c);
-                blocked = blocked || away <= max(edge_on, AOV_COPLANAR);
-                contact = contact || away <= AOV_CONTACT;
+            float on = max(edge_on, AOV_COPLANAR);
+            vec3 cr = cross(b - a, c - a);
+            float near_plane = max(on, AOV_CONTACT), cr2 = dot(cr, cr), cra = dot(cr, a), crn = dot(cr, n);
+            // the face tests only for the few triangles whose plane passes this close, and of the
+            // receiver's own object only for those that face against it or cross its tangent plane
+            // (not its own flat surface around it): no sqrt
+            bool own_flat = object == own && face_side * crn > 0.0
+                            && crn * crn >= AOV_CONTACT_PARALLEL * AOV_CONTACT_PARALLEL * cr2;
+            if (own_known && exact && !own_flat && cra * cra <= near_plane * near_plane * cr2) {
+                vec3 m;
+                vec2 at = aov_face_offsets(a, b, c, m);
+                float away = max(at.x, max(0.0, at.y));
+                // a twin: a face of the receiver's own object facing against the receiver's face
+                bool twin = object == own && face_side * dot(m, n) < 0.0;
+                // a face of its own object that crosses its tangent plane (a wall on the floor at
+                // a T-junction of one mesh) puts a vertex receiver in contact too
+                bool crossing = abs(dot(m, n)) < AOV_CONTACT_PARALLEL;
+                bool on_twin = twin && away <= on;
+                touches = min(touches + (on_twin ? 1 : 0), 2);
+                blocked = blocked || (object != own && away <= on) || (on_twin && at.y < -on) || touches == 2;
+                contact = contact || ((object != own || twin || crossing) && away <= AOV_CONTACT);
             }
             // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes
             vec3 second = flip ? c : b, third = flip ? b : c;
@@ -286,7 +314,7 @@ void main() {
     }
     if (phase == 3) accessibility = clamp(accessibility, 0.0, 1.0);
     state0_out = vec4(accessibility, sum, object, float(k));
-    state1_out = vec4(omega, float(run_start), float(phase + (blocked ? 4 : 0) + (flip ? 8 : 0)),
+    state1_out = vec4(omega, float(run_start), float(phase + (blocked ? 4 : 0) + (flip ? 8 : 0) + 16 * touches),
                       contact ? 1.0 : 0.0);
 #ifdef AOV_UNION
     mask0_out = mask0;

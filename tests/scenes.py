@@ -67,16 +67,76 @@ def _reset():
     return bpy.context.scene
 
 
+IMPORT_TRIES = 5
+
+
+def _mesh_digest(objects) -> str:
+    """A digest of the objects' meshes (in import order): vertex positions, loop starts and corner
+    vertices."""
+    import hashlib
+
+    import numpy as np
+
+    h = hashlib.sha1()
+    for ob in objects:
+        me = ob.data
+        if me is None or not hasattr(me, "loops"):
+            continue
+        for collection, attr, count in ((me.vertices, "co", 3 * len(me.vertices)),
+                                        (me.polygons, "loop_start", len(me.polygons)),
+                                        (me.loops, "vertex_index", len(me.loops))):
+            values = np.empty(count, dtype=np.float32 if attr == "co" else np.int32)
+            collection.foreach_get(attr, values)
+            h.update(values.tobytes())
+    return h.hexdigest()
+
+
+def _remove(objects) -> None:
+    """Remove the objects with their meshes and the materials only they used."""
+    import bpy
+
+    for ob in objects:
+        mesh = ob.data
+        materials = [m for m in getattr(mesh, "materials", []) if m is not None]
+        bpy.data.objects.remove(ob)
+        if mesh is not None and mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+        for material in materials:
+            if material.users == 0:
+                bpy.data.materials.remove(material)
+
+
 def _import_obj(name: str):
-    """Import a Y-up OBJ with Z up in Blender; returns the new objects."""
+    """Import a Y-up OBJ with Z up in Blender; returns the new objects. Blender 4.5's OBJ importer
+    now and then (3 of 40 imports of Sibenik here) shifts a run of faces' corners by one triangle
+    (26,493 corners: one face lost, another doubled), so a scene compared with references made in
+    another process is imported until two imports agree, and that one is kept."""
     import bpy
 
     path = scene_path(name)
     if not path.is_file():
         raise FileNotFoundError(f"{path} is not there: the shared scenes are expected in {SCENES}")
-    before = set(bpy.data.objects)
-    bpy.ops.wm.obj_import(filepath=str(path), forward_axis="NEGATIVE_Z", up_axis="Y")
-    return [o for o in bpy.data.objects if o not in before]
+    imports = []
+    for _ in range(IMPORT_TRIES):
+        before = set(bpy.data.objects)
+        bpy.ops.wm.obj_import(filepath=str(path), forward_axis="NEGATIVE_Z", up_axis="Y")
+        new = [o for o in bpy.data.objects if o not in before]
+        digest = _mesh_digest(new)
+        agreed = next((objs for d, objs in imports if d == digest), None)
+        imports.append((digest, new))
+        if agreed is not None:
+            break
+    else:
+        raise RuntimeError(f"{path.name}: no two of {IMPORT_TRIES} imports agree")
+    names = [(ob.name, ob.data.name if ob.data is not None else None) for ob in imports[0][1]]
+    for _, objs in imports:
+        if objs is not agreed:
+            _remove(objs)
+    for ob, (name, data_name) in zip(agreed, names):   # the names the first import gave
+        ob.name = name
+        if data_name is not None:
+            ob.data.name = data_name
+    return agreed
 
 
 def _setup(scene, width, height, delta, camera, clip=(0.05, 500.0)):

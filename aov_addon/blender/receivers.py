@@ -49,8 +49,8 @@ def mesh_arrays(mesh) -> dict:
     """co (v, 3) float32, corner_vertex (l,) int32, corner_normals (l, 3) float32, triangles (t, 3)
     int32 corners of the loop triangles, of any mesh. The normals are Blender's corner normals, not
     the one per vertex Cycles shades with (``shading.shading_normals``, which the camera pass
-    reads): against Cycles' AO bake of every Sibenik vertex they measured closer (0.0604 against
-    0.0626; the floor's 1024² texture 0.0014 either way), though Cycles' normal bake follows that
+    reads): against Cycles' AO bake of every Sibenik vertex they measured closer (0.0297 against
+    0.0368; the floor's 1024² texture 0.0014 either way), though Cycles' normal bake follows that
     rule there too (docs/accuracy.md)."""
     nv, nl, nt = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles)
     co = np.empty(nv * 3, dtype=np.float32)

@@ -17,7 +17,8 @@ Vertex receivers (``vertex_receivers``):
   in one plane facing one way (``crease_corners`` False) the limit is the value at the vertex, and
   its corners with one normal share one receiver there; where that receiver is in contact with
   another object's face (GatherResult.contact: a crate's side corner on the floor, not welded to
-  it) its corners are baked again, inset.
+  it) or with a twin of its own (a face of its mesh back to back with its own, in one plane) its
+  corners are baked again, inset.
 * ``area``: the mean accessibility over the part of each face nearest the corner (the kite from
   the corner to its edges' midpoints and the face's centre, in every loop triangle of the face),
   sampled at ``area_samples`` points per kite (2: the centroids of its two halves; 6: a 3-point
@@ -97,6 +98,22 @@ class ReceiverMesh:
     def triangle_normals(self) -> np.ndarray:
         """(t, 3, 3) float64 corner shading normals of the loop triangles."""
         return self.corner_normals[self.triangles].astype(np.float64)
+
+    def face_normals(self) -> np.ndarray:
+        """(t, 3) float64 unit geometric normals of the loop triangles (their winding; 0 where
+        degenerate)."""
+        p = self.triangle_positions()
+        cr = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        length = np.linalg.norm(cr, axis=1, keepdims=True)
+        return np.where(length > 0, cr / np.maximum(length, 1e-300), 0.0)
+
+    def corner_face_normals(self) -> np.ndarray:
+        """(l, 3) float64 the face normal (``face_normals``) of each corner's first loop triangle;
+        a corner in none: its shading normal."""
+        out = self.corner_normals.astype(np.float64)
+        corners, first = np.unique(self.triangles.ravel(), return_index=True)
+        out[corners] = self.face_normals()[first // 3]
+        return out
 
 
 def _area_pattern(area_samples: int) -> np.ndarray:
@@ -182,7 +199,8 @@ def inset_corner_positions(mesh: ReceiverMesh, corners: np.ndarray, inset: float
 @dataclass
 class VertexReceivers:
     """positions (q, 3) float64, normals (q, 3) float64 receivers of one mesh, and how to turn
-    their accessibility into per-corner and per-vertex values (``assemble``)."""
+    their accessibility into per-corner and per-vertex values (``assemble``); faces (q, 3) float64
+    the geometric normal of the face each lies on (the gather's ``receiver_face``)."""
 
     positions: np.ndarray
     normals: np.ndarray
@@ -194,6 +212,7 @@ class VertexReceivers:
     vertex_count: int
     corner_vertex: np.ndarray
     inset_done: np.ndarray | None = None     # (l,) bool: point mode, the corner's sample is inset
+    faces: np.ndarray | None = None
 
     def assemble(self, accessibility: np.ndarray, corners=None, corner_values=None) -> tuple[np.ndarray, np.ndarray]:
         """(corner (l,) float32, point (v,) float32) weighted means; 1 where nothing fed in.
@@ -258,7 +277,7 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
         pos = corner_pos[first]
         nrm = mesh.corner_normals[first].astype(np.float64)
         return VertexReceivers(pos, nrm, np.arange(l), inverse, np.ones(l), l, v, mesh.corner_vertex,
-                               inset_done)
+                               inset_done, mesh.corner_face_normals()[first])
     pattern = _area_pattern(area_samples)          # (s, 3)
     s = len(pattern)
     tris = mesh.triangles                          # (t, 3) corners
@@ -282,7 +301,8 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
     nrm = np.where(ok[:, None], nrm / np.where(ok, length, 1.0)[:, None], face)
     corner = np.repeat(tris.reshape(-1), s)
     weight = np.repeat(area / (3 * s), 3 * s)
-    return VertexReceivers(pos, nrm, corner, np.arange(len(pos)), weight, l, v, mesh.corner_vertex)
+    return VertexReceivers(pos, nrm, corner, np.arange(len(pos)), weight, l, v, mesh.corner_vertex,
+                           faces=face)
 
 
 @dataclass
@@ -312,18 +332,20 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
     if parts:
         pos = np.concatenate([p.positions for p in parts])
         nrm = np.concatenate([p.normals for p in parts])
+        faces = np.concatenate([p.faces for p in parts])
         active = np.concatenate([np.full(len(p.positions), m.receives) for p, m in zip(parts, meshes)])
         own = np.concatenate([np.full(len(p.positions), m.object_index) for p, m in zip(parts, meshes)])
     else:
-        pos = nrm = np.zeros((0, 3))
+        pos = nrm = faces = np.zeros((0, 3))
         active = np.zeros(0, dtype=bool)
         own = np.zeros(0, dtype=np.int64)
     t1 = time.perf_counter()
     two = mode == "point"
     result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active,
-                                              receiver_object=own, bent=bent, **limits),
+                                              receiver_object=own, bent=bent, receiver_face=faces, **limits),
                                  0.0, 0.9 if two else 1.0, "vertices")
-    # point mode, pass 2: the corners of flat vertices in contact with another object's face, each
+    # point mode, pass 2: the corners of flat vertices in contact with another object's face (or a
+    # twin of their own), each
     # moved TOL.corner_inset·δ into its face (crease corners are inset already; elsewhere the
     # inset changes nothing)
     refine, starts, start = [], [], 0
@@ -339,8 +361,10 @@ def vertex_bake_steps(gather: GatherRenderer, meshes: list[ReceiverMesh], occlud
         nrm2 = np.concatenate([m.corner_normals[c].astype(np.float64) for m, c in zip(meshes, refine)])
         act2 = np.concatenate([np.full(len(c), m.receives) for m, c in zip(meshes, refine)])
         own2 = np.concatenate([np.full(len(c), m.object_index) for m, c in zip(meshes, refine)])
+        faces2 = np.concatenate([m.corner_face_normals()[c] for m, c in zip(meshes, refine)])
         refined = yield from rescaled(gather.steps(pos2, nrm2, occluders, settings, act2,
-                                                   receiver_object=own2, bent=bent, **limits),
+                                                   receiver_object=own2, bent=bent, receiver_face=faces2,
+                                                   **limits),
                                       0.9, 1.0, "contact corners")
     out, at = [], 0
     for i, (p, m) in enumerate(zip(parts, meshes)):
@@ -447,6 +471,7 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
     uv = np.concatenate([m.uv[m.triangles] for m in meshes]).astype(np.float64)   # (t, 3, 2)
     P = np.concatenate([m.triangle_positions() for m in meshes])
     N = np.concatenate([m.triangle_normals() for m in meshes])
+    F = np.concatenate([m.face_normals() for m in meshes])
     T = np.concatenate([m.triangle_tangents() for m in meshes]) if bent and bent_space == "tangent" else None
     receives = np.concatenate([np.full(len(m.triangles), bool(m.receives)) for m in meshes])
     owner = np.concatenate([np.full(len(m.triangles), m.object_index) for m in meshes])
@@ -479,8 +504,9 @@ def texture_bake_steps(gather: GatherRenderer, raster: UVRasterizer, meshes, occ
         receivers += len(pos)
         active = receives[tile_data.triangle[ys, xs]]
         own = owner[tile_data.triangle[ys, xs]]
-        result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active,
-                                                  receiver_object=own, bent=bent, **limits),
+        result = yield from rescaled(gather.steps(pos, nrm, occluders, settings, active, receiver_object=own,
+                                                  bent=bent, receiver_face=F[tile_data.triangle[ys, xs]],
+                                                  **limits),
                                      number / len(tiles), (number + 1) / len(tiles),
                                      f"texture: tile {number + 1}/{len(tiles)}")
         for key in ("chunks", "draws", "pairs"):

@@ -111,7 +111,8 @@ def _row_bands(walk: np.ndarray, work: np.ndarray, rows: int, steps_per_draw: in
 @dataclass
 class GatherResult:
     """accessibility : (r,) float32 in [0, 1] per receiver; contact : (r,) bool, the receiver is
-    within CONTACT·δ of another object's face (only with ``receiver_object``); unblocked : (r, 3)
+    within CONTACT·δ of another object's face or of a twin of its own (only with
+    ``receiver_object``); unblocked : (r, 3)
     float64 ``raymask.mean_unblocked`` of each receiver's union mask in world space (only with
     ``bent=True``; receivers that do not receive: their normal); stats."""
 
@@ -133,6 +134,15 @@ def _valid_receivers(positions, normals, active):
     return pos, nrm, ok
 
 
+def _face_behind(receiver_face, nrm: np.ndarray) -> np.ndarray:
+    """(r,) bool: the receiver's shading normal points behind the face it lies on (receiver_face
+    (r, 3), its geometric normal; None: never)."""
+    if receiver_face is None:
+        return np.zeros(len(nrm), dtype=bool)
+    face = np.asarray(receiver_face, dtype=np.float64).reshape(len(nrm), 3)
+    return np.einsum("ij,ij->i", face, nrm) < 0.0
+
+
 def _table(ctx, values: np.ndarray, components: int, dtype: str):
     """A GATHER_WIDTH-wide texture holding ``values`` (entries × components), zero padded."""
     values = np.asarray(values).reshape(-1, components)
@@ -147,13 +157,14 @@ def _table(ctx, values: np.ndarray, components: int, dtype: str):
 @dataclass
 class _Bake:
     """What every chunk of one gather reads: receivers (pos, nrm (r, 3) float64; own (r,) their
-    object, or None), the occluders, settings (δ as used), the program and its vertex array, the
-    draw limits, how many receivers are live, the stats it adds to, and the eye of a camera's
-    G-buffer receivers (or None)."""
+    object, or None; behind (r,) bool, ``_face_behind``), the occluders, settings (δ as used), the
+    program and its vertex array, the draw limits, how many receivers are live, the stats it adds
+    to, and the eye of a camera's G-buffer receivers (or None)."""
 
     pos: np.ndarray
     nrm: np.ndarray
     own: np.ndarray | None
+    behind: np.ndarray
     occluders: Occluders
     settings: BakeSettings
     inside_test: bool
@@ -191,6 +202,7 @@ class GatherRenderer(GLRenderer):
         defines["AOV_COPLANAR_PER_DISTANCE"] = float(TOL.gather_coplanar_per_distance)
         defines["AOV_GATHER_WIDTH"] = GATHER_WIDTH
         defines["AOV_CONTACT"] = float(CONTACT)
+        defines["AOV_CONTACT_PARALLEL"] = float(TOL.contact_parallel)
         defines["AOV_GATHER_STEPS"] = walk_steps_per_draw(settings)
         defines["AOV_COMPENSATION_OBJECTS"] = settings.compensation == "objects"
         defines["AOV_UNION"] = settings.compensation == "union"
@@ -221,22 +233,27 @@ class GatherRenderer(GLRenderer):
 
     def run(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
             inside_test: bool = True, progress=None, receiver_object=None, eye=None, bent: bool = False,
-            **limits) -> GatherResult:
+            receiver_face=None, **limits) -> GatherResult:
         """The whole gather (``steps``), blocking; ``progress(fraction, text)`` between steps."""
         return drive(self.steps(positions, normals, occluders, settings, active, inside_test,
-                                receiver_object=receiver_object, eye=eye, bent=bent, **limits), progress)
+                                receiver_object=receiver_object, eye=eye, bent=bent,
+                                receiver_face=receiver_face, **limits), progress)
 
     def steps(self, positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
               inside_test: bool = True, max_receivers: int = MAX_CHUNK_RECEIVERS,
               max_refs: int = MAX_CHUNK_REFS, max_work: int = MAX_DRAW_WORK,
               cell_factor: float = CELL_FACTOR, max_bytes: int = MAX_CHUNK_BYTES,
-              receiver_object=None, eye=None, bent: bool = False):
+              receiver_object=None, eye=None, bent: bool = False, receiver_face=None):
         """The gather as a generator: yields (fraction, text) after each draw, returns a
         ``GatherResult``. positions : (r, 3) float64 world; normals : (r, 3) unit shading normals;
         active : optional (r,) bool (False: accessibility 1, e.g. objects that do not receive);
         receiver_object : optional (r,) int, the occluders' object index each receiver belongs to
-        (−1: none): a receiver lying on a face of *another* object is fully occluded by it (None:
-        no such rule, e.g. for camera G-buffer receivers); eye : optional (3,) world position of
+        (−1: none): a receiver lying on a face of *another* object is fully occluded by it, and so
+        is one inside a twin of its face (faces of its own object in its plane facing against its
+        own: strictly inside one of their triangles, or on two at once) (None: no such rules, e.g.
+        for camera G-buffer receivers); receiver_face : optional (r, 3)
+        the geometric normal of the face each receiver lies on, which tells a twin (None: its
+        shading normal stands in); eye : optional (3,) world position of
         the camera whose G-buffer the receivers come from (float32 interpolated there: the camera
         pass's edge-on threshold at their distance from it applies); bent : the union rule's masks
         come back as ``GatherResult.unblocked`` (bent normals). The chunk limits go to
@@ -271,7 +288,8 @@ class GatherRenderer(GLRenderer):
         prog, vao = self._gather_program(settings, inside_test, eye is not None, occluders.shell is not None,
                                          occluders.scale is not None, occluders.step is not None,
                                          occluders.alpha is not None)
-        bake = _Bake(pos, nrm, own, occluders, settings, inside_test, prog, vao, max_work, len(live), stats,
+        bake = _Bake(pos, nrm, own, _face_behind(receiver_face, nrm), occluders, settings, inside_test, prog,
+                     vao, max_work, len(live), stats,
                      None if eye is None else np.asarray(eye, dtype=np.float64).reshape(3),
                      None if occluders.alpha is None else image_table(occluders.alpha.images))
         used = np.zeros(len(occluders), dtype=bool)
@@ -377,7 +395,7 @@ class GatherRenderer(GLRenderer):
             own = bake.own[rows_idx]
             at = np.searchsorted(objects, own)
             hit = (at < len(objects)) & (objects[np.minimum(at, len(objects) - 1)] == own)
-            rn[:, 3] = 3.0 + np.where(hit, at, -1)
+            rn[:, 3] = (3.0 + np.where(hit, at, -1)) * np.where(bake.behind[rows_idx], -1.0, 1.0)
         surf_key = np.stack([occ.object_index[sources], occ.surface[sources]], axis=1)
         _, local_surf = np.unique(surf_key, axis=0, return_inverse=True)
         tri[:, 1, 3] = local_obj.ravel()
@@ -459,21 +477,43 @@ def _unblocked(masks, normals: np.ndarray, ok: np.ndarray):
     return out
 
 
-def _face_distance(p: np.ndarray) -> np.ndarray:
-    """(k,) how far the origin is from lying on the triangle p (k, 3, 3) (units of δ): the larger of
-    its plane distance and of how far its foot is outside the extent (the GLSL aov_face_distance)."""
+def _face_offsets(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the origin lies against each triangle p (k, 3, 3) (units of δ): (k,) its plane
+    distance, (k,) how far its foot is outside the extent (negative inside), (k, 3) the unit
+    normals (the GLSL aov_face_offsets; degenerate triangles: inf, inf, 0)."""
     a, b, c = p[:, 0], p[:, 1], p[:, 2]
     cr = np.cross(b - a, c - a)
     length = np.linalg.norm(cr, axis=1)
     m = cr / np.maximum(length, 1e-300)[:, None]
     h = np.einsum("ij,ij->i", m, a)
     f = m * h[:, None]
-    out = np.abs(h)
+    out = np.full(len(p), -np.inf)
     for u, v in ((a, b), (b, c), (c, a)):
         edge = np.linalg.norm(v - u, axis=1)
         outside = -np.einsum("ij,ij->i", m, np.cross(v - u, f - u)) / np.maximum(edge, 1e-300)
         out = np.maximum(out, outside)
-    return np.where(length > 0, out, np.inf)
+    ok = length > 0
+    return np.where(ok, np.abs(h), np.inf), np.where(ok, out, np.inf), np.where(ok[:, None], m, 0.0)
+
+
+def _blocked_by_faces(p: np.ndarray, n: np.ndarray, other: np.ndarray, own: np.ndarray,
+                      behind: bool) -> tuple[np.ndarray, bool]:
+    """((k,) bool the triangles that block it, whether it is in contact) for a receiver at the
+    origin with shading normal n and the triangles p (k, 3, 3) (units of δ) of other objects (other
+    (k,) bool) and of its own (own (k,) bool): it lies on another object's face, or inside a twin of
+    its own (a face of its object facing against its face; behind: its normal points behind that
+    face): strictly inside one of its triangles or on two at once. Contact: within CONTACT of
+    either, or of a face of its own that crosses its tangent plane (``TOL.contact_parallel``)."""
+    h, outside, m = _face_offsets(p)
+    away = np.maximum(h, np.maximum(0.0, outside))
+    facing = m @ n
+    twin = own & (facing * (-1.0 if behind else 1.0) < 0.0)
+    crossing = own & (np.abs(facing) < TOL.contact_parallel)
+    on_twin = twin & (away <= TOL.coplanar)
+    blocked = (other & (away <= TOL.coplanar)) | (on_twin & (outside < -TOL.coplanar))
+    if on_twin.sum() >= 2:
+        blocked |= on_twin
+    return blocked, bool(((other | twin | crossing) & (away <= CONTACT)).any())
 
 
 def _shell_occlusion(q, n, two_sided, falloff: str, shell, shells: list) -> np.ndarray:
@@ -517,12 +557,14 @@ def _alpha_masks(q, n, rows, falloff: str, occluders: Occluders, images: tuple, 
 
 
 def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSettings, active=None,
-                 inside_test: bool = True, receiver_object=None, return_contact: bool = False):
+                 inside_test: bool = True, receiver_object=None, return_contact: bool = False,
+                 receiver_face=None):
     """(r,) float64 accessibility by the float64 kernel, brute force over every occluder: the
     reference of the GL gather (tiny inputs only). Same rules: per-object sums combined as
     1 − min(1, Σ) products (compensation 'objects') or one clamped sum ('none'); one-sided
     triangles of a closed surface occlude from behind for a receiver inside it; a receiver on a
-    face of another object than ``receiver_object`` (when given) is fully occluded by it;
+    face of another object than ``receiver_object`` (when given) is fully occluded by it, and so
+    is one inside a twin of its face (``receiver_face``: as ``GatherRenderer.steps``);
     'union' combines every occluder by ``raymask.union_occlusion``; a δ far beyond the scene runs
     as the GL gather runs it (``settings.for_extent``). ``return_contact``: also the (r,) bool contact flags of GatherResult."""
     pos, nrm, ok = _valid_receivers(positions, normals, active)
@@ -531,6 +573,7 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
         settings, occluders = replace(used, lod=False), occluders.without_levels()
     own = (None if receiver_object is None
            else np.asarray(receiver_object, dtype=np.int64).reshape(len(pos)))
+    behind = _face_behind(receiver_face, nrm)
     out = np.ones(len(pos))
     contact = np.zeros(len(pos), dtype=bool)
     tri = occluders.positions
@@ -570,9 +613,8 @@ def gather_numpy(positions, normals, occluders: Occluders, settings: BakeSetting
         else:
             # a level's triangle is an approximation, never a face a receiver lies on
             exact = np.ones(len(p), bool) if shells is None else occluders.shell[:, 0] == 0.0
-            away = np.where((occluders.object_index != own[i]) & exact, _face_distance(p), np.inf)
-            on = away <= TOL.coplanar
-            contact[i] = bool((away <= CONTACT).any())
+            mine = occluders.object_index == own[i]
+            on, contact[i] = _blocked_by_faces(p, n, exact & ~mine, exact & mine, bool(behind[i]))
         if settings.compensation == "union":
             live = occ > 0.0
             masks = np.zeros((len(p), raymask.WORDS), np.uint32)

@@ -72,6 +72,11 @@ class Tolerances:
     # sees the floor below it (Cycles: half the hemisphere blocked) instead of an edge-on plane
     # through it. Far above the edge-on threshold within a chunk tile (≤ 2.7e-5 δ), far below δ.
     corner_inset: float = 1e-3
+    # A face of the receiver's own object through a vertex receiver is in contact with it (its
+    # corners are baked again, inset: a wall standing on the floor at a T-junction of one mesh)
+    # unless it lies in the receiver's tangent plane: |cos| between their normals above this
+    # (2.6°): the vertex's own flat fan, whose plane the inset stays in.
+    contact_parallel: float = 0.999
     # Texture bakes of a flat quad against the camera pass over it, and the vertex bake against the
     # camera pass at a pixel with the same receiver: the two GL paths differ only in float32
     # rounding of camera-relative versus chunk-relative positions.
