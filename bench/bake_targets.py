@@ -155,7 +155,7 @@ class CyclesCache:
         counts = "-".join(f"{len(o.data.vertices)}.{len(o.data.loops)}" for o in objects)
         # the meshes' digest too: an import that came out otherwise (tests/scenes.py) never reads
         # another mesh's bakes corner for corner
-        self.key = (f"d{delta:g}_s{size}_{counts}_m{scenes._mesh_digest(objects)[:8]}"
+        self.key = (f"d{delta:g}_s{size}_{counts}_m{scenes.mesh_digest(objects)[:8]}"
                     f"_b{bpy.app.version_string.split()[0]}")
         self.objects = objects
         self.used = False

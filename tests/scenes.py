@@ -70,7 +70,7 @@ def _reset():
 IMPORT_TRIES = 5
 
 
-def _mesh_digest(objects) -> str:
+def mesh_digest(objects) -> str:
     """A digest of the objects' meshes (in import order): vertex positions, loop starts and corner
     vertices."""
     import hashlib
@@ -121,7 +121,7 @@ def _import_obj(name: str):
         before = set(bpy.data.objects)
         bpy.ops.wm.obj_import(filepath=str(path), forward_axis="NEGATIVE_Z", up_axis="Y")
         new = [o for o in bpy.data.objects if o not in before]
-        digest = _mesh_digest(new)
+        digest = mesh_digest(new)
         agreed = next((objs for d, objs in imports if d == digest), None)
         imports.append((digest, new))
         if agreed is not None:

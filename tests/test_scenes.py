@@ -2,7 +2,7 @@
 import numpy as np
 
 import needs
-from scenes import _import_obj, _mesh_digest, _reset, needs_scene
+from scenes import _import_obj, mesh_digest, _reset, needs_scene
 
 bpy = needs.module("bpy")
 
@@ -23,7 +23,7 @@ def test_obj_import_keeps_one_agreed_copy_under_the_first_names():
     assert [o.name for o in bpy.data.objects] == [obj.name] == ["stanford-bunny"]
     assert len(bpy.data.meshes) == 1 and obj.data.name == obj.name
     assert all(m.users > 0 for m in bpy.data.materials)
-    digest, corners = _mesh_digest([obj]), _corner_vertices(obj)
+    digest, corners = mesh_digest([obj]), _corner_vertices(obj)
     _reset()
     (again,) = _import_obj("bunny")
-    assert _mesh_digest([again]) == digest and np.array_equal(_corner_vertices(again), corners)
+    assert mesh_digest([again]) == digest and np.array_equal(_corner_vertices(again), corners)

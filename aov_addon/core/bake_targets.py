@@ -294,9 +294,7 @@ def vertex_receivers(mesh: ReceiverMesh, mode: str = "point", area_samples: int 
     pos = pos.reshape(-1, 3)
     nrm = nrm.reshape(-1, 3)
     length = np.linalg.norm(nrm, axis=1)
-    face = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
-    face /= np.maximum(np.linalg.norm(face, axis=1), 1e-300)[:, None]
-    face = np.repeat(face, 3 * s, axis=0)
+    face = np.repeat(mesh.face_normals(), 3 * s, axis=0)
     ok = length > 1e-12
     nrm = np.where(ok[:, None], nrm / np.where(ok, length, 1.0)[:, None], face)
     corner = np.repeat(tris.reshape(-1), s)
