@@ -27,7 +27,8 @@
 // State (two RGBA32F targets, same layout as the receivers):
 //   state0 = (accessibility so far, sum of the current object, current object, next entry k)
 //   state1 = (solid angle of the current run, its first entry, flags, contact)
-//   flags = phase + 4·blocked + 8·flip + 16·(twin triangles it lies on, up to 2); phase 0: at a
+//   flags = phase + 4·blocked + 8·flip + 16·(twin triangles it lies on, up to 2) + 64·(AOV_GATHER_EYE:
+//   triangles along its own face strictly around it, up to 2: its own and a copy); phase 0: at a
 //   run's head, 1: summing the solid angle of a one-sided run (inside test), 2: summing occlusion,
 //   3: done (state0.x is the result).
 // AOV_UNION (compensation "union"): no per-object products; state0.x holds the rays the entries
@@ -43,6 +44,7 @@
 // kernel.shell_occlusion).
 #include "aov_kernel.glsl"
 #include "aov_inside.glsl"
+#include "aov_faces.glsl"
 #ifdef AOV_UNION
 #include "aov_mask.glsl"
 uniform usampler2D mask0_in;
@@ -89,26 +91,20 @@ bool aov_lod_two_sided(float w) {
 }
 #endif
 
-// Where the receiver (origin) lies against the triangle: (its distance to the plane, how far its
-// foot is outside the extent: negative inside), and the triangle's unit normal. A receiver on
-// another object's face (a floor under a crate's coincident bottom) is fully occluded by that
-// object, as Cycles' rays that start on a face hit it; so is a receiver inside a twin of its own
-// face (a face of its own object in its plane facing against its face: a wall modelled with both
-// sides in one mesh): strictly inside one of the twin's triangles, or on two of them at once (an
-// edge inside the twin). On one alone it is on the twin's border, beside it (a neighbour wound the
-// other way), and stays open.
-vec2 aov_face_offsets(vec3 a, vec3 b, vec3 c, out vec3 m) {
-    vec3 cr = cross(b - a, c - a);
-    float len = length(cr);
-    m = len > 0.0 ? cr / len : vec3(0.0);
-    if (!(len > 0.0)) return vec2(1e30);
-    float h = dot(m, a);
-    vec3 f = m * h;
-    float out_ab = -dot(m, cross(b - a, f - a)) / length(b - a);
-    float out_bc = -dot(m, cross(c - b, f - b)) / length(c - b);
-    float out_ca = -dot(m, cross(a - c, f - c)) / length(a - c);
-    return vec2(abs(h), max(out_ab, max(out_bc, out_ca)));
+#ifdef AOV_GATHER_EYE
+// a camera's receiver (its object unknown): every face in its plane against its own is a twin;
+// inside a twin, or inside its own face and a copy of it, it keeps AOV_TWIN_OPEN of its
+// accessibility (kernel_program.TWIN_OPEN), as in the camera pass (prism.frag)
+const bool any_twin = true;
+float aov_blocked(bool blocked, float open) {
+    return blocked ? AOV_TWIN_OPEN * open : open;
 }
+#else
+const bool any_twin = false;
+float aov_blocked(bool blocked, float open) {
+    return blocked ? 0.0 : open;
+}
+#endif
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
@@ -170,6 +166,7 @@ void main() {
     bool flip = (flags & 8) != 0;
     bool contact = s1.w > 0.5;
     int touches = (flags >> 4) & 3;   // twin triangles the receiver lies on, up to 2
+    int copies = (flags >> 6) & 3;    // AOV_GATHER_EYE: faces along its own strictly around it, up to 2
     vec3 xi = x + AOV_INSIDE_OFFSET * n / inv_delta;
 
     for (int step = 0; step < AOV_GATHER_STEPS && phase != 3; ++step) {
@@ -178,9 +175,9 @@ void main() {
 #ifdef AOV_UNION
                 int united = 0;
                 for (int w = 0; w < 4; ++w) united += bitCount(mask0[w]) + bitCount(mask1[w]);
-                accessibility = blocked ? 0.0 : 1.0 - min(1.0, aov_union(sum, accessibility, float(united)));
+                accessibility = aov_blocked(blocked, 1.0 - min(1.0, aov_union(sum, accessibility, float(united))));
 #else
-                accessibility *= blocked ? 0.0 : 1.0 - min(1.0, sum);
+                accessibility *= aov_blocked(blocked, 1.0 - min(1.0, sum));
 #endif
                 phase = 3;
                 break;
@@ -195,7 +192,7 @@ void main() {
             float head_object = texelFetch(triangles, aov_at(AOV_TRIANGLE_TEXELS * head + 1), 0).w;
 #if defined(AOV_COMPENSATION_OBJECTS)
             if (head_object != object) {
-                accessibility *= blocked ? 0.0 : 1.0 - min(1.0, sum);
+                accessibility *= aov_blocked(blocked, 1.0 - min(1.0, sum));
                 sum = 0.0;
                 blocked = false;
             }
@@ -265,21 +262,29 @@ void main() {
             // the face tests only for the few triangles whose plane passes this close, and of the
             // receiver's own object only for those that face against it or cross its tangent plane
             // (not its own flat surface around it): no sqrt
-            bool own_flat = object == own && face_side * crn > 0.0
+            bool own_face = object == own || any_twin;
+            // (a camera's receiver counts the faces along its own too: a copy of its face)
+            bool own_flat = !any_twin && own_face && face_side * crn > 0.0
                             && crn * crn >= AOV_CONTACT_PARALLEL * AOV_CONTACT_PARALLEL * cr2;
-            if (own_known && exact && !own_flat && cra * cra <= near_plane * near_plane * cr2) {
+            if ((own_known || any_twin) && exact && !own_flat && cra * cra <= near_plane * near_plane * cr2) {
                 vec3 m;
                 vec2 at = aov_face_offsets(a, b, c, m);
                 float away = max(at.x, max(0.0, at.y));
                 // a twin: a face of the receiver's own object facing against the receiver's face
-                bool twin = object == own && face_side * dot(m, n) < 0.0;
+                bool twin = own_face && face_side * dot(m, n) < 0.0;
                 // a face of its own object that crosses its tangent plane (a wall on the floor at
                 // a T-junction of one mesh) puts a vertex receiver in contact too
                 bool crossing = abs(dot(m, n)) < AOV_CONTACT_PARALLEL;
-                bool on_twin = twin && away <= on;
+                // (a camera's receiver: a twin or copy coincident to its rounding, kernel_program.COINCIDENT)
+                bool coincident = !any_twin || at.x <= AOV_COINCIDENT * on;
+                bool on_twin = twin && away <= on && coincident;
                 touches = min(touches + (on_twin ? 1 : 0), 2);
-                blocked = blocked || (object != own && away <= on) || (on_twin && at.y < -on) || touches == 2;
-                contact = contact || ((object != own || twin || crossing) && away <= AOV_CONTACT);
+                // a camera's receiver strictly inside its own face and a copy of it
+                bool along = any_twin && !twin && coincident && at.y < -on;
+                copies = min(copies + (along ? 1 : 0), 2);
+                blocked = blocked || (!own_face && away <= on) || (on_twin && at.y < -on) || touches == 2
+                          || copies == 2;
+                contact = contact || ((!own_face || twin || crossing) && away <= AOV_CONTACT);
             }
             // one call with the corners swapped by select: a ?: of two calls runs both on SIMD lanes
             vec3 second = flip ? c : b, third = flip ? b : c;
@@ -314,7 +319,7 @@ void main() {
     }
     if (phase == 3) accessibility = clamp(accessibility, 0.0, 1.0);
     state0_out = vec4(accessibility, sum, object, float(k));
-    state1_out = vec4(omega, float(run_start), float(phase + (blocked ? 4 : 0) + (flip ? 8 : 0) + 16 * touches),
+    state1_out = vec4(omega, float(run_start), float(phase + (blocked ? 4 : 0) + (flip ? 8 : 0) + 16 * touches + 64 * copies),
                       contact ? 1.0 : 0.0);
 #ifdef AOV_UNION
     mask0_out = mask0;

@@ -11,7 +11,9 @@ in vec3 v_normal;
 flat in vec3 v_face_normal;
 flat in float v_receives;
 layout(location = 0) out vec4 out_position;  // xyz, w = receives
-layout(location = 1) out vec4 out_normal;    // xyz, w = 1 where geometry covers the pixel
+// xyz; w = 1 where geometry covers the pixel, 2 where it does and the normal points behind the
+// face it lies on (the side the twin rule tells the face's orientation by, prism.frag)
+layout(location = 1) out vec4 out_normal;
 void main() {
 #ifdef AOV_ALPHA
     if (v_alpha >= 0.0) {
@@ -24,5 +26,5 @@ void main() {
     // as Cycles does, a surface seen from behind is shaded with its normals flipped
     if (!gl_FrontFacing) n = -n;
     out_position = vec4(v_position, v_receives);
-    out_normal = vec4(n, 1.0);
+    out_normal = vec4(n, dot(v_face_normal, n) < 0.0 ? 2.0 : 1.0);
 }

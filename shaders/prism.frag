@@ -1,8 +1,13 @@
 #version 410 core
 // Adds one triangle's (AOV_QUAD: one quad's) occlusion to the receiver under this pixel (additive
 // blending). AOV_UNION (GL 4.2 image atomics): also ORs the rays it blocks into the receiver's ray
-// mask (aov_mask.glsl) and adds their count; resolve.frag combines the sums and the mask.
+// mask (aov_mask.glsl) and adds their count; resolve.frag combines the sums and the mask. Either
+// way its third and fourth channels add how it covers the receiver as a face in its plane
+// (aov_faces.glsl): as a twin (facing against the receiver's own face: a wall modelled with both
+// sides), and as the receiver's own face or a copy of it; inside a twin or a copy the resolve
+// leaves the receiver AOV_TWIN_OPEN of its accessibility.
 #include "aov_kernel.glsl"
+#include "aov_faces.glsl"
 #ifdef AOV_UNION
 // the depth test before the shader: a rejected fragment must not write the mask
 layout(early_fragment_tests) in;
@@ -71,7 +76,24 @@ void main() {
 #endif
     vec3 face = cross(f_b - f_a, f_c - f_a);
 #endif
-    if (occlusion <= 0.0) discard;
+    // the G-buffer's normal.w: 2 where the shading normal points behind the receiver's face
+    float face_side = normal.w > 1.5 ? -1.0 : 1.0;
+    float on = max(coplanar, AOV_COPLANAR);
+#ifdef AOV_QUAD
+    // the quad's triangles (a, b, c) and (a, c, d) (quads.QuadPairs)
+    vec2 cover = aov_plane_cover(pa, pb, pc, normal.xyz, face_side, on)
+                 + aov_plane_cover(pa, pc, pd, normal.xyz, face_side, on);
+#else
+    vec2 cover = aov_plane_cover(pa, pb, pc, normal.xyz, face_side, on);
+#endif
+#ifdef AOV_LOD
+    if (f_shell.x > 0.0) cover = vec2(0.0);   // a level's triangle is never a face a receiver lies on
+#endif
+    if (occlusion <= 0.0) {
+        if (!(cover.x + cover.y > 0.0)) discard;
+        out_occlusion = vec4(0.0, 0.0, cover);
+        return;
+    }
 #ifdef AOV_UNION
     uvec4 lo, hi;
 #ifdef AOV_LOD
@@ -101,11 +123,11 @@ void main() {
 #if defined(AOV_ALPHA) && !defined(AOV_QUAD)
     occlusion = aov_alpha_scale(occlusion, count);   // the share of its rays its alpha blocks
 #endif
-    out_occlusion = vec4(occlusion, float(count), 0.0, 0.0);
+    out_occlusion = vec4(occlusion, float(count), cover);
 #else
     // front (the receiver on the side the triangle's normal points to) and back contributions
     // go to separate channels: the compensation decides how the two sides combine
     bool front = dot(face, f_a - x) < 0.0;
-    out_occlusion = front ? vec4(occlusion, 0.0, 0.0, 0.0) : vec4(0.0, occlusion, 0.0, 0.0);
+    out_occlusion = front ? vec4(occlusion, 0.0, cover) : vec4(0.0, occlusion, cover);
 #endif
 }

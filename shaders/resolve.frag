@@ -6,6 +6,9 @@
 // over an accessibility buffer cleared to 1 then combines the groups as independent occluders.
 // AOV_UNION (compensation "union", one group): r is the analytic sum S, g the rays the occluders
 // block counted with repeats B, and the ray mask's popcount U; s = S·U/B (aov_mask.glsl).
+// b, a: how twins and faces along the receiver's own cover it (prism.frag); inside a twin (b ≥ 1)
+// or inside its own face and a copy (a ≥ 2) its factor is AOV_TWIN_OPEN of 1 − min(1, s)
+// (kernel_program.TWIN_OPEN).
 #ifdef AOV_UNION
 #include "aov_mask.glsl"
 uniform usampler2DArray union_masks;
@@ -15,7 +18,7 @@ uniform sampler2D occlusion_sum;
 layout(location = 0) out vec4 out_factor;
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    vec2 sides = texelFetch(occlusion_sum, texel, 0).rg;
+    vec4 sides = texelFetch(occlusion_sum, texel, 0);
 #if defined(AOV_UNION)
     int united = 0;
     for (int w = 0; w < AOV_MASK_WORDS; ++w)
@@ -26,5 +29,6 @@ void main() {
 #else
     float s = sides.r + sides.g;
 #endif
-    out_factor = vec4(clamp(1.0 - s, 0.0, 1.0));
+    float open = clamp(1.0 - s, 0.0, 1.0);
+    out_factor = vec4(sides.b >= 1.0 || sides.a >= 2.0 ? AOV_TWIN_OPEN * open : open);
 }

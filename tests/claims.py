@@ -190,36 +190,43 @@ CLAIMS.update(_table_rows("cycles.camera", "tests/test_cycles_camera.py::test_ma
     "room.step": ("| room | step | 0.0048 | 0.0045 | 0.011 | 0.532 | -0.0000 |", 0.0056, 0.0048, 0.0000),
     "layers.linear": ("| layers | linear | 0.0019 | 0.0011 | 0.013 | 0.289 | -0.0000 |", 0.0022, 0.0019, 0.0000),
     "layers.step": ("| layers | step | 0.0020 | 0.0012 | 0.012 | 0.304 | +0.0000 |", 0.0023, 0.0020, 0.0000),
-    "sibenik.linear": ("| sibenik | linear | 0.0295 | 0.0042 | 0.018 | 0.995 | +0.0017 |", 0.0340, 0.0295, 0.0017),
-    "sibenik.step": ("| sibenik | step | 0.0293 | 0.0039 | 0.014 | 0.955 | +0.0015 |", 0.0337, 0.0293, 0.0015),
+    "sibenik.linear": ("| sibenik | linear | 0.0074 | 0.0056 | 0.017 | 0.503 | +0.0000 |", 0.0085, 0.0074, 0.0000),
+    "sibenik.step": ("| sibenik | step | 0.0069 | 0.0054 | 0.013 | 0.521 | -0.0001 |", 0.0080, 0.0069, 0.0001),
 }, 0.001, ZERO_BIAS))
 for _key, _trusted in {"boxes.linear": (0.0012, 0.0010), "boxes.step": (0.0014, 0.0012),
                        "room.linear": (0.0053, 0.0046), "room.step": (0.0052, 0.0045),
                        "layers.linear": (0.0013, 0.0011), "layers.step": (0.0014, 0.0012),
-                       "sibenik.linear": (0.0048, 0.0042), "sibenik.step": (0.0045, 0.0039)}.items():
+                       "sibenik.linear": (0.0064, 0.0056), "sibenik.step": (0.0062, 0.0054)}.items():
     CLAIMS[f"cycles.camera.{_key}.trusted"] = Claim(CLAIMS[f"cycles.camera.{_key}.rmse"].readme, *_trusted,
                                                     "tests/test_cycles_camera.py::test_matches_cycles")
-CLAIMS["cycles.camera.sibenik.linear.bias"] = Claim(CLAIMS["cycles.camera.sibenik.linear.rmse"].readme, 0.0027,
-                                                    0.0017, "tests/test_cycles_camera.py::test_matches_cycles")
-CLAIMS["cycles.camera.sibenik.step.bias"] = Claim(CLAIMS["cycles.camera.sibenik.step.rmse"].readme, 0.0025,
-                                                  0.0015, "tests/test_cycles_camera.py::test_matches_cycles")
 
 REFEREE_TEST = "tests/test_cycles_camera.py::test_the_referee_backs_the_pixels_it_drops"
 NOTHING_DROPPED = ("at most one pixel dropped, where we match the referee to rounding: the limit catches a "
                    "referee that starts dropping pixels where we disagree with it")
 FROZEN = "computed from the committed referee arrays alone: the same number every run"
-for _key, (_row, _dropped, _control, _control_aov) in {
-    "boxes.linear": ("| boxes | linear | 0 | 0.0000 | 0.0000 | 0.0030 | 0.0011 |", (0.005, 0.0, NOTHING_DROPPED), 0.0034, 0.0014),
-    "boxes.step": ("| boxes | step | 0 | 0.0000 | 0.0000 | 0.0039 | 0.0023 |", (0.005, 0.0, NOTHING_DROPPED), 0.0044, 0.0028),
-    "room.linear": ("| room | linear | 3 | 0.0039 | 0.249 | 0.0028 | 0.0020 |", (0.006, 0.0039, ""), 0.0032, 0.0025),
-    "room.step": ("| room | step | 3 | 0.0009 | 0.224 | 0.0050 | 0.0038 |", (0.0015, 0.0009, ""), 0.0056, 0.0046),
-    "layers.linear": ("| layers | linear | 1 | 0.0000 | 0.289 | 0.0026 | 0.0007 |", (0.005, 0.0, NOTHING_DROPPED), 0.0030, 0.0010),
-    "layers.step": ("| layers | step | 1 | 0.0000 | 0.304 | 0.0035 | 0.0017 |", (0.005, 0.0, NOTHING_DROPPED), 0.0040, 0.0021),
-    "sibenik.linear": ("| sibenik | linear | 188 | 0.054 | 0.513 | 0.0073 | 0.0019 |", (0.062, 0.0544, ""), 0.0084, 0.0024),
-    "sibenik.step": ("| sibenik | step | 191 | 0.054 | 0.507 | 0.0077 | 0.0018 |", (0.062, 0.0539, ""), 0.0089, 0.0023),
+NOTHING_HALVED = ("no dropped pixel lies on a coincident face: the limit catches the twin rule halving a pixel "
+                  "where Cycles is dark for another reason")
+for _key, (_row, _dropped, _halved, _control, _control_aov) in {
+    "boxes.linear": ("| boxes | linear | 0 | 0.0000 | 0.0000 | 0 | 0.0000 | 0.0030 | 0.0011 |", (0.005, 0.0, NOTHING_DROPPED),
+                     (0.005, 0.0, NOTHING_HALVED), 0.0034, 0.0014),
+    "boxes.step": ("| boxes | step | 0 | 0.0000 | 0.0000 | 0 | 0.0000 | 0.0039 | 0.0023 |", (0.005, 0.0, NOTHING_DROPPED),
+                   (0.005, 0.0, NOTHING_HALVED), 0.0044, 0.0028),
+    "room.linear": ("| room | linear | 3 | 0.0039 | 0.249 | 0 | 0.0000 | 0.0028 | 0.0020 |", (0.006, 0.0039, ""),
+                    (0.005, 0.0, NOTHING_HALVED), 0.0032, 0.0025),
+    "room.step": ("| room | step | 3 | 0.0009 | 0.224 | 0 | 0.0000 | 0.0050 | 0.0038 |", (0.0015, 0.0009, ""),
+                  (0.005, 0.0, NOTHING_HALVED), 0.0056, 0.0046),
+    "layers.linear": ("| layers | linear | 1 | 0.0000 | 0.289 | 0 | 0.0000 | 0.0026 | 0.0007 |", (0.005, 0.0, NOTHING_DROPPED),
+                      (0.005, 0.0, NOTHING_HALVED), 0.0030, 0.0010),
+    "layers.step": ("| layers | step | 1 | 0.0000 | 0.304 | 0 | 0.0000 | 0.0035 | 0.0017 |", (0.005, 0.0, NOTHING_DROPPED),
+                    (0.005, 0.0, NOTHING_HALVED), 0.0040, 0.0021),
+    "sibenik.linear": ("| sibenik | linear | 188 | 0.054 | 0.513 | 184 | 0.081 | 0.0073 | 0.0019 |", (0.062, 0.0544, ""),
+                       (0.093, 0.0811, ""), 0.0084, 0.0024),
+    "sibenik.step": ("| sibenik | step | 191 | 0.054 | 0.507 | 184 | 0.073 | 0.0077 | 0.0018 |", (0.062, 0.0539, ""),
+                     (0.084, 0.0732, ""), 0.0089, 0.0023),
 }.items():
-    _measured = [float(v) for v in _row.strip("| ").split(" | ")[5:]]
+    _measured = [float(v) for v in _row.strip("| ").split(" | ")[7:]]
     CLAIMS[f"cycles.camera.{_key}.dropped"] = Claim(_row, _dropped[0], _dropped[1], REFEREE_TEST, _dropped[2])
+    CLAIMS[f"cycles.camera.{_key}.halved"] = Claim(_row, _halved[0], _halved[1], REFEREE_TEST, _halved[2])
     CLAIMS[f"cycles.camera.{_key}.control"] = Claim(_row, _control, _measured[0], REFEREE_TEST, FROZEN)
     CLAIMS[f"cycles.camera.{_key}.control_aov"] = Claim(_row, _control_aov, _measured[1], REFEREE_TEST)
 

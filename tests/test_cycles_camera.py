@@ -119,25 +119,53 @@ def rms(values) -> float:
     return float(np.sqrt(np.mean(np.square(values, dtype=np.float64)))) if len(values) else 0.0
 
 
+def twin_flags(soup, cam, result, ys, xs, delta) -> np.ndarray:
+    """(k,) bool: the float64 twin of the camera pass's twin rule (``gather.camera_twin``) at the
+    pixels (ys, xs) of its result."""
+    from aov_addon.core import kernel
+    from aov_addon.core.gather import camera_twin
+    from aov_addon.core.tolerance import TOL
+    from aov_addon.core.view import to_camera_space
+    view = to_camera_space(soup, cam)
+    tris = view.positions[view.casts].astype(np.float64)
+    out = np.zeros(len(ys), dtype=bool)
+    for i, (y, x) in enumerate(zip(ys, xs)):
+        rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
+        on = max(float(kernel.coplanar_threshold(np.linalg.norm(rx), delta)), TOL.coplanar)
+        out[i] = camera_twin((tris - rx) / delta, rn, bool(result.face_behind[y, x]), on)
+    return out
+
+
 @pytest.mark.parametrize("falloff", ["linear", "step"])
 @pytest.mark.parametrize("name", ["boxes", "room", "layers", pytest.param("sibenik", marks=needs_scene("sibenik"))])
 def test_the_referee_backs_the_pixels_it_drops(renderer, scene_cache, name, falloff):
-    """The trusted RMSE leaves out the pixels where Blender's BVH referee overrules Cycles; the
-    referee is only asked where AOV and Cycles disagree, so AOV must agree with it there (it does not
-    just drop what AOV gets wrong), and at random covered pixels, chosen without AOV, the referee
-    agrees with Cycles (it is a faithful tracer) and so does AOV."""
+    """The trusted RMSE leaves out the pixels where Blender's BVH referee overrules Cycles (its AO
+    rays hitting a coincident face at t ≈ 0, in about half of the samples). There the camera pass
+    takes Cycles' expected value, TWIN_OPEN of the open one, wherever its twin rule finds a
+    coincident face: there AOV must be nearer Cycles than the referee is; and everywhere AOV's open
+    value (÷ TWIN_OPEN where the rule's float64 twin says it applies) must agree with the referee
+    (the kernel's value is backed, the rule only halves). At random covered pixels, chosen without
+    AOV, the referee agrees with Cycles (it is a faithful tracer) and so does AOV."""
+    from aov_addon.core.kernel_program import TWIN_OPEN
     if name not in scene_cache:
         scene_cache[name] = load(name)
     soup, cam, delta = scene_cache[name]
     ref = referee(name)
-    aov = renderer.render(soup, cam, BakeSettings(delta, falloff)).accessibility.astype(np.float64)
+    result = renderer.render(soup, cam, BakeSettings(delta, falloff))
+    aov = result.accessibility.astype(np.float64)
     bvh, cycles = ref[falloff], ref[f"cycles_{falloff}"]
     dropped = np.abs(bvh - cycles) > float(ref["threshold"])
-    at = aov[ref["y"][dropped], ref["x"][dropped]]
-    print(f"{name} {falloff}: {dropped.sum()} dropped, AOV vs BVH {rms(at - bvh[dropped]):.4f}, "
-          f"Cycles vs BVH {rms(cycles[dropped] - bvh[dropped]):.4f}")
-    assert rms(at - bvh[dropped]) <= LIMITS[f"{name}.{falloff}.dropped"]
-    assert rms(at - bvh[dropped]) <= 0.25 * rms(cycles[dropped] - bvh[dropped]) or not dropped.any()
+    ys, xs = ref["y"][dropped], ref["x"][dropped]
+    at = aov[ys, xs]
+    halved = twin_flags(soup, cam, result, ys, xs, delta)
+    opened = np.where(halved, at / TWIN_OPEN, at)
+    near = (at - cycles[dropped])[halved]
+    print(f"{name} {falloff}: {dropped.sum()} dropped, AOV open vs BVH {rms(opened - bvh[dropped]):.4f}, "
+          f"Cycles vs BVH {rms(cycles[dropped] - bvh[dropped]):.4f}; {halved.sum()} halved: AOV vs Cycles "
+          f"{rms(near):.4f}, BVH vs Cycles {rms((bvh - cycles)[dropped][halved]):.4f}")
+    assert rms(opened - bvh[dropped]) <= LIMITS[f"{name}.{falloff}.dropped"]
+    assert rms(near) <= LIMITS[f"{name}.{falloff}.halved"]
+    assert rms(near) <= 0.25 * rms((bvh - cycles)[dropped][halved]) or not halved.any()
     control = ref[f"control_{falloff}"]
     at = aov[ref["control_y"], ref["control_x"]]
     print(f"{name} {falloff} control: BVH vs Cycles {rms(control - ref[f'control_cycles_{falloff}']):.4f}, "

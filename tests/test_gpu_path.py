@@ -186,6 +186,23 @@ def test_without_moderngl_auto_runs_on_the_gpu_module(tmp_path):
     assert proc.stderr.strip().splitlines()[-1].startswith("aov: error: the moderngl path needs moderngl")
 
 
+@pytest.mark.parametrize("compensation", ["union", "objects", "none"])
+def test_twin_rule_on_the_gpu_module(compensation):
+    """The camera pass through gpu_gl halves the pixels on coincident faces as moderngl does: the
+    sums' third and fourth channels blend on the gpu module too (tests/test_camera_twins.py)."""
+    got = _python(f"""
+        import sys; sys.path.insert(0, "tests")
+        import bpy, gpu
+        gpu.init()
+        from aov_addon.blender.gpu_gl import GpuContext
+        from aov_addon.core.camera_pass import CameraPassRenderer
+        from test_camera_twins import halving
+        print(*halving(CameraPassRenderer(GpuContext()), {compensation!r}))
+    """)
+    pixels, worst = got.split()
+    assert int(pixels) > 60 and float(worst) <= 1e-3, got
+
+
 @pytest.mark.parametrize("compensation", ["objects", "none"])
 def test_per_object_and_sum_camera_bakes_equal_the_moderngl_path(tmp_path, compensation):
     """The Per object and Sum rules' camera pass on the gpu module (its prisms under depth clamp,

@@ -12,7 +12,7 @@ import claims
 from aov_addon.core import camera as camera_model
 from aov_addon.core import kernel, raymask, shader_source
 from aov_addon.core.gather import GatherRenderer, Occluders, gather_numpy
-from aov_addon.core.kernel_program import edge_table_texture, kernel_defines
+from aov_addon.core.kernel_program import TWIN_OPEN, edge_table_texture, kernel_defines
 from aov_addon.core.pass_options import PassOptions
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.soup import CameraParams, TriangleSoup
@@ -449,7 +449,7 @@ def test_tessellated_plane_is_one_quad(renderer):
 def test_coincident_copies_occlude_as_one(renderer, falloff):
     """Every box twice (the same triangles again, as other objects): the floor, which the boxes
     alone occlude (its own plane is edge-on), gets the same image as with one of each, wherever the
-    occluders' rays show it. (Where only some occluders overlap, S·U/B spreads their overlap over
+    occluders' rays show it; the boxes' own pixels half of it (they lie on a face and its copy). (Where only some occluders overlap, S·U/B spreads their overlap over
     all of them: a copy of the boxes without the floor's moves pixels on the boxes by up to 0.016;
     docs/design.md.)"""
     soup = boxes_soup()
@@ -469,8 +469,16 @@ def test_coincident_copies_occlude_as_one(renderer, falloff):
     shaded = floor & (once.accessibility < 0.95)
     assert shaded.sum() > 60 and diff[shaded].max() <= 1e-4
     assert diff[floor].max() <= claims.limit("union.copies.floor")
+    # as receivers, the boxes' pixels lie on their face and its copy: the camera pass halves them
+    # (kernel_program.TWIN_OPEN, Cycles' expected value there), all but a silhouette pixel off
+    # every face (tests/test_camera_twins.py)
+    from test_camera_twins import twin_pixels
     on_boxes = once.coverage & ~floor
-    assert on_boxes.sum() > 100 and diff[on_boxes].max() <= claims.limit("union.copies.boxes")
+    halved = on_boxes & twin_pixels(twice, doubled, cam, settings.delta)
+    opened = np.abs(twice.accessibility / TWIN_OPEN - once.accessibility)
+    assert on_boxes.sum() > 100 and halved.sum() >= on_boxes.sum() - 2
+    print(f"boxes: {halved.sum()} of {on_boxes.sum()} halved, open value off by {opened[halved].max():.4f}")
+    assert opened[halved].max() <= claims.limit("union.copies.boxes")
     assert (np.abs(summed.accessibility - once.accessibility)[floor] > 0.05).sum() > 20  # the sum counts them twice
 
 

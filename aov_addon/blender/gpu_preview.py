@@ -11,7 +11,8 @@ push constants, vertex inputs, one stage interface, fragment outputs). Passes, e
    (w = covered), a DEPTH_COMPONENT32F depth; depth test LESS.
 2. Per compensation group (each object, or all for ``none``): its occluders' prisms
    (gpu_prism.vert pulls each instance's triangle from an RGBA32F texture, prism.frag runs
-   aov_kernel.glsl) added (ADDITIVE_PREMULT: one + one) into an RG32F sum (front, back), depth
+   aov_kernel.glsl) added (ADDITIVE_PREMULT: one + one) into an RGBA32F sum (front, back, twin
+   cover), depth
    writes off, depth tested against the G-buffer's depth; then resolve.frag multiplies (MULTIPLY)
    an R32F accessibility cleared to 1 by 1 − min(1, sum or max). The gpu module has no depth
    clamp: a prism that may contain the eye or come nearer to it than the near plane's corners is
@@ -115,7 +116,7 @@ class GpuPreviewRenderer:
         if not frame.groups:
             return acc
         tris = _texture(frame.triangles.shape[1::-1], "RGBA32F", frame.triangles)
-        sums = _texture((w, h), "RG32F")
+        sums = _texture((w, h), "RGBA32F")
         sum_fb = gpu.types.GPUFrameBuffer(depth_slot=depth, color_slots=(sums,))
         prism = self.shader("prism", sources)
         resolve = self.shader("resolve", sources)

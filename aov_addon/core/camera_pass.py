@@ -20,7 +20,8 @@ from .gather import GatherRenderer
 from .gather_plan import Occluders
 from .gl_context import check_errors
 from .gl_renderer import GLRenderer
-from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
+from .kernel_program import (alpha_defines, alpha_textures, kernel_defines, resolve_defines, set_alpha_units,
+                             set_kernel_uniforms)
 from .pass_options import FACE_CHOICE_PIXELS, PRISM_CHUNK, PassOptions, prisms_per_draw
 from .prepared_view import PreparedView, prepare
 from .prisms import (BOX_STRIP, box_reaches, prism_reach, prisms_containing_eye, prisms_reaching_receivers,
@@ -36,8 +37,8 @@ __all__ = ["CameraPassRenderer", "CameraResult", "read_rows", "union_bands", "PR
 # many triangles the scene has
 GBUFFER_CHUNK = 262144
 # bytes of GPU memory per pixel: G-buffer position and normal (RGBA32F), depth (32 bit),
-# accessibility (R32F), front/back sums (RG32F)
-BYTES_PER_PIXEL = 16 + 16 + 4 + 4 + 8
+# accessibility (R32F), front/back sums and twin cover (RGBA32F)
+BYTES_PER_PIXEL = 16 + 16 + 4 + 4 + 16
 # GPU memory the renderer may keep in vertex buffers for the view it drew last (G-buffer triangle
 # chunks, prism instances): a bake or frame that reuses the prepared view uploads nothing
 KEPT_GPU_MAX_BYTES = 256 << 20
@@ -54,7 +55,9 @@ class CameraResult:
     """accessibility : (H, W) float32 in [0, 1], rows top to bottom; coverage : (H, W) bool;
     position, normal : (H, W, 3) float32 camera-space G-buffer (rows top to bottom);
     stats : timings (seconds) and counts; unblocked : (H, W, 3) float64 world-space
-    ``raymask.mean_unblocked`` of each pixel's union mask (``PassOptions.bent``; else None)."""
+    ``raymask.mean_unblocked`` of each pixel's union mask (``PassOptions.bent``; else None);
+    face_behind : (H, W) bool, the shading normal points behind the face the pixel lies on (the
+    side its twins are told by, ``gather.twin_cover``)."""
 
     accessibility: np.ndarray
     coverage: np.ndarray
@@ -62,6 +65,7 @@ class CameraResult:
     normal: np.ndarray
     stats: dict = field(default_factory=dict)
     unblocked: np.ndarray | None = None
+    face_behind: np.ndarray | None = None
 
 
 def union_bands(width: int, height: int, max_bytes: int | None = None) -> list:
@@ -185,10 +189,7 @@ class CameraPassRenderer(GLRenderer):
 
     def _resolve_program(self, settings: BakeSettings, mixed: bool = False):
         """The resolve; mixed: occluders of both falloffs (an object's own falloff)."""
-        if settings.compensation == "union":
-            return self.program("fullscreen.vert", "resolve.frag", {**kernel_defines(settings), "AOV_UNION": True,
-                                                                    "AOV_FALLOFF_MIXED": mixed})
-        return self.program("fullscreen.vert", "resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"})
+        return self.program("fullscreen.vert", "resolve.frag", resolve_defines(settings, mixed))
 
     def draw_fullscreen(self, prog, fbo) -> None:
         """One full-screen triangle of ``prog`` (shaders/fullscreen.vert) into ``fbo``."""
@@ -345,7 +346,8 @@ class CameraPassRenderer(GLRenderer):
         run.stats["gpu_bytes_kept"] = self._kept_bytes
         run.stats["pixels"] = run.size[0] * run.size[1]
         return CameraResult(accessibility, coverage, np.ascontiguousarray(pos[:, :, :3]),
-                            np.ascontiguousarray(nrm[:, :, :3]), run.stats, self._unblocked(run, nrm))
+                            np.ascontiguousarray(nrm[:, :, :3]), run.stats, self._unblocked(run, nrm),
+                            coverage & (nrm[:, :, 3] > 1.5))
 
     def _unblocked(self, run: _Pass, nrm: np.ndarray):
         """(H, W, 3) world ``raymask.mean_unblocked`` of the atomics route's masks (rows top to
@@ -374,8 +376,10 @@ class CameraPassRenderer(GLRenderer):
         rot, eye = world[:3, :3], world[:3, 3]
         receivers = pos[live][:, :3].astype(np.float64) @ rot.T + eye
         normals = nrm[live][:, :3].astype(np.float64) @ rot.T
+        # the side of its face the G-buffer saw (normal.w 2: behind), which its twins are told by
+        faces = np.where(nrm[live][:, 3:4] > 1.5, -normals, normals)
         steps = self._gather.steps(receivers, normals, Occluders.from_soup(soup, run.settings), run.settings,
-                                   inside_test=False, eye=eye, bent=run.options.bent)
+                                   inside_test=False, eye=eye, bent=run.options.bent, receiver_face=faces)
         result = yield from rescaled(steps, 0.05, 0.95)
         run.stats["union_gather"] = {k: result.stats[k] for k in ("chunks", "draws", "pairs", "gpu_bytes_peak")}
         acc = np.ones(pos.shape[:2], dtype=np.float32)
@@ -455,7 +459,7 @@ class CameraPassRenderer(GLRenderer):
         # accessibility starts at 1; each occluder group multiplies it by 1 − min(1, its sum)
         acc_tex = ctx.texture((w, h), 1, dtype="f4")
         acc_fbo = ctx.framebuffer(color_attachments=[acc_tex])
-        sum_tex = ctx.texture((w, h), 2, dtype="f4")
+        sum_tex = ctx.texture((w, h), 4, dtype="f4")   # front, back (union: S, B), twin cover
         sum_fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=gbuffer[3])
         made += [acc_fbo, acc_tex, sum_fbo, sum_tex]
         sum_fbo.depth_mask = False  # the G-buffer's depth is read, never cleared or written

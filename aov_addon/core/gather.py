@@ -37,7 +37,8 @@ from .gl_context import check_errors
 from .gl_renderer import GLRenderer
 from .alpha import (ALPHA_NEEDS_UNION, TriangleAlpha, barycentric, centroid_alpha, image_table, record_rows,
                     records, scaled_occlusion)
-from .kernel_program import alpha_defines, alpha_textures, kernel_defines, set_alpha_units, set_kernel_uniforms
+from .kernel_program import (COINCIDENT, alpha_defines, alpha_textures, kernel_defines, set_alpha_units,
+                             set_kernel_uniforms)
 from .settings import BakeSettings, extent_of, for_extent
 from .steps import drive
 from .tolerance import TOL
@@ -250,8 +251,9 @@ class GatherRenderer(GLRenderer):
         receiver_object : optional (r,) int, the occluders' object index each receiver belongs to
         (−1: none): a receiver lying on a face of *another* object is fully occluded by it, and so
         is one inside a twin of its face (faces of its own object in its plane facing against its
-        own: strictly inside one of their triangles, or on two at once) (None: no such rules, e.g.
-        for camera G-buffer receivers); receiver_face : optional (r, 3)
+        own: strictly inside one of their triangles, or on two at once) (None: no such rules; with
+        ``eye``, camera G-buffer receivers, every object's faces against its own are twins, which
+        leave it ``kernel_program.TWIN_OPEN``, as in the camera pass); receiver_face : optional (r, 3)
         the geometric normal of the face each receiver lies on, which tells a twin (None: its
         shading normal stands in); eye : optional (3,) world position of
         the camera whose G-buffer the receivers come from (float32 interpolated there: the camera
@@ -390,7 +392,7 @@ class GatherRenderer(GLRenderer):
         rn = np.empty((r, 4), dtype=np.float32)
         rn[:, :3] = bake.nrm[rows_idx]
         if bake.own is None:
-            rn[:, 3] = 1.0
+            rn[:, 3] = np.where(bake.behind[rows_idx], -1.0, 1.0)
         else:
             own = bake.own[rows_idx]
             at = np.searchsorted(objects, own)
@@ -494,6 +496,29 @@ def _face_offsets(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         out = np.maximum(out, outside)
     ok = length > 0
     return np.where(ok, np.abs(h), np.inf), np.where(ok, out, np.inf), np.where(ok[:, None], m, 0.0)
+
+
+def plane_cover(p: np.ndarray, n: np.ndarray, behind: bool, on: float) -> tuple[float, float]:
+    """How the triangles p (k, 3, 3) (relative to a camera receiver at the origin, in units of
+    their reach) cover it as faces in its plane (within on), summed (shaders/aov_faces.glsl):
+    (as twins: facing against its face (behind: its normal n points behind that face), 1 each
+    where it lies strictly inside, ½ on the border (within on); as its own face or copies: facing
+    along it, 1 each where it lies strictly inside); only those within ``kernel_program.COINCIDENT``
+    · on of it count."""
+    h, outside, m = _face_offsets(p)
+    near = h <= COINCIDENT * on
+    against = ((m @ n) * (-1.0 if behind else 1.0) < 0.0)
+    inside = outside < -on
+    twin = np.where(inside, 1.0, np.where(outside <= on, 0.5, 0.0))[near & against].sum()
+    return float(twin), float((near & ~against & inside).sum())
+
+
+def camera_twin(p: np.ndarray, n: np.ndarray, behind: bool, on: float) -> bool:
+    """Whether a camera receiver (``plane_cover``'s arguments) lies inside a twin or inside its own
+    face and a copy of it: the camera pass leaves it ``kernel_program.TWIN_OPEN`` of its
+    accessibility."""
+    twin, along = plane_cover(p, n, behind, on)
+    return twin >= 1.0 or along >= 2.0
 
 
 def _blocked_by_faces(p: np.ndarray, n: np.ndarray, other: np.ndarray, own: np.ndarray,

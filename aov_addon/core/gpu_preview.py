@@ -22,7 +22,7 @@ import dataclasses
 import numpy as np
 
 from . import precision, shader_source
-from .kernel_program import kernel_defines, node_arrays
+from .kernel_program import kernel_defines, node_arrays, resolve_defines
 from .prisms import BOX_INDICES, occluder_arrays, prism_reach, prisms_containing_eye
 from .settings import BakeSettings
 from .soup import CameraParams, TriangleSoup
@@ -157,8 +157,7 @@ def shader_sources(settings: BakeSettings) -> dict:
         "prism": (shader_source.load("gpu_prism.vert", prism_defines, version=None),
                   shader_source.load("prism.frag", prism_defines, version=None)),
         "resolve": (shader_source.load("fullscreen.vert", version=None),
-                    shader_source.load("resolve.frag", {"AOV_SIDES_MAX": settings.compensation == "objects"},
-                                       version=None)),
+                    shader_source.load("resolve.frag", resolve_defines(settings), version=None)),
         "upsample": (shader_source.load("fullscreen.vert", version=None),
                      shader_source.load("upsample.frag", version=None)),
     }

@@ -15,6 +15,32 @@ from .settings import BakeSettings
 from .tolerance import TOL
 
 
+# A camera receiver inside a twin (a coincident face facing against its own: a wall modelled with
+# both sides) keeps this share of its accessibility. Cycles' AO rays from such a point start on
+# either side of the twin by rounding, anew for each sample's hit point, and those behind it hit it
+# at t ≈ 0: on Sibenik's 185 such pixels Cycles gives 0.496 of the open value (median, both
+# falloffs, seeds agreeing to ±0.05). A bake's receivers are fixed points, and Cycles' bake is
+# black at 95 % of them: the gather blocks them fully (gather.frag without AOV_GATHER_EYE).
+TWIN_OPEN = 0.5
+# So does one inside its own face and a copy of it (a coincident face along its own). Coincident
+# means within this fraction of the edge-on threshold of the receiver: 2 ulps of its distance to
+# the eye (the threshold is 64, a bound on the G-buffer's rounding, whose real error is about one):
+# only faces that coincide to rounding are a coin flip for Cycles. Farther off (a leaf's two sides
+# a hair apart) its camera ray meets the nearer face and the AO rays from it never meet the other.
+# Measured (camera pass, every pixel, linear): Sibenik's copies lie within 0.026 of the threshold
+# and 1/32 keeps them (0.0295 -> 0.0074; 1/64 keeps fewer: 0.0111); the Sponza ivy's leaves have
+# their two sides 0.04-0.8 of it apart, where Cycles is open (1 of it: 0.0083 -> 0.0153, 1/32: 0.0086).
+COINCIDENT = 1.0 / 32.0
+
+
+def resolve_defines(settings: BakeSettings, mixed: bool = False) -> dict:
+    """{name: value} of resolve.frag's #defines (camera pass and viewport preview); mixed:
+    occluders of both falloffs (an object's own falloff)."""
+    if settings.compensation == "union":
+        return {**kernel_defines(settings), "AOV_UNION": True, "AOV_FALLOFF_MIXED": mixed}
+    return {"AOV_SIDES_MAX": settings.compensation == "objects", "AOV_TWIN_OPEN": float(TWIN_OPEN)}
+
+
 def kernel_defines(settings: BakeSettings) -> dict:
     """{name: value} of the kernel's #defines for these settings (falloff, rule, nodes, tolerances)."""
     union = {"AOV_EDGE_RES": raymask.EDGE_RES} if settings.compensation == "union" else {}
@@ -33,6 +59,8 @@ def kernel_defines(settings: BakeSettings) -> dict:
         "AOV_PRISM_MARGIN_SIZE": float(TOL.prism_margin_size),
         "AOV_PRISM_MARGIN": float(TOL.prism_margin),
         "AOV_DEGENERATE_AREA": float(TOL.degenerate_area_rel),
+        "AOV_TWIN_OPEN": float(TWIN_OPEN),
+        "AOV_COINCIDENT": float(COINCIDENT),
     }
 
 
