@@ -6,7 +6,7 @@
 // candidate nearest in 3D is taken. Coordinates bottom-up (GL), which maps fine pixel centres to
 // coarse centres exactly as the top-down numpy version does.
 uniform sampler2D fine_position;    // xyz camera space, w = receives
-uniform sampler2D fine_normal;      // xyz, w = covered
+uniform sampler2D fine_normal;      // xyz, w = covered (1 or 2, gbuffer.frag)
 uniform sampler2D coarse_acc;       // r
 uniform sampler2D coarse_position;  // xyz, w = valid (covered)
 uniform sampler2D coarse_normal;    // xyz

@@ -262,8 +262,8 @@ CLAIMS.update(_table_rows("bake.texture", "tests/test_texture_bake_blender.py::t
 }, 0.0005, ZERO_BIAS))
 
 _UNTUNED = {"teapot": ("6,322 | 0.5", 0.0008, 0.0010), "suzanne": ("970 | 0.3", 0.0020, 0.0020),
-            "tudorhouse": ("965 | 150", 0.0130, 0.0126), "cornell": ("138 | 2", 0.0022, 0.0022),
-            "sponza_ivy": ("15,141 | 0.3", 0.0083, 0.0084)}
+            "tudorhouse": ("965 | 150", 0.0066, 0.0066), "cornell": ("138 | 2", 0.0022, 0.0022),
+            "sponza_ivy": ("15,141 | 0.3", 0.0086, 0.0084)}
 for _scene, (_cells, _linear, _step) in _UNTUNED.items():
     for _f, _rmse in (("linear", _linear), ("step", _step)):
         CLAIMS[f"untuned.{_scene}.{_f}.rmse"] = Claim(f"| {_scene} | {_cells} | {_f} | {_rmse:.4f} |",

@@ -8,7 +8,8 @@ push constants, vertex inputs, one stage interface, fragment outputs). Passes, e
 ``GPUFrameBuffer``s of float textures:
 
 1. G-buffer (gbuffer.vert/.frag): RGBA32F camera-space position (w = receives) and normal
-   (w = covered), a DEPTH_COMPONENT32F depth; depth test LESS.
+   (w = covered: 1, or 2 where the normal points behind its face), a DEPTH_COMPONENT32F depth;
+   depth test LESS.
 2. Per compensation group (each object, or all for ``none``): its occluders' prisms
    (gpu_prism.vert pulls each instance's triangle from an RGBA32F texture, prism.frag runs
    aov_kernel.glsl) added (ADDITIVE_PREMULT: one + one) into an RGBA32F sum (front, back, twin
