@@ -32,12 +32,11 @@ vec2 aov_face_offsets(vec3 a, vec3 b, vec3 c, out vec3 m) {
 // two) and y ≥ 2 inside its own face and a copy.
 vec2 aov_plane_cover(vec3 a, vec3 b, vec3 c, vec3 n, float face_side, float on) {
     vec3 cr = cross(b - a, c - a);
-    float cra = dot(cr, a);
+    float cra = dot(cr, a), near = AOV_COINCIDENT * on;
     // no sqrt for the many triangles that do not lie in the receiver's plane
-    if (cra * cra > on * on * dot(cr, cr)) return vec2(0.0);
+    if (cra * cra > near * near * dot(cr, cr)) return vec2(0.0);
     vec3 m;
     vec2 at = aov_face_offsets(a, b, c, m);
-    if (at.x > AOV_COINCIDENT * on) return vec2(0.0);
     if (face_side * dot(m, n) < 0.0) return vec2(at.y < -on ? 1.0 : (at.y <= on ? 0.5 : 0.0), 0.0);
     return vec2(0.0, at.y < -on ? 1.0 : 0.0);
 }

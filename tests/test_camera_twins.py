@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from aov_addon.core import camera as camera_model
-from aov_addon.core import kernel
-from aov_addon.core.gather import camera_twin
+from aov_addon.core.gather import camera_twins
 from aov_addon.core.kernel_program import TWIN_OPEN
 from aov_addon.core.pass_options import PassOptions
 from aov_addon.core.settings import BakeSettings
@@ -65,12 +64,10 @@ def camera(view: str) -> CameraParams:
 def twin_pixels(result, soup, cam, delta) -> np.ndarray:
     """(H, W) bool, float64: the covered pixels inside a twin or inside their face and a copy."""
     view = to_camera_space(soup, cam)
-    tris = view.positions[view.casts].astype(np.float64)
+    at = np.nonzero(result.coverage)
     out = np.zeros(result.coverage.shape, dtype=bool)
-    for y, x in zip(*np.nonzero(result.coverage)):
-        rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
-        on = max(float(kernel.coplanar_threshold(np.linalg.norm(rx), delta)), TOL.coplanar)
-        out[y, x] = camera_twin((tris - rx) / delta, rn, bool(result.face_behind[y, x]), on)
+    out[at] = camera_twins(view.positions[view.casts].astype(np.float64), result.position[at],
+                           result.normal[at], result.face_behind[at], delta)
     return out
 
 

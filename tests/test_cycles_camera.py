@@ -122,18 +122,11 @@ def rms(values) -> float:
 def twin_flags(soup, cam, result, ys, xs, delta) -> np.ndarray:
     """(k,) bool: the float64 twin of the camera pass's twin rule (``gather.camera_twin``) at the
     pixels (ys, xs) of its result."""
-    from aov_addon.core import kernel
-    from aov_addon.core.gather import camera_twin
-    from aov_addon.core.tolerance import TOL
+    from aov_addon.core.gather import camera_twins
     from aov_addon.core.view import to_camera_space
     view = to_camera_space(soup, cam)
-    tris = view.positions[view.casts].astype(np.float64)
-    out = np.zeros(len(ys), dtype=bool)
-    for i, (y, x) in enumerate(zip(ys, xs)):
-        rx, rn = result.position[y, x].astype(np.float64), result.normal[y, x].astype(np.float64)
-        on = max(float(kernel.coplanar_threshold(np.linalg.norm(rx), delta)), TOL.coplanar)
-        out[i] = camera_twin((tris - rx) / delta, rn, bool(result.face_behind[y, x]), on)
-    return out
+    return camera_twins(view.positions[view.casts].astype(np.float64), result.position[ys, xs],
+                        result.normal[ys, xs], result.face_behind[ys, xs], delta)
 
 
 @pytest.mark.parametrize("falloff", ["linear", "step"])

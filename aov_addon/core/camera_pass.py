@@ -57,7 +57,7 @@ class CameraResult:
     stats : timings (seconds) and counts; unblocked : (H, W, 3) float64 world-space
     ``raymask.mean_unblocked`` of each pixel's union mask (``PassOptions.bent``; else None);
     face_behind : (H, W) bool, the shading normal points behind the face the pixel lies on (the
-    side its twins are told by, ``gather.twin_cover``)."""
+    side its twins are told by, ``gather.plane_cover``)."""
 
     accessibility: np.ndarray
     coverage: np.ndarray

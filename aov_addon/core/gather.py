@@ -521,6 +521,18 @@ def camera_twin(p: np.ndarray, n: np.ndarray, behind: bool, on: float) -> bool:
     return twin >= 1.0 or along >= 2.0
 
 
+def camera_twins(tris: np.ndarray, positions: np.ndarray, normals: np.ndarray, behind: np.ndarray,
+                 delta: float) -> np.ndarray:
+    """(k,) bool ``camera_twin`` at k camera receivers: positions, normals (k, 3) and behind (k,)
+    of a G-buffer (``CameraResult`` at its pixels), tris (n, 3, 3) the casting triangles, all in
+    camera space; the edge-on threshold the camera pass uses at each receiver's distance."""
+    out = np.zeros(len(positions), dtype=bool)
+    for i, (x, n) in enumerate(zip(np.asarray(positions, np.float64), np.asarray(normals, np.float64))):
+        on = max(float(kernel_np.coplanar_threshold(np.linalg.norm(x), delta)), TOL.coplanar)
+        out[i] = camera_twin((tris - x) / delta, n, bool(behind[i]), on)
+    return out
+
+
 def _blocked_by_faces(p: np.ndarray, n: np.ndarray, other: np.ndarray, own: np.ndarray,
                       behind: bool) -> tuple[np.ndarray, bool]:
     """((k,) bool the triangles that block it, whether it is in contact) for a receiver at the
