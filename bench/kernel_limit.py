@@ -54,6 +54,12 @@ void main() {
 }
 """
 
+# MICRO_FRAG with the triangle loop under a test that no lane of a SIMD block, half of the
+# screen's blocks, or half of every block's lanes (a checkerboard) pass: what a branch saves on
+# this GL where the lanes of a block agree, and where they do not
+SKIP_TESTS = {"every block": "true", "no block": "false", "half the blocks": "gl_FragCoord.x < split",
+              "half of every block's lanes": "((int(gl_FragCoord.x) + int(gl_FragCoord.y)) & 1) == 0"}
+
 COUNT_FRAG = """#version 410 core
 layout(location = 0) out vec4 out_count;
 void main() { out_count = vec4(1.0, 0.0, 0.0, 0.0); }
@@ -70,6 +76,18 @@ def micro_triangles(count: int, seed: int = 5) -> np.ndarray:
     centre[:, 2] = np.abs(centre[:, 2]) + 0.05
     corners = centre[:, None, :] + 0.3 * rng.normal(size=(count, 3, 3))
     return corners.astype(np.float32)
+
+
+def additive_state(ctx, fbo) -> None:
+    """fbo cleared and bound for the prisms as the camera pass draws them: depth test, culling,
+    depth clamp, additive blending (the caller picks the faces and the depth function)."""
+    fbo.use()
+    fbo.clear(0.0, 0.0, 0.0, 0.0)
+    ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+    ctx.enable_direct(0x864F)
+    ctx.front_face = "ccw"
+    ctx.blend_func = ctx.ONE, ctx.ONE
+    ctx.blend_equation = ctx.FUNC_ADD
 
 
 def _timed(fn, runs=3, warm=True):
@@ -133,6 +151,9 @@ def run(renderer: CameraPassRenderer, soup, cam, delta: float, micro, name: str)
                 out[f"micro_{falloff}"] = dict(triangles_per_pixel=count, pairs=pairs, seconds=seconds,
                                                pairs_per_second=pairs / seconds)
 
+        if micro is not None:
+            out["micro_skip"] = skip_rates(ctx, fbo, W, made)
+
         # -- count pass: the camera pass's prisms, a trivial fragment shader
         pos, two, _, _ = occluder_arrays(view, occluders, BakeSettings(delta, "step"))
         out["prisms"] = int(len(pos))
@@ -158,13 +179,7 @@ def run(renderer: CameraPassRenderer, soup, cam, delta: float, micro, name: str)
             draws.append((entry, vao, len(inst)))
 
         def state():
-            fbo.use()
-            fbo.clear(0.0, 0.0, 0.0, 0.0)
-            ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
-            ctx.enable_direct(0x864F)
-            ctx.front_face = "ccw"
-            ctx.blend_func = ctx.ONE, ctx.ONE
-            ctx.blend_equation = ctx.FUNC_ADD
+            additive_state(ctx, fbo)
 
         def count_draw():
             state()
@@ -205,6 +220,103 @@ def run(renderer: CameraPassRenderer, soup, cam, delta: float, micro, name: str)
         ctx.disable(ctx.CULL_FACE | ctx.BLEND)
         renderer.release(made)
     return out
+
+
+def skip_rates(ctx, fbo, width: int, made: list, count: int = 16) -> dict:
+    """Seconds of the step microbenchmark (a made-up receiver frame at every pixel, not the
+    G-buffer's) with its loop under each test of SKIP_TESTS, median of 5 after one."""
+    settings = BakeSettings(1.0, "step")
+    defines = {**kernel_defines(settings), "MICRO_N": int(count)}
+    head = ["#version 410 core"] + [shader_source.format_define(k, v) for k, v in defines.items() if v is not False]
+    body = MICRO_FRAG.replace("uniform sampler2D gbuffer_position;\nuniform sampler2D gbuffer_normal;\n",
+                              "uniform float split;\n")
+    body = body.replace("""    vec4 normal = texelFetch(gbuffer_normal, texel, 0);
+    vec4 position = texelFetch(gbuffer_position, texel, 0);
+    if (normal.w == 0.0) discard;
+    vec3 n = normal.xyz;""", """    vec3 n = normalize(vec3(0.1 + float(texel.x) * 1e-4, 0.2, 1.0));""")
+    body = body.replace("length(position.xyz)", "1.0")
+    body = body.replace("    for (int i = 0; i < MICRO_N; ++i) {", "    if (SKIP_TEST) for (int i = 0; i < MICRO_N; ++i) {")
+    tris = micro_triangles(count)
+    out = {}
+    for label, test in SKIP_TESTS.items():
+        prog = ctx.program(vertex_shader=shader_source.load("fullscreen.vert"),
+                           fragment_shader="\n".join(head + [f"#define SKIP_TEST ({test})"]) + "\n" + _resolve(body))
+        set_kernel_uniforms(prog, settings)
+        if prog.get("tris", None) is not None:   # "no block" compiles the loop away
+            prog["tris"].write(tris.reshape(-1, 3).tobytes())
+        if prog.get("split", None) is not None:
+            prog["split"].value = 0.5 * width
+        vao = ctx.vertex_array(prog, [])
+        made += [vao, prog]
+
+        def draw():
+            fbo.use()
+            ctx.disable(ctx.DEPTH_TEST | ctx.BLEND | ctx.CULL_FACE)
+            vao.render(ctx.TRIANGLES, vertices=3)
+            ctx.finish()
+        out[label] = _timed(draw, runs=5)
+    return out
+
+
+def default_pairs(renderer: CameraPassRenderer, soup, cam, delta: float, lod) -> dict:
+    """The pairs (fragments on covered pixels) of the prisms the default pass draws (quad pairs,
+    levels of detail as ``lod``: each prism with the box of its shell), counted as ``run``'s count
+    pass counts them: {"prisms", "pairs", "pairs_per_covered_pixel", "covered_pixels"}."""
+    from aov_addon.core.camera_pass import depth_projection
+    from aov_addon.core.prepared_view import clear_prepared, prepare
+    ctx = renderer.ctx
+    W, H = cam.width, cam.height
+    settings = BakeSettings(delta, "step", lod=lod)
+    clear_prepared()
+    prepared, _ = prepare(soup, cam, settings)
+    prisms = prepared.prisms
+    projection = depth_projection(cam, *prepared.depth)
+    shell = prisms.shell if prisms.shell is not None else np.tile(np.float32([[0.0, 1.0]]), (len(prisms), 1))
+    made = []
+    try:
+        gfbo, pos_tex, nrm_tex, depth = renderer.render_gbuffer(prepared.view, prepared.drawn, projection,
+                                                                (W, H), keep=False)
+        made += [gfbo, pos_tex, nrm_tex, depth]
+        covered = np.frombuffer(nrm_tex.read(), np.float32).reshape(H, W, 4)[:, :, 3] > 0.5
+        sum_tex = ctx.texture((W, H), 1, dtype="f4")
+        fbo = ctx.framebuffer(color_attachments=[sum_tex], depth_attachment=depth)
+        fbo.depth_mask = False
+        made += [fbo, sum_tex]
+        additive_state(ctx, fbo)
+        for quad in (False, True):
+            corners = 4 if quad else 3
+            defines = {**kernel_defines(settings), "AOV_LOD": True, "AOV_QUAD": quad}
+            prog = ctx.program(vertex_shader=shader_source.load("prism.vert", defines), fragment_shader=COUNT_FRAG)
+            prog["projection"].write(projection.T.astype("f4").tobytes())
+            prog["reach"].value = float(delta * (1.0 + TOL.prism_margin))
+            made.append(prog)
+            for entry in (True, False):
+                rows = (prisms.is_quad == quad) & (prisms.eye_inside != entry)
+                if not rows.any():
+                    continue
+                inst = np.zeros((int(rows.sum()), 3 * corners + 3), np.float32)
+                inst[:, :3 * corners] = prisms.positions[rows][:, :corners].reshape(-1, 3 * corners)
+                inst[:, 3 * corners] = prisms.two_sided[rows]
+                inst[:, 3 * corners + 1:] = shell[rows]
+                vbo = ctx.buffer(inst.tobytes())
+                names = ("tri_a", "tri_b", "tri_c", "tri_d")[:corners]
+                vao = ctx.vertex_array(prog, [(vbo, "3f " * corners + "1f 2f/i", *names, "tri_two_sided", "tri_shell")],
+                                       index_buffer=renderer.box_indices, index_element_size=4)
+                made += [vbo, vao]
+                fbo.use()
+                ctx.cull_face = "back" if entry else "front"
+                ctx.depth_func = "<=" if entry else ">="
+                vao.render(ctx.TRIANGLE_STRIP, vertices=len(BOX_STRIP), instances=int(rows.sum()))
+        ctx.finish()
+        counts = np.frombuffer(sum_tex.read(), np.float32).reshape(H, W)
+        pairs = float(counts[covered].sum())
+        return dict(prisms=int(len(prisms)), pairs=pairs, covered_pixels=int(covered.sum()),
+                    pairs_per_covered_pixel=pairs / max(1, int(covered.sum())))
+    finally:
+        ctx.disable_direct(0x864F)
+        ctx.disable(ctx.CULL_FACE | ctx.BLEND)
+        renderer.release(made)
+        clear_prepared()
 
 
 def _resolve(source: str) -> str:

@@ -547,6 +547,13 @@ def limit_section(add, results):
                 f"G-buffer where each of its {lim['covered_pixels']:,} covered pixels evaluates the same "
                 f"{mk['triangles_per_pixel']} triangles within δ (the full kernel path, no divergence): "
                 f"**{mk['pairs_per_second'] / 1e6:.2f} M pairs/s**.")
+    skip = lim.get("micro_skip")
+    if skip:
+        add("* SIMD branches (`kernel_limit.skip_rates`: the step microbenchmark's loop of 16 triangles "
+            "under a test, full screen): "
+            + ", ".join(f"{label} {1000 * seconds:.1f} ms" for label, seconds in skip.items())
+            + ". A branch that no lane of a block of fragments takes is skipped, so a test saves where "
+            "whole blocks agree; where the lanes of every block disagree it saves nothing.")
     add("")
     add("The table measures the triangle kernel: the scenes' triangles each as its own prism (quad pairs "
         "off; the default pass draws coplanar pairs as one quad prism, *Performance work*).")
@@ -576,19 +583,31 @@ def limit_section(add, results):
         "100 %, since most pairs return early; over the contributing pairs (the useful work) it says how "
         "much of the kernel's throughput the pass turns into occlusion.")
     add("")
+    for L in others:
+        dp = L.get("default_pairs") or {}
+        if dp.get("exact") and dp.get("levels"):
+            e, v = dp["exact"], dp["levels"]
+            add(f"As the default pass draws them (quad pairs; each prism with the box of its shell), "
+                f"{L['scene']}'s {L['width']}×{L['height']} pass has {e['pairs_per_covered_pixel']:,.0f} "
+                f"pairs per covered pixel without levels of detail ({e['prisms']:,} prisms) and "
+                f"{v['pairs_per_covered_pixel']:,.0f} with them ({v['prisms']:,} prisms): "
+                f"÷{e['pairs'] / max(1.0, v['pairs']):.1f}.")
+            add("")
     add("Where the rest goes: the prisms are boxes around each triangle's δ-neighbourhood drawn with "
         "a depth test that rejects the receivers on one side of them only (in front: entry faces; "
         "behind: exit faces, chosen per prism where the pixels are many, *Performance work*), so "
         "most fragments the kernel is run on are receivers seen through a prism, in a box "
         "corner outside the δ-ball, or with the triangle below their tangent plane; they return 0 (*contributing pairs* is the fraction that adds "
         "anything). On llvmpipe such fragments are not free: the shader runs as SIMD over blocks of "
-        "fragments, every `if` runs both of its sides under a mask, and only a loop stops once no "
-        "lane of its block needs another turn; so an early return or `discard` saves nothing "
-        "but the masks' loop and the atomics. Measured on Sibenik at 1280×720 (linear, entry faces "
+        "fragments, and a branch, an early return or a `discard` skips code only where no lane of "
+        "the block needs it (*SIMD branches* above). The kernel's early-outs (the polygon beyond δ, "
+        "nothing above the tangent plane) already skip so where whole blocks agree; at a box's "
+        "outline and where receivers of different surfaces meet, a block's lanes disagree and run "
+        "the whole path. Measured on Sibenik at 1280×720 (linear, entry faces "
         "only; shaders with parts removed, one process each): of the volumes' 3.7 s, rasterizing the "
         "boxes with every fragment rejected by the depth test takes 0.25 s, a shader that only reads "
         "the G-buffer and adds 0 takes 0.42 s, the kernel about 1.75 s, the masks 1.16 s and their "
-        "atomics 0.35 s; a `discard` at the shader's top leaves 2.1 s (the kernel still runs, masked). "
+        "atomics 0.35 s. "
         "Of the 37 M fragments the depth test passes (40 a pixel), 52 % are receivers behind the box, "
         "5 % in a corner outside the ball, 28 % inside it with nothing to add, 15 % contribute. So "
         "the time follows the fragments the depth test passes; a test inside the shader (the point "
@@ -695,7 +714,7 @@ def perf_section(add, results):
         f"{len(r0['seconds_all'])} runs, the variants interleaved run by run (`run_optimisations`); "
         "every variant is exact (its image against its rule's default's: *max diff*, float32 "
         "rounding; the per-object rows against the per-object default, the union rows against the "
-        "union default); the before rows use the kernel kept in `bench/baseline/`. The union rows "
+        "union default); the before rows and the arctangents row use kernels kept in `bench/baseline/`. The union rows "
         "show the union rule's cost against the per-object default in the same interleaved run.")
     add("")
     add("| falloff | variant | seconds | × before | prepare | G-buffer | volumes | readback | prisms | triangles drawn | GPU MB | max diff |")
@@ -718,6 +737,13 @@ def perf_section(add, results):
         "(per direction of a hemisphere map, the rays surely and maybe inside a plane of that normal) "
         "leaves only the rays that may pass all of a polygon's edges to the exact test: the same bits "
         "as testing every ray (*every ray tested*), several times faster on llvmpipe.")
+    add("* **The kernel's own arctangent** (`aov_atan2` in `shaders/aov_kernel.glsl`; off: "
+        "*defaults with GLSL's atan*): its octant reduction and a least-squares odd polynomial of "
+        "atan on [0, 1] (4e-8 rad, under float32's ulp of π/4; Mesa's lowering of `atan(y, x)` "
+        "divides twice and is 3e-6 rad off), and one arctangent for each edge's two circle arcs (they "
+        "turn the same way by less than π together, so their angles add as the argument of their "
+        "product). The kernel spends a quarter of its time in arctangents; see *The limit* for the "
+        "bare kernel's rate.")
     add("* **Exit faces where the G-buffer sees the receivers behind a prism** "
         "(`prisms.prisms_seen_through`, the `face_choice` option): entry faces reject the receivers in "
         "front of a prism, exit faces those behind it; after the G-buffer, nine points of each box "

@@ -437,41 +437,65 @@ def run_pixel_scaling(cfg: Config, renderer, soup, cam, delta, name):
 
 # ----------------------------------------------------------------------------- optimisations
 
-BASELINE_KERNEL = BENCH / "baseline" / "aov_kernel.glsl"
 
 
-def baseline_shader_dir() -> Path:
-    """shaders/ with the kernel from before the performance work overlaid (bench/baseline/)."""
+def kernel_with_glsl_arctangents(source: str) -> str:
+    """shaders/aov_kernel.glsl's text with its own arctangent off: GLSL's atan(y, x) in aov_atan2,
+    and each edge's two circle arcs one arctangent each (the kernel before both)."""
+    start = source.index("float aov_atan2(float y, float x) {")
+    end = source.index("\n}\n", start) + 3
+    source = source[:start] + ("float aov_atan2(float y, float x) {\n"
+                               "    return (y == 0.0 && x == 0.0) ? 0.0 : atan(y, x);\n}\n") + source[end:]
+    start = source.index("    // both arcs turn the same way")
+    end = source.index(";\n", source.index("edge.dphi = ", start)) + 2
+    arcs = ("    vec3 u1 = a - centre, v1 = arc1_end - centre, u2 = arc2_start - centre, v2 = b - centre;\n"
+            "    edge.dphi = aov_atan2(dot(m, cross(u1, v1)), dot(u1, v1))\n"
+            "              + aov_atan2(dot(m, cross(u2, v2)), dot(u2, v2));\n")
+    return source[:start] + arcs + source[end:]
+
+
+# the kernels of the Performance work rows that turn a kernel change off: a kept file
+# (bench/baseline/README.md) or the current kernel with one change undone
+BASELINE_KERNELS = {"before": lambda current: (BENCH / "baseline" / "aov_kernel.glsl").read_text(),
+                    "arctangents": kernel_with_glsl_arctangents}
+
+
+def baseline_shader_dir(kernel: str = "before") -> Path:
+    """shaders/ with a kernel of ``BASELINE_KERNELS`` overlaid."""
     import shutil
-    target = ROOT / "build" / "bench-baseline-shaders"
+    target = ROOT / "build" / f"bench-baseline-shaders-{kernel}"
     if target.exists():
         shutil.rmtree(target)
     shutil.copytree(ROOT / "shaders", target)
-    shutil.copy(BASELINE_KERNEL, target / "aov_kernel.glsl")
+    current = (ROOT / "shaders" / "aov_kernel.glsl").read_text()
+    (target / "aov_kernel.glsl").write_text(BASELINE_KERNELS[kernel](current))
     return target
 
 
 OPTIMISATIONS = (
-    # (label, baseline kernel, PassOptions fields of CameraPassRenderer.steps, compensation)
-    ("before: exit faces, indexed-array clip", True,
+    # (label, kept kernel (BASELINE_KERNELS; None: the current one), PassOptions fields of
+    # CameraPassRenderer.steps, compensation)
+    ("before: exit faces, indexed-array clip", "before",
      dict(entry_faces=False, quad_pairs=False, back_face_culling=False, receiver_culling=False), "objects"),
-    ("+ entry faces (depth test rejects receivers in front)", True,
+    ("+ entry faces (depth test rejects receivers in front)", "before",
      dict(quad_pairs=False, back_face_culling=False, receiver_culling=False, face_choice=False), "objects"),
-    ("+ closed-form clip, branch-free arcs", False,
+    ("+ closed-form clip, branch-free arcs", None,
      dict(quad_pairs=False, back_face_culling=False, receiver_culling=False, face_choice=False), "objects"),
-    ("+ coplanar pairs as quad prisms", False,
+    ("+ coplanar pairs as quad prisms", None,
      dict(back_face_culling=False, receiver_culling=False, face_choice=False), "objects"),
-    ("+ one-sided boxes stop behind their plane (per object: the default before the union)", False,
+    ("+ one-sided boxes stop behind their plane (per object: the default before the union)", None,
      dict(receiver_culling=False, face_choice=False), "objects"),
-    ("+ receiver bounds cull (optional)", False, dict(receiver_culling=True, face_choice=False), "objects"),
-    ("+ union rule, masks by the edge table", False, dict(receiver_culling=False, face_choice=False), "union"),
-    ("+ union rule, every ray tested (no edge table)", False,
+    ("+ receiver bounds cull (optional)", None, dict(receiver_culling=True, face_choice=False), "objects"),
+    ("+ union rule, masks by the edge table", None, dict(receiver_culling=False, face_choice=False), "union"),
+    ("+ union rule, every ray tested (no edge table)", None,
      dict(receiver_culling=False, mask_direct=True, face_choice=False), "union"),
-    ("+ exit faces where the G-buffer sees the receivers behind a prism", False,
+    ("+ exit faces where the G-buffer sees the receivers behind a prism", None,
      dict(receiver_culling=False), "union"),
-    ("defaults, prepared view and GPU buffers reused (unchanged scene and view)", False, dict(reuse=True), "union"),
-    ("defaults, prepared view reused, buffers uploaded", False, dict(reuse=True, keep_buffers=False), "union"),
-    ("defaults, without frustum culling", False, dict(frustum_culling=False), "union"),
+    ("defaults with GLSL's atan(y, x) and two arctangents an edge of the ball contour", "arctangents",
+     dict(receiver_culling=False), "union"),
+    ("defaults, prepared view and GPU buffers reused (unchanged scene and view)", None, dict(reuse=True), "union"),
+    ("defaults, prepared view reused, buffers uploaded", None, dict(reuse=True, keep_buffers=False), "union"),
+    ("defaults, without frustum culling", None, dict(frustum_culling=False), "union"),
 )
 
 
@@ -480,8 +504,8 @@ def _default_row() -> int:
     from aov_addon.core.pass_options import PassOptions
     from aov_addon.core.settings import DEFAULT_COMPENSATION
     defaults = dataclasses.asdict(PassOptions())
-    for i, (_, old_kernel, options, compensation) in enumerate(OPTIMISATIONS):
-        if (not old_kernel and "reuse" not in options and compensation == DEFAULT_COMPENSATION
+    for i, (_, kept_kernel, options, compensation) in enumerate(OPTIMISATIONS):
+        if (kept_kernel is None and "reuse" not in options and compensation == DEFAULT_COMPENSATION
                 and all(defaults[k] == v for k, v in options.items())):
             return i
     raise RuntimeError("no row of OPTIMISATIONS has the pass's defaults")
@@ -502,7 +526,8 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
     from aov_addon.core.prepared_view import clear_prepared
     from aov_addon.core.settings import BakeSettings
     from aov_addon.core.steps import drive
-    baseline = CameraPassRenderer(renderer.ctx, shader_dir=baseline_shader_dir())
+    kept = {name: CameraPassRenderer(renderer.ctx, shader_dir=baseline_shader_dir(name))
+            for name in BASELINE_KERNELS}
     c = dataclasses.replace(cam, width=cfg.hd[0], height=cfg.hd[1])
     out = []
     for falloff in ("linear", "step"):
@@ -513,13 +538,15 @@ def run_optimisations(cfg: Config, renderer, soup, cam, delta, name):
             renderer.render(soup, small, settings)  # compiles
             renderer.render(soup, small, settings, PassOptions(mask_direct=compensation == "union"))
             renderer.compile(settings)
-        baseline.render(soup, small, per_object, PassOptions(quad_pairs=False))  # the old kernel has no quads
+        kept["before"].render(soup, small, per_object, PassOptions(quad_pairs=False))  # it has no quads
+        kept["arctangents"].render(soup, small, BakeSettings(delta, falloff))
+        kept["arctangents"].compile(BakeSettings(delta, falloff))
         times = {v[0]: [] for v in OPTIMISATIONS}
         results = {}
         for _ in range(cfg.hd_runs):
-            for label, old_kernel, options, compensation in OPTIMISATIONS:
+            for label, kept_kernel, options, compensation in OPTIMISATIONS:
                 settings = BakeSettings(delta, falloff, compensation=compensation)
-                r = baseline if old_kernel else renderer
+                r = renderer if kept_kernel is None else kept[kept_kernel]
                 options = {"reuse": False, **options}
                 options.setdefault("keep_buffers", options["reuse"])  # cold rows upload everything
                 if options["reuse"]:
@@ -755,11 +782,14 @@ def main(argv=None) -> int:
                                      delta, cfg.micro, name)
         if name == "bunny" and "limit" not in skip:
             import kernel_limit
-            b = phase("limit", kernel_limit.run, renderer, soup,
-                      dataclasses.replace(cam, width=cfg.eval_width["bunny"],
-                                          height=cfg.eval_width["bunny"] * cam.height // cam.width),
-                      delta, None, name)
+            small = dataclasses.replace(cam, width=cfg.eval_width["bunny"],
+                                        height=cfg.eval_width["bunny"] * cam.height // cam.width)
+            b = phase("limit", kernel_limit.run, renderer, soup, small, delta, None, name)
             if b:
+                # the pairs as the default pass draws them, without and with levels of detail
+                b["default_pairs"] = {("levels" if lod else "exact"): phase(
+                    "limit", kernel_limit.default_pairs, renderer, soup, small, delta, lod)
+                    for lod in (False, True)}
                 results.setdefault("limit_other", []).append(b)
         json_dump(results, out)
     results["triangle_scaling"] = phase("triangles", run_triangle_scaling, cfg, renderer)

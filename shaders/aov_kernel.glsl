@@ -37,9 +37,28 @@ uniform float aov_lin_w[AOV_NODES_LIN];
 #endif
 
 // numpy's arctan2: 0 where both arguments are 0 (GLSL leaves atan(0, 0) undefined, and llvmpipe
-// does not give 0: a receiver exactly under a corner puts that corner at the disc's centre)
+// does not give 0: a receiver exactly under a corner puts that corner at the disc's centre). Its
+// own octant reduction and a least-squares odd polynomial of atan on [0, 1] (error 4e-8 rad, under
+// float32's ulp of pi/4): one division, where Mesa's lowering of atan(y, x) divides twice and is
+// 3e-6 rad off; the kernel spends a quarter of its time in its arctangents (kernel_limit's
+// microbenchmark)
 float aov_atan2(float y, float x) {
-    return (y == 0.0 && x == 0.0) ? 0.0 : atan(y, x);
+    float ax = abs(x), ay = abs(y), hi = max(ax, ay);
+    float r = hi > 0.0 ? min(ax, ay) / hi : 0.0;
+    float r2 = r * r;
+    float t = -0.004073309464553407;
+    t = t * r2 + 0.021946611032890764;
+    t = t * r2 - 0.056063176729487685;
+    t = t * r2 + 0.0965625647048962;
+    t = t * r2 - 0.13915802260706234;
+    t = t * r2 + 0.1994850898576928;
+    t = t * r2 - 0.333301066776892;
+    t = t * r2 + 0.9999994368431477;
+    // the octant's angle as c ± atan(r): one rounding of the sum
+    bool steep = ay > ax, left = x < 0.0;
+    float c = steep ? 1.5707963267948966 : (left ? 3.141592653589793 : 0.0);
+    float angle = c + ((steep != left) ? -t : t) * r;
+    return y < 0.0 ? -angle : angle;
 }
 
 // theta (a x b)/|a x b| with theta = atan2(|a x b|, a.b): the great arc from a to b.
@@ -97,13 +116,15 @@ bool aov_edge_in_ball(vec3 a, vec3 d, float qa, float r2, out float t0, out floa
 // meets the ball (no arc where its end is inside), a -> middle -> b where it misses it. An arc's
 // angle needs only directions from the centre, and the arcs' vectors (end - start) telescope around
 // the closed contour to the chords' (enter - leave). Branch free: SIMD lanes (llvmpipe) run every
-// path anyway, so each edge costs one chord and two arc angles whatever its case.
+// path anyway, so each edge costs one chord and one angle (of its two arcs) whatever its case.
 struct AovEdge {
     vec3 enter; vec3 leave; float dphi;
 };
 
-float aov_arc_angle(vec3 u, vec3 v, vec3 m) {
-    return aov_atan2(dot(m, cross(u, v)), dot(u, v));
+// the arc from u to v about m as (cos, sin) times |u| |v|: (1, 0) where u or v is 0 (no arc)
+vec2 aov_arc_turn(vec3 u, vec3 v, vec3 m) {
+    vec2 z = vec2(dot(u, v), dot(m, cross(u, v)));
+    return (z.x == 0.0 && z.y == 0.0) ? vec2(1.0, 0.0) : z;
 }
 
 AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, vec3 m, float r2) {
@@ -117,8 +138,11 @@ AovEdge aov_edge_parts(vec3 a, vec3 b, vec3 centre, vec3 m, float r2) {
     vec3 middle = 0.5 * (a + b);
     vec3 arc1_end = inside ? (t0 <= 0.0 ? a : edge.enter) : middle;
     vec3 arc2_start = inside ? (t1 >= 1.0 ? b : edge.leave) : middle;
-    edge.dphi = aov_arc_angle(a - centre, arc1_end - centre, m)
-              + aov_arc_angle(arc2_start - centre, b - centre, m);
+    // both arcs turn the same way, together less than the edge's sweep seen from the centre (under
+    // pi), so their angles add as the argument of their product: one arctangent, not two
+    vec2 z1 = aov_arc_turn(a - centre, arc1_end - centre, m);
+    vec2 z2 = aov_arc_turn(arc2_start - centre, b - centre, m);
+    edge.dphi = aov_atan2(z1.x * z2.y + z1.y * z2.x, z1.x * z2.x - z1.y * z2.y);
     return edge;
 }
 

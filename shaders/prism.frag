@@ -35,8 +35,8 @@ flat in float f_alpha;  // its row in the alpha records (aov_alpha.glsl), −1: 
 #ifdef AOV_LOD
 flat in vec2 f_shell;  // the distances [inner, outer) it stands for (kernel.shell_occlusion)
 // AOV_LOD_INNER: every instance of the draw has an inner distance (a level's shell) and subtracts
-// the kernel within it; without, every one is exact from 0 (a runtime test would not save the
-// second kernel: software GL runs both sides of a branch under a mask)
+// the kernel within it; without, every one is exact from 0 (a runtime test would seldom save the
+// second kernel: software GL runs both sides of a branch where the lanes of a SIMD block disagree)
 #endif
 layout(location = 0) out vec4 out_occlusion;
 void main() {

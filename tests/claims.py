@@ -69,6 +69,8 @@ CLAIMS: dict[str, Claim] = {
     "lod.plane_rim.linear": Claim("a fine patch of a plane in a ring of large triangles occludes with levels as one "
                                   "quad does within an RMSE of 0.0021 (step) and 0.0017 (linear)", 0.003, 0.0017,
                                   "tests/test_lod.py::test_levels_meet_the_exact_triangles_they_border"),
+    "glsl.arctangent": Claim("its own arctangent is within 2.8e-7 rad of numpy's", 3.5e-7, 2.76e-7,
+                             "tests/test_union.py::test_glsl_arctangent_against_numpy"),
     "glsl.mpmath.step": Claim("within 1.1e-5 (step) and 5.1e-5 (linear) of the reference", 3e-5, 1.1e-5,
                               "tests/test_union.py::test_glsl_kernel_on_the_mpmath_cases"),
     "glsl.mpmath.linear": Claim("within 1.1e-5 (step) and 5.1e-5 (linear) of the reference", 1e-4, 5.1e-5,

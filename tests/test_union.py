@@ -269,17 +269,13 @@ def test_glsl_masks_equal_the_twin(gl_renderer, falloff, corners):
     assert differ.sum() <= 2e-5 * differ.size, differ.sum()
 
 
-def probe_kernel(ctx, p, n, two_sided, falloff):
-    settings = BakeSettings(1.0, falloff)
+def run_probe(ctx, frag: str, defines: dict, data: np.ndarray) -> np.ndarray:
+    """The first channel of tests/shaders/<frag> at pixels (x, 0), x < k, over the cases data
+    (rows, k, 4) float32 bound as probe_cases (a texture of k × rows)."""
     prog = ctx.program(vertex_shader=shader_source.load("fullscreen.vert"),
-                       fragment_shader=shader_source.load("kernel_probe.frag", kernel_defines(settings),
-                                                          shader_dir=PROBES))
-    k = len(p)
-    data = np.zeros((4, k, 4), np.float32)
-    data[:3, :, :3] = p.transpose(1, 0, 2)
-    data[3, :, :3] = n
-    data[3, :, 3] = two_sided
-    cases = ctx.texture((k, 4), 4, data.tobytes(), dtype="f4")
+                       fragment_shader=shader_source.load(frag, defines, shader_dir=PROBES))
+    k = data.shape[1]
+    cases = ctx.texture((k, data.shape[0]), 4, np.ascontiguousarray(data, np.float32).tobytes(), dtype="f4")
     cases.filter = (ctx.NEAREST, ctx.NEAREST)
     out = ctx.texture((k, 1), 4, dtype="f4")
     fbo = ctx.framebuffer(color_attachments=[out])
@@ -296,6 +292,42 @@ def probe_kernel(ctx, p, n, two_sided, falloff):
         for obj in (fbo, out, cases, prog):
             obj.release()
     return value
+
+
+def probe_kernel(ctx, p, n, two_sided, falloff):
+    data = np.zeros((4, len(p), 4), np.float32)
+    data[:3, :, :3] = p.transpose(1, 0, 2)
+    data[3, :, :3] = n
+    data[3, :, 3] = two_sided
+    return run_probe(ctx, "kernel_probe.frag", kernel_defines(BakeSettings(1.0, falloff)), data)
+
+
+def probe_arctangent(ctx, y, x):
+    """aov_atan2 (shaders/aov_kernel.glsl) of float32 pairs (y, x) (k,), one pixel each."""
+    data = np.zeros((1, len(y), 4), np.float32)
+    data[0, :, 0], data[0, :, 1] = y, x
+    return run_probe(ctx, "atan_probe.frag", kernel_defines(BakeSettings(1.0, "step")), data)
+
+
+def test_glsl_arctangent_against_numpy(gl_renderer):
+    """The kernel's own arctangent against numpy's arctan2 of the same float32 arguments: around
+    the circle at lengths from 1e-30 to 1e30, on the axes and at 0 (numpy's 0 for atan2(0, 0)).
+    About an ulp of the float32 result (2.4e-7 near pi), where GLSL's atan(y, x) on llvmpipe (Mesa's
+    lowering) is 3e-6 off."""
+    rng = np.random.default_rng(3)
+    angle = np.concatenate([rng.uniform(-np.pi, np.pi, 3000), np.arange(-8, 9) * (np.pi / 8)])
+    length = 10.0 ** rng.uniform(-30, 30, len(angle))
+    y = (length * np.sin(angle)).astype(np.float32)
+    x = (length * np.cos(angle)).astype(np.float32)
+    y = np.concatenate([y, np.float32([0, 0, 1, -1, 0, 3e-38, 1e30])])
+    x = np.concatenate([x, np.float32([0, -1, 0, 0, 2, 3e-38, -1e30])])
+    got = probe_arctangent(gl_renderer.ctx, y, x)
+    want = np.arctan2(y.astype(np.float64), x.astype(np.float64))
+    err = np.abs(got - want)
+    print(f"aov_atan2 against numpy: max {err.max():.2e} rad over {len(err)} pairs")
+    assert np.isfinite(got).all()
+    assert got[len(angle)] == 0.0                       # atan2(0, 0)
+    assert err.max() <= claims.limit("glsl.arctangent"), (err.max(), y[np.argmax(err)], x[np.argmax(err)])
 
 
 @pytest.mark.parametrize("falloff", ["step", "linear"])
