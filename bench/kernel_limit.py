@@ -23,6 +23,7 @@ from aov_addon.core import camera as camera_model
 from aov_addon.core import shader_source
 from aov_addon.core.camera_pass import CameraPassRenderer
 from aov_addon.core.kernel_program import kernel_defines, set_kernel_uniforms
+from aov_addon.core.pass_options import PassOptions
 from aov_addon.core.prisms import BOX_STRIP, occluder_arrays, prisms_containing_eye
 from aov_addon.core.settings import BakeSettings
 from aov_addon.core.tolerance import TOL
@@ -261,7 +262,8 @@ def skip_rates(ctx, fbo, width: int, made: list, count: int = 16) -> dict:
 def default_pairs(renderer: CameraPassRenderer, soup, cam, delta: float, lod) -> dict:
     """The pairs (fragments on covered pixels) of the prisms the default pass draws (quad pairs,
     levels of detail as ``lod``: each prism with the box of its shell), counted as ``run``'s count
-    pass counts them: {"prisms", "pairs", "pairs_per_covered_pixel", "covered_pixels"}."""
+    pass counts them, and how many of them add anything in the real pass of each falloff:
+    {"prisms", "pairs", "pairs_per_covered_pixel", "covered_pixels", "contributing_<falloff>"}."""
     from aov_addon.core.camera_pass import depth_projection
     from aov_addon.core.prepared_view import clear_prepared, prepare
     ctx = renderer.ctx
@@ -310,8 +312,13 @@ def default_pairs(renderer: CameraPassRenderer, soup, cam, delta: float, lod) ->
         ctx.finish()
         counts = np.frombuffer(sum_tex.read(), np.float32).reshape(H, W)
         pairs = float(counts[covered].sum())
-        return dict(prisms=int(len(prisms)), pairs=pairs, covered_pixels=int(covered.sum()),
-                    pairs_per_covered_pixel=pairs / max(1, int(covered.sum())))
+        out = dict(prisms=int(len(prisms)), pairs=pairs, covered_pixels=int(covered.sum()),
+                   pairs_per_covered_pixel=pairs / max(1, int(covered.sum())))
+        # the same pass for real, its fragments that add anything counted (PassOptions.count_fragments)
+        for falloff in ("linear", "step"):
+            result = renderer.render(soup, cam, BakeSettings(delta, falloff, lod=lod), PassOptions(count_fragments=True))
+            out[f"contributing_{falloff}"] = int(result.stats["fragments_contributing"])
+        return out
     finally:
         ctx.disable_direct(0x864F)
         ctx.disable(ctx.CULL_FACE | ctx.BLEND)

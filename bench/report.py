@@ -583,16 +583,31 @@ def limit_section(add, results):
         "100 %, since most pairs return early; over the contributing pairs (the useful work) it says how "
         "much of the kernel's throughput the pass turns into occlusion.")
     add("")
-    for L in others:
+    lines = []
+    for L in [lim] + others:
         dp = L.get("default_pairs") or {}
+        parts = []
+        for kind, words in (("exact", "without levels of detail"), ("levels", "with levels of detail")):
+            d = dp.get(kind)
+            if not d:
+                continue
+            useful = ", ".join(f"{100 * d[f'contributing_{f}'] / max(1.0, d['pairs']):.0f} % {f}"
+                               for f in ("linear", "step") if f"contributing_{f}" in d)
+            parts.append(f"{d['pairs_per_covered_pixel']:,.0f} pairs per covered pixel {words} "
+                         f"({d['prisms']:,} prisms; contributing: {useful})")
         if dp.get("exact") and dp.get("levels"):
-            e, v = dp["exact"], dp["levels"]
-            add(f"As the default pass draws them (quad pairs; each prism with the box of its shell), "
-                f"{L['scene']}'s {L['width']}×{L['height']} pass has {e['pairs_per_covered_pixel']:,.0f} "
-                f"pairs per covered pixel without levels of detail ({e['prisms']:,} prisms) and "
-                f"{v['pairs_per_covered_pixel']:,.0f} with them ({v['prisms']:,} prisms): "
-                f"÷{e['pairs'] / max(1.0, v['pairs']):.1f}.")
-            add("")
+            parts.append(f"÷{dp['exact']['pairs'] / max(1.0, dp['levels']['pairs']):.1f} with levels")
+        if parts:
+            lines.append(f"{L['scene'].capitalize()} at {L['width']}×{L['height']}: " + "; ".join(parts) + ".")
+    if lines:
+        add("**The default pass's pairs** (`kernel_limit.default_pairs`: the prisms as the pass draws them, "
+            "quad pairs and each prism with the box of its shell, counted as above; *contributing*: the "
+            "fragments of the real pass that add anything, by an occlusion query around its prism draws, "
+            "`PassOptions.count_fragments`):")
+        add("")
+        for line in lines:
+            add(f"* {line}")
+        add("")
     add("Where the rest goes: the prisms are boxes around each triangle's δ-neighbourhood drawn with "
         "a depth test that rejects the receivers on one side of them only (in front: entry faces; "
         "behind: exit faces, chosen per prism where the pixels are many, *Performance work*), so "

@@ -777,9 +777,11 @@ def main(argv=None) -> int:
                                              delta, name)
             results["pixel_scaling"] = phase("pixels", run_pixel_scaling, cfg, renderer, soup, cam, delta, name)
             import kernel_limit
-            results["limit"] = phase("limit", kernel_limit.run, renderer, soup,
-                                     dataclasses.replace(cam, width=cfg.micro[0], height=cfg.micro[1]),
-                                     delta, cfg.micro, name)
+            small = dataclasses.replace(cam, width=cfg.micro[0], height=cfg.micro[1])
+            results["limit"] = phase("limit", kernel_limit.run, renderer, soup, small, delta, cfg.micro, name)
+            if results["limit"]:
+                results["limit"]["default_pairs"] = {"exact": phase(
+                    "limit", kernel_limit.default_pairs, renderer, soup, small, delta, False)}
         if name == "bunny" and "limit" not in skip:
             import kernel_limit
             small = dataclasses.replace(cam, width=cfg.eval_width["bunny"],

@@ -137,6 +137,24 @@ def test_same_bits_cold_and_warm(renderer, compensation):
     assert (cold.accessibility < 0.9).mean() > 0.05
 
 
+@pytest.mark.parametrize("compensation", ["union", "objects"])
+def test_counted_fragments_bound_the_occluded_pixels(renderer, compensation):
+    """PassOptions.count_fragments (the benchmark's contributing pairs) changes no bit, and counts
+    at least one fragment for each pixel something occludes, at most one for each prism a pixel
+    is inside (every pixel inside at most all of them)."""
+    soup = boxes_soup()
+    cam = boxes_camera(48, 27)
+    settings = BakeSettings(1.0, "step", compensation=compensation)
+    plain = renderer.render(soup, cam, settings)
+    counted = renderer.render(soup, cam, settings, PassOptions(count_fragments=True))
+    assert counted.accessibility.tobytes() == plain.accessibility.tobytes()
+    occluded = int((plain.accessibility < 1.0)[plain.coverage].sum())
+    fragments = counted.stats["fragments_contributing"]
+    assert occluded > 100
+    assert occluded <= fragments <= int(plain.coverage.sum()) * counted.stats["prisms"]
+    assert "fragments_contributing" not in plain.stats
+
+
 def test_translation_and_scale_invariance(renderer):
     settings = BakeSettings(1.0, "linear")
     base = renderer.render(boxes_soup(), boxes_camera(64, 36), settings)

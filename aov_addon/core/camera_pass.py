@@ -6,6 +6,7 @@ extract (blender/) → ``prepared_view.prepare`` (camera space, culling, ``prism
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
 from dataclasses import dataclass, field, replace
@@ -530,6 +531,15 @@ class CameraPassRenderer(GLRenderer):
         return masks
 
     def _draw_prisms(self, run: _Pass, sum_fbo, gbuffer, rows: np.ndarray, where: tuple, masks) -> None:
+        """The prisms ``rows`` into the sums (``_draw_classes_of``), their contributing fragments
+        counted where ``PassOptions.count_fragments``."""
+        query = self.ctx.query(samples=True) if run.options.count_fragments else None
+        with query if query is not None else contextlib.nullcontext():
+            self._draw_classes_of(run, sum_fbo, gbuffer, rows, where, masks)
+        if query is not None:
+            run.stats["fragments_contributing"] = run.stats.get("fragments_contributing", 0) + int(query.samples)
+
+    def _draw_classes_of(self, run: _Pass, sum_fbo, gbuffer, rows: np.ndarray, where: tuple, masks) -> None:
         """The prisms ``rows`` into the sums: by their entry faces, then by their exit faces, each
         triangles then quads. where: (bounds, group, first) of their kept buffers' keys; masks:
         the union rule's (see ``accumulate_volumes``), or None."""

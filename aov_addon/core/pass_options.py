@@ -62,6 +62,9 @@ class PassOptions:
     union_path: str | None = None
     """how the union rule runs: 'atomics' (masks ORed by image atomics, GL 4.2) or 'gather' (the
     G-buffer's receivers through the gather); None: atomics where the context has them"""
+    count_fragments: bool = False
+    """True: the prisms' fragments that add anything (the shader's discards and the depth test
+    aside) are counted by an occlusion query, ``stats["fragments_contributing"]`` (the benchmark's)"""
 
 
 def prisms_per_draw(pixels: int, chunk: int | None = None) -> int:
