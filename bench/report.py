@@ -758,7 +758,10 @@ def perf_section(add, results):
         "divides twice and is 3e-6 rad off), and one arctangent for each edge's two circle arcs (they "
         "turn the same way by less than π together, so their angles add as the argument of their "
         "product). The kernel spends a quarter of its time in arctangents; see *The limit* for the "
-        "bare kernel's rate.")
+        "bare kernel's rate. Sibenik's pass without compensation is 12 times closer to the float64 "
+        "kernel with it (5e-7 against 6e-6 at worst, 52 pixels at 320×180); its *max diff* here is "
+        "larger than rounding at a few pixels where a triangle's occlusion is 0 in one kernel and a "
+        "hair above it in the other: only then are its rays added to the union's masks (S·U/B).")
     add("* **Exit faces where the G-buffer sees the receivers behind a prism** "
         "(`prisms.prisms_seen_through`, the `face_choice` option): entry faces reject the receivers in "
         "front of a prism, exit faces those behind it; after the G-buffer, nine points of each box "
