@@ -38,10 +38,10 @@ uniform float aov_lin_w[AOV_NODES_LIN];
 
 // numpy's arctan2: 0 where both arguments are 0 (GLSL leaves atan(0, 0) undefined, and llvmpipe
 // does not give 0: a receiver exactly under a corner puts that corner at the disc's centre). Its
-// own octant reduction and a least-squares odd polynomial of atan on [0, 1] (error 4e-8 rad, under
-// float32's ulp of pi/4): one division, where Mesa's lowering of atan(y, x) divides twice and is
-// 3e-6 rad off; the kernel spends a quarter of its time in its arctangents (kernel_limit's
-// microbenchmark)
+// own octant reduction and a least-squares odd polynomial of atan on [0, 1] (4e-8 rad off atan;
+// the float32 result within 2.8e-7 rad of numpy's, about its ulp: tests/test_union.py): one
+// division, where Mesa's lowering of atan(y, x) divides twice and is 3.3e-6 rad off; the kernel
+// spends a quarter of its time in its arctangents (kernel_limit's microbenchmark)
 float aov_atan2(float y, float x) {
     float ax = abs(x), ay = abs(y), hi = max(ax, ay);
     float r = hi > 0.0 ? min(ax, ay) / hi : 0.0;
