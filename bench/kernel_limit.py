@@ -229,14 +229,18 @@ def skip_rates(ctx, fbo, width: int, made: list, count: int = 16) -> dict:
     settings = BakeSettings(1.0, "step")
     defines = {**kernel_defines(settings), "MICRO_N": int(count)}
     head = ["#version 410 core"] + [shader_source.format_define(k, v) for k, v in defines.items() if v is not False]
-    body = MICRO_FRAG.replace("uniform sampler2D gbuffer_position;\nuniform sampler2D gbuffer_normal;\n",
-                              "uniform float split;\n")
-    body = body.replace("""    vec4 normal = texelFetch(gbuffer_normal, texel, 0);
+    body = MICRO_FRAG
+    for old, new in (("uniform sampler2D gbuffer_position;\nuniform sampler2D gbuffer_normal;\n",
+                      "uniform float split;\n"),
+                     ("""    vec4 normal = texelFetch(gbuffer_normal, texel, 0);
     vec4 position = texelFetch(gbuffer_position, texel, 0);
     if (normal.w == 0.0) discard;
-    vec3 n = normal.xyz;""", """    vec3 n = normalize(vec3(0.1 + float(texel.x) * 1e-4, 0.2, 1.0));""")
-    body = body.replace("length(position.xyz)", "1.0")
-    body = body.replace("    for (int i = 0; i < MICRO_N; ++i) {", "    if (SKIP_TEST) for (int i = 0; i < MICRO_N; ++i) {")
+    vec3 n = normal.xyz;""", """    vec3 n = normalize(vec3(0.1 + float(texel.x) * 1e-4, 0.2, 1.0));"""),
+                     ("length(position.xyz)", "1.0"),
+                     ("    for (int i = 0; i < MICRO_N; ++i) {", "    if (SKIP_TEST) for (int i = 0; i < MICRO_N; ++i) {")):
+        if old not in body:   # MICRO_FRAG changed: the variant would time something else
+            raise ValueError(f"skip_rates: MICRO_FRAG has no {old!r}")
+        body = body.replace(old, new)
     tris = micro_triangles(count)
     out = {}
     for label, test in SKIP_TESTS.items():

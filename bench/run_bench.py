@@ -437,8 +437,6 @@ def run_pixel_scaling(cfg: Config, renderer, soup, cam, delta, name):
 
 # ----------------------------------------------------------------------------- optimisations
 
-
-
 def kernel_with_glsl_arctangents(source: str) -> str:
     """shaders/aov_kernel.glsl's text with its own arctangent off: GLSL's atan(y, x) in aov_atan2,
     and each edge's two circle arcs one arctangent each (the kernel before both)."""
