@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from aov_addon.core.camera_pass import CameraPassRenderer  # noqa: E402
-from aov_addon.core.metrics import compared_pixels, error_stats  # noqa: E402
+from aov_addon.core.metrics import compared_pixels, error_stats, reference_footprint  # noqa: E402
 from aov_addon.core.settings import BakeSettings  # noqa: E402
 from test_cycles_camera import cycles_artifacts  # noqa: E402
 
@@ -88,7 +88,7 @@ def main() -> int:
                 t = time.perf_counter()
                 result = renderer.render(soup, cam, settings)
                 times.append(time.perf_counter() - t)
-            mask = compared_pixels(result.coverage, ref["coverage"])
+            mask = compared_pixels(result.coverage, ref["coverage"], reference_footprint(ref))
             stats = error_stats(result.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"], mask)
             trusted = error_stats(result.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"],
                                   mask & ~cycles_artifacts(name, falloff, mask.shape))

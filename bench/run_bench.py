@@ -143,16 +143,28 @@ def load_reference(name: str, path: Path) -> dict:
     return ref
 
 
-def make_reference(name: str, quick: bool):
-    """A two-seed Cycles reference made like the committed ones (tests/references/
-    make_cycles_refs.py, its loader swapped for ours): bench/references/ (quick:
-    tests/_artifacts/quick_refs/, quarter resolution, few samples)."""
+def _reference_maker():
+    """tests/references/make_cycles_refs.py with its scene loader swapped for ours."""
     import importlib.util
     spec = importlib.util.spec_from_file_location("make_cycles_refs",
                                                   ROOT / "tests" / "references" / "make_cycles_refs.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     mod.load_scene = lambda n: (load_scene(n), f"bench/run_bench.py:load_scene({n!r})")
+    return mod
+
+
+def add_footprint(name: str, path: Path):
+    """Adds the footprint (make_cycles_refs.add_footprint) to a reference made before it had one."""
+    _reference_maker().add_footprint(name, str(path), log=log)
+    return path
+
+
+def make_reference(name: str, quick: bool):
+    """A two-seed Cycles reference made like the committed ones (tests/references/
+    make_cycles_refs.py, its loader swapped for ours): bench/references/ (quick:
+    tests/_artifacts/quick_refs/, quarter resolution, few samples)."""
+    mod = _reference_maker()
     out = ROOT / "tests" / "_artifacts" / "quick_refs" if quick else BENCH / "references"
     mod.make_reference(name, quick=quick, out_dir=str(out), budget_s=240.0,
                        target=mod.NOISE_TARGET * 0.9, K=mod.K_DISTANCES, log=log)
@@ -209,9 +221,11 @@ def cycles_artifacts(name, falloff, shape):
 def errors(image, covered, alignment, ref, falloff):
     """error_stats on every pixel covered in both, and (``*_trusted``) without the pixels where
     the referee contradicts Cycles."""
-    from aov_addon.core.metrics import compared_pixels, error_stats
+    from aov_addon.core.metrics import compared_pixels, error_stats, reference_footprint
     a, b = alignment.ref(ref[f"{falloff}_a"]), alignment.ref(ref[f"{falloff}_b"])
-    mask = compared_pixels(covered, alignment.ref(ref["coverage"]))
+    footprint = reference_footprint(ref)
+    mask = compared_pixels(covered, alignment.ref(ref["coverage"]),
+                           None if footprint is None else alignment.ref(footprint))
     out = error_stats(image, a, b, mask)
     trusted = mask & ~alignment.ref(ref["artifacts"][falloff])
     t = error_stats(image, a, b, trusted)
@@ -742,6 +756,8 @@ def main(argv=None) -> int:
             refp = phase("references", make_reference, name, cfg.quick)
             if refp is None:
                 continue
+        if "footprint" not in np.load(refp):
+            phase("references", add_footprint, name, refp)
         ref = load_reference(name, refp)
         scene, soup, cam, delta, load_stats = inputs(name)
         if (cam.width, cam.height) != tuple(ref["coverage"].shape[::-1]):

@@ -11,7 +11,8 @@ leaf cards on a floor), each as it comes, δ about a sixth of its height, the ca
 320×180 with the default settings (exact rule, union, levels auto) as a new user gets it.
 
 * RMSE against Cycles AO (its two half renders of SPP samples a pixel, ``cycles_check.cycles_truth``:
-  noise removed) over every pixel both cover whose Cycles samples all hit (``compared_pixels``).
+  noise removed) over every pixel both cover whose Cycles samples all hit one smooth surface
+  (``compared_pixels``).
 * Speed: Cycles' time to reach AOV's RMSE (one seed at LADDER samples, log-log between the rungs
   that bracket it; beyond the top rung a lower bound), divided by AOV's (median of RUNS cold runs).
 * Joined vs loose parts: the scene's meshes split into their loose parts, one object each (Cycles
@@ -83,12 +84,13 @@ REFERENCES = ROOT / "tests" / "references"
 
 
 def save_truths(name: str, delta: float, truths: dict) -> Path:
-    """The Cycles truths of a scene (per falloff: halves a, b and their least alpha) as
-    tests/references/untuned_<name>.npz, float16 like the camera references (test_untuned.py)."""
+    """The Cycles truths of a scene (per falloff: halves a, b, their least alpha and the view's
+    footprint) as tests/references/untuned_<name>.npz, float16 like the camera references
+    (test_untuned.py)."""
     arrays = {}
-    for falloff, (a, b, alpha) in truths.items():
+    for falloff, (a, b, alpha, footprint) in truths.items():
         arrays.update({f"{falloff}_a": a.astype(np.float16), f"{falloff}_b": b.astype(np.float16),
-                       f"{falloff}_alpha": alpha.astype(np.float16)})
+                       f"{falloff}_alpha": alpha.astype(np.float16), "footprint": footprint.astype(np.float16)})
     path = REFERENCES / f"untuned_{name}.npz"
     np.savez_compressed(path, **arrays, delta=np.float64(delta), width=np.int32(WIDTH), height=np.int32(HEIGHT),
                         samples=np.int32(SPP), blender_version=np.str_(bpy.app.version_string),
@@ -110,9 +112,9 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
     for falloff in ("linear", "step"):
         settings = BakeSettings(delta, falloff)
         seconds, _, result = rb.time_aov(renderer, soup, cam, settings, 1, RUNS)
-        a, b, alpha, truth_s = cycles_truth(scene, scene.camera, WIDTH, HEIGHT, settings, SPP)
-        stats, _ = compare(result.accessibility, result.coverage, a, b, alpha)
-        mask = compared_pixels(result.coverage, alpha)
+        a, b, alpha, truth_s, footprint = cycles_truth(scene, scene.camera, WIDTH, HEIGHT, settings, SPP)
+        stats, _ = compare(result.accessibility, result.coverage, a, b, alpha, footprint)
+        mask = compared_pixels(result.coverage, alpha, footprint)
         rungs = []
         for n in LADDER:
             img, sec = cycles_rung(scene, settings, n)
@@ -121,7 +123,7 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
         reached = relation != ">"
         artifacts = cycles_artifacts(scene, cam, result, 0.5 * (a + b), mask, delta, falloff)
         trusted = error_stats(result.accessibility, a, b, mask & ~artifacts)
-        joined[falloff], truths[falloff] = result, (a, b, alpha)
+        joined[falloff], truths[falloff] = result, (a, b, alpha, footprint)
         rows.append(dict(scene=name, falloff=falloff, delta=delta, triangles=int(soup.valid.sum()),
                          objects=int(len(set(soup.object_index.tolist()))), pixels=int(mask.sum()),
                          seconds=seconds, rmse=stats["rmse"], bias=stats["bias"], p99=stats["p99"],
@@ -140,8 +142,7 @@ def scene_rows(renderer, name: str, save: bool = False) -> list:
         base = joined[row["falloff"]]
         both = base.coverage.astype(bool) & result.coverage.astype(bool)
         d = (result.accessibility - base.accessibility)[both].astype(np.float64)
-        a, b, alpha = truths[row["falloff"]]
-        stats, _ = compare(result.accessibility, result.coverage, a, b, alpha)
+        stats, _ = compare(result.accessibility, result.coverage, *truths[row["falloff"]])
         row.update(parts=parts, parts_vs_joined=float(np.sqrt(np.mean(d * d))), parts_rmse=stats["rmse"])
         log(f"{name:10s} {row['falloff']:6s} {parts} loose parts: against joined {row['parts_vs_joined']:.4f}, "
             f"against Cycles {stats['rmse']:.4f}")

@@ -8,7 +8,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from aov_addon.core.image_io import read_image  # noqa: E402
-from aov_addon.core.metrics import compared_pixels, error_stats  # noqa: E402
+from aov_addon.core.metrics import compared_pixels, error_stats, reference_footprint  # noqa: E402
 
 
 def main() -> int:
@@ -24,7 +24,7 @@ def main() -> int:
     if a.shape != img.shape[:2]:
         print(f"reference is {a.shape[1]}×{a.shape[0]}, the bake {img.shape[1]}×{img.shape[0]}", file=sys.stderr)
         return 1
-    mask = compared_pixels(img[..., 3] > 0.5, ref["coverage"])
+    mask = compared_pixels(img[..., 3] > 0.5, ref["coverage"], reference_footprint(ref))
     stats = error_stats(img[..., 0], a, b, mask)
     seconds = json.loads(Path(args.report).read_text())["seconds"] if args.report else float("nan")
     print(f"{Path(args.exr).name}: {args.falloff:6s} bake {seconds:.3f} s | vs Cycles: RMSE {stats['rmse']:.4f} "

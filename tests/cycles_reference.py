@@ -62,14 +62,15 @@ import numpy as np
 
 # the renders themselves are the add-on's (bake --check-cycles uses them too); re-exported here
 from aov_addon.blender.cycles_ao import (RECORDED, RenderResult, _ao_setup, _linear_seed,  # noqa: F401
-                                         coverage, last_settings, linear_distances, linear_truth,
-                                         render, render_ao)
+                                         coverage, footprint, last_settings, linear_distances,
+                                         linear_truth, render, render_ao)
 
 __all__ = [
     "RenderResult",
     "render",
     "render_ao",
     "coverage",
+    "footprint",
     "linear_distances",
     "linear_truth",
     "render_pair",

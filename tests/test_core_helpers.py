@@ -87,3 +87,32 @@ def test_beside_runs_the_work_on_another_thread_and_waits_for_it():
             job.result()
     with beside(None, 1) as job:
         assert job is None
+
+
+def test_footprint_degrees_is_the_angle_to_the_mean_normal():
+    """metrics.footprint_degrees against float64 arccos of unit vectors (a mean of two sides'
+    normals, unnormalised as a Normal pass holds it), 0 where a pass holds no surface, and
+    compared_pixels leaves out the pixels beyond TOL.cycles_footprint_degrees."""
+    from aov_addon.core.metrics import compared_pixels, footprint_degrees
+    from aov_addon.core.tolerance import TOL
+    rng = np.random.default_rng(3)
+    centre = rng.normal(size=(4, 5, 3))
+    other = rng.normal(size=(4, 5, 3))
+    mean = 0.75 * centre / np.linalg.norm(centre, axis=-1, keepdims=True) \
+        + 0.25 * other / np.linalg.norm(other, axis=-1, keepdims=True)
+    mean[0, 0] = 0.0                     # no surface: no angle
+    mean[0, 1] = 3.0 * centre[0, 1]      # one smooth surface: none either, whatever the length
+    got = footprint_degrees(centre.astype(np.float32), mean.astype(np.float32))
+    u = centre / np.linalg.norm(centre, axis=-1, keepdims=True)
+    v = mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), 1e-300)
+    want = np.degrees(np.arccos(np.clip((u * v).sum(-1), -1.0, 1.0)))
+    want[0, 0] = 0.0
+    assert got.dtype == np.float32 and got.shape == (4, 5)
+    assert np.abs(got - want).max() < 0.05
+    assert got[0, 1] < 0.05 and got[0, 0] == 0.0
+    covered = np.ones((4, 5), dtype=bool)
+    alpha = np.ones((4, 5))
+    kept = compared_pixels(covered, alpha, got)
+    np.testing.assert_array_equal(kept, got <= TOL.cycles_footprint_degrees)
+    assert (~kept).sum() >= 10 and kept[0, 0] and kept[0, 1]
+    np.testing.assert_array_equal(compared_pixels(covered, alpha), covered)

@@ -8,8 +8,9 @@ import pytest
 
 import claims
 import needs
-from aov_addon.core.metrics import compared_pixels, error_stats
+from aov_addon.core.metrics import compared_pixels, error_stats, reference_footprint
 from aov_addon.core.settings import BakeSettings
+from aov_addon.core.tolerance import TOL
 from scenes import needs_scene
 
 REFS = Path(__file__).resolve().parent / "references"
@@ -66,7 +67,7 @@ def bake_and_compare(renderer, scene_cache, name, falloff, trusted_only=False, *
     ref = np.load(ref_path)
     assert float(ref["delta"]) == delta and ref["coverage"].shape == (cam.height, cam.width)
     result = renderer.render(soup, cam, BakeSettings(delta, falloff, **settings))
-    mask = compared_pixels(result.coverage, ref["coverage"])
+    mask = compared_pixels(result.coverage, ref["coverage"], reference_footprint(ref))
     if trusted_only:
         mask &= ~cycles_artifacts(name, falloff, mask.shape)
     # the G-buffer and Cycles agree on which pixels hold geometry
@@ -113,6 +114,44 @@ def test_pixels_some_cycles_samples_miss_are_not_compared(renderer, scene_cache,
     compared = compared_pixels(result.coverage, ref["coverage"])
     assert not compared[partial].any()
     assert compared.sum() == (result.coverage & (alpha == 1.0)).sum()
+
+
+@pytest.mark.parametrize("name", ["room", "layers", pytest.param("sibenik", marks=needs_scene("sibenik"))])
+def test_pixels_whose_cycles_samples_straddle_an_edge_are_not_compared(renderer, scene_cache, name):
+    """Where a pixel's Cycles samples (within 0.005 px of its centre) straddle an edge where the
+    normal jumps (a crease, a silhouette over another surface), Cycles' AO mixes both sides': it lies
+    within the range of AOV's over the pixel's 3×3 neighbourhood (both sides) as it does elsewhere,
+    while AOV at the centre, one side, is several times further off than on the other pixels. The
+    reference's footprint (Cycles' Normal passes, ``cycles_ao.footprint``) finds them, the same
+    again when rendered now, and ``compared_pixels`` leaves them out."""
+    import cycles_reference as cr
+    soup, cam, delta = load(name)   # the scene itself: Cycles renders it again here
+    scene_cache[name] = soup, cam, delta
+    ref = np.load(REFS / f"cycles_{name}.npz")
+    again = cr.footprint(distance=delta, width=cam.width, height=cam.height)
+    straddles = ref["footprint"] > TOL.cycles_footprint_degrees
+    assert ((again > TOL.cycles_footprint_degrees) != straddles).sum() <= 0.001 * straddles.size
+    result = renderer.render(soup, cam, BakeSettings(delta, "step"))
+    acc = result.accessibility.astype(np.float64)
+    truth = 0.5 * (ref["step_a"].astype(np.float64) + ref["step_b"])
+    alpha_only = compared_pixels(result.coverage, ref["coverage"])
+    kept = compared_pixels(result.coverage, ref["coverage"], ref["footprint"])
+    out = alpha_only & ~kept
+    assert out.sum() >= 5 and not (kept & straddles).any()
+    np.testing.assert_array_equal(out, alpha_only & straddles)
+    err = np.abs(acc - truth)
+    lo, hi = np.full(acc.shape, np.inf), np.full(acc.shape, -np.inf)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            shifted = np.roll(acc, (dy, dx), (0, 1))
+            covered = np.roll(result.coverage, (dy, dx), (0, 1))
+            lo, hi = np.where(covered, np.minimum(lo, shifted), lo), np.where(covered, np.maximum(hi, shifted), hi)
+    within = (truth >= lo - 0.01) & (truth <= hi + 0.01)   # 0.01: twice the references' noise
+    ratio = err[out].mean() / err[kept].mean()
+    print(f"{name}: {out.sum()} straddling pixels, |AOV − Cycles| {err[out].mean():.4f} against {err[kept].mean():.4f} "
+          f"({ratio:.1f}x); Cycles within AOV's 3x3 range at {within[out].mean():.2f} of them")
+    assert ratio >= 5.0
+    assert within[out].mean() >= 0.75
 
 
 def rms(values) -> float:
@@ -222,7 +261,7 @@ def test_joined_objects_bake_as_the_separate_ones(renderer, name):
             if compensation == "union":
                 assert rmse <= 0.005, rmse
                 stats = error_stats(b.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"],
-                                    compared_pixels(b.coverage, ref["coverage"]))
+                                    compared_pixels(b.coverage, ref["coverage"], reference_footprint(ref)))
                 assert stats["rmse"] <= LIMITS[f"{name}.{falloff}.rmse"], stats
             else:
                 assert rmse > 0.002, rmse   # the test can tell: joining changes the per-object rule

@@ -10,7 +10,7 @@ import pytest
 
 import claims
 import needs
-from aov_addon.core.metrics import compared_pixels, error_stats
+from aov_addon.core.metrics import compared_pixels, error_stats, reference_footprint
 from aov_addon.core.settings import BakeSettings
 from scenes import UNTUNED, needs_scene
 
@@ -53,7 +53,7 @@ def baked(renderer, untuned_cache):
 
 
 def against_cycles(result, ref, falloff):
-    mask = compared_pixels(result.coverage, ref[f"{falloff}_alpha"])
+    mask = compared_pixels(result.coverage, ref[f"{falloff}_alpha"], reference_footprint(ref))
     return error_stats(result.accessibility, ref[f"{falloff}_a"], ref[f"{falloff}_b"], mask)
 
 

@@ -10,7 +10,7 @@ measured and taken out, as the tests do: ``rmse`` = √(MSE − MSE(a, b)/4) aga
 
 The error map is a float32 RGBA OpenEXR: R = AOV − Cycles (signed: negative where AOV is darker),
 G = Cycles, B = AOV, A = 1 on the compared pixels (``metrics.compared_pixels``: both cover it, every
-Cycles sample hit).
+Cycles sample hit, and all on one smooth surface).
 """
 from __future__ import annotations
 
@@ -38,10 +38,11 @@ def truth_distances(settings, samples: int) -> tuple[list, int]:
 
 
 def cycles_truth(scene, camera, width: int, height: int, settings, samples: int, scene_materials: bool = False):
-    """(a, b, alpha (H, W), seconds): two Cycles truths of the view, samples/2 each, and the least
-    alpha of their renders (``metrics.compared_pixels``: a pixel that some samples of some render
-    missed holds no AO); scene_materials: with the scene's own materials (their alpha), not a
-    plain diffuse."""
+    """(a, b, alpha (H, W), seconds, footprint (H, W)): two Cycles truths of the view, samples/2
+    each, the least alpha of their renders (``metrics.compared_pixels``: a pixel that some samples
+    of some render missed holds no AO) and ``cycles_ao.footprint`` (where its samples straddle an
+    edge of the normal, Cycles' AO mixes two surfaces); scene_materials: with the scene's own
+    materials (their alpha), not a plain diffuse."""
     distances, per = truth_distances(settings, samples)
     t0 = time.perf_counter()
     truths, alpha = [], None
@@ -55,13 +56,17 @@ def cycles_truth(scene, camera, width: int, height: int, settings, samples: int,
             total = total + result.ao.astype(np.float64)
             alpha = result.alpha if alpha is None else np.minimum(alpha, result.alpha)
         truths.append(total / len(distances))
-    return truths[0], truths[1], alpha, time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    footprint = cycles_ao.footprint(scene, distance=float(settings.delta), width=width, height=height,
+                                    camera=camera, override_materials=not scene_materials)
+    return truths[0], truths[1], alpha, seconds, footprint
 
 
-def compare(accessibility, coverage, a, b, truth_alpha) -> tuple[dict, np.ndarray]:
+def compare(accessibility, coverage, a, b, truth_alpha, footprint=None) -> tuple[dict, np.ndarray]:
     """(stats, error map (H, W, 4) float32) of AOV's ``accessibility`` against Cycles' two
-    half renders ``a``, ``b`` over the pixels both cover (``metrics.compared_pixels``)."""
-    mask = compared_pixels(coverage, truth_alpha)
+    half renders ``a``, ``b`` over the pixels both cover (``metrics.compared_pixels``; footprint:
+    ``cycles_truth``'s, None for texels)."""
+    mask = compared_pixels(coverage, truth_alpha, footprint)
     if not mask.any():
         raise BakeError("no pixel is covered in both the bake and the Cycles render; nothing to compare")
     acc = np.asarray(accessibility, np.float64)

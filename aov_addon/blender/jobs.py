@@ -303,8 +303,8 @@ def compare_with_cycles(scene, target: CameraTarget, settings: BakeSettings, res
 
     camera = bpy.data.objects.get(target.camera) if target.camera else None
     height, width = result.accessibility.shape
-    a, b, truth_alpha, seconds = cycles_truth(scene, camera, width, height, settings, samples, alpha)
-    stats, error_map = compare(result.accessibility, result.coverage, a, b, truth_alpha)
+    a, b, truth_alpha, seconds, footprint = cycles_truth(scene, camera, width, height, settings, samples, alpha)
+    stats, error_map = compare(result.accessibility, result.coverage, a, b, truth_alpha, footprint)
     return {"samples": int(samples), **stats, "cycles_seconds": round(seconds, 6)}, error_map
 
 

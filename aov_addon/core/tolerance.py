@@ -32,6 +32,13 @@ class Tolerances:
     # fraction times the AO, not an AO. Below 1 by float16's rounding of the stored alpha (2⁻¹¹);
     # a pixel at this alpha is off by at most 1e-3 of its AO.
     cycles_full_alpha: float = 1.0 - 1e-3
+    # ... and only where Cycles' mean Normal pass over the pixel's samples is within this many
+    # degrees of the normal at its centre: beyond, its samples (within 0.005 px of the centre)
+    # straddle an edge where the shading normal jumps (a crease, one surface in front of another),
+    # and its AO is a mix of two surfaces' that no point's matches. A smooth surface moves the mean
+    # by far less (its normal turns by well under 1° over 0.01 px on the scenes measured); a jump
+    # of 16° on one sample in 16 moves it by 1°.
+    cycles_footprint_degrees: float = 1.0
     # Prisms are inflated by this fraction of δ so that float32 rounding of their corners never
     # cuts a receiver that the kernel would count.
     prism_margin: float = 1e-3

@@ -241,6 +241,7 @@ def make_reference(name: str, *, quick: bool, out_dir: str, budget_s: float, tar
              "render (fractional on pixels whose centre is within ~0.005 px of a silhouette, "
              "where the AO pass is likewise scaled by the hit fraction)",
     )
+    foot = cr.footprint(scene, distance=delta, **common)
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, f"cycles_{name}.npz")
     f16 = lambda a: np.asarray(a, dtype=np.float16)  # noqa: E731
@@ -248,7 +249,7 @@ def make_reference(name: str, *, quick: bool, out_dir: str, budget_s: float, tar
         path,
         step_a=f16(results["step_a"]), step_b=f16(results["step_b"]),
         linear_a=f16(results["linear_a"]), linear_b=f16(results["linear_b"]),
-        coverage=f16(cov),
+        coverage=f16(cov), footprint=f16(foot),
         delta=np.float64(delta), width=np.int32(W), height=np.int32(H),
         samples_step=np.int32(meta["samples_step"]),
         samples_linear_per_distance=np.int32(meta["samples_linear_per_distance"]),
@@ -274,6 +275,19 @@ def make_reference(name: str, *, quick: bool, out_dir: str, budget_s: float, tar
             "width": W, "height": H}
 
 
+def add_footprint(name: str, path: str, terminator_offset: float | None = 0.0, log=print) -> None:
+    """Adds (or replaces) the ``footprint`` of an existing reference (``cycles_reference.footprint``
+    of its scene at its resolution), keeping every other array as it is."""
+    scene, source = load_scene(name)
+    ref = dict(np.load(path))
+    W, H = int(ref["width"]), int(ref["height"])
+    foot = cr.footprint(scene, distance=float(ref["delta"]), width=W, height=H,
+                        terminator_geometry_offset=terminator_offset)
+    ref["footprint"] = np.asarray(foot, dtype=np.float16)
+    np.savez_compressed(path, **ref)
+    log(f"[{name}] {path}: footprint over 1 degree at {int((foot > 1.0).sum())} of {W * H} pixels")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--only", choices=SCENES, action="append",
@@ -289,11 +303,19 @@ def main(argv=None):
     ap.add_argument("--keep-terminator-offset", action="store_true",
                     help="keep the objects' Shadow Terminator geometry offset (Blender default "
                          "0.1) instead of rendering with 0")
+    ap.add_argument("--footprint-only", action="store_true",
+                    help="only add the footprint (Normal passes) to the existing references")
     ap.add_argument("--preview", default=None, metavar="DIR",
                     help="also write a PNG preview of each scene to DIR")
     args = ap.parse_args(argv)
     out = args.out or (os.path.join(TESTS, "_artifacts", "quick_refs") if args.quick else HERE)
     names = args.only or list(SCENES)
+    if args.footprint_only:
+        for name in names:
+            path = os.path.join(out, f"cycles_{name}.npz")
+            if os.path.exists(path):
+                add_footprint(name, path, None if args.keep_terminator_offset else 0.0)
+        return 0
     summary = []
     for name in names:
         try:
