@@ -153,7 +153,8 @@ def markdown(rows: list, machine: str, missing: list) -> str:
     out = ["# The default on scenes nobody tuned it on", "",
            f"`.venv/bin/python bench/untuned.py` ({time.strftime('%Y-%m-%d', time.gmtime())}, {machine}): "
            f"the camera pass at {WIDTH}×{HEIGHT}, default settings, against Cycles AO at {SPP} samples a pixel "
-           "in two halves (noise removed), over every pixel both cover whose Cycles samples all hit. *Cycles s "
+           "in two halves (noise removed), over every pixel both cover whose Cycles samples all hit one "
+           "smooth surface (`compared_pixels`). *Cycles s "
            f"for it*: one seed at {', '.join(map(str, LADDER))} samples, log-log between the rungs that bracket "
            f"AOV's RMSE (> : not reached at {LADDER[-1]}, a lower bound). AOV: median of {RUNS} cold runs. "
            "*Loose parts*: the meshes split into their loose parts, one object each. *RMSE ᵗ*: without the "

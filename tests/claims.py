@@ -186,19 +186,19 @@ CLAIMS: dict[str, Claim] = {
 }
 
 CLAIMS.update(_table_rows("cycles.camera", "tests/test_cycles_camera.py::test_matches_cycles", {
-    "boxes.linear": ("| boxes | linear | 0.0010 | 0.0010 | 0.015 | 0.098 | +0.0000 |", 0.0012, 0.0010, 0.0000),
-    "boxes.step": ("| boxes | step | 0.0012 | 0.0012 | 0.013 | 0.150 | -0.0000 |", 0.0014, 0.0012, 0.0000),
-    "room.linear": ("| room | linear | 0.0050 | 0.0046 | 0.012 | 0.517 | +0.0001 |", 0.0058, 0.0050, 0.0001),
-    "room.step": ("| room | step | 0.0048 | 0.0045 | 0.011 | 0.532 | -0.0000 |", 0.0056, 0.0048, 0.0000),
-    "layers.linear": ("| layers | linear | 0.0019 | 0.0011 | 0.013 | 0.289 | -0.0000 |", 0.0022, 0.0019, 0.0000),
-    "layers.step": ("| layers | step | 0.0020 | 0.0012 | 0.012 | 0.304 | +0.0000 |", 0.0023, 0.0020, 0.0000),
-    "sibenik.linear": ("| sibenik | linear | 0.0074 | 0.0056 | 0.017 | 0.503 | +0.0000 |", 0.0085, 0.0074, 0.0000),
-    "sibenik.step": ("| sibenik | step | 0.0069 | 0.0054 | 0.013 | 0.521 | -0.0001 |", 0.0080, 0.0069, 0.0001),
+    "boxes.linear": ("| boxes | linear | 0.0009 | 0.0009 | 0.015 | 0.098 | +0.0000 |", 0.0011, 0.0009, 0.0000),
+    "boxes.step": ("| boxes | step | 0.0011 | 0.0011 | 0.013 | 0.150 | -0.0000 |", 0.0013, 0.0011, 0.0000),
+    "room.linear": ("| room | linear | 0.0024 | 0.0018 | 0.012 | 0.369 | +0.0000 |", 0.0028, 0.0024, 0.0000),
+    "room.step": ("| room | step | 0.0018 | 0.0015 | 0.011 | 0.221 | -0.0000 |", 0.0021, 0.0018, 0.0000),
+    "layers.linear": ("| layers | linear | 0.0009 | 0.0009 | 0.013 | 0.137 | -0.0000 |", 0.0011, 0.0009, 0.0000),
+    "layers.step": ("| layers | step | 0.0010 | 0.0010 | 0.012 | 0.135 | +0.0000 |", 0.0012, 0.0010, 0.0000),
+    "sibenik.linear": ("| sibenik | linear | 0.0063 | 0.0045 | 0.016 | 0.500 | +0.0000 |", 0.0073, 0.0063, 0.0000),
+    "sibenik.step": ("| sibenik | step | 0.0058 | 0.0043 | 0.012 | 0.500 | -0.0001 |", 0.0067, 0.0058, 0.0001),
 }, 0.001, ZERO_BIAS))
-for _key, _trusted in {"boxes.linear": (0.0012, 0.0010), "boxes.step": (0.0014, 0.0012),
-                       "room.linear": (0.0053, 0.0046), "room.step": (0.0052, 0.0045),
-                       "layers.linear": (0.0013, 0.0011), "layers.step": (0.0014, 0.0012),
-                       "sibenik.linear": (0.0064, 0.0056), "sibenik.step": (0.0062, 0.0054)}.items():
+for _key, _trusted in {"boxes.linear": (0.0011, 0.0009), "boxes.step": (0.0013, 0.0011),
+                       "room.linear": (0.0021, 0.0018), "room.step": (0.0018, 0.0015),
+                       "layers.linear": (0.0011, 0.0009), "layers.step": (0.0012, 0.0010),
+                       "sibenik.linear": (0.0052, 0.0045), "sibenik.step": (0.0050, 0.0043)}.items():
     CLAIMS[f"cycles.camera.{_key}.trusted"] = Claim(CLAIMS[f"cycles.camera.{_key}.rmse"].readme, *_trusted,
                                                     "tests/test_cycles_camera.py::test_matches_cycles")
 
@@ -234,14 +234,14 @@ for _key, (_row, _dropped, _halved, _control, _control_aov) in {
 
 CHECK_TEST = "tests/test_check_cycles.py::test_the_check_is_the_reference_view_up_to_its_noise"
 ONE_PAIR = ("one 128-sample pair of Cycles renders: its noise-removed RMSE scatters by ±0.001 around "
-            "AOV's error; the limit is the committed reference's before its partially covered pixels were "
-            "left out (0.0002 more), with the camera test's headroom")
-CLAIMS["check_cycles.boxes.step.rmse"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
-                                               0.0016, 0.0010, CHECK_TEST, ONE_PAIR)
-CLAIMS["check_cycles.boxes.linear.rmse"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
-                                                 0.0013, 0.0012, CHECK_TEST, ONE_PAIR)
+            "AOV's error; the limit is the committed reference's error (0.0011 step, 0.0009 linear) plus "
+            "0.0004–0.0005 of that scatter")
+CLAIMS["check_cycles.boxes.step.rmse"] = Claim("step RMSE 0.0008 and linear 0.0011 with Cycles' noise",
+                                               0.0016, 0.0008, CHECK_TEST, ONE_PAIR)
+CLAIMS["check_cycles.boxes.linear.rmse"] = Claim("step RMSE 0.0008 and linear 0.0011 with Cycles' noise",
+                                                 0.0013, 0.0011, CHECK_TEST, ONE_PAIR)
 for _f in ("step", "linear"):
-    CLAIMS[f"check_cycles.boxes.{_f}.bias"] = Claim("step RMSE 0.0010 and linear 0.0012 with Cycles' noise",
+    CLAIMS[f"check_cycles.boxes.{_f}.bias"] = Claim("step RMSE 0.0008 and linear 0.0011 with Cycles' noise",
                                                     CLAIMS[f"cycles.camera.boxes.{_f}.bias"].limit, None, CHECK_TEST)
 
 CLAIMS.update(_table_rows("bake.vertex", "tests/test_vertex_bake_blender.py::test_vertex_bake_against_cycles", {
@@ -263,9 +263,9 @@ CLAIMS.update(_table_rows("bake.texture", "tests/test_texture_bake_blender.py::t
     "bunny.linear": ("| bunny | texture 128² S=1 | linear | 16384 | 0.0030 | 0.0124 | 0.1249 | +0.0000 |", 0.0036, 0.0030, 0.0000),
 }, 0.0005, ZERO_BIAS))
 
-_UNTUNED = {"teapot": ("6,322 | 0.5", 0.0008, 0.0010), "suzanne": ("970 | 0.3", 0.0020, 0.0020),
-            "tudorhouse": ("965 | 150", 0.0066, 0.0066), "cornell": ("138 | 2", 0.0022, 0.0022),
-            "sponza_ivy": ("15,141 | 0.3", 0.0086, 0.0084)}
+_UNTUNED = {"teapot": ("6,322 | 0.5", 0.0008, 0.0009), "suzanne": ("970 | 0.3", 0.0020, 0.0020),
+            "tudorhouse": ("965 | 150", 0.0042, 0.0039), "cornell": ("138 | 2", 0.0006, 0.0007),
+            "sponza_ivy": ("15,141 | 0.3", 0.0018, 0.0015)}
 for _scene, (_cells, _linear, _step) in _UNTUNED.items():
     for _f, _rmse in (("linear", _linear), ("step", _step)):
         CLAIMS[f"untuned.{_scene}.{_f}.rmse"] = Claim(f"| {_scene} | {_cells} | {_f} | {_rmse:.4f} |",
