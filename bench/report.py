@@ -349,7 +349,11 @@ def how_section(add, results):
         "`core/metrics.compared_pixels`). Cycles' AO pass is premultiplied by alpha, so a pixel whose centre "
         "lies within 0.005 px of a silhouette holds its hit fraction times an AO and no AO of one point "
         "matches it: the references have 0–233 such pixels (curtains 233 of 38,098 covered), and before "
-        "they were left out a single one of them held a quarter of the bunny's step error.")
+        "they were left out a single one of them held a quarter of the bunny's step error. Nor where its "
+        "samples straddle an edge where the normal jumps (a crease, a silhouette over another surface): "
+        "there the AO pass mixes both sides' AO; the reference's *footprint* (Cycles' Normal pass of 1 "
+        "sample against one of 16, over 1° apart: `cycles_ao.footprint`) finds them, 8–372 pixels of "
+        "57,600, and they held up to half a scene's error (docs/accuracy.md).")
     add("* **Any resolution against one reference.** A pixel's AOV value, and a Cycles pixel's estimate at N "
         "samples, depend only on the surface point under the pixel centre (and that pixel's own samples). "
         "So renders at ½×, ¼× or 4× the reference resolution use a camera shifted by a fraction of a pixel "
@@ -366,7 +370,11 @@ def how_section(add, results):
         "its budget: their RMSE is over fewer pixels, their time is scaled by the time model), "
         f"{', '.join(str(s) for s in cfg['ladder'])} samples per pixel, adaptive sampling, denoising and "
         "light paths off, 0.01 px filter, plain diffuse override, terminator offset 0 "
-        "(`tests/cycles_reference.py`). Linear at N samples = the mean of K = min(16, N) renders at the "
+        "(`tests/cycles_reference.py`). A rung's error is over the reference's compared pixels whose "
+        "samples in the rung lie on one smooth surface too (`run_bench.ladder_smooth`: the rung's own "
+        "footprint; at a quarter of the reference's width its 0.01 px filter spans four times as much of "
+        "the scene, and the edges it then straddles put a floor under its error, 0.0039 for Sibenik's "
+        "1024 spp at 80×45 where its pixels on one surface give 0.0019). Linear at N samples = the mean of K = min(16, N) renders at the "
         "K midpoint distances with N/K samples each: the same samples per pixel as step, K times the "
         "per-render overhead, and at N < 16 the midpoint rule's bias is part of its error.")
     add("* **Cycles at other pixel counts.** Cycles' time is fitted per scene as t = K·(a + b·P) + c·P·S "
@@ -393,7 +401,8 @@ def how_section(add, results):
         "bunny would take about a quarter of an hour per linear pass there.")
     add(f"* Cycles ladders at {cfg['cycles_width']} px wide, the {', '.join(str(n) for n in cfg['ladder'] if n >= cfg['high_from'])} "
         f"spp rungs at {cfg['cycles_width_high']} px wide (a Cycles pixel's error at N samples does not "
-        "depend on the resolution; its time is scaled by the measured time model).")
+        "depend on the resolution, but on the pixels its samples straddle an edge on, which the rung's "
+        "own footprint leaves out; its time is scaled by the measured time model).")
     add(f"* Pixel scaling with {cfg['pixel_runs']} run per point (a pass at 8 MP is about two minutes); "
         f"triangle scaling with {cfg['tri_runs']} runs at {cfg['tri_width']} px wide, step falloff.")
     add(f"* Texture bakes: errors at {cfg['texture_eval_size']}² (the size of their references); "

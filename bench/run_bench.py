@@ -319,21 +319,36 @@ def cycles_once(scene, falloff, delta, samples, seed, width, height):
     return acc / K, seconds
 
 
+def ladder_smooth(scene, alignment, delta) -> np.ndarray:
+    """(h, w) bool the pixels of a ladder rung's resolution whose own samples all lie on one smooth
+    surface (``cycles_ao.footprint``): below the reference's resolution its 0.01 px filter spans more
+    of the scene, and where it straddles an edge the reference's samples do not, the rung mixes two
+    surfaces' AO that the reference does not (a floor under its error: the curtains' 1024 spp at
+    80×45 stopped at 0.0070, where its noise is below 0.004)."""
+    from aov_addon.blender.cycles_ao import footprint
+    from aov_addon.core.tolerance import TOL
+    with shifted_camera(scene, alignment):
+        angles = footprint(scene, distance=delta, width=alignment.width, height=alignment.height)
+    return angles <= TOL.cycles_footprint_degrees
+
+
 def run_cycles_ladder(scene, name, cam_ref, delta, ref, width, ladder, runs, width_high=None, high_from=None):
-    """Cycles' ladder; rungs from ``high_from`` samples on at ``width_high`` (aligned too)."""
-    rows = []
+    """Cycles' ladder; rungs from ``high_from`` samples on at ``width_high`` (aligned too), each over
+    the pixels whose samples, its own and the reference's, all lie on one smooth surface."""
+    rows, smooth = [], {}
     for falloff in ("step", "linear"):
         for n in ladder:
             w = width_high if (width_high and high_from and n >= high_from) else width
             alignment = align(cam_ref.width, cam_ref.height, w / cam_ref.width)
-            everywhere = np.ones((alignment.height, alignment.width), dtype=bool)
+            if w not in smooth:
+                smooth[w] = ladder_smooth(scene, alignment, delta)
             with shifted_camera(scene, alignment):
                 times, errs = [], []
                 for run in range(runs):
                     img, sec = cycles_once(scene, falloff, delta, n, 1000 + run, alignment.width,
                                            alignment.height)
                     times.append(sec)
-                    errs.append(errors(img, everywhere, alignment, ref, falloff))
+                    errs.append(errors(img, smooth[w], alignment, ref, falloff))
                 med = {key: statistics.median(e[key] for e in errs) for key in errs[0]}
                 row = dict(scene=name, kind="cycles", label=f"Cycles {falloff}", falloff=falloff,
                            samples=n, renders=(min(K_LINEAR, n) if falloff == "linear" else 1),
