@@ -324,7 +324,7 @@ def ladder_smooth(scene, alignment, delta) -> np.ndarray:
     surface (``cycles_ao.footprint``): below the reference's resolution its 0.01 px filter spans more
     of the scene, and where it straddles an edge the reference's samples do not, the rung mixes two
     surfaces' AO that the reference does not (a floor under its error: the curtains' 1024 spp at
-    80×45 stopped at 0.0070, where its noise is below 0.004)."""
+    80×45 give 0.0072 over every compared pixel, 0.0057 over these; Sibenik's 0.0039 and 0.0019)."""
     from aov_addon.blender.cycles_ao import footprint
     from aov_addon.core.tolerance import TOL
     with shifted_camera(scene, alignment):

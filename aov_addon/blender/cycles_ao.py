@@ -109,7 +109,7 @@ def _plain_sampling(s: _Settings, c, samples: int, seed: int) -> None:
 @contextlib.contextmanager
 def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override_materials,
               filepath, film_transparent=True, extra_settings=None,
-              terminator_geometry_offset=0.0, normals=False, positions=False):
+              terminator_geometry_offset=0.0, normals=False):
     s = _Settings()
     created_world = None
     override_mat = None
@@ -167,8 +167,6 @@ def _ao_setup(scene, *, distance, samples, seed, width, height, camera, override
         s.set(layer, "use_pass_ambient_occlusion", True)
         if normals:
             s.set(layer, "use_pass_normal", True)
-        if positions:
-            s.set(layer, "use_pass_position", True)
         if override_materials:
             override_mat = bpy.data.materials.new("cycles_reference_diffuse")
             override_mat.use_nodes = True  # default node tree: Principled BSDF → replace by Diffuse
@@ -255,14 +253,12 @@ class RenderResult:
     seconds: float          # wall time of the render call
     channels: list = field(default_factory=list)  # EXR channel names found
     normal: np.ndarray | None = None  # (H, W, 3) float32 the Normal pass (world space), if asked for
-    position: np.ndarray | None = None  # (H, W, 3) float32 the Position pass (world space), if asked for
 
 
 def render(scene=None, *, distance: float, samples: int, seed: int, width: int | None = None,
            height: int | None = None, camera=None, override_materials: bool = True,
            film_transparent: bool = True, extra_settings: dict | None = None,
-           terminator_geometry_offset: float | None = 0.0, normals: bool = False,
-           positions: bool = False) -> RenderResult:
+           terminator_geometry_offset: float | None = 0.0, normals: bool = False) -> RenderResult:
     """One Cycles render; returns the AO pass and the coverage alpha of that same render.
 
     ``extra_settings`` maps dotted paths relative to the scene (``"cycles.max_bounces"``) to
@@ -270,8 +266,7 @@ def render(scene=None, *, distance: float, samples: int, seed: int, width: int |
     ``terminator_geometry_offset``: every object's Shadow Terminator geometry offset for the render
     (default 0: AO rays start on the surface itself; None keeps the scene's, Blender's default
     being 0.1, which lifts the origin of grazing rays on smooth-shaded meshes); ``normals``: also
-    the Normal pass (the shading normal Cycles shades and aims the AO rays with); ``positions``: also
-    the Position pass (the hit points)."""
+    the Normal pass (the shading normal Cycles shades and aims the AO rays with)."""
     scene = scene or bpy.context.scene
     if distance <= 0:
         raise ValueError("distance must be > 0")
@@ -281,8 +276,7 @@ def render(scene=None, *, distance: float, samples: int, seed: int, width: int |
                        override_materials=override_materials,
                        filepath=os.path.join(tmp, "ao_"), film_transparent=film_transparent,
                        extra_settings=extra_settings,
-                       terminator_geometry_offset=terminator_geometry_offset, normals=normals,
-                       positions=positions) as layer:
+                       terminator_geometry_offset=terminator_geometry_offset, normals=normals) as layer:
             t0 = time.perf_counter()
             bpy.ops.render.render(write_still=True, scene=scene.name, layer=layer.name)
             seconds = time.perf_counter() - t0
@@ -298,10 +292,8 @@ def render(scene=None, *, distance: float, samples: int, seed: int, width: int |
     alpha = _find_channel(ch, layer_name, "Combined", "A")
     normal = None if not normals else np.stack(
         [_find_channel(ch, layer_name, "Normal", axis) for axis in "XYZ"], axis=-1).astype(np.float32)
-    position = None if not positions else np.stack(
-        [_find_channel(ch, layer_name, "Position", axis) for axis in "XYZ"], axis=-1).astype(np.float32)
     return RenderResult(ao=ao.astype(np.float32), alpha=alpha.astype(np.float32),
-                        seconds=seconds, channels=sorted(ch), normal=normal, position=position)
+                        seconds=seconds, channels=sorted(ch), normal=normal)
 
 
 def render_ao(scene=None, *, distance: float, samples: int, seed: int, width: int | None = None,
