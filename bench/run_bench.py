@@ -325,10 +325,10 @@ def ladder_smooth(scene, alignment, delta) -> np.ndarray:
     of the scene, and where it straddles an edge the reference's samples do not, the rung mixes two
     surfaces' AO that the reference does not (a floor under its error: the curtains' 1024 spp at
     80×45 give 0.0072 over every compared pixel, 0.0057 over these; Sibenik's 0.0039 and 0.0019)."""
-    from aov_addon.blender.cycles_ao import footprint
+    import cycles_reference as cr
     from aov_addon.core.tolerance import TOL
     with shifted_camera(scene, alignment):
-        angles = footprint(scene, distance=delta, width=alignment.width, height=alignment.height)
+        angles = cr.footprint(scene, distance=delta, width=alignment.width, height=alignment.height)
     return angles <= TOL.cycles_footprint_degrees
 
 

@@ -154,6 +154,34 @@ def test_pixels_whose_cycles_samples_straddle_an_edge_are_not_compared(renderer,
     assert within[out].mean() >= 0.75
 
 
+def test_a_ladder_rung_below_the_references_resolution_leaves_out_its_own_straddling_pixels(renderer, scene_cache):
+    """The benchmark renders Cycles' high rungs at a quarter of the reference's width: there the
+    0.01 px filter spans four times as much of the scene and straddles edges the reference's does
+    not, and the rung mixes two surfaces' AO where the reference holds one's, a floor under its
+    error that is not its noise. ``run_bench.ladder_smooth`` (the rung's own footprint) leaves those
+    pixels out: the room's 1024 spp at 80×45, step, goes from 0.0032 to 0.0019 (bench of
+    2026-12-18), and the pixels it leaves out are ones the reference's footprint keeps."""
+    import sys
+    sys.path.insert(0, str(ROOT / "bench"))
+    import run_bench as rb
+    soup, cam, delta = load("room")   # the scene itself: Cycles renders it here
+    scene_cache["room"] = soup, cam, delta
+    import bpy
+    scene = bpy.context.scene
+    ref = rb.load_reference("room", REFS / "cycles_room.npz")
+    alignment = rb.align(cam.width, cam.height, 80 / cam.width)
+    smooth = rb.ladder_smooth(scene, alignment, delta)
+    with rb.shifted_camera(scene, alignment):
+        rung, _ = rb.cycles_once(scene, "step", delta, 1024, 1000, alignment.width, alignment.height)
+    everywhere = rb.errors(rung, np.ones_like(smooth), alignment, ref, "step")
+    own = rb.errors(rung, smooth, alignment, ref, "step")
+    reference_smooth = alignment.ref(ref["footprint"]) <= TOL.cycles_footprint_degrees
+    print(f"room 80x45 1024 spp: {everywhere['rmse']:.4f} over the reference's compared pixels, {own['rmse']:.4f} "
+          f"without the rung's own {int((~smooth).sum())} straddling ones")
+    assert (~smooth & reference_smooth).sum() >= 5
+    assert own["rmse"] <= 0.75 * everywhere["rmse"]
+
+
 def rms(values) -> float:
     return float(np.sqrt(np.mean(np.square(values, dtype=np.float64)))) if len(values) else 0.0
 
